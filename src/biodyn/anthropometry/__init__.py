@@ -1,0 +1,1 @@
+"""biodyn.anthropometry"""

@@ -1,0 +1,84 @@
+"""The engine interface used by estimation, dynamics and simulation.
+
+An engine wraps one immutable multibody model (Pinocchio, OpenSim, natural coordinates ...) and answers
+rigid-body dynamics queries for a configuration ``q`` (nq,), velocity ``v`` (nv,), acceleration ``a`` (nv,).
+Engines own a private workspace (Pinocchio ``Data``, OpenSim ``State``); they are *not* thread-safe —
+make one engine per thread/process (``engine.copy()``).
+
+Conventions
+-----------
+* ``q`` is moved with :meth:`Engine.integrate` / :meth:`Engine.difference` (never ``q + dq`` for a free-flyer).
+* Generalized forces ``tau`` (nv,) [N or N·m] are conjugate to ``v``.
+* External loads are :class:`ExternalWrench` objects (OpenSim words): ``applied_to`` a body, force and moment
+  ``expressed_in`` a frame (``"ground"`` or a body name), moment taken about ``point`` (in ``point_expressed_in``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence, runtime_checkable
+
+import numpy as np
+
+__all__ = ["ExternalWrench", "Engine"]
+
+
+@dataclass(frozen=True)
+class ExternalWrench:
+    """A wrench at one instant acting on one body.
+
+    Parameters
+    ----------
+    applied_to : str
+        Body name in the engine's model.
+    force : (3,) ndarray [N]
+    moment : (3,) ndarray [N·m], about ``point``.
+    point : (3,) ndarray [m]
+    expressed_in : str
+        Frame of ``force`` and ``moment`` (``"ground"`` or a body name).
+    point_expressed_in : str
+        Frame of ``point``.
+    """
+
+    applied_to: str
+    force: np.ndarray
+    moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    point: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    expressed_in: str = "ground"
+    point_expressed_in: str = "ground"
+
+
+@runtime_checkable
+class Engine(Protocol):
+    """Rigid-body dynamics of one model. See the module docstring for conventions."""
+
+    name: str
+    nq: int
+    nv: int
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        """Names of the nv velocity coordinates (in the order of ``v``)."""
+
+    @property
+    def body_names(self) -> tuple[str, ...]: ...
+
+    def neutral(self) -> np.ndarray:
+        """Neutral configuration (nq,)."""
+
+    def integrate(self, q: np.ndarray, dq: np.ndarray, /) -> np.ndarray:
+        """Configuration reached from ``q`` by the displacement ``dq`` (nv,) (``pin.integrate``)."""
+
+    def difference(self, q0: np.ndarray, q1: np.ndarray, /) -> np.ndarray:
+        """Displacement (nv,) from ``q0`` to ``q1`` (``pin.difference``)."""
+
+    def mass_matrix(self, q: np.ndarray, /) -> np.ndarray:
+        """Joint-space inertia matrix M(q), (nv, nv), symmetric."""
+
+    def bias_forces(self, q: np.ndarray, v: np.ndarray, /) -> np.ndarray:
+        """Nonlinear effects h(q, v) = C(q, v) v + g(q), (nv,) — the ID torques at zero acceleration."""
+
+    def inverse_dynamics(self, q, v, a, /, *, external: Sequence[ExternalWrench] = ()) -> np.ndarray:
+        """tau = M(q) a + h(q, v) - Σ J_iᵀ f_ext,i  (nv,)."""
+
+    def forward_dynamics(self, q, v, tau, /, *, external: Sequence[ExternalWrench] = ()) -> np.ndarray:
+        """a = M(q)⁻¹ (tau + Σ J_iᵀ f_ext,i - h(q, v))  (nv,)."""
