@@ -1,0 +1,388 @@
+"""OpenSim text files: markers (.trc) and tables (.mot / .sto), read and written.
+
+Inside biodyn every value is SI: marker positions in metres, rotational coordinates in radians. The readers
+convert from what the file declares (TRC ``Units``; MOT/STO ``inDegrees``) and the writers convert back, so
+``read_trc(write_trc(p, ts))`` and ``read_mot(write_mot(p, ts))`` return ``ts``. Files we write open in OpenSim
+(``opensim.TimeSeriesTable``, ``opensim.Storage``, ``opensim.MarkerData``; checked by the tests).
+
+Formats read
+------------
+TRC (``PathFileType 4``)
+    Line 1 ``PathFileType``, lines 2–3 the key/value header (``DataRate``, ``NumFrames``, ``NumMarkers``,
+    ``Units`` ...), line 4 ``Frame#  Time  <marker names>``, line 5 ``X1 Y1 Z1 ...``, then tab-separated rows;
+    empty fields and ``NaN`` are missing samples.
+MOT / STO
+    A header ended by ``endheader``: OpenSim 4 ``key=value`` lines (``version``, ``nRows``, ``nColumns``,
+    ``inDegrees``, ``DataRate`` ...) or the older SIMM keys (``datacolumns``, ``datarows``, ``range``); then a
+    label line starting with ``time`` and whitespace-separated rows.
+
+Errors name the file and the line (and column): truncated rows, non-numeric fields, fewer rows than the header
+declares, non-increasing time (:class:`~biodyn.errors.TimeAxisError`).
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from biodyn.errors import BiodynWarning, InputFileError, ShapeError
+from biodyn.io._files import check_file_time, read_text_lines
+from biodyn.io.units import length_scale, resolve_angle_unit, resolve_length_unit, select_rotational
+from biodyn.timeseries import TimeSeries
+
+__all__ = ["read_trc", "write_trc", "read_mot", "write_mot", "read_sto", "write_sto"]
+
+_MISSING = ("", "nan", "-nan", "+nan")
+
+
+def _parse_float(text: str, /, *, path, line: int, column: str) -> float:
+    s = text.strip()
+    if s.lower() in _MISSING:
+        return math.nan
+    try:
+        return float(s)
+    except ValueError:
+        raise InputFileError(path, f"{column}: expected a number, found {s[:40]!r}",
+                             position=f"line {line}") from None
+
+
+def _parse_row(fields: list[str], /, *, labels, path, line: int) -> list[float]:
+    """Numbers of one row; empty fields and NaN are missing; the error names the column of a bad field."""
+    try:
+        return [float(f) if f.strip() else math.nan for f in fields]
+    except ValueError:
+        return [_parse_float(f, path=path, line=line, column=labels[k]) for k, f in enumerate(fields)]
+
+
+def _parse_int(text: str, /, *, path, line: int, key: str) -> int:
+    try:
+        value = float(text.strip())
+    except ValueError:
+        raise InputFileError(path, f"header {key}: expected an integer, found {text.strip()[:40]!r}",
+                             position=f"line {line}") from None
+    if not (math.isfinite(value) and value == int(value) and 0 <= value < 2**40):
+        raise InputFileError(path, f"header {key}: expected a non-negative integer, found {text.strip()[:40]!r}",
+                             position=f"line {line}")
+    return int(value)
+
+
+# --------------------------------------------------------------------------------------------------- TRC
+def read_trc(path, /, *, units: str | None = None) -> TimeSeries:
+    """Read marker trajectories from an OpenSim/Motion Analysis ``.trc`` file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    units : {"mm", "cm", "m"} or None, keyword-only
+        Optional. Length unit of the stored values; overrides the header and never warns. Default is None: the
+        header's ``Units`` (checked against the magnitudes; a :class:`~biodyn.errors.UnitsWarning` if they
+        disagree or if the header has no unit).
+
+    Returns
+    -------
+    TimeSeries
+        ``values`` (N, n_markers, 3) [m] in the lab frame, NaN where a marker is missing; ``labels`` the marker
+        names; ``meta`` holds ``header`` (dict of the header), ``frame_numbers`` (N,), ``units_in_file`` and
+        ``data_rate_hz`` (the header's ``DataRate``, which may differ from the time column's rate).
+
+    Raises
+    ------
+    InputFileError
+        Not a TRC file, bad header, a row with extra or non-numeric values, a cut last row, fewer rows than
+        ``NumFrames`` — naming the file and line.
+    TimeAxisError
+        Non-increasing or duplicated time, naming the row, its value and the file.
+    """
+    lines, ends_with_newline = read_text_lines(path)
+    if len(lines) < 5 or not lines[0].lstrip("\ufeff").startswith("PathFileType"):
+        raise InputFileError(path, "not a TRC file: expected 'PathFileType' on line 1 and at least 5 header lines "
+                             f"(found {len(lines)} lines)", position="line 1")
+    keys = lines[1].split("\t") if "\t" in lines[1] else lines[1].split()
+    vals = lines[2].split("\t") if "\t" in lines[2] else lines[2].split()
+    header = {k.strip(): v.strip() for k, v in zip(keys, vals) if k.strip()}
+    names_line = lines[3].split("\t") if "\t" in lines[3] else lines[3].split()
+    if len(names_line) < 2 or names_line[0].strip().lower() not in ("frame#", "frame"):
+        raise InputFileError(path, f"line 4 should start with 'Frame#' and 'Time', found {lines[3][:60]!r}",
+                             position="line 4")
+    names = tuple(s.strip() for s in names_line[2:] if s.strip())
+    n_markers = len(names)
+    n_expected = 2 + 3 * n_markers
+    columns = ["Frame#", "Time"] + [f"{m}.{a}" for m in names for a in "XYZ"]
+    rows, frames, first_line = [], [], 6
+    for i in range(5, len(lines)):
+        text = lines[i]
+        if not text.strip():
+            continue
+        if not rows:
+            first_line = i + 1
+        fields = text.split("\t") if "\t" in text else text.split()
+        if len(fields) > n_expected:
+            extra = [f for f in fields[n_expected:] if f.strip()]
+            if extra:
+                raise InputFileError(path, f"row has {len(fields)} fields but Frame#, Time and {n_markers} markers "
+                                     f"× 3 make {n_expected}", position=f"line {i + 1}")
+            fields = fields[:n_expected]
+        elif len(fields) < n_expected:
+            if i == len(lines) - 1 and not ends_with_newline:
+                raise InputFileError(path, f"the last row is cut: {len(fields)} of {n_expected} fields and no end of "
+                                     "line (file truncated?)", position=f"line {i + 1}")
+            if len(fields) < 2:
+                raise InputFileError(path, f"row has {len(fields)} field(s); expected Frame#, Time and the markers",
+                                     position=f"line {i + 1}")
+            fields = fields + [""] * (n_expected - len(fields))
+        row = _parse_row(fields, labels=columns, path=path, line=i + 1)
+        frames.append(row[0])
+        rows.append(row[1:])
+    if "NumFrames" in header:
+        declared = _parse_int(header["NumFrames"], path=path, line=3, key="NumFrames")
+        if declared != len(rows):
+            raise InputFileError(path, f"header NumFrames={declared} but the file has {len(rows)} data rows "
+                                 f"({'truncated?' if len(rows) < declared else 'fix NumFrames'})",
+                                 position=f"line {len(lines)} (end of file)")
+    data = np.array(rows, dtype=float).reshape(len(rows), n_expected - 1)
+    time = data[:, 0]
+    check_file_time(time, path=path, first_line=first_line)
+    raw = data[:, 1:].reshape(len(rows), n_markers, 3)
+    unit = resolve_length_unit(raw, declared=header.get("Units"), explicit=units, source=str(path))
+    try:
+        rate = float(header.get("DataRate", "nan"))
+    except ValueError:
+        rate = math.nan
+    return TimeSeries(time, raw * length_scale(unit), labels=names, unit="m", frame="lab",
+                      meta={"header": header, "frame_numbers": np.asarray(frames), "units_in_file": unit,
+                            "data_rate_hz": rate, "source": str(path)})
+
+
+def _fmt(x: float) -> str:
+    return "NaN" if math.isnan(x) else format(x, ".15g")
+
+
+def write_trc(path, markers: TimeSeries, /, *, units: str = "mm", first_frame: int = 1) -> Path:
+    """Write markers to a ``.trc`` file that OpenSim reads.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file (parents must exist).
+    markers : TimeSeries
+        ``values`` (N, n_markers, 3) [m], lab frame; ``labels`` the marker names.
+    units : {"mm", "cm", "m"}, keyword-only
+        Optional. Length unit written to the file (values are scaled from metres). Default is ``"mm"``.
+    first_frame : int, keyword-only
+        Optional. Number of the first frame in the ``Frame#`` column. Default is 1.
+
+    Returns
+    -------
+    Path
+        ``path``. Missing samples (NaN) are written as ``NaN``; ``DataRate`` is the mean rate of the time axis.
+    """
+    v = np.asarray(markers.values, dtype=float)
+    if v.ndim != 3 or v.shape[2] != 3 or len(markers.labels) != v.shape[1]:
+        raise ShapeError(f"write_trc needs markers of shape (N, n_markers, 3) with one label per marker; found "
+                         f"values {v.shape} and {len(markers.labels)} labels")
+    bad = [s for s in markers.labels if not s or any(c in s for c in "\t\r\n")]
+    if bad:
+        raise ShapeError(f"marker names must be non-empty without tabs or line breaks; found {bad!r}")
+    scale = 1.0 / length_scale(units)
+    n, nm, _ = v.shape
+    rate = markers.rate_hz if n > 1 else 0.0
+    p = Path(path)
+    out = [f"PathFileType\t4\t(X/Y/Z)\t{p.name}",
+           "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
+           f"{rate:.6f}\t{rate:.6f}\t{n}\t{nm}\t{units}\t{rate:.6f}\t{first_frame}\t{n}",
+           "\t".join(["Frame#", "Time"] + [f"{s}\t\t" for s in markers.labels]).rstrip("\t"),
+           "\t".join(["", ""] + [f"{a}{k + 1}" for k in range(nm) for a in "XYZ"]),
+           ""]
+    flat = v.reshape(n, 3 * nm) * scale
+    for i in range(n):
+        out.append("\t".join([str(first_frame + i), _fmt(float(markers.time[i]))] + [_fmt(x) for x in flat[i]]))
+    p.write_text("\n".join(out) + "\n", encoding="utf-8")
+    return p
+
+
+# ------------------------------------------------------------------------------------------------ MOT/STO
+
+
+def _parse_storage_header(lines: list[str], path) -> tuple[dict, int]:
+    """Header dict and index of the ``endheader`` line."""
+    header: dict[str, str] = {}
+    for i, text in enumerate(lines):
+        s = text.strip()
+        if s.lower() == "endheader":
+            return header, i
+        if "=" in s:
+            k, _, v = s.partition("=")
+            header[k.strip()] = v.strip()
+        else:
+            parts = s.split(None, 1)
+            if i == 0 and "name" not in header:
+                header["name"] = s
+            if parts and parts[0].lower() in ("datacolumns", "datarows", "range", "name"):
+                header[parts[0].lower()] = parts[1].strip() if len(parts) > 1 else ""
+    raise InputFileError(path, "no 'endheader' line: not an OpenSim .mot/.sto table (or the header is cut)",
+                         position=f"end of file, line {len(lines)}")
+
+
+def _check_row_count(header: dict, n_rows: int, /, *, path, line: int, n_lines: int) -> None:
+    """``nRows`` (OpenSim 4) must match; the older SIMM ``datarows`` is often stale: a mismatch only warns."""
+    if "nRows" in header:
+        nr = _parse_int(header["nRows"], path=path, line=line, key="nRows")
+        if nr != n_rows:
+            raise InputFileError(path, f"header nRows={nr} but the file has {n_rows} data rows "
+                                 f"({'truncated?' if n_rows < nr else 'fix nRows'})",
+                                 position=f"line {n_lines} (end of file)")
+    elif "datarows" in header:
+        nr = _parse_int(header["datarows"], path=path, line=line, key="datarows")
+        if nr != n_rows:
+            warnings.warn(f"{path}: SIMM header datarows={nr} but the file has {n_rows} complete data rows; using the "
+                          "rows present (check the file is not truncated)", BiodynWarning, stacklevel=3)
+
+
+def read_mot(path, /, *, rotational=None, angle_unit: str | None = None) -> TimeSeries:
+    """Read an OpenSim ``.mot`` or ``.sto`` table (coordinates, forces, GRF, ID output ...).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    rotational : iterable of str or None, keyword-only
+        Optional. Columns that are rotational coordinates (converted to radians when the file is in degrees).
+        Default is None: decided from the names (:func:`biodyn.io.units.is_rotational_label`: not ``_tx``,
+        forces, torques, moments, points ...). A model-aware caller passes the model's rotational coordinates.
+    angle_unit : {"deg", "rad"} or None, keyword-only
+        Optional. Unit of the rotational columns in the file; overrides ``inDegrees``. Default is None: the
+        header's ``inDegrees``; when absent, guessed from the ranges with a
+        :class:`~biodyn.errors.UnitsWarning` when the rotational columns look like degrees (read as radians,
+        OpenSim's default).
+
+    Returns
+    -------
+    TimeSeries
+        ``values`` (N, n_columns) with rotational columns in [rad] (speeds [rad/s], accelerations [rad/s²]) and
+        the other columns as in the file (OpenSim writes SI); ``labels`` the column names without ``time``;
+        ``unit`` a per-label tuple (``"rad"`` for rotational columns, ``""`` = as in the file); ``meta`` holds
+        ``header``, ``in_degrees`` (as read), ``rotational`` (labels converted) and ``source``.
+
+    Raises
+    ------
+    InputFileError
+        No ``endheader``, a label line not starting with ``time``, a row with the wrong number of values or a
+        non-numeric value, row/column counts differing from ``nRows``/``nColumns`` — naming file and line. (The
+        older SIMM ``datarows`` is often stale: a mismatch there is a :class:`~biodyn.errors.BiodynWarning`.)
+    TimeAxisError
+        Non-increasing or duplicated time, naming the row, its values and the file.
+    """
+    lines, ends_with_newline = read_text_lines(path)
+    header, end = _parse_storage_header(lines, path)
+    if header.get("DataType", "double").strip().lower() not in ("double", ""):
+        raise InputFileError(path, f"DataType={header['DataType']!r} tables are not supported; expected double "
+                             "(scalar) columns", position="header")
+    i = end + 1
+    while i < len(lines) and not lines[i].strip():
+        i += 1
+    if i >= len(lines):
+        raise InputFileError(path, "no column-label line after 'endheader' (file cut?)", position=f"line {end + 1}")
+    label_line = i
+    labels = [s.strip() for s in (lines[i].split("\t") if "\t" in lines[i] else lines[i].split()) if s.strip()]
+    if not labels or labels[0].lower() != "time":
+        raise InputFileError(path, f"the column-label line should start with 'time', found {lines[i][:60]!r}",
+                             position=f"line {i + 1}")
+    if "nColumns" in header:
+        nc = _parse_int(header["nColumns"], path=path, line=end, key="nColumns")
+        if nc != len(labels):
+            raise InputFileError(path, f"header nColumns={nc} but the label line has {len(labels)} columns",
+                                 position=f"line {i + 1}")
+    ncol = len(labels)
+    rows, first_line = [], label_line + 2
+    for j in range(label_line + 1, len(lines)):
+        fields = lines[j].split()
+        if not fields:
+            continue
+        if not rows:
+            first_line = j + 1
+        if len(fields) != ncol:
+            cut = j == len(lines) - 1 and not ends_with_newline
+            raise InputFileError(path, f"row has {len(fields)} values, expected {ncol} (one per label)"
+                                 + (" and the file ends without a newline (truncated?)" if cut else ""),
+                                 position=f"line {j + 1}")
+        rows.append(_parse_row(fields, labels=labels, path=path, line=j + 1))
+    _check_row_count(header, len(rows), path=path, line=end, n_lines=len(lines))
+    data = np.array(rows, dtype=float).reshape(len(rows), ncol)
+    time = data[:, 0]
+    check_file_time(time, path=path, first_line=first_line)
+    names = tuple(labels[1:])
+    values = data[:, 1:]
+    mask = np.array(select_rotational(names, rotational), dtype=bool)
+    in_deg = header.get("inDegrees")
+    declared = None if in_deg is None else ("deg" if in_deg.strip().lower() in ("yes", "true", "1") else "rad")
+    if in_deg is not None and in_deg.strip().lower() not in ("yes", "no", "true", "false", "1", "0"):
+        raise InputFileError(path, f"inDegrees={in_deg!r}; expected yes or no", position="header")
+    unit_in_file = "rad"
+    if mask.any() or angle_unit is not None:
+        unit_in_file = resolve_angle_unit(values[:, mask], declared=declared, explicit=angle_unit, source=str(path))
+    if unit_in_file == "deg":
+        values = values.copy()
+        values[:, mask] = np.deg2rad(values[:, mask])
+    return TimeSeries(time, values, labels=names, unit=tuple("rad" if m else "" for m in mask), frame="",
+                      meta={"header": header, "in_degrees": unit_in_file == "deg",
+                            "rotational": tuple(s for s, m in zip(names, mask) if m), "source": str(path)})
+
+
+def write_mot(path, table: TimeSeries, /, *, in_degrees: bool = True, rotational=None, name: str | None = None) -> Path:
+    """Write a table as an OpenSim ``.mot``/``.sto`` file (``version=1`` header).
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file.
+    table : TimeSeries
+        ``values`` (N, n_columns), SI with rotational columns in [rad]; ``labels`` the column names.
+    in_degrees : bool, keyword-only
+        Optional. Write rotational columns in degrees and ``inDegrees=yes`` (OpenSim's convention for
+        coordinates); False writes radians and ``inDegrees=no``. Default is True.
+    rotational : iterable of str or None, keyword-only
+        Optional. Rotational columns. Default is None: the labels whose per-label unit is ``"rad"`` when
+        ``table.unit`` is a tuple, all columns when it is ``"rad"``, otherwise decided from the names as in
+        :func:`read_mot`.
+    name : str or None, keyword-only
+        Optional. First header line. Default is the file name.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    v = np.asarray(table.values, dtype=float)
+    if v.ndim != 2 or len(table.labels) != v.shape[1]:
+        raise ShapeError(f"write_mot needs values of shape (N, n_columns) with one label per column; found values "
+                         f"{v.shape} and {len(table.labels)} labels (markers (N, n, 3) go to write_trc)")
+    bad = [s for s in table.labels if not s or any(c.isspace() for c in s)]
+    if bad:
+        raise ShapeError(f"column labels must be non-empty without whitespace; found {bad!r}")
+    if rotational is not None:
+        mask = np.array(select_rotational(table.labels, rotational), dtype=bool)
+    elif isinstance(table.unit, tuple) and len(table.unit) == v.shape[1]:
+        mask = np.array([u == "rad" for u in table.unit], dtype=bool)
+    elif table.unit == "rad":
+        mask = np.ones(v.shape[1], dtype=bool)
+    else:
+        mask = np.array(select_rotational(table.labels, None), dtype=bool)
+    if in_degrees and mask.any():
+        v = v.copy()
+        v[:, mask] = np.rad2deg(v[:, mask])
+    p = Path(path)
+    out = [name or p.name, "version=1", f"nRows={v.shape[0]}", f"nColumns={v.shape[1] + 1}",
+           f"inDegrees={'yes' if in_degrees else 'no'}", "endheader", "\t".join(("time",) + table.labels)]
+    for i in range(v.shape[0]):
+        out.append("\t".join([_fmt(float(table.time[i]))] + [_fmt(x) for x in v[i]]))
+    p.write_text("\n".join(out) + "\n", encoding="utf-8")
+    return p
+
+
+#: ``.sto`` files have the same format as ``.mot`` files.
+read_sto = read_mot
+#: ``.sto`` files have the same format as ``.mot`` files.
+write_sto = write_mot

@@ -1,0 +1,261 @@
+"""TRC and MOT/STO: biodyn's reader vs OpenSim's own readers on the shared files, round trips, OpenSim opens what
+we write, and bad input (truncated, corrupt, non-monotonic time, units)."""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from biodyn import TimeSeries
+from biodyn.errors import BiodynWarning, InputFileError, TimeAxisError, UnitsWarning
+from biodyn.io import read_mot, read_trc, write_mot, write_trc
+
+import opensim  # noqa: E402  (a declared dependency: no skip)
+
+WALK = "opensim_subject01_walk1"
+
+
+def _opensim_vec3_table(path):
+    """Marker positions (N, n, 3) as OpenSim's TRCFileAdapter reads them (file units), and the labels."""
+    table = opensim.TimeSeriesTableVec3(str(path))
+    labels = list(table.getColumnLabels())
+    out = np.empty((table.getNumRows(), len(labels), 3))
+    for j in range(len(labels)):
+        col = table.getDependentColumnAtIndex(j)
+        for i in range(table.getNumRows()):
+            v = col[i]
+            out[i, j] = (v[0], v[1], v[2])
+    return np.asarray(table.getIndependentColumn()), labels, out
+
+
+def _opensim_table(path):
+    table = opensim.TimeSeriesTable(str(path))
+    labels = list(table.getColumnLabels())
+    return np.asarray(table.getIndependentColumn()), labels, table.getMatrix().to_numpy()
+
+
+def test_read_trc_matches_opensim_trc_adapter(shared_data):
+    path = shared_data / WALK / "experimental" / "subject01_walk1.trc"
+    ts = read_trc(path)
+    t_os, labels_os, xyz_os = _opensim_vec3_table(path)
+    assert ts.values.shape == (151, 41, 3) and ts.unit == "m" and ts.meta["units_in_file"] == "mm"
+    assert list(ts.labels) == labels_os
+    np.testing.assert_allclose(ts.time, t_os, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ts.values, xyz_os * 1e-3, rtol=1e-14, atol=1e-15)  # file is mm
+
+
+def test_read_trc_with_missing_samples_matches_opensim(shared_data):
+    path = shared_data / "opensim_core_c3d_walking2_walking5" / "opensim_reference" / "std_walking2_markers.trc"
+    ts = read_trc(path)
+    _, labels_os, xyz_os = _opensim_vec3_table(path)
+    assert list(ts.labels) == labels_os
+    np.testing.assert_array_equal(np.isnan(ts.values), np.isnan(xyz_os))
+    assert np.isnan(ts.values).any() and np.isfinite(ts.values).any()
+    np.testing.assert_allclose(ts.values, xyz_os * 1e-3, rtol=1e-14, equal_nan=True)
+
+
+def test_read_mot_converts_rotational_columns_only(shared_data):
+    path = shared_data / WALK / "gait2354" / "OutputReference" / "subject01_walk1_ik.mot"
+    ts = read_mot(path)
+    t_os, labels_os, m_os = _opensim_table(path)  # raw file values (degrees for angles)
+    assert list(ts.labels) == labels_os and ts.meta["in_degrees"]
+    np.testing.assert_allclose(ts.time, t_os, atol=1e-12)
+    for j, name in enumerate(ts.labels):
+        expected = np.deg2rad(m_os[:, j]) if name not in ("pelvis_tx", "pelvis_ty", "pelvis_tz") else m_os[:, j]
+        np.testing.assert_allclose(ts.values[:, j], expected, rtol=1e-14, atol=1e-15, err_msg=name)
+        assert ts.unit[j] == ("" if name.startswith("pelvis_t") and name[-2] == "t" else "rad")
+    assert set(ts.meta["rotational"]) == set(ts.labels) - {"pelvis_tx", "pelvis_ty", "pelvis_tz"}
+
+
+def test_read_mot_grf_file_in_degrees_is_not_converted(shared_data):
+    """subject01_walk1_grf.mot says inDegrees=yes but holds forces/points/torques: nothing is an angle."""
+    path = shared_data / WALK / "experimental" / "subject01_walk1_grf.mot"
+    ts = read_mot(path)
+    _, labels_os, m_os = _opensim_table(path)
+    assert list(ts.labels) == labels_os and ts.meta["rotational"] == ()
+    np.testing.assert_array_equal(ts.values, m_os)
+
+
+def test_read_old_simm_format_and_version3_sto(shared_data):
+    ref = shared_data / "opensim_core_c3d_walking2_walking5" / "opensim_reference"
+    grf = read_mot(ref / "std_walking2_grfs.sto")  # name/datacolumns/datarows/range header
+    _, labels_os, m_os = _opensim_table(ref / "std_walking2_grfs.sto")
+    assert list(grf.labels) == labels_os and grf.values.shape == (101, 18)
+    np.testing.assert_array_equal(grf.values, m_os)
+    analog = read_mot(ref / "std_walking2_analog.sto")  # version=3, DataRate=, no inDegrees
+    _, labels_os, m_os = _opensim_table(ref / "std_walking2_analog.sto")
+    assert list(analog.labels) == labels_os
+    np.testing.assert_array_equal(analog.values, m_os)
+
+
+# --------------------------------------------------------------------------------------- writing, round trips
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(n=st.integers(1, 12), nm=st.integers(1, 5), units=st.sampled_from(["mm", "m", "cm"]),
+       seed=st.integers(0, 2**31 - 1), nan_frac=st.sampled_from([0.0, 0.2]))
+def test_trc_round_trip_and_opensim_reads_it(tmp_path, n, nm, units, seed, nan_frac):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-2.0, 2.0, (n, nm, 3)) + np.array([0.5, 1.0, 0.3])
+    x[rng.random((n, nm)) < nan_frac] = np.nan
+    ts = TimeSeries(np.arange(n) / 120.0 + 0.25, x, labels=tuple(f"M{k}.a" for k in range(nm)), unit="m")
+    path = write_trc(tmp_path / f"rt_{units}.trc", ts, units=units)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # declared units match the magnitudes: no warning
+        back = read_trc(path, units=None) if units != "cm" else read_trc(path)
+    np.testing.assert_array_equal(np.isnan(back.values), np.isnan(x))
+    np.testing.assert_allclose(back.values, x, rtol=1e-13, atol=1e-15, equal_nan=True)
+    np.testing.assert_allclose(back.time, ts.time, rtol=1e-14)
+    assert back.labels == ts.labels
+    _, labels_os, xyz_os = _opensim_vec3_table(path)
+    assert tuple(labels_os) == ts.labels
+    scale = {"mm": 1e3, "m": 1.0, "cm": 1e2}[units]
+    np.testing.assert_allclose(xyz_os, x * scale, rtol=1e-13, equal_nan=True)
+
+
+def test_opensim_markerdata_opens_written_trc(tmp_path, shared_data):
+    ts = read_trc(shared_data / WALK / "experimental" / "subject01_walk1.trc")
+    path = write_trc(tmp_path / "walk.trc", ts)
+    md = opensim.MarkerData(str(path))
+    assert md.getNumFrames() == ts.n_samples and md.getUnits().getAbbreviation() == "mm"
+    assert [md.getMarkerNames().get(k) for k in range(md.getMarkerNames().getSize())] == list(ts.labels)
+    frame = md.getFrame(7)
+    for j in (0, 20, 40):
+        p = frame.getMarker(j)
+        np.testing.assert_allclose([p.get(0), p.get(1), p.get(2)], ts.values[7, j] * 1e3, rtol=1e-12)
+
+
+@pytest.mark.parametrize("in_degrees", [True, False])
+def test_mot_round_trip_and_opensim_storage_reads_it(tmp_path, shared_data, in_degrees):
+    ts = read_mot(shared_data / WALK / "gait2354" / "OutputReference" / "subject01_walk1_ik.mot")
+    path = write_mot(tmp_path / "ik.mot", ts, in_degrees=in_degrees)
+    back = read_mot(path)
+    assert back.labels == ts.labels and back.meta["in_degrees"] is in_degrees
+    np.testing.assert_allclose(back.values, ts.values, rtol=1e-13, atol=1e-15)
+    sto = opensim.Storage(str(path))
+    assert sto.isInDegrees() is in_degrees and sto.getSize() == ts.n_samples
+    _, labels_os, m_os = _opensim_table(path)
+    assert tuple(labels_os) == ts.labels
+    rot = np.array([u == "rad" for u in ts.unit])
+    expected = ts.values.copy()
+    if in_degrees:
+        expected[:, rot] = np.rad2deg(expected[:, rot])
+    np.testing.assert_allclose(m_os, expected, rtol=1e-13, atol=1e-13)
+
+
+def test_write_mot_rotational_from_units_and_explicit_list(tmp_path):
+    ts = TimeSeries(np.arange(3) / 10, np.array([[0.1, 1.0], [0.2, 2.0], [0.3, 3.0]]), labels=("a", "b"),
+                    unit=("rad", "m"))
+    p = write_mot(tmp_path / "a.mot", ts, in_degrees=True)
+    _, _, m = _opensim_table(p)
+    np.testing.assert_allclose(m, [[np.rad2deg(0.1), 1.0], [np.rad2deg(0.2), 2.0], [np.rad2deg(0.3), 3.0]])
+    p = write_mot(tmp_path / "b.mot", ts, in_degrees=True, rotational=["b"])
+    _, _, m = _opensim_table(p)
+    np.testing.assert_allclose(m[:, 1], np.rad2deg([1.0, 2.0, 3.0]))
+    back = read_mot(p, rotational=["b"])
+    np.testing.assert_allclose(back.values, ts.values, rtol=1e-14)
+
+
+# ------------------------------------------------------------------------------------------------ bad input
+def _write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _small_mot(rows="0\t1\t2\n0.1\t2\t3\n0.2\t3\t4\n", n_rows=3, extra=""):
+    return f"t\nversion=1\nnRows={n_rows}\nnColumns=3\ninDegrees=no\n{extra}endheader\ntime\tq1\tq2\n{rows}"
+
+
+def test_mot_truncated_mid_row_names_file_and_line(tmp_path):
+    p = _write(tmp_path, "cut.mot", _small_mot(rows="0\t1\t2\n0.1\t2\t3\n0.2\t3"))
+    with pytest.raises(InputFileError, match=r"cut\.mot \(line 10\).*2 values, expected 3.*truncated"):
+        read_mot(p)
+
+
+def test_mot_fewer_rows_than_header_is_truncation(tmp_path):
+    p = _write(tmp_path, "short.mot", _small_mot(n_rows=5))
+    with pytest.raises(InputFileError, match=r"short\.mot.*nRows=5 but the file has 3 data rows \(truncated\?\)"):
+        read_mot(p)
+
+
+def test_mot_non_numeric_value_names_column_and_line(tmp_path):
+    p = _write(tmp_path, "bad.mot", _small_mot(rows="0\t1\t2\n0.1\tx2\t3\n0.2\t3\t4\n"))
+    with pytest.raises(InputFileError, match=r"bad\.mot \(line 9\): q1: expected a number, found 'x2'"):
+        read_mot(p)
+
+
+def test_mot_missing_endheader(tmp_path):
+    p = _write(tmp_path, "noend.mot", "version=1\nnRows=1\ntime\tq\n0\t1\n")
+    with pytest.raises(InputFileError, match=r"noend\.mot.*no 'endheader'"):
+        read_mot(p)
+
+
+@pytest.mark.parametrize("rows,kind,row", [("0\t1\t2\n0.1\t2\t3\n0.1\t3\t4\n", "duplicated", 2),
+                                           ("0\t1\t2\n0.2\t2\t3\n0.1\t3\t4\n", "decreasing", 2)])
+def test_mot_time_not_increasing_names_file_row_and_values(tmp_path, rows, kind, row):
+    p = _write(tmp_path, "time.mot", _small_mot(rows=rows))
+    with pytest.raises(TimeAxisError, match=rf"time\.mot is {kind}: row {row} has value 0\.1.*data row 0 is line 8"):
+        read_mot(p)
+
+
+def test_trc_truncated_and_corrupt(tmp_path, shared_data):
+    text = (shared_data / WALK / "experimental" / "subject01_walk1.trc").read_text()
+    lines = text.splitlines(keepends=True)
+    cut = "".join(lines[:40]) + lines[40][: len(lines[40]) // 2]
+    with pytest.raises(InputFileError, match=r"cut\.trc \(line 41\): the last row is cut"):
+        read_trc(_write(tmp_path, "cut.trc", cut))
+    short = "".join(lines[:40])
+    with pytest.raises(InputFileError, match=r"short\.trc.*NumFrames=151 but the file has 34 data rows"):
+        read_trc(_write(tmp_path, "short.trc", short))
+    fields = lines[10].split("\t")
+    fields[5] = "12.3.4"
+    bad = "".join(lines[:10]) + "\t".join(fields) + "".join(lines[11:])
+    with pytest.raises(InputFileError, match=r"bad\.trc \(line 11\): L\.ASIS\.X: expected a number, found '12\.3\.4'"):
+        read_trc(_write(tmp_path, "bad.trc", bad))
+    fields = lines[20].split("\t")
+    fields[1] = lines[19].split("\t")[1]
+    dup = "".join(lines[:20]) + "\t".join(fields) + "".join(lines[21:])
+    with pytest.raises(TimeAxisError, match=r"dup\.trc is duplicated: row 14 has value 0\.21"):
+        read_trc(_write(tmp_path, "dup.trc", dup))
+    with pytest.raises(InputFileError, match=r"notrc\.trc \(line 1\): not a TRC file"):
+        read_trc(_write(tmp_path, "notrc.trc", "time\tx\n0\t1\n"))
+
+
+def test_trc_units_guessed_declared_and_explicit(tmp_path, shared_data):
+    text = (shared_data / WALK / "experimental" / "subject01_walk1.trc").read_text()
+    ref = read_trc(shared_data / WALK / "experimental" / "subject01_walk1.trc")
+    no_unit = text.replace("\tmm\t", "\t\t", 1)
+    p = _write(tmp_path, "nounit.trc", no_unit)
+    with pytest.warns(UnitsWarning, match=r"guessed 'mm'.*Pass units='mm' explicitly to silence"):
+        guessed = read_trc(p)
+    np.testing.assert_array_equal(guessed.values, ref.values)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        explicit = read_trc(p, units="mm")
+    np.testing.assert_array_equal(explicit.values, ref.values)
+    wrong = _write(tmp_path, "wrong.trc", text.replace("\tmm\t", "\tm\t", 1))
+    with pytest.warns(UnitsWarning, match=r"declares length unit 'm' but the marker magnitudes look like 'mm'.*"
+                                          r"units='mm'"):
+        as_declared = read_trc(wrong)
+    np.testing.assert_allclose(as_declared.values, ref.values * 1e3)
+
+
+def test_mot_without_indegrees_warns_when_angles_look_like_degrees(tmp_path):
+    rows = "".join(f"{i / 10}\t{30 * np.sin(i)}\t{0.01 * i}\n" for i in range(10))
+    p = _write(tmp_path, "noindeg.mot", f"x\nnRows=10\nnColumns=3\nendheader\ntime\tknee_angle_r\tpelvis_tx\n{rows}")
+    with pytest.warns(UnitsWarning, match=r"look like degrees.*angle_unit='deg' to convert.*angle_unit='rad' to "
+                                          r"silence"):
+        as_rad = read_mot(p)
+    converted = read_mot(p, angle_unit="deg")
+    np.testing.assert_allclose(converted.get("knee_angle_r"), np.deg2rad(as_rad.get("knee_angle_r")))
+    np.testing.assert_array_equal(converted.get("pelvis_tx"), as_rad.get("pelvis_tx"))
+
+
+def test_simm_datarows_mismatch_warns_not_fails(tmp_path):
+    p = _write(tmp_path, "simm.mot", "name x\ndatacolumns 2\ndatarows 9\nrange 0 1\nendheader\ntime\tfx_force\n0\t1\n"
+                                     "1\t2\n")
+    with pytest.warns(BiodynWarning, match=r"datarows=9 but the file has 2 complete data rows"):
+        ts = read_mot(p)
+    np.testing.assert_array_equal(ts.values[:, 0], [1.0, 2.0])
