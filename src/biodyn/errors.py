@@ -18,6 +18,7 @@ __all__ = [
     "SimulationDivergedError",
     "DataNotFoundError",
     "ConfigError",
+    "ModelError",
     "BiodynWarning",
     "UnitsWarning",
     "GapFilledWarning",
@@ -93,6 +94,10 @@ class DataNotFoundError(BiodynError, FileNotFoundError):
 
 class ConfigError(BiodynError, ValueError):
     """A configuration value is invalid."""
+
+
+class ModelError(BiodynError, ValueError):
+    """A multibody model is invalid, or uses a feature an engine does not support (names the model and feature)."""
 
 
 class BiodynWarning(UserWarning):
