@@ -1,0 +1,336 @@
+"""Static optimal estimation of joint accelerations (Cahouët, Martin & Amarantini 2002, eqs. 3–10).
+
+At each sample t the n accelerations θ̈ satisfy two sets of equations:
+
+- force rows (eq. 3), one per measured plate component in ``rows``: ``P θ̈ = φ_0 + λ_0 + κ(θ, θ̇)`` with
+  ``κ = -(γ + R θ̇² + T θ̇θ̇)``;
+- kinematic rows (eq. 4): ``I θ̈ = δ(θ) = Δf_e²/4 (θ_{t-2} - 2θ_t + θ_{t+2})``.
+
+Stacked, ``U θ̈ = s`` (eq. 5) with U = [P; I]. The weights follow the ISO-GUM law of propagation (eqs. 6–8):
+Δx = E/(2√3) for every raw input (θ at each sample, f_x0, f_y0, M_z0), ``Δs_i² = Σ_k (∂s_i/∂x_k)² Δx_k²`` with
+exact partial derivatives (complex step through the model functions for ∂κ/∂θ, analytic ``-2 C θ̇`` for
+∂κ/∂θ̇, and the exact stencil coefficients of the difference operators, including their edge formulas), and
+``w_i = 1/Δs_i²``.
+
+Notes
+-----
+Eq. (10) is solved without forming UᵀWU: with ``A = W^{1/2} U`` and ``b = W^{1/2} s`` (m × n per sample),
+``A = Q R`` (thin QR), ``θ̂ = R⁻¹ Qᵀ b`` by a triangular solve. The covariance of θ̂ under the weighting model is
+``(AᵀA)⁻¹ = R⁻¹ R⁻ᵀ``. ``weighting="full"`` replaces the diagonal W by the inverse of the full covariance of s at
+each sample (force rows and difference rows share θ samples, so they are correlated); whitening uses the
+Cholesky factor ``Σ_s = L Lᵀ``: ``A = L⁻¹ U``, ``b = L⁻¹ s``.
+
+References
+----------
+Cahouët, V., Martin, L., Amarantini, D. (2002). Static optimal estimation of joint accelerations for inverse
+dynamics problem solution. J. Biomech. 35, 1507–1513. doi:10.1016/S0021-9290(02)00176-8
+JCGM 100:2008 (ISO GUM). doi:10.59161/JCGM100-2008E
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from biodyn.errors import ConfigError, MissingChannelError, RankDeficientError, ShapeError
+from biodyn.estimation.gum import (
+    compute_operator_bands,
+    differentiate_complex_step,
+    propagate_covariance,
+    standard_uncertainty_from_resolution,
+)
+from biodyn.models.planar import (
+    PlanarChainModel,
+    compute_ankle_matrices,
+    compute_ankle_wrench,
+    compute_ankle_wrench_from_plate,
+    compute_quadratic_coefficients,
+)
+from biodyn.signal import differentiate_centred, differentiate_centred_second
+
+__all__ = [
+    "FORCE_ROWS",
+    "OptimalAccelerationResult",
+    "estimate_optimal_accelerations",
+    "propagate_acceleration_covariance",
+]
+
+FORCE_ROWS = ("fx", "fy", "mz")
+_REACH = 4  # samples; covers the ±2 stencil of eq. (4) and the one-sided edge formulas
+
+
+@dataclass(frozen=True)
+class OptimalAccelerationResult:
+    """Weighted least-squares accelerations and everything needed to audit them.
+
+    Attributes
+    ----------
+    theta_ddot : (N, n) ndarray
+        Optimal accelerations θ̂̈ [rad/s²] (eq. 10).
+    theta_ddot_diff : (N, n) ndarray
+        δ(θ), the double-differentiated accelerations of eq. (4) [rad/s²].
+    theta : (N, n) ndarray
+        The angles used [rad].
+    theta_dot : (N, n) ndarray
+        Centred-difference velocities [rad/s].
+    covariance : (N, n, n) ndarray
+        ``(UᵀWU)⁻¹`` [rad²/s⁴]: the covariance of θ̂̈ if W were the inverse covariance of s.
+    weights : (N, m) ndarray
+        w_i = 1/Δs_i² (eq. 8) of the rows in ``row_names`` (the diagonal weights even for ``weighting="full"``).
+    s_covariance : (N, m, m) ndarray
+        GUM covariance of s at each sample (its diagonal is 1/weights).
+    U, s : (N, m, n), (N, m) ndarray
+        The system of eq. (5).
+    residuals : (N, m) ndarray
+        ``U θ̂̈ - s`` [N, N·m, rad/s²].
+    row_names : tuple of str
+        e.g. ``("fx", "fy", "mz", "acc:ankle", "acc:hip", "acc:shoulder")``.
+    force_rows : tuple of str
+    weighting : str
+    success : bool
+    message : str
+    diagnostics : dict
+        ``max_condition`` (of W^{1/2}U), ``chi2_mean`` (mean weighted squared residual per row).
+    """
+
+    theta_ddot: np.ndarray
+    theta_ddot_diff: np.ndarray
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    covariance: np.ndarray
+    weights: np.ndarray
+    s_covariance: np.ndarray
+    U: np.ndarray
+    s: np.ndarray
+    residuals: np.ndarray
+    row_names: tuple
+    force_rows: tuple
+    weighting: str
+    success: bool = True
+    message: str = ""
+    diagnostics: dict = field(default_factory=dict)
+
+
+def _plate_array(plate, n_samples, rows):
+    """(N, 3) array fx, fy, mz with NaN for channels not given."""
+    if isinstance(plate, Mapping):
+        unknown = set(plate) - set(FORCE_ROWS)
+        if unknown:
+            raise ConfigError(f"plate keys must be among {FORCE_ROWS}, found {sorted(unknown)}")
+        out = np.full((n_samples, 3), np.nan)
+        for i, k in enumerate(FORCE_ROWS):
+            if k in plate:
+                out[:, i] = np.asarray(plate[k], dtype=float).reshape(n_samples)
+    else:
+        out = np.asarray(plate, dtype=float)
+        if out.shape != (n_samples, 3):
+            raise ShapeError(f"plate must have shape ({n_samples}, 3) = (fx0, fy0, Mz0) or be a mapping; "
+                             f"found {out.shape}")
+    needed = set(rows) | ({"fx", "fy"} if "mz" in rows else set())
+    for k in sorted(needed):
+        if np.isnan(out[:, FORCE_ROWS.index(k)]).any():
+            why = " (the moment row needs f_x0 and f_y0 for λ_0)" if k != "mz" and "mz" in rows else ""
+            raise MissingChannelError(f"plate channel {k!r} is required by rows={tuple(rows)}{why} but is missing "
+                                      "or has NaN samples; drop the row from `rows` or fill the gap")
+    return out
+
+
+def _diff_ops(fs_hz, edge):
+    d1 = lambda x: differentiate_centred(x, fs_hz=fs_hz, edge=edge)  # noqa: E731
+    d2 = lambda x: differentiate_centred_second(x, fs_hz=fs_hz, step=2, edge=edge)  # noqa: E731
+    return d1, d2
+
+
+def _kappa_jacobians(model, theta, theta_dot):
+    """∂κ/∂θ (complex step) and ∂κ/∂θ̇ = -2 C θ̇, both (N, 3, n)."""
+    def kappa(th):
+        return -compute_ankle_wrench(model, th, theta_dot, np.zeros_like(theta_dot))
+    j_th = differentiate_complex_step(kappa, theta)
+    C = compute_quadratic_coefficients(model, theta)
+    j_td = -2.0 * np.einsum("tijk,tk->tij", C, theta_dot)
+    return j_th, j_td
+
+
+def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, fs_hz: float,
+                                   e_theta_rad: float, e_force=(1.0, 3.0, 3.0),
+                                   rows=FORCE_ROWS, weighting: str = "diagonal",
+                                   edge: str = "one-sided", rcond: float = 1e-10) -> OptimalAccelerationResult:
+    """Optimal joint accelerations consistent with angles and force-plate data (eq. 10).
+
+    Parameters
+    ----------
+    model : PlanarChainModel
+        Feet + n links.
+    theta : (N, n) ndarray
+        Joint angles [rad] at Δf_e = ``fs_hz`` (filtered, as in the paper).
+    plate : (N, 3) ndarray or mapping
+        Ground reaction on the feet φ_0 = ⟨f_x0 [N], f_y0 [N], M_z0 [N·m about the plate origin]⟩, lab axes
+        (filtered). A mapping ``{"fx": ..., "fy": ...}`` may omit channels not measured.
+    fs_hz : float, keyword-only
+        Δf_e [Hz].
+    e_theta_rad : float, keyword-only
+        E_θ, angular resolution [rad] (paper: 1° = π/180); Δθ = E_θ/(2√3).
+    e_force : (3,) sequence, keyword-only
+        E_fx [N], E_fy [N], E_Mz [N·m] (paper: 1, 3, 3).
+    rows : sequence of {"fx", "fy", "mz"}, keyword-only
+        Force rows to use (any subset, also empty; e.g. ``("fx", "fy")`` without M_z0).
+    weighting : {"diagonal", "full"}, keyword-only
+        ``"diagonal"``: eq. (8), W = diag(1/Δs²). ``"full"``: W = Σ_s⁻¹ with the correlations between rows.
+    edge : str, keyword-only
+        Edge handling of the difference operators (see :func:`biodyn.signal.differentiate_centred_second`).
+    rcond : float, keyword-only
+        Relative threshold on |diag R| below which the system is rank deficient.
+
+    Returns
+    -------
+    OptimalAccelerationResult
+
+    Raises
+    ------
+    RankDeficientError
+        If W^{1/2} U loses rank at some sample (e.g. zero uncertainty gives infinite weights).
+    MissingChannelError
+        If a requested row needs a plate channel that is absent.
+    """
+    rows = tuple(rows)
+    if any(r not in FORCE_ROWS for r in rows) or len(set(rows)) != len(rows):
+        raise ConfigError(f"rows must be distinct names among {FORCE_ROWS}, found {rows}")
+    if weighting not in ("diagonal", "full"):
+        raise ConfigError(f"weighting must be 'diagonal' or 'full', found {weighting!r}")
+    theta = np.asarray(theta, dtype=float)
+    if theta.ndim != 2 or theta.shape[1] != model.n:
+        raise ShapeError(f"theta must have shape (N, {model.n}), found {theta.shape}")
+    N, n = theta.shape
+    plate = _plate_array(plate, N, rows)
+    if not (e_theta_rad > 0):
+        raise RankDeficientError(f"e_theta_rad must be > 0 (weights are 1/Δs²), found {e_theta_rad!r}")
+    sig_th = float(standard_uncertainty_from_resolution(e_theta_rad))
+    sig_f = standard_uncertainty_from_resolution(np.asarray(e_force, dtype=float).reshape(3))
+    fidx = [FORCE_ROWS.index(r) for r in rows]
+    mf = len(fidx)
+    m = mf + n
+
+    d1, d2 = _diff_ops(fs_hz, edge)
+    theta_dot = d1(theta)
+    delta = d2(theta)
+    P, _, _, _ = compute_ankle_matrices(model, theta)
+    kappa = -compute_ankle_wrench(model, theta, theta_dot, np.zeros_like(theta))
+    phi0_lam = compute_ankle_wrench_from_plate(model, np.nan_to_num(plate))
+    U = np.concatenate([P[:, fidx], np.broadcast_to(np.eye(n), (N, n, n))], axis=1)
+    s = np.concatenate([(phi0_lam + kappa)[:, fidx], delta], axis=1)
+
+    # --- GUM covariance of s (eq. 6 with correlations kept between rows of one sample) ---
+    b1 = compute_operator_bands(d1, N, reach=_REACH)          # (N, B)
+    b2 = compute_operator_bands(d2, N, reach=_REACH)
+    j_th, j_td = _kappa_jacobians(model, theta, theta_dot)    # (N, 3, n)
+    B = 2 * _REACH + 1
+    Js = np.zeros((N, B, m, n))                               # ∂s(t)/∂θ(t+o)
+    Js[:, :, :mf] = j_td[:, None, fidx] * b1[:, :, None, None]
+    Js[:, _REACH, :mf] += j_th[:, fidx]
+    Js[:, :, mf:] = b2[:, :, None, None] * np.eye(n)
+    Sig = np.einsum("tbin,tbjn->tij", Js, Js) * sig_th**2
+    # plate part: ∂(φ0 + λ0)/∂φ0
+    f = model.foot
+    dlam = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [f.height, -f.ankle_x, 1.0]])[fidx]
+    Sig[:, :mf, :mf] += (dlam * sig_f**2) @ dlam.T
+    var = np.diagonal(Sig, axis1=1, axis2=2).copy()
+    weights = 1.0 / var
+
+    if weighting == "diagonal":
+        sw = np.sqrt(weights)
+        A = sw[:, :, None] * U
+        b = sw * s
+    else:
+        L = np.linalg.cholesky(Sig)
+        A = np.linalg.solve(L, U)
+        b = np.linalg.solve(L, s[..., None])[..., 0]
+    if not (np.isfinite(A).all() and np.isfinite(b).all()):
+        bad = int(np.argwhere(~np.isfinite(A).all(axis=(1, 2)) | ~np.isfinite(b).all(axis=1))[0][0])
+        raise RankDeficientError(f"weighted system is not finite at sample {bad} (zero uncertainty or NaN input); "
+                                 "check e_theta_rad, e_force and the input signals")
+    Q, R = np.linalg.qr(A)
+    dR = np.abs(np.diagonal(R, axis1=1, axis2=2))
+    ratio = dR.min(axis=1) / dR.max(axis=1)
+    if (ratio < rcond).any():
+        t = int(np.argmax(ratio < rcond))
+        raise RankDeficientError(f"W^1/2 U is rank deficient at sample {t} (|diag R| ratio {ratio[t]:.2e} < rcond "
+                                 f"{rcond:g}) with rows {rows}; add force rows or kinematic information")
+    x = np.linalg.solve(R, np.einsum("tmi,tm->ti", Q, b)[..., None])[..., 0]
+    Rinv = np.linalg.solve(R, np.broadcast_to(np.eye(n), R.shape))
+    cov = Rinv @ np.swapaxes(Rinv, 1, 2)
+    resid = np.einsum("tmi,ti->tm", U, x) - s
+    names = rows + tuple(f"acc:{j}" for j in model.joint_names)
+    cond = np.linalg.cond(A)
+    diag = {"max_condition": float(cond.max()), "chi2_mean": float(np.mean(resid**2 * weights)),
+            "n_samples": N, "n_rows": m}
+    return OptimalAccelerationResult(
+        theta_ddot=x, theta_ddot_diff=delta, theta=theta, theta_dot=theta_dot, covariance=cov,
+        weights=weights, s_covariance=Sig, U=U, s=s, residuals=resid, row_names=names, force_rows=rows,
+        weighting=weighting, success=True, message=f"{N} samples, {m} rows, weighting={weighting}",
+        diagnostics=diag)
+
+
+def propagate_acceleration_covariance(model: PlanarChainModel, result: OptimalAccelerationResult, /, *,
+                                      theta_sensitivity, theta_variances, plate_sensitivity=None,
+                                      plate_variances=None, fs_hz: float, edge: str = "one-sided") -> np.ndarray:
+    """First-order covariance of θ̂̈ from raw-measurement uncertainties, through the whole processing chain.
+
+    Parameters
+    ----------
+    model : PlanarChainModel
+    result : OptimalAccelerationResult
+        The estimate to linearise about (its weights are held fixed).
+    theta_sensitivity : (N, n, Z) ndarray, keyword-only
+        ∂θ(t)/∂z for Z independent raw kinematic inputs z (e.g. marker coordinates at every sample, through the
+        filter and the angle computation).
+    theta_variances : (Z,) ndarray, keyword-only
+        σ_z².
+    plate_sensitivity : (N, 3, Y) ndarray, keyword-only
+        ∂φ_0(t)/∂y for Y independent raw plate inputs (through the force filter).
+    plate_variances : (Y,) ndarray, keyword-only
+    fs_hz : float, keyword-only
+        Must match the estimate.
+
+    Returns
+    -------
+    (N, n, n) ndarray
+        Covariance of θ̂̈(t) [rad²/s⁴] with all correlations introduced by filtering, differencing and the
+        estimator kept.
+
+    Notes
+    -----
+    Differentiating the normal equations ``Aᵀ(Aθ̂ - b) = 0`` at fixed weights and dropping the term proportional
+    to the residual (second order) gives ``dθ̂ = -G de`` with ``G = (AᵀA)⁻¹ AᵀW^{1/2}`` (diagonal W) and the
+    residual ``e = Uθ̂ - s`` varied at fixed θ̂. Its force rows are ``φ_1(θ, θ̇, θ̂) - φ_0 - λ_0(φ_0)`` (exact
+    Jacobian by complex step in θ, ``2Cθ̇`` in θ̇); its kinematic rows ``θ̂ - δ(θ)``.
+    """
+    theta, theta_dot, x = result.theta, result.theta_dot, result.theta_ddot
+    N, n = theta.shape
+    fidx = [FORCE_ROWS.index(r) for r in result.force_rows]
+    mf = len(fidx)
+    if result.weighting == "diagonal":
+        wh = np.broadcast_to(np.eye(result.weights.shape[1]), result.s_covariance.shape) * \
+            np.sqrt(result.weights)[:, :, None]
+    else:
+        wh = np.linalg.inv(np.linalg.cholesky(result.s_covariance))
+    A = wh @ result.U
+    G = np.linalg.solve(np.swapaxes(A, 1, 2) @ A, np.swapaxes(A, 1, 2) @ wh)    # (N, n, m)
+    e_th = differentiate_complex_step(lambda th: compute_ankle_wrench(model, th, theta_dot, x), theta)[:, fidx]
+    C = compute_quadratic_coefficients(model, theta)
+    e_td = 2.0 * np.einsum("tijk,tk->tij", C, theta_dot)[:, fidx]
+    d1, d2 = _diff_ops(fs_hz, edge)
+    S = np.asarray(theta_sensitivity, dtype=float)
+    if S.shape[:2] != (N, n):
+        raise ShapeError(f"theta_sensitivity must have shape ({N}, {n}, Z), found {S.shape}")
+    de = np.concatenate([np.einsum("tij,tjz->tiz", e_th, S) + np.einsum("tij,tjz->tiz", e_td, d1(S)),
+                         -d2(S)], axis=1)
+    K = -np.einsum("tim,tmz->tiz", G, de)
+    cov = propagate_covariance(K, theta_variances)
+    if plate_sensitivity is not None and mf:
+        f = model.foot
+        dlam = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [f.height, -f.ankle_x, 1.0]])[fidx]
+        Sp = np.asarray(plate_sensitivity, dtype=float)
+        Kp = np.einsum("tim,mk,tkz->tiz", G[:, :, :mf], dlam, Sp)
+        cov = cov + propagate_covariance(Kp, plate_variances)
+    return cov
