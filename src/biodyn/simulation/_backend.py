@@ -1,0 +1,114 @@
+"""Fast dynamics calls for the integrators: the engine's methods, or Pinocchio directly when the engine wraps a
+``pinocchio.Model`` (no external wrenches are needed in a tracking simulation, so the bare ``aba``/``rnea`` are used).
+
+The integrators only ever call :class:`DynamicsOps`; any object of the :class:`biodyn.dynamics.engine.Engine` protocol works,
+Pinocchio-specific fast paths are taken only when the engine provides them.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+__all__ = ["DynamicsOps", "find_pinocchio_model"]
+
+
+def find_pinocchio_model(engine: Any, /):
+    """The ``pinocchio.Model`` wrapped by ``engine``, or ``None`` (checked by type name: pinocchio is not imported here)."""
+    for attr in ("model", "pin_model", "_model"):
+        m = getattr(engine, attr, None)
+        if m is not None and type(m).__name__ == "Model" and type(m).__module__.startswith("pinocchio"):
+            return m
+    return None
+
+
+class DynamicsOps:
+    """Forward/inverse dynamics, manifold moves and ABA derivatives of one engine, with a private workspace.
+
+    Parameters
+    ----------
+    engine : Engine
+        Any engine of the protocol. If it wraps a Pinocchio model, ``pin.aba``/``pin.rnea``/``pin.integrate``/
+        ``pin.difference`` and ``pin.computeABADerivatives`` are called directly on a private ``Data``.
+
+    Attributes
+    ----------
+    fd : callable (q, v, tau) -> a (nv,)
+    id : callable (q, v, a) -> tau (nv,)
+    integrate : callable (q, dq) -> q (nq,)
+    difference : callable (q0, q1) -> dq (nv,)
+    """
+
+    def __init__(self, engine, /):
+        self.engine = engine
+        self.nq = int(engine.nq)
+        self.nv = int(engine.nv)
+        self.pin_model = find_pinocchio_model(engine)
+        if self.pin_model is not None:
+            import pinocchio as pin
+
+            m = self.pin_model
+            d = m.createData()
+            self._pin, self._data = pin, d
+            self.fd = lambda q, v, tau: pin.aba(m, d, q, v, tau)
+            self.id = lambda q, v, a: pin.rnea(m, d, q, v, a)
+            self.integrate = lambda q, dq: pin.integrate(m, q, dq)
+            self.difference = lambda q0, q1: pin.difference(m, q0, q1)
+        else:
+            self._pin = self._data = None
+            self.fd = lambda q, v, tau: np.asarray(engine.forward_dynamics(q, v, tau), dtype=float)
+            self.id = lambda q, v, a: np.asarray(engine.inverse_dynamics(q, v, a), dtype=float)
+            self.integrate = lambda q, dq: np.asarray(engine.integrate(q, dq), dtype=float)
+            self.difference = lambda q0, q1: np.asarray(engine.difference(q0, q1), dtype=float)
+
+    def aba_derivatives(self, q, v, tau, /):
+        """Partial derivatives of the forward dynamics ``a = FD(q, v, tau)``.
+
+        Returns
+        -------
+        da_dq, da_dv, da_dtau : (nv, nv) ndarray
+            ``da_dq`` is taken along ``q ⊕ δq`` (tangent at ``q``); ``da_dtau`` is M(q)⁻¹.
+
+        Notes
+        -----
+        Order of preference: the engine's own ``aba_derivatives``; ``pinocchio.computeABADerivatives``; central
+        finite differences on the manifold (``integrate``), step 1e-6, for engines that provide neither.
+        """
+        if hasattr(self.engine, "aba_derivatives"):
+            da_dq, da_dv, minv = self.engine.aba_derivatives(q, v, tau)
+            return np.asarray(da_dq), np.asarray(da_dv), np.asarray(minv)
+        if self._pin is not None:
+            da_dq, da_dv, minv = self._pin.computeABADerivatives(self.pin_model, self._data, q, v, tau)
+            minv = np.triu(minv) + np.triu(minv, 1).T  # Pinocchio fills the upper triangle only
+            return np.array(da_dq), np.array(da_dv), minv
+        return self._aba_derivatives_fd(q, v, tau)
+
+    def _aba_derivatives_fd(self, q, v, tau, eps: float = 1e-6):
+        nv = self.nv
+        out = [np.empty((nv, nv)) for _ in range(3)]
+        for j in range(nv):
+            e = np.zeros(nv)
+            e[j] = eps
+            out[0][:, j] = (self.fd(self.integrate(q, e), v, tau) - self.fd(self.integrate(q, -e), v, tau)) / (2 * eps)
+            out[1][:, j] = (self.fd(q, v + e, tau) - self.fd(q, v - e, tau)) / (2 * eps)
+            out[2][:, j] = (self.fd(q, v, tau + e) - self.fd(q, v, tau - e)) / (2 * eps)
+        return tuple(out)
+
+    def rnea_derivatives(self, q, v, a, /):
+        """Partial derivatives of ``tau = ID(q, v, a)``: (dtau_dq, dtau_dv, M), each (nv, nv).
+
+        Pinocchio's ``computeRNEADerivatives`` when available, else central finite differences on the manifold.
+        """
+        if self._pin is not None:
+            dq, dv, da = self._pin.computeRNEADerivatives(self.pin_model, self._data, q, v, a)
+            da = np.triu(da) + np.triu(da, 1).T
+            return np.array(dq), np.array(dv), da
+        nv, eps = self.nv, 1e-6
+        out = [np.empty((nv, nv)) for _ in range(3)]
+        for j in range(nv):
+            e = np.zeros(nv)
+            e[j] = eps
+            out[0][:, j] = (self.id(self.integrate(q, e), v, a) - self.id(self.integrate(q, -e), v, a)) / (2 * eps)
+            out[1][:, j] = (self.id(q, v + e, a) - self.id(q, v - e, a)) / (2 * eps)
+            out[2][:, j] = (self.id(q, v, a + e) - self.id(q, v, a - e)) / (2 * eps)
+        return tuple(out)
