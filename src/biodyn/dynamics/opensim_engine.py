@@ -63,7 +63,8 @@ def _import_opensim():
     import opensim
 
     try:
-        opensim.Logger.setLevelString("error")  # geometry-file warnings are noise here
+        opensim.Logger.setLevelString("error")  # missing-geometry warnings are noise here
+        opensim.Logger.removeFileSink()  # do not write opensim.log into the user's working directory
     except AttributeError:  # pragma: no cover - very old bindings
         pass
     return opensim
