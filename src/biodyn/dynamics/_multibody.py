@@ -1,0 +1,291 @@
+"""Trial-level (all frames at once) rigid-body terms used by 3D inverse dynamics and optimal accelerations.
+
+Two back ends behind one small interface:
+
+* :class:`PinocchioTerms` — a Pinocchio model whose first joint is a free-flyer (the base, e.g. the pelvis). Per
+  frame it makes only three Pinocchio calls at most (``computeCentroidalMap``, ``rnea`` without external forces, and
+  ``rnea`` again when accelerations change); everything else (base rows of ``M``, external generalized forces
+  ``Jᵀf``, frame changes) is batched numpy over the frames.
+* :class:`EngineTerms` — any :class:`~biodyn.dynamics.engine.Engine` (e.g. OpenSim), through the protocol only
+  (``mass_matrix``, ``inverse_dynamics`` with external wrenches), frame by frame.
+
+Conventions: a wrench at one frame is carried as a *world spatial force at the world origin*
+``f_O = [F; M_O]`` (6,), ``F`` [N] and ``M_O = M_p + p × F`` [N·m] in ground. Generalized forces follow the
+engine's ``v``; for Pinocchio's free-flyer the first six are ``[force; moment]`` in the base frame, at the base
+origin.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from biodyn.dynamics.engine import ExternalWrench
+from biodyn.errors import ModelError, ShapeError
+
+__all__ = ["PinocchioTerms", "EngineTerms", "make_terms", "cross_batched", "spatial_force_at_origin"]
+
+
+def cross_batched(a, b):
+    """Row-wise cross product of (..., 3) arrays."""
+    return np.cross(a, b)
+
+
+def spatial_force_at_origin(force, moment, point, /) -> np.ndarray:
+    """World spatial force at the world origin ``[F; M + p × F]`` (N, 6) from ground-frame ``F``, ``M`` about ``p``."""
+    force = np.asarray(force, float)
+    return np.concatenate([force, np.asarray(moment, float) + np.cross(np.asarray(point, float), force)], axis=-1)
+
+
+def _pin():
+    import pinocchio as pin
+
+    return pin
+
+
+def _pin_model_of(engine):
+    pin = _pin()
+    if isinstance(engine, pin.Model):
+        return engine
+    m = getattr(engine, "model", None)
+    if isinstance(m, pin.Model):
+        return m
+    return None
+
+
+@dataclass
+class PinocchioTerms:
+    """Batched rigid-body terms of a free-floating Pinocchio model.
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+        First joint a ``JointModelFreeFlyer`` (the base); immutable, shared.
+    coordinate_names : tuple of str
+        ``nv`` names.
+    body_names : tuple of str
+        Names accepted as ``applied_to`` (Pinocchio frames).
+    """
+
+    model: object
+    coordinate_names: tuple
+    body_names: tuple
+    name: str = "pinocchio"
+
+    def __post_init__(self):
+        pin = _pin()
+        m = self.model
+        if m.njoints < 2 or m.joints[1].shortname() != "JointModelFreeFlyer" or m.joints[1].idx_v != 0:
+            raise ModelError(
+                f"model {m.name!r}: 3D inverse dynamics with a base needs a free-flyer as the first joint "
+                f"(found {m.joints[1].shortname() if m.njoints > 1 else 'no joint'}); build the model with the pelvis "
+                "on pin.JointModelFreeFlyer()")
+        self.data = m.createData()
+        self.nv, self.nq = m.nv, m.nq
+        self.base = np.arange(6)
+        self._pin = pin
+        # v-columns of each joint, and of the path root->joint (support)
+        self.joint_cols = {j: np.arange(m.joints[j].idx_v, m.joints[j].idx_v + m.joints[j].nv) for j in range(1, m.njoints)}
+        self.support_mask = np.zeros((m.njoints, m.nv), dtype=bool)
+        for j in range(1, m.njoints):
+            for s in m.supports[j]:
+                if s > 0:
+                    self.support_mask[j, self.joint_cols[s]] = True
+        g = np.asarray(m.gravity.linear, float)
+        self.up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
+        self.joint_names = tuple(m.names[j] for j in range(1, m.njoints))
+        self.parents = {j: int(m.parents[j]) for j in range(1, m.njoints)}
+
+    # ------------------------------------------------------------------ names
+    def joint_of(self, body: str) -> int:
+        """Joint id carrying ``body`` (a Pinocchio frame name, or a joint name)."""
+        m = self.model
+        if m.existFrame(body):
+            return int(m.frames[m.getFrameId(body)].parentJoint)
+        if m.existJointName(body):
+            return int(m.getJointId(body))
+        raise ModelError(f"no body {body!r} in model {m.name!r}; known bodies: {', '.join(self.body_names)}")
+
+    # ------------------------------------------------------------ kinematics
+    def centroidal(self, q, /):
+        """World joint Jacobian columns, centroidal map and COM per frame: ``J (N,6,nv)``, ``Ag (N,6,nv)``, ``c (N,3)``."""
+        pin, m, d = self._pin, self.model, self.data
+        n = q.shape[0]
+        J = np.empty((n, 6, self.nv))
+        Ag = np.empty((n, 6, self.nv))
+        c = np.empty((n, 3))
+        for k in range(n):
+            Ag[k] = pin.computeCentroidalMap(m, d, q[k])
+            J[k] = d.J
+            c[k] = d.com[0]
+        return J, Ag, c
+
+    @staticmethod
+    def base_matrix(J, Ag, c, /) -> np.ndarray:
+        """Base rows of the joint-space inertia ``B = M[:6, :]`` (N, 6, nv) from the centroidal map.
+
+        ``B = J₀ᵀ A_O`` where ``A_O`` is the momentum matrix about the world origin (``A_O,lin = Ag,lin``,
+        ``A_O,ang = Ag,ang + c × Ag,lin``) and ``J₀`` the base's world Jacobian (the free-flyer block of ``J``).
+        """
+        A = Ag.copy()
+        A[:, 3:, :] += np.cross(c[:, None, :], Ag[:, :3, :].transpose(0, 2, 1)).transpose(0, 2, 1)
+        return np.einsum("nij,nik->njk", J[:, :, :6], A)
+
+    def rnea(self, q, v, a, /) -> np.ndarray:
+        """``M a + h`` (N, nv), no external forces (one ``pin.rnea`` per frame)."""
+        pin, m, d = self._pin, self.model, self.data
+        out = np.empty((q.shape[0], self.nv))
+        for k in range(q.shape[0]):
+            out[k] = pin.rnea(m, d, q[k], v[k], a[k])
+        return out
+
+    def external_generalized(self, J, loads, /) -> np.ndarray:
+        """``Σ Jᵢᵀ fᵢ`` (N, nv) for ``loads`` = [(joint id, f_O (N, 6))]: world Jacobian columns of the support path."""
+        out = np.zeros((J.shape[0], self.nv))
+        for j, fO in loads:
+            out += np.einsum("nik,ni->nk", J, fO) * self.support_mask[j]
+        return out
+
+    @staticmethod
+    def base_to_ground(J, tau_base, /) -> np.ndarray:
+        """World spatial force at the origin ``f_O`` (N, 6) whose base generalized force is ``tau_base`` (N, 6)."""
+        return np.linalg.solve(J[:, :, :6].transpose(0, 2, 1), tau_base[..., None])[..., 0]
+
+    def base_pose(self, q, /):
+        """Base rotation (N, 3, 3) and origin (N, 3) in ground, from the free-flyer configuration."""
+        from scipy.spatial.transform import Rotation
+
+        return Rotation.from_quat(q[:, 3:7]).as_matrix(), q[:, :3].copy()
+
+    def joint_world_moments(self, J, tau, /) -> np.ndarray:
+        """Moment part of each joint's generalized force in ground, (N, njoints-1, 3): ``Σ (oS_j)_ang τ_j``."""
+        m = self.model
+        out = np.zeros((tau.shape[0], m.njoints - 1, 3))
+        for j in range(1, m.njoints):
+            cols = self.joint_cols[j]
+            out[:, j - 1] = np.einsum("nik,nk->ni", J[:, 3:, cols], tau[:, cols])
+        return out
+
+    def absolute_torques(self, J, tau, /) -> np.ndarray:
+        """Seed-1 absolute segment torques (N, njoints-1, 3) in ground: own joint moment minus children's.
+
+        With absolute angular velocities ``ωᵢ`` as coordinates, power ``Σ τⱼ·(ωⱼ − ω_parent(j))`` equals
+        ``Σ ωᵢ·(τᵢ − Σ_children τ_c)``, so ``Tᵢ = τᵢ − Σ_c τ_c`` (all in ground) is the torque conjugate to ``ωᵢ``.
+        """
+        w = self.joint_world_moments(J, tau)
+        out = w.copy()
+        for j in range(2, self.model.njoints):
+            p = self.parents[j]
+            if p > 0:
+                out[:, p - 1] -= w[:, j - 1]
+        return out
+
+    def body_positions(self, q, bodies, /) -> dict:
+        """Origins (N, 3) in ground of the named bodies (frames)."""
+        pin, m, d = self._pin, self.model, self.data
+        fids = {b: (m.getFrameId(b) if m.existFrame(b) else None) for b in bodies}
+        out = {b: np.empty((q.shape[0], 3)) for b in bodies}
+        for k in range(q.shape[0]):
+            pin.forwardKinematics(m, d, q[k])
+            for b, fid in fids.items():
+                if fid is None:
+                    out[b][k] = d.oMi[self.joint_of(b)].translation
+                else:
+                    out[b][k] = pin.updateFramePlacement(m, d, fid).translation
+        return out
+
+    def body_rotations(self, q, bodies, /) -> dict:
+        """Rotations (N, 3, 3) body → ground of the named bodies."""
+        pin, m, d = self._pin, self.model, self.data
+        out = {b: np.empty((q.shape[0], 3, 3)) for b in bodies}
+        for k in range(q.shape[0]):
+            pin.forwardKinematics(m, d, q[k])
+            for b in bodies:
+                if m.existFrame(b):
+                    out[b][k] = pin.updateFramePlacement(m, d, m.getFrameId(b)).rotation
+                else:
+                    out[b][k] = d.oMi[self.joint_of(b)].rotation
+        return out
+
+
+@dataclass
+class EngineTerms:
+    """The same terms through the :class:`~biodyn.dynamics.engine.Engine` protocol only (frame by frame).
+
+    Parameters
+    ----------
+    engine : Engine
+    base : (6,) int ndarray
+        Velocity indices of the base (floating) coordinates, e.g. the six pelvis coordinates of an OpenSim model.
+    """
+
+    engine: object
+    base: np.ndarray
+    name: str = "engine"
+
+    def __post_init__(self):
+        e = self.engine
+        self.nv, self.nq = int(e.nv), int(e.nq)
+        self.coordinate_names = tuple(e.coordinate_names)
+        self.body_names = tuple(e.body_names)
+        self.base = np.asarray(self.base, dtype=int)
+        if self.base.shape != (6,):
+            raise ShapeError(f"base must list 6 velocity indices of the floating base, found {self.base.tolist()}")
+        self.up = np.asarray(getattr(e, "up", (0.0, 1.0, 0.0)), float)
+        self.name = getattr(e, "name", "engine")
+
+    def joint_of(self, body: str) -> str:
+        if body not in self.body_names and body != "ground":
+            raise ModelError(f"no body {body!r} in the model; known bodies: {', '.join(self.body_names)}")
+        return body
+
+    def base_matrix_direct(self, q, /) -> np.ndarray:
+        """``M[base, :]`` (N, 6, nv)."""
+        return np.stack([self.engine.mass_matrix(qk)[self.base] for qk in q])
+
+    def rnea(self, q, v, a, /) -> np.ndarray:
+        return np.stack([self.engine.inverse_dynamics(q[k], v[k], a[k]) for k in range(q.shape[0])])
+
+    def external_generalized_direct(self, q, loads, /) -> np.ndarray:
+        """``Σ Jᵢᵀ fᵢ`` (N, nv) = ``ID(q, 0, 0) − ID(q, 0, 0, external)`` for loads = [(body, f_O (N, 6))]."""
+        n = q.shape[0]
+        out = np.zeros((n, self.nv))
+        if not loads:
+            return out
+        z = np.zeros(self.nv)
+        for k in range(n):
+            ext = [ExternalWrench(applied_to=b, force=fO[k, :3], moment=fO[k, 3:], point=np.zeros(3))
+                   for b, fO in loads if np.any(fO[k] != 0)]
+            if ext:
+                out[k] = self.engine.inverse_dynamics(q[k], z, z) - self.engine.inverse_dynamics(q[k], z, z, external=ext)
+        return out
+
+
+def make_terms(engine, /, *, base: Sequence[int] | None = None):
+    """Pick the back end: :class:`PinocchioTerms` for a Pinocchio model/engine, else :class:`EngineTerms`."""
+    model = _pin_model_of(engine)
+    if model is not None:
+        names = tuple(getattr(engine, "coordinate_names", ()) or _pin_coordinate_names(model))
+        bodies = tuple(getattr(engine, "body_names", ()) or
+                       tuple(f.name for f in model.frames if f.type == _pin().FrameType.BODY))
+        return PinocchioTerms(model, names, bodies)
+    if base is None:
+        base = getattr(engine, "base_velocity_indices", None)
+    if base is None:
+        raise ModelError("this engine does not say which 6 coordinates are the floating base: pass base=[...] "
+                         "(velocity indices of the pelvis coordinates)")
+    return EngineTerms(engine, np.asarray(base, int))
+
+
+def _pin_coordinate_names(model) -> tuple[str, ...]:
+    names = []
+    for j in range(1, model.njoints):
+        jn, nvj = model.names[j], model.joints[j].nv
+        if model.joints[j].shortname() == "JointModelFreeFlyer":
+            names += [f"{jn}_{s}" for s in ("tx", "ty", "tz", "rx", "ry", "rz")]
+        elif nvj == 1:
+            names.append(jn)
+        else:
+            names += [f"{jn}_{s}" for s in "xyz"[:nvj]] if nvj <= 3 else [f"{jn}_{i}" for i in range(nvj)]
+    return tuple(names)

@@ -1,0 +1,381 @@
+"""3D whole-body inverse dynamics with the pelvis as floating base: top-down, bottom-up, double-support correction.
+
+Definitions (tree with a 6-DOF base, external loads measured by force plates)
+-----------------------------------------------------------------------------
+With ``τ = M(q) a + h(q, v) − Σᵢ Jᵢᵀ fᵢ`` (nv,), the six base rows ``τ_b`` must be zero for a free body; whatever
+is left there is the **residual** (OpenSim's ``pelvis_*`` residuals, "hand of God").
+
+* ``top-down`` — ID *without* the plates: ``τ = M a + h``. Its base rows are the whole ground reaction predicted
+  from the kinematics (the wrench the environment must apply). Joint moments below the pelvis ignore the GRF.
+* ``bottom-up`` — the measured plate wrenches applied to the feet: ``τ = M a + h − Σ Jᵢᵀ fᵢ``. Joint moments use
+  the measured GRF; the inconsistency between kinematics and plates shows up as the pelvis residual.
+* ``corrected`` (Cuadrado et al., seed 1) — the measured reactions are adjusted so that their resultant equals the
+  kinematic (top-down) resultant, the discrepancy split between plates in proportion to the absolute values of
+  each component of their wrenches at the ground origin; then bottom-up. The residual is zero where a plate is
+  loaded (the plates only resolve the double-support indeterminacy).
+
+Outputs: generalized forces ``tau`` (N, nv) in the engine's coordinates; the residual both as the base's
+generalized forces (Pinocchio free-flyer: force and moment in the pelvis frame at the pelvis origin) and as a
+wrench in ground (force [N], moment about the pelvis origin [N·m]); joint moments in the joint (child) frames
+(three components for a spherical joint); and seed 1's absolute segment torques.
+
+References
+----------
+Cuadrado, J., Lugrís, U. "Forward Dynamics for Gait Analysis as an Intermediate Step to Motion Prediction"
+(seed 1 of biodyn), §IV: "the measured reactions are corrected so that their force and moment resultants are
+coincident with those provided by the IDA, the discrepancy being split proportionally to their absolute values".
+Winter, D.A. (2009). Biomechanics and Motor Control of Human Movement, 4th ed., ch. 5. doi:10.1002/9780470549148
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from biodyn.dynamics._multibody import PinocchioTerms, make_terms, spatial_force_at_origin
+from biodyn.errors import ConfigError, ModelError, ShapeError
+from biodyn.results import Result
+from biodyn.trial import ForcePlate, Wrench
+
+__all__ = [
+    "InverseDynamics3DResult",
+    "assign_plates_to_feet",
+    "compute_inverse_dynamics_3d",
+    "correct_double_support",
+    "wrenches_at_origin",
+]
+
+_METHODS = ("top-down", "bottom-up", "corrected")
+
+
+@dataclass(frozen=True)
+class InverseDynamics3DResult(Result):
+    """Result of :func:`compute_inverse_dynamics_3d`.
+
+    Attributes
+    ----------
+    method : str
+    time : (N,) ndarray [s]
+    coordinate_names : tuple of str
+        ``nv`` names, the order of ``tau``.
+    tau : (N, nv) ndarray
+        Generalized forces [N or N·m].
+    residual_generalized : (N, 6) ndarray
+        Base rows of ``tau`` (Pinocchio free-flyer: ``[force; moment]`` in the pelvis frame at its origin).
+    residual_force_ground : (N, 3) ndarray [N]
+        Residual force in ground (``None`` for engines without a free-flyer base).
+    residual_moment_ground : (N, 3) ndarray [N·m]
+        Residual moment in ground about the pelvis origin.
+    joint_moments : dict
+        Joint name → (N, nv_j) generalized forces of that joint in its own (child) frame.
+    segment_torques : dict
+        Body/joint name → (N, 3) seed-1 absolute torque in ground [N·m] (Pinocchio back end only).
+    wrenches : tuple of Wrench
+        The external wrenches actually applied (after correction, for ``corrected``).
+    """
+
+    method: str = ""
+    time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    coordinate_names: tuple = ()
+    tau: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    residual_generalized: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    residual_force_ground: np.ndarray | None = None
+    residual_moment_ground: np.ndarray | None = None
+    joint_moments: dict = field(default_factory=dict)
+    segment_torques: dict = field(default_factory=dict)
+    wrenches: tuple = ()
+
+    def residual_norms(self) -> tuple[np.ndarray, np.ndarray]:
+        """Norms (N,) of the residual force [N] and moment [N·m] (ground wrench when known, else generalized)."""
+        if self.residual_force_ground is not None:
+            return (np.linalg.norm(self.residual_force_ground, axis=1),
+                    np.linalg.norm(self.residual_moment_ground, axis=1))
+        r = self.residual_generalized
+        return np.linalg.norm(r[:, :3], axis=1), np.linalg.norm(r[:, 3:], axis=1)
+
+
+def _check_kin(terms, q, v, a):
+    q, v, a = (np.atleast_2d(np.asarray(x, float)) for x in (q, v, a))
+    n = q.shape[0]
+    for nm, x, w in (("q", q, terms.nq), ("v", v, terms.nv), ("a", a, terms.nv)):
+        if x.shape != (n, w):
+            raise ShapeError(f"{nm} must have shape (N, {w}) = ({n}, {w}) for this model, found {x.shape}"
+                             + (" (did you pass v for q? nq != nv with a free-flyer)" if nm == "q" else ""))
+    return q, v, a
+
+
+def wrenches_at_origin(terms, q, wrenches: Sequence[Wrench], /):
+    """Each wrench as (target, f_O (N, 6)): world spatial force at the world origin, per frame.
+
+    ``target`` is the joint id (Pinocchio back end) or body name (generic engine). Wrenches with an empty
+    ``applied_to`` raise :class:`~biodyn.errors.ConfigError` (assign plates first).
+    """
+    out = []
+    n = q.shape[0]
+    for w in wrenches:
+        if not w.applied_to:
+            raise ConfigError(f"wrench {w.name or '?'} is not applied to any body; assign it "
+                              "(assign_plates_to_feet, or Wrench(..., applied_to='calcn_r'))")
+        if w.force.shape[0] != n:
+            raise ShapeError(f"wrench {w.name or w.applied_to} has {w.force.shape[0]} samples, the kinematics {n}; "
+                             "resample the plates onto the kinematic time base first")
+        F, M, p = (np.nan_to_num(x) for x in (w.force, w.moment, w.point))
+        if w.expressed_in != "ground" or w.point_expressed_in != "ground":
+            if not isinstance(terms, PinocchioTerms):
+                raise ModelError("wrenches expressed in a body frame need the Pinocchio back end; express them in ground")
+            frames = {w.expressed_in, w.point_expressed_in} - {"ground"}
+            R = terms.body_rotations(q, sorted(frames))
+            P = terms.body_positions(q, sorted(frames))
+            if w.expressed_in != "ground":
+                Rb = R[w.expressed_in]
+                F, M = np.einsum("nij,nj->ni", Rb, F), np.einsum("nij,nj->ni", Rb, M)
+            if w.point_expressed_in != "ground":
+                b = w.point_expressed_in
+                p = P[b] + np.einsum("nij,nj->ni", R[b], p)
+        out.append((terms.joint_of(w.applied_to), spatial_force_at_origin(F, M, p)))
+    return out
+
+
+def _external(terms, q, J, loads):
+    if isinstance(terms, PinocchioTerms):
+        return terms.external_generalized(J, loads)
+    return terms.external_generalized_direct(q, loads)
+
+
+def correct_double_support(required_O, loads, /, *, eps: float = 1e-12):
+    """Seed-1 correction: scale-free split of the kinematic/measured discrepancy between the loaded plates.
+
+    Parameters
+    ----------
+    required_O : (N, 6) ndarray
+        Kinematic resultant external wrench at the world origin (top-down base residual mapped to ground).
+    loads : list of (target, (N, 6) ndarray)
+        Measured wrenches at the world origin.
+    eps : float, keyword-only
+        Components with ``Σ|f_i| <= eps`` are split equally between the wrenches loaded in that frame.
+
+    Returns
+    -------
+    list of (target, (N, 6) ndarray)
+        Corrected wrenches; per frame with at least one loaded wrench, ``Σ fᵢ' = required_O`` component-wise and
+        ``fᵢ' = fᵢ + Δ |fᵢ| / Σ|fⱼ|`` with ``Δ = required_O − Σ fⱼ``. Frames without any load are left unchanged.
+
+    Notes
+    -----
+    "Loaded" = non-zero wrench in that frame. Components are those of ``[F; M_O]`` in ground.
+    """
+    if not loads:
+        return []
+    f = np.stack([fO for _, fO in loads])  # (P, N, 6)
+    loaded = np.any(f != 0, axis=2)  # (P, N)
+    total = f.sum(axis=0)
+    delta = required_O - total
+    absf = np.abs(f)
+    s = absf.sum(axis=0)  # (N, 6)
+    nload = loaded.sum(axis=0)  # (N,)
+    share = np.where(s[None] > eps, absf / np.where(s > eps, s, 1.0)[None],
+                     loaded[:, :, None] / np.maximum(nload, 1)[None, :, None])
+    share = share * (nload > 0)[None, :, None]
+    fc = f + share * delta[None]
+    return [(t, fc[i]) for i, (t, _) in enumerate(loads)]
+
+
+def compute_inverse_dynamics_3d(engine, q, v, a, /, *, wrenches: Sequence[Wrench] = (), method: str = "bottom-up",
+                                time=None, base: Sequence[int] | None = None, terms=None) -> InverseDynamics3DResult:
+    """Inverse dynamics of a floating-base model over a trial.
+
+    Parameters
+    ----------
+    engine : Engine or pinocchio.Model
+        The model (Pinocchio: first joint a free-flyer = pelvis; other engines: pass ``base``).
+    q : (N, nq) ndarray
+        Configurations (Pinocchio: quaternions as ``pin.integrate`` expects).
+    v, a : (N, nv) ndarray
+        Velocities [m/s, rad/s] and accelerations [m/s², rad/s²] (tangent space, engine convention).
+    wrenches : sequence of Wrench, keyword-only
+        External loads with ``applied_to`` set (see :func:`assign_plates_to_feet`), N samples each.
+    method : {"top-down", "bottom-up", "corrected"}, keyword-only
+        See the module docstring.
+    time : (N,) ndarray, keyword-only
+        [s]; default ``arange(N)``.
+    base : sequence of 6 int, keyword-only
+        Velocity indices of the base coordinates (generic engines only), three translations then three rotations
+        (the order of Pinocchio's free-flyer), e.g. ``pelvis_tx, _ty, _tz, _tilt, _list, _rotation``.
+    terms : internal, keyword-only
+        A prebuilt back end (reuse across calls).
+
+    Returns
+    -------
+    InverseDynamics3DResult
+    """
+    if method not in _METHODS:
+        raise ConfigError(f"method must be one of {', '.join(_METHODS)}, found {method!r}")
+    terms = terms or make_terms(engine, base=base)
+    q, v, a = _check_kin(terms, q, v, a)
+    n = q.shape[0]
+    time = np.arange(n, dtype=float) if time is None else np.asarray(time, float)
+    loads = wrenches_at_origin(terms, q, wrenches) if method != "top-down" else []
+    pin_path = isinstance(terms, PinocchioTerms)
+    J = terms.centroidal(q)[0] if pin_path else None
+    tau0 = terms.rnea(q, v, a)
+    applied = tuple(wrenches) if method != "top-down" else ()
+    if method == "corrected" and loads:
+        if not pin_path:
+            raise ModelError("the double-support correction needs the base wrench in ground (Pinocchio back end)")
+        required = terms.base_to_ground(J, tau0[:, :6])
+        loads = correct_double_support(required, loads)
+        applied = tuple(_wrench_from_origin(w, fO) for w, (_, fO) in zip(wrenches, loads))
+    tau = tau0 - _external(terms, q, J, loads) if loads else tau0
+    return _package(terms, q, J, tau, time=time, method=method, wrenches=applied)
+
+
+def _wrench_from_origin(w: Wrench, fO, /) -> Wrench:
+    """The wrench ``f_O`` re-expressed about ``w``'s (ground) point: moment = M_O − p × F."""
+    p = np.nan_to_num(w.point)
+    F = fO[:, :3]
+    return replace(w, force=F, moment=fO[:, 3:] - np.cross(p, F), point=p, expressed_in="ground",
+                   point_expressed_in="ground", name=(w.name or w.applied_to) + "(corrected)")
+
+
+def _package(terms, q, J, tau, *, time, method, wrenches, diagnostics=None) -> InverseDynamics3DResult:
+    base = terms.base
+    res = tau[:, base]
+    if isinstance(terms, PinocchioTerms):
+        R, _ = terms.base_pose(q)
+        fg = np.einsum("nij,nj->ni", R, res[:, :3])
+        mg = np.einsum("nij,nj->ni", R, res[:, 3:])
+        jm = {terms.joint_names[j - 1]: tau[:, cols] for j, cols in terms.joint_cols.items()}
+        abs_t = terms.absolute_torques(J, tau)
+        seg = {terms.joint_names[i]: abs_t[:, i] for i in range(abs_t.shape[1])}
+    else:
+        fg = mg = None
+        jm = {nm: tau[:, [i]] for i, nm in enumerate(terms.coordinate_names)}
+        seg = {}
+    fn = np.linalg.norm(fg if fg is not None else res[:, :3], axis=1)
+    mn = np.linalg.norm(mg if mg is not None else res[:, 3:], axis=1)
+    diag = {"residual_force_rms_N": float(np.sqrt(np.mean(fn**2))),
+            "residual_moment_rms_Nm": float(np.sqrt(np.mean(mn**2))),
+            "residual_force_peak_N": float(fn.max(initial=0.0)),
+            "residual_moment_peak_Nm": float(mn.max(initial=0.0)), "n_frames": int(q.shape[0])}
+    diag.update(diagnostics or {})
+    return InverseDynamics3DResult(
+        success=True, message=f"{method} inverse dynamics over {q.shape[0]} frames", diagnostics=diag,
+        method=method, time=time, coordinate_names=tuple(terms.coordinate_names), tau=tau,
+        residual_generalized=res, residual_force_ground=fg, residual_moment_ground=mg,
+        joint_moments=jm, segment_torques=seg, wrenches=tuple(wrenches))
+
+
+# ---------------------------------------------------------------------------------------------------- plates
+def _default_feet(body_names) -> dict:
+    names = set(body_names)
+    pairs = {}
+    for side in ("r", "l"):
+        for hind, fore in ((f"{side}_hindfoot", f"{side}_forefoot"), (f"hindfoot_{side}", f"forefoot_{side}"),
+                           (f"calcn_{side}", f"toes_{side}")):
+            if hind in names and fore in names:
+                pairs[side] = (hind, fore)
+                break
+    return pairs
+
+
+def assign_plates_to_feet(engine, q, plates: Sequence[ForcePlate], /, *, feet: Mapping | None = None,
+                          override: Mapping | None = None, threshold_N: float = 20.0, split: bool = True,
+                          terms=None) -> tuple[Wrench, ...]:
+    """Assign each plate's wrench to a foot segment from the COP and foot positions.
+
+    Parameters
+    ----------
+    engine : Engine or pinocchio.Model
+    q : (N, nq) ndarray
+        Configurations at the plates' samples (resample the plates first).
+    plates : sequence of ForcePlate
+        Force on the subject, COP and free moment in ground, N samples.
+    feet : mapping, keyword-only
+        Side → (hindfoot body, forefoot body); default found from the body names (``r_hindfoot``/``r_forefoot``,
+        ``calcn_r``/``toes_r`` ...).
+    override : mapping, keyword-only
+        Plate name → body name (whole plate on that body) or → side key of ``feet`` (side forced, split automatic).
+    threshold_N : float, keyword-only
+        Vertical force below which the plate is unloaded (its wrench is set to zero there).
+    split : bool, keyword-only
+        Split each contact between hindfoot and forefoot by COP position (else all on the hindfoot).
+
+    Returns
+    -------
+    tuple of Wrench
+        Per plate and foot segment, the wrench at the COP (zero where another segment carries it).
+
+    Notes
+    -----
+    For each contiguous loaded interval the side is the one whose foot line (heel ≈ ankle − 0.3 d to toe ≈
+    MTP + 0.4 d, ``d`` = MTP − ankle, in the horizontal plane) is nearest to the COP on average. Within the interval,
+    per frame, the COP is on the forefoot when its horizontal projection on ``d`` lies beyond the forefoot origin
+    (MTP joint), else on the hindfoot.
+    """
+    terms = terms or make_terms(engine)
+    q = np.atleast_2d(np.asarray(q, float))
+    feet = dict(feet or _default_feet(terms.body_names))
+    override = dict(override or {})
+    up = np.asarray(terms.up, float)
+    if not feet and any(p.name not in override or override[p.name] in ("r", "l") for p in plates):
+        raise ModelError("no foot segments found in the model: pass feet={'r': (hindfoot, forefoot), ...} or "
+                         "override={plate: body}")
+    bodies = sorted({b for pair in feet.values() for b in pair})
+    if not isinstance(terms, PinocchioTerms) and any(p.name not in override or override[p.name] in feet for p in plates):
+        raise ModelError("automatic plate assignment needs body positions (Pinocchio back end); pass override=")
+    pos = terms.body_positions(q, bodies) if bodies and isinstance(terms, PinocchioTerms) else {}
+
+    def flat(x):
+        return x - np.outer(x @ up, up)
+
+    out: list[Wrench] = []
+    for plate in plates:
+        if plate.force.shape[0] != q.shape[0]:
+            raise ShapeError(f"plate {plate.name} has {plate.force.shape[0]} samples, q has {q.shape[0]}; resample first")
+        loaded = (plate.force @ up > threshold_N) & np.all(np.isfinite(plate.cop), axis=1)
+        cop = np.nan_to_num(plate.cop)
+        F = np.where(loaded[:, None], np.nan_to_num(plate.force), 0.0)
+        Mf = np.where(loaded[:, None], np.nan_to_num(plate.free_moment), 0.0)
+        target = override.get(plate.name)
+        if target is not None and target not in feet:
+            out.append(Wrench(plate.time, F, Mf, cop, applied_to=target, name=plate.name))
+            continue
+        side_of = np.full(q.shape[0], "", dtype=object)
+        for i0, i1 in _intervals(loaded):
+            if target is not None:
+                side_of[i0:i1] = target
+                continue
+            best, dbest = None, np.inf
+            for side, (hind, fore) in feet.items():
+                ank, mtp = flat(pos[hind][i0:i1]), flat(pos[fore][i0:i1])
+                d = mtp - ank
+                dist = _dist_to_segment(flat(cop[i0:i1]), ank - 0.3 * d, mtp + 0.4 * d).mean()
+                if dist < dbest:
+                    best, dbest = side, dist
+            side_of[i0:i1] = best
+        for side, (hind, fore) in feet.items():
+            on = side_of == side
+            if not on.any():
+                continue
+            if split:
+                ank, mtp = flat(pos[hind]), flat(pos[fore])
+                fwd = np.einsum("ni,ni->n", flat(cop) - mtp, mtp - ank) > 0
+            else:
+                fwd = np.zeros(q.shape[0], bool)
+            for body, mask in ((hind, on & ~fwd), (fore, on & fwd)):
+                if mask.any():
+                    out.append(Wrench(plate.time, np.where(mask[:, None], F, 0.0), np.where(mask[:, None], Mf, 0.0),
+                                      cop, applied_to=body, name=f"{plate.name}:{body}"))
+    return tuple(out)
+
+
+def _intervals(mask):
+    idx = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+    return list(zip(idx[::2], idx[1::2]))
+
+
+def _dist_to_segment(p, a, b):
+    ab = b - a
+    t = np.clip(np.einsum("ni,ni->n", p - a, ab) / np.maximum(np.einsum("ni,ni->n", ab, ab), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * ab), axis=1)

@@ -1,0 +1,329 @@
+"""Optimal (weighted least-squares) accelerations for any floating-base model: Cahouët et al. (2002) in 3D.
+
+The 2D method of seed 0 stacks the three equilibrium equations of the whole body (ground reaction = rate of
+change of momentum) on top of the identity relating the accelerations to their finite-difference estimates. For a
+tree whose base (pelvis) is a free body the whole-body equations are exactly the six **base rows** of the equations
+of motion, so for any model
+
+.. math::
+
+    U = \\begin{bmatrix} B \\\\ I_{nv} \\end{bmatrix},\\qquad
+    s = \\begin{bmatrix} F_b - h_b \\\\ \\tilde a \\end{bmatrix},\\qquad
+    B = M(q)_{b,:}\\ (6 \\times nv),\\ F_b = \\textstyle\\sum_i (J_i^T f_i)_b,\\ h_b = h(q, v)_b,
+
+with :math:`\\tilde a` the spline or finite-difference accelerations and the weights the inverse variances
+(ISO-GUM propagation, seed 0 eqs. 6–8).
+
+Notes
+-----
+With :math:`\\Sigma_b` (6×6) the covariance of the base rows of ``s`` and :math:`D = \\mathrm{diag}(\\sigma_a^2)`
+(nv×nv) the covariance of :math:`\\tilde a`, the weighted least-squares problem (seed 0 eq. 9)
+
+.. math:: \\min_a\\ (B a - s_b)^T \\Sigma_b^{-1} (B a - s_b) + (a - \\tilde a)^T D^{-1} (a - \\tilde a)
+
+has the normal equations (seed 0 eq. 10) :math:`(B^T \\Sigma_b^{-1} B + D^{-1})\\, a = B^T \\Sigma_b^{-1} s_b +
+D^{-1} \\tilde a`. The normal matrix is a diagonal plus a rank-6 update, so by the Woodbury identity
+
+.. math::
+
+    \\hat a = \\tilde a - D B^T S^{-1} r,\\qquad S = \\Sigma_b + B D B^T\\ (6\\times 6),\\qquad
+    r = B \\tilde a - s_b = \\tau_b(q, v, \\tilde a),
+
+where ``r`` is the base residual of bottom-up inverse dynamics with the measured accelerations. One 6×6 Cholesky
+solve per frame; the base residual after is :math:`\\hat r = \\Sigma_b S^{-1} r` (→ 0 as the plate/kinematic
+variance ratio → 0). When some :math:`\\sigma_a` are infinite (accelerations not measured) the dense normal
+equations are used; a singular normal matrix raises :class:`~biodyn.errors.RankDeficientError`.
+
+References
+----------
+Cahouët, V., Martin, L., Amarantini, D. (2002). Static optimal estimation of joint accelerations for inverse
+dynamics problem solution. J. Biomech. 35, 1507–1513. doi:10.1016/S0021-9290(02)00176-8
+ISO (1993). Guide to the expression of uncertainty in measurement (GUM), Geneva.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from biodyn.dynamics._multibody import PinocchioTerms, make_terms
+from biodyn.dynamics.inverse3d import InverseDynamics3DResult, _check_kin, _external, _package, wrenches_at_origin
+from biodyn.errors import ConfigError, RankDeficientError, ShapeError
+from biodyn.results import Result
+from biodyn.trial import Wrench
+
+__all__ = [
+    "OptimalAccelerations3DResult",
+    "estimate_optimal_accelerations_3d",
+    "solve_optimal_accelerations",
+    "compute_base_covariance",
+    "plate_wrench_covariance",
+    "acceleration_sigma_from_coordinates",
+    "standard_uncertainty_from_resolution",
+]
+
+
+@dataclass(frozen=True)
+class OptimalAccelerations3DResult(Result):
+    """Result of :func:`estimate_optimal_accelerations_3d`.
+
+    Attributes
+    ----------
+    a_measured, a_optimal : (N, nv) ndarray
+        Input and optimal accelerations.
+    residual_before, residual_after : (N, 6) ndarray
+        Base rows of bottom-up ID with the measured / optimal accelerations (generalized base forces).
+    base_covariance : (N, 6, 6) ndarray
+        :math:`\\Sigma_b` used.
+    sigma_a : (N, nv) ndarray
+        Standard uncertainties of the measured accelerations used.
+    inverse_dynamics : InverseDynamics3DResult
+        Bottom-up ID with the optimal accelerations (joint moments, residual after).
+    """
+
+    a_measured: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    a_optimal: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    residual_before: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    residual_after: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    base_covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 6, 6)))
+    sigma_a: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    inverse_dynamics: InverseDynamics3DResult | None = None
+
+
+def standard_uncertainty_from_resolution(resolution, /) -> np.ndarray:
+    """ISO-GUM standard uncertainty ``E / (2√3)`` of a reading with resolution ``E`` (seed 0 eq. 7)."""
+    return np.asarray(resolution, float) / (2.0 * np.sqrt(3.0))
+
+
+def acceleration_sigma_from_coordinates(sigma_q, /, *, fs_hz: float, step: int = 2) -> np.ndarray:
+    """Standard uncertainty of centred second differences over ±``step`` samples of independent coordinates.
+
+    ``δ = (θ[t−s] − 2θ[t] + θ[t+s]) (fs/s)²`` has variance ``6 σ_q² (fs/s)⁴`` — for ``step = 2`` seed 0's
+    ``Δs_k² = (3 Δf_e⁴ / 8) Δθ²`` (Appendix B).
+
+    Parameters
+    ----------
+    sigma_q : array_like
+        Coordinate standard uncertainties [rad or m], any shape.
+    fs_hz : float, keyword-only
+        Sampling rate [Hz].
+    step : int, keyword-only
+
+    Returns
+    -------
+    ndarray
+        Same shape as ``sigma_q`` [rad/s² or m/s²].
+    """
+    if fs_hz <= 0 or step < 1:
+        raise ConfigError(f"fs_hz must be > 0 and step >= 1, found fs_hz={fs_hz!r}, step={step!r}")
+    return np.sqrt(6.0) * np.asarray(sigma_q, float) * (fs_hz / step) ** 2
+
+
+def plate_wrench_covariance(*, force_sigma_N, moment_sigma_Nm, origin) -> np.ndarray:
+    """Covariance (6, 6) of a plate's wrench at the world origin ``[F; M_O]`` from its channel uncertainties.
+
+    The plate measures ``F`` and the moment ``M_p`` about its origin ``o`` (ground); ``M_O = M_p + o × F``, so
+    ``Σ_O = X diag(σ_F², σ_M²) Xᵀ`` with ``X = [[I, 0], [[o]×, I]]`` (uncorrelated channels, seed 0 eq. 6).
+
+    Parameters
+    ----------
+    force_sigma_N, moment_sigma_Nm : (3,) array_like, keyword-only
+        Standard uncertainties of the force and moment channels, ground axes.
+    origin : (3,) array_like, keyword-only
+        Plate origin [m] in ground.
+    """
+    o = np.asarray(origin, float)
+    ox = np.array([[0, -o[2], o[1]], [o[2], 0, -o[0]], [-o[1], o[0], 0]])
+    X = np.block([[np.eye(3), np.zeros((3, 3))], [ox, np.eye(3)]])
+    sig = np.concatenate([np.broadcast_to(force_sigma_N, 3), np.broadcast_to(moment_sigma_Nm, 3)]).astype(float)
+    return X @ np.diag(sig**2) @ X.T
+
+
+def compute_base_covariance(terms, q, v, a, /, *, J=None, plate_covariances=(), sigma_q=None, sigma_v=None,
+                            loaded=None) -> np.ndarray:
+    """:math:`\\Sigma_b` (N, 6, 6): covariance of the base rows of ``s`` from plates and coordinates.
+
+    Parameters
+    ----------
+    terms : back end (``biodyn.dynamics._multibody.make_terms``), Pinocchio.
+    q, v, a : (N, nq), (N, nv), (N, nv) ndarray
+    J : (N, 6, nv) ndarray, keyword-only
+        World joint Jacobians (computed when omitted).
+    plate_covariances : sequence of (6, 6) ndarray, keyword-only
+        Per plate, :func:`plate_wrench_covariance`.
+    sigma_q, sigma_v : (N, nv) or (nv,) ndarray, keyword-only
+        Coordinate and velocity standard uncertainties (tangent space); propagated through the analytic RNEA
+        derivatives of the base rows (``pin.computeRNEADerivatives``): ``Σ += ∂τ_b/∂q diag(σ_q²) ∂τ_b/∂qᵀ + ∂τ_b/∂v
+        diag(σ_v²) ∂τ_b/∂vᵀ`` (seed 0 Appendix B, all first-order terms).
+    loaded : (P, N) bool ndarray, keyword-only
+        Frames where each plate carries the subject (its uncertainty counts only there); default all frames.
+    """
+    q = np.atleast_2d(q)
+    n = q.shape[0]
+    cov = np.zeros((n, 6, 6))
+    if plate_covariances:
+        if not isinstance(terms, PinocchioTerms):
+            raise ConfigError("plate covariances need the Pinocchio back end; pass base_covariance= for other engines")
+        if J is None:
+            J = terms.centroidal(q)[0]
+        J0 = J[:, :, :6]
+        for i, S in enumerate(plate_covariances):
+            c = np.einsum("nji,jk,nkl->nil", J0, np.asarray(S, float), J0)
+            if loaded is not None:
+                c = c * np.asarray(loaded[i], float)[:, None, None]
+            cov += c
+    if sigma_q is not None or sigma_v is not None:
+        if not isinstance(terms, PinocchioTerms):
+            raise ConfigError("propagating coordinate uncertainty needs the Pinocchio back end")
+        import pinocchio as pin
+
+        sq = np.broadcast_to(np.zeros(terms.nv) if sigma_q is None else sigma_q, (n, terms.nv))
+        sv = np.broadcast_to(np.zeros(terms.nv) if sigma_v is None else sigma_v, (n, terms.nv))
+        m, d = terms.model, terms.data
+        for k in range(n):
+            dq, dv, _ = pin.computeRNEADerivatives(m, d, q[k], v[k], a[k])
+            gq, gv = dq[:6], dv[:6]
+            cov[k] += (gq * sq[k] ** 2) @ gq.T + (gv * sv[k] ** 2) @ gv.T
+    return cov
+
+
+def solve_optimal_accelerations(B, r, a_measured, sigma_a, base_covariance, /):
+    """Weighted least-squares accelerations of the stacked system, all frames at once (see module Notes).
+
+    Parameters
+    ----------
+    B : (N, 6, nv) ndarray
+        Base rows of the joint-space inertia matrix.
+    r : (N, 6) ndarray
+        Base residual with the measured accelerations, ``B ã − s_b``.
+    a_measured : (N, nv) ndarray
+    sigma_a : (N, nv) ndarray
+        Standard uncertainties of ``ã`` (``inf`` = not measured; 0 = exact).
+    base_covariance : (N, 6, 6) ndarray
+        :math:`\\Sigma_b`.
+
+    Returns
+    -------
+    a_opt : (N, nv) ndarray
+    residual_after : (N, 6) ndarray
+        ``B â − s_b``.
+
+    Raises
+    ------
+    RankDeficientError
+        The normal matrix (or ``S``) is singular at some frame (named).
+    """
+    n, _, nv = B.shape
+    D = np.asarray(sigma_a, float) ** 2
+    if np.all(np.isfinite(D)):
+        S = base_covariance + np.einsum("nij,nj,nkj->nik", B, D, B)
+        try:
+            L = np.linalg.cholesky(S)
+        except np.linalg.LinAlgError:
+            bad = _first_bad_frame(S)
+            raise RankDeficientError(
+                f"the 6×6 system Σ_b + B D Bᵀ is singular at frame {bad}: the base equations cannot be weighed "
+                "(zero plate/kinematic covariance and fewer than 6 independent uncertain accelerations); give "
+                "non-zero sigma_a or a positive base covariance") from None
+        y = np.linalg.solve(L, r[..., None])
+        mu = np.linalg.solve(np.swapaxes(L, 1, 2), y)[..., 0]
+        a_opt = a_measured - D * np.einsum("nij,ni->nj", B, mu)
+        return a_opt, np.einsum("nij,nj->ni", base_covariance, mu)
+    # dense path: some accelerations unweighted
+    Wa = np.where(np.isfinite(D), 1.0 / np.where(D > 0, D, 1.0), 0.0)
+    if np.any(D == 0):
+        raise ConfigError("sigma_a mixes exact (0) and unmeasured (inf) accelerations; use tiny positive values")
+    a_opt = np.empty_like(a_measured)
+    res = np.empty_like(r)
+    s_b = np.einsum("nij,nj->ni", B, a_measured) - r
+    for k in range(n):
+        try:
+            Wb = np.linalg.inv(base_covariance[k])
+        except np.linalg.LinAlgError:
+            raise RankDeficientError(f"base covariance singular at frame {k} while some sigma_a are infinite") from None
+        N = B[k].T @ Wb @ B[k] + np.diag(Wa[k])
+        rank = np.linalg.matrix_rank(N)
+        if rank < nv:
+            raise RankDeficientError(
+                f"normal matrix of the optimal-acceleration system has rank {rank} < nv = {nv} at frame {k}: "
+                f"{int(np.sum(Wa[k] == 0))} accelerations are unweighted (sigma_a = inf) and the 6 base rows cannot "
+                "determine them; give finite sigma_a for at least nv - 6 of them")
+        a_opt[k] = np.linalg.solve(N, B[k].T @ Wb @ s_b[k] + Wa[k] * a_measured[k])
+        res[k] = B[k] @ a_opt[k] - s_b[k]
+    return a_opt, res
+
+
+def _first_bad_frame(S):
+    for k in range(S.shape[0]):
+        try:
+            np.linalg.cholesky(S[k])
+        except np.linalg.LinAlgError:
+            return k
+    return -1
+
+
+def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[Wrench] = (), sigma_a,
+                                      base_covariance=None, plate_covariances=(), plate_loaded=None,
+                                      sigma_q=None, sigma_v=None, time=None, base=None,
+                                      terms=None) -> OptimalAccelerations3DResult:
+    """Optimal accelerations and the joint moments they give (bottom-up ID), over a trial.
+
+    Parameters
+    ----------
+    engine : Engine or pinocchio.Model
+        Floating-base model (Pinocchio: first joint a free-flyer).
+    q : (N, nq) ndarray
+    v, a : (N, nv) ndarray
+        Velocities and *measured* accelerations ``ã`` (splines or finite differences).
+    wrenches : sequence of Wrench, keyword-only
+        Measured external wrenches with ``applied_to`` set (N samples).
+    sigma_a : (nv,) or (N, nv) array_like, keyword-only
+        Standard uncertainties of ``ã`` (e.g. :func:`acceleration_sigma_from_coordinates`).
+    base_covariance : (6, 6) or (N, 6, 6) array_like, keyword-only
+        :math:`\\Sigma_b`; when omitted, built by :func:`compute_base_covariance` from ``plate_covariances``
+        (:func:`plate_wrench_covariance`), ``sigma_q`` and ``sigma_v``.
+    plate_loaded : (P, N) bool ndarray, keyword-only
+        Frames where each plate covariance applies.
+    time : (N,) ndarray, keyword-only
+    base : sequence of int, keyword-only
+        Base velocity indices for non-Pinocchio engines.
+
+    Returns
+    -------
+    OptimalAccelerations3DResult
+    """
+    terms = terms or make_terms(engine, base=base)
+    q, v, a = _check_kin(terms, q, v, a)
+    n = q.shape[0]
+    time = np.arange(n, dtype=float) if time is None else np.asarray(time, float)
+    sig = np.broadcast_to(np.asarray(sigma_a, float), (n, terms.nv)).copy()
+    loads = wrenches_at_origin(terms, q, wrenches)
+    pin_path = isinstance(terms, PinocchioTerms)
+    if pin_path:
+        J, Ag, c = terms.centroidal(q)
+        B = terms.base_matrix(J, Ag, c)
+    else:
+        J = None
+        B = terms.base_matrix_direct(q)
+    F = _external(terms, q, J, loads) if loads else np.zeros((n, terms.nv))
+    tau_m = terms.rnea(q, v, a) - F
+    r = tau_m[:, terms.base]
+    if base_covariance is None:
+        if not plate_covariances and sigma_q is None and sigma_v is None:
+            raise ConfigError("give base_covariance=, or plate_covariances= / sigma_q= to build it (ISO-GUM)")
+        cov = compute_base_covariance(terms, q, v, a, J=J, plate_covariances=plate_covariances, sigma_q=sigma_q,
+                                      sigma_v=sigma_v, loaded=plate_loaded)
+    else:
+        cov = np.broadcast_to(np.asarray(base_covariance, float), (n, 6, 6)).copy()
+    if B.shape[1] != 6:
+        raise ShapeError(f"base rows must be 6, found {B.shape[1]}")
+    a_opt, r_after = solve_optimal_accelerations(B, r, a, sig, cov)
+    tau = terms.rnea(q, v, a_opt) - F
+    diag = {"residual_before_force_rms": float(np.sqrt(np.mean(np.sum(r[:, :3] ** 2, axis=1)))),
+            "residual_before_moment_rms": float(np.sqrt(np.mean(np.sum(r[:, 3:] ** 2, axis=1))))}
+    idr = _package(terms, q, J, tau, time=time, method="optimal", wrenches=tuple(wrenches), diagnostics=diag)
+    return OptimalAccelerations3DResult(
+        success=True, message=f"optimal accelerations over {n} frames", diagnostics=idr.diagnostics,
+        a_measured=a, a_optimal=a_opt, residual_before=r, residual_after=tau[:, terms.base], base_covariance=cov,
+        sigma_a=sig, inverse_dynamics=idr)

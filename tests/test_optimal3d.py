@@ -1,0 +1,145 @@
+"""Optimal accelerations in 3D (biodyn.estimation.optimal3d): seed 0 generalised, checked by identities."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from biodyn.dynamics._multibody import make_terms
+from biodyn.dynamics.inverse3d import compute_inverse_dynamics_3d
+from biodyn.errors import ConfigError, RankDeficientError
+from biodyn.estimation.optimal3d import (acceleration_sigma_from_coordinates, compute_base_covariance,
+                                         estimate_optimal_accelerations_3d, plate_wrench_covariance,
+                                         solve_optimal_accelerations, standard_uncertainty_from_resolution)
+from biodyn.trial import Wrench
+
+from _biped3d import build_biped, random_motion
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_biped()
+
+
+def _consistent_plate(model, t, q, v, a, rng):
+    """The exact ground reaction of the motion (top-down resultant) as a wrench on the right hindfoot."""
+    td = compute_inverse_dynamics_3d(model, q, v, a, method="top-down")
+    terms = make_terms(model)
+    fO = terms.base_to_ground(terms.centroidal(q)[0], td.residual_generalized)
+    cop = rng.normal(size=(len(t), 3)) * 0.1
+    return Wrench(t, fO[:, :3], fO[:, 3:] - np.cross(cop, fO[:, :3]), cop, applied_to="r_hindfoot", name="plate")
+
+
+def test_consistent_data_returns_the_input(model, rng):
+    t, q, v, a = random_motion(model, rng, n=20)
+    w = _consistent_plate(model, t, q, v, a, rng)
+    res = estimate_optimal_accelerations_3d(model, q, v, a, wrenches=[w], sigma_a=np.full(model.nv, 0.5),
+                                            base_covariance=np.eye(6))
+    np.testing.assert_allclose(res.a_optimal, a, atol=1e-9)
+    assert np.abs(res.residual_after).max() < 1e-8
+
+
+def test_optimal_removes_residual_to_the_weights_ratio(model, rng):
+    t, q, v, a = random_motion(model, rng, n=15)
+    w = _consistent_plate(model, t, q, v, a, rng)
+    a_noisy = a + rng.normal(scale=0.3, size=a.shape)
+    ratios = []
+    for eps in (1e-2, 1e-4, 1e-6):
+        res = estimate_optimal_accelerations_3d(model, q, v, a_noisy, wrenches=[w], sigma_a=np.ones(model.nv),
+                                                base_covariance=eps * np.eye(6))
+        before = np.linalg.norm(res.residual_before, axis=1)
+        after = np.linalg.norm(res.residual_after, axis=1)
+        ratios.append(np.max(after / before))
+        # r_after = Σ_b S⁻¹ r exactly: the base rows of bottom-up ID with â
+        bu = compute_inverse_dynamics_3d(model, q, v, res.a_optimal, wrenches=[w])
+        np.testing.assert_allclose(bu.residual_generalized, res.residual_after, atol=1e-9)
+    # the residual left scales with the variance ratio ε (σ_a² = 1)
+    assert ratios[0] < 1e-1
+    assert ratios[1] == pytest.approx(ratios[0] * 1e-2, rel=0.05)
+    assert ratios[2] == pytest.approx(ratios[0] * 1e-4, rel=0.05)
+
+
+def test_woodbury_equals_dense_weighted_lstsq(rng):
+    n, nv = 7, 20
+    B = rng.normal(size=(n, 6, nv))
+    a_m = rng.normal(size=(n, nv))
+    s_b = rng.normal(size=(n, 6))
+    r = np.einsum("nij,nj->ni", B, a_m) - s_b
+    sig = rng.uniform(0.2, 3.0, size=(n, nv))
+    L = rng.normal(size=(n, 6, 6))
+    cov = L @ np.swapaxes(L, 1, 2) + 0.1 * np.eye(6)
+    a_opt, r_after = solve_optimal_accelerations(B, r, a_m, sig, cov)
+    for k in range(n):
+        Li = np.linalg.inv(np.linalg.cholesky(cov[k]))
+        U = np.vstack([Li @ B[k], np.diag(1 / sig[k])])
+        s = np.concatenate([Li @ s_b[k], a_m[k] / sig[k]])
+        ref = np.linalg.lstsq(U, s, rcond=None)[0]
+        np.testing.assert_allclose(a_opt[k], ref, atol=1e-10)
+        np.testing.assert_allclose(r_after[k], B[k] @ ref - s_b[k], atol=1e-9)
+    # infinite sigma on a few coordinates: dense path, same as lstsq with those rows removed
+    sig2 = sig.copy()
+    sig2[:, :3] = np.inf
+    a2, _ = solve_optimal_accelerations(B, r, a_m, sig2, cov)
+    for k in range(n):
+        Li = np.linalg.inv(np.linalg.cholesky(cov[k]))
+        U = np.vstack([Li @ B[k], np.diag(1 / sig2[k])[3:]])
+        s = np.concatenate([Li @ s_b[k], (a_m[k] / sig2[k])[3:]])
+        np.testing.assert_allclose(a2[k], np.linalg.lstsq(U, s, rcond=None)[0], atol=1e-9)
+
+
+def test_rank_deficient_systems_raise(rng):
+    n, nv = 3, 12
+    B = rng.normal(size=(n, 6, nv))
+    r = rng.normal(size=(n, 6))
+    a_m = rng.normal(size=(n, nv))
+    with pytest.raises(RankDeficientError, match="rank 6 < nv = 12"):
+        solve_optimal_accelerations(B, r, a_m, np.full((n, nv), np.inf), np.tile(np.eye(6), (n, 1, 1)))
+    sig = np.zeros((n, nv))
+    sig[:, :2] = 1.0  # only two uncertain accelerations, exact plates: 6 equations cannot be met
+    with pytest.raises(RankDeficientError, match="singular at frame 0"):
+        solve_optimal_accelerations(B, r, a_m, sig, np.zeros((n, 6, 6)))
+
+
+def test_seed0_acceleration_variance_and_resolution():
+    """Seed 0 App. B: Δs_k² = (3 Δf_e⁴ / 8) Δθ² for δ = Δf_e²/4 (θ[t-2] - 2θ + θ[t+2]); eq. 7: Δx = E/(2√3)."""
+    fs, dth = 100.0, standard_uncertainty_from_resolution(np.deg2rad(1.0))
+    assert dth == pytest.approx(np.deg2rad(1.0) / (2 * np.sqrt(3)))
+    sa = acceleration_sigma_from_coordinates(dth, fs_hz=fs, step=2)
+    assert sa**2 == pytest.approx(3 * fs**4 / 8 * dth**2, rel=1e-12)
+    x = np.random.default_rng(3).normal(scale=dth, size=(200000,))
+    from biodyn.signal import differentiate_centred_second
+
+    d = differentiate_centred_second(x, fs_hz=fs, step=2, edge="nan")[2:-2]
+    assert np.std(d) == pytest.approx(sa, rel=0.01)
+
+
+def test_plate_covariance_propagates_lever_arms(model, rng):
+    S = plate_wrench_covariance(force_sigma_N=[1.0, 1.0, 3.0], moment_sigma_Nm=[3.0, 3.0, 3.0], origin=[0.5, 0.2, 0.0])
+    samples = rng.normal(size=(100000, 6)) * np.array([1, 1, 3, 3, 3, 3.0])
+    o = np.array([0.5, 0.2, 0.0])
+    wO = np.hstack([samples[:, :3], samples[:, 3:] + np.cross(o, samples[:, :3])])
+    np.testing.assert_allclose(np.cov(wO.T), S, atol=0.15)
+    t, q, v, a = random_motion(model, rng, n=5)
+    terms = make_terms(model)
+    cov = compute_base_covariance(terms, q, v, a, plate_covariances=[S])
+    J = terms.centroidal(q)[0]
+    for k in range(5):
+        J0 = J[k, :, :6]
+        np.testing.assert_allclose(cov[k], J0.T @ S @ J0, atol=1e-10)
+        assert np.all(np.linalg.eigvalsh(cov[k]) > 0)
+    cov_q = compute_base_covariance(terms, q, v, a, plate_covariances=[S], sigma_q=np.full(model.nv, 0.01))
+    assert np.all(np.diagonal(cov_q, axis1=1, axis2=2) > np.diagonal(cov, axis1=1, axis2=2))
+
+
+def test_optimal_reduces_error_against_truth_monte_carlo(model, rng):
+    """With a consistent plate measured with small noise and noisy accelerations, â is closer to the truth."""
+    t, q, v, a = random_motion(model, rng, n=30)
+    w = _consistent_plate(model, t, q, v, a, rng)
+    sa = 2.0
+    a_noisy = a + rng.normal(scale=sa, size=a.shape)
+    res = estimate_optimal_accelerations_3d(model, q, v, a_noisy, wrenches=[w], sigma_a=np.full(model.nv, sa),
+                                            base_covariance=np.eye(6) * 1e-2)
+    err_in = np.linalg.norm(a_noisy - a)
+    err_out = np.linalg.norm(res.a_optimal - a)
+    assert err_out < err_in
+    with pytest.raises(ConfigError, match="base_covariance"):
+        estimate_optimal_accelerations_3d(model, q, v, a_noisy, wrenches=[w], sigma_a=1.0)
