@@ -1,1 +1,23 @@
-"""biodyn.models"""
+"""biodyn.models — built-in multibody models (pure-data specs + builders) and marker sets.
+
+Importing this package does not import Pinocchio; the builders import it when called.
+"""
+from biodyn.models.segments18 import (
+    Geometry,
+    ModelSpec,
+    Segment,
+    build_18seg,
+    build_pinocchio_model,
+    segments18_spec,
+    standing_configuration,
+)
+
+__all__ = [
+    "Geometry",
+    "ModelSpec",
+    "Segment",
+    "build_18seg",
+    "build_pinocchio_model",
+    "segments18_spec",
+    "standing_configuration",
+]

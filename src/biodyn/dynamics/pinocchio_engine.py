@@ -1,0 +1,465 @@
+"""The Pinocchio engine: rigid-body dynamics of one immutable ``pin.Model`` with a private ``pin.Data``.
+
+Conventions (those of :mod:`biodyn.dynamics.engine`, made concrete for Pinocchio)
+-------------------------------------------------------------------------------
+* ``q`` (nq,) is Pinocchio's configuration (free-flyer: position + quaternion xyzw; spherical: quaternion);
+  ``v`` (nv,) its tangent vector (free-flyer: [linear, angular] velocity in the *root body frame*; spherical:
+  relative angular velocity in the *child* frame). ``q`` is moved only with :meth:`PinocchioEngine.integrate`.
+* Generalized forces ``tau`` (nv,) are conjugate to ``v``: for the free-flyer, the force [N] and moment [N·m]
+  acting on the root body at its origin, in the root frame (the "pelvis residuals"); for a spherical joint the
+  moment [N·m] exerted by the parent on the child, in the child frame.
+* External wrenches (:class:`~biodyn.dynamics.engine.ExternalWrench`) are converted to spatial forces in the
+  local frame of the joint that carries ``applied_to``: with ``f``, ``m`` (about ``p``) in the ground frame,
+  the wrench about the ground origin is ``(f, m + p × f)`` and the local one ``ⁱX₀* (f, m + p × f)``.
+* Jacobians are (6, nv) with rows [linear; angular]. ``reference="world"`` is Pinocchio's WORLD (spatial
+  velocity at the ground origin), ``"local"`` the body frame, ``"local_world_aligned"`` the velocity of the body
+  origin in ground axes.
+
+The engine is not thread-safe: use :meth:`PinocchioEngine.copy` per thread.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from biodyn.dynamics.engine import ExternalWrench
+from biodyn.errors import ConfigError, ShapeError
+
+__all__ = ["PinocchioEngine"]
+
+_REFERENCE = {"world": pin.ReferenceFrame.WORLD, "local": pin.ReferenceFrame.LOCAL,
+              "local_world_aligned": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED}
+
+
+def _coordinate_suffixes(joint: Any) -> tuple[str, ...]:
+    short = joint.shortname()
+    if short == "JointModelFreeFlyer":
+        return ("tx", "ty", "tz", "rx", "ry", "rz")
+    if short in ("JointModelSpherical", "JointModelSphericalZYX"):
+        return ("rx", "ry", "rz")
+    if short == "JointModelTranslation":
+        return ("tx", "ty", "tz")
+    if joint.nv == 1:
+        return ("",)
+    return tuple(f"{k}" for k in range(joint.nv))
+
+
+class PinocchioEngine:
+    """Engine on a Pinocchio model (see the module docstring for frames and sign conventions).
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+        Treated as immutable; the engine never modifies it.
+    name : str, optional
+        Default ``model.name``.
+    spec : object, optional
+        The pure-data description the model was built from (e.g. a
+        :class:`~biodyn.models.segments18.ModelSpec`), kept as ``engine.spec``.
+
+    Examples
+    --------
+    >>> from biodyn.models import build_18seg
+    >>> eng = build_18seg(height_m=1.75, mass_kg=70.0)
+    >>> q = eng.neutral(); v = np.zeros(eng.nv)
+    >>> tau = eng.inverse_dynamics(q, v, np.zeros(eng.nv))
+    >>> bool(np.allclose(eng.forward_dynamics(q, v, tau), 0.0, atol=1e-9))
+    True
+    """
+
+    def __init__(self, model: "pin.Model", /, *, name: str | None = None, spec: Any = None):
+        self._model = model
+        self._data = model.createData()
+        self.name = name or model.name or "pinocchio"
+        self.nq = int(model.nq)
+        self.nv = int(model.nv)
+        self.spec = spec
+        names: list[str] = []
+        for j in range(1, model.njoints):
+            jn = model.names[j]
+            names += [f"{jn}_{s}" if s else jn for s in _coordinate_suffixes(model.joints[j])]
+        self._coordinate_names = tuple(names)
+        self._body_frame: dict[str, int] = {}
+        for fid, fr in enumerate(model.frames):
+            if fr.type == pin.FrameType.BODY:
+                self._body_frame[fr.name] = fid
+        self._body_names = tuple(self._body_frame)
+        self._frame_ids = {fr.name: i for i, fr in enumerate(model.frames)}
+        self._zero_fext = [pin.Force.Zero() for _ in range(model.njoints)]
+        self._pool = None
+
+    # ------------------------------------------------------------------ description
+    @property
+    def model(self) -> "pin.Model":
+        """The (immutable) Pinocchio model."""
+        return self._model
+
+    @property
+    def data(self) -> "pin.Data":
+        """The private workspace (read results of the last call; do not share across threads)."""
+        return self._data
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        """Names of the nv velocity coordinates, ``<joint>_<tx|ty|tz|rx|ry|rz>``."""
+        return self._coordinate_names
+
+    @property
+    def body_names(self) -> tuple[str, ...]:
+        """Names of the bodies (Pinocchio BODY frames), in model order."""
+        return self._body_names
+
+    @property
+    def total_mass(self) -> float:
+        """Total mass [kg]."""
+        return float(pin.computeTotalMass(self._model))
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """(3,) gravity acceleration in ground [m/s²]."""
+        return np.array(self._model.gravity.linear)
+
+    def copy(self) -> "PinocchioEngine":
+        """An engine on the same (shared, immutable) model with its own workspace."""
+        return PinocchioEngine(self._model, name=self.name, spec=self.spec)
+
+    def with_gravity(self, gravity, /) -> "PinocchioEngine":
+        """A new engine on a copy of the model with ``gravity`` (3,) [m/s²] (e.g. a rotated lab frame)."""
+        m = self._model.copy()
+        m.gravity = pin.Motion(np.asarray(gravity, dtype=float).reshape(3), np.zeros(3))
+        return PinocchioEngine(m, name=self.name, spec=self.spec)
+
+    def body_index(self, name: str, /) -> int:
+        """Pinocchio joint index carrying body ``name``."""
+        return int(self._model.frames[self._frame_id(name, bodies_only=True)].parentJoint)
+
+    def _frame_id(self, name: str, *, bodies_only: bool = False) -> int:
+        table = self._body_frame if bodies_only else self._frame_ids
+        try:
+            return table[name]
+        except KeyError:
+            raise ConfigError(f"{'body' if bodies_only else 'frame'} {name!r} is not in model {self.name!r}; "
+                              f"bodies: {list(self._body_names)}") from None
+
+    # ------------------------------------------------------------------ checks
+    def _q(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.nq,):
+            hint = " (did you pass v?)" if q.shape == (self.nv,) else ""
+            raise ShapeError(f"q must have shape (nq,)=({self.nq},) for model {self.name!r}; got {q.shape}{hint}")
+        return q
+
+    def _v(self, v, what: str = "v") -> np.ndarray:
+        v = np.asarray(v, dtype=float)
+        if v.shape != (self.nv,):
+            raise ShapeError(f"{what} must have shape (nv,)=({self.nv},) for model {self.name!r}; got {v.shape}")
+        return v
+
+    # ------------------------------------------------------------------ configuration space
+    def neutral(self) -> np.ndarray:
+        """Neutral configuration (nq,): root at the ground origin, all rotations identity."""
+        return pin.neutral(self._model)
+
+    def integrate(self, q: np.ndarray, dq: np.ndarray, /) -> np.ndarray:
+        """Configuration reached from ``q`` by the displacement ``dq`` (nv,) (``pin.integrate``)."""
+        return pin.integrate(self._model, self._q(q), self._v(dq, "dq"))
+
+    def difference(self, q0: np.ndarray, q1: np.ndarray, /) -> np.ndarray:
+        """Displacement (nv,) with ``integrate(q0, difference(q0, q1)) == q1`` (``pin.difference``)."""
+        return pin.difference(self._model, self._q(q0), self._q(q1))
+
+    def normalize(self, q: np.ndarray, /) -> np.ndarray:
+        """``q`` with unit quaternions."""
+        return pin.normalize(self._model, self._q(q).copy())
+
+    def random_configuration(self, rng: np.random.Generator, /, *, position_range_m: float = 1.0) -> np.ndarray:
+        """A configuration with uniformly random rotations and root position in ±``position_range_m``."""
+        q = np.zeros(self.nq)
+        for j in range(1, self._model.njoints):
+            jm = self._model.joints[j]
+            i, n = jm.idx_q, jm.nq
+            if n == 7:
+                q[i:i + 3] = rng.uniform(-position_range_m, position_range_m, 3)
+                quat = rng.normal(size=4)
+                q[i + 3:i + 7] = quat / np.linalg.norm(quat)
+            elif n == 4:
+                quat = rng.normal(size=4)
+                q[i:i + 4] = quat / np.linalg.norm(quat)
+            else:
+                lo = np.maximum(self._model.lowerPositionLimit[i:i + n], -np.pi)
+                hi = np.minimum(self._model.upperPositionLimit[i:i + n], np.pi)
+                q[i:i + n] = rng.uniform(lo, hi)
+        return q
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: np.ndarray, /) -> np.ndarray:
+        """Joint-space inertia matrix M(q), (nv, nv), symmetric (``pin.crba``)."""
+        M = pin.crba(self._model, self._data, self._q(q))
+        return np.triu(M) + np.triu(M, 1).T
+
+    def bias_forces(self, q: np.ndarray, v: np.ndarray, /) -> np.ndarray:
+        """h(q, v) = C(q, v) v + g(q) (nv,) [N, N·m] (``pin.nonLinearEffects``)."""
+        return pin.nonLinearEffects(self._model, self._data, self._q(q), self._v(v)).copy()
+
+    def gravity_forces(self, q: np.ndarray, /) -> np.ndarray:
+        """g(q) (nv,) [N, N·m] (``pin.computeGeneralizedGravity``)."""
+        return pin.computeGeneralizedGravity(self._model, self._data, self._q(q)).copy()
+
+    def external_forces(self, q: np.ndarray, external: Sequence[ExternalWrench], /, *,
+                        kinematics_done: bool = False) -> list:
+        """Pinocchio ``fext`` (one ``pin.Force`` per joint, joint-local frames) for ``external`` at ``q``.
+
+        Parameters
+        ----------
+        q : (nq,) ndarray
+        external : sequence of ExternalWrench
+        kinematics_done : bool
+            Set when ``forwardKinematics(q)`` was just run on :attr:`data` (skips it).
+        """
+        model, data = self._model, self._data
+        if not kinematics_done:
+            pin.forwardKinematics(model, data, self._q(q))
+        fext = [pin.Force.Zero() for _ in range(model.njoints)]
+        for w in external:
+            j, f0 = self._wrench_at_origin(w)
+            fext[j] += data.oMi[j].actInv(f0)
+        return fext
+
+    def _frame_placement_current(self, name: str) -> "pin.SE3":
+        """Placement of frame ``name`` from the joint placements currently in :attr:`data`."""
+        fr = self._model.frames[self._frame_id(name)]
+        return self._data.oMi[fr.parentJoint] * fr.placement
+
+    def _wrench_at_origin(self, w: ExternalWrench) -> tuple[int, "pin.Force"]:
+        """(joint index, spatial force at the ground origin in ground axes) of ``w`` (kinematics in data)."""
+        j = self.body_index(w.applied_to)
+        f = np.asarray(w.force, dtype=float).reshape(3)
+        m = np.asarray(w.moment, dtype=float).reshape(3)
+        p = np.asarray(w.point, dtype=float).reshape(3)
+        if w.expressed_in != "ground":
+            R = self._frame_placement_current(w.expressed_in).rotation
+            f, m = R @ f, R @ m
+        if w.point_expressed_in != "ground":
+            p = self._frame_placement_current(w.point_expressed_in).act(p)
+        return j, pin.Force(f, m + np.cross(p, f))
+
+    def inverse_dynamics(self, q, v, a, /, *, external: Sequence[ExternalWrench] = ()) -> np.ndarray:
+        """tau = M(q) a + h(q, v) − Σ J_iᵀ f_ext,i (nv,) [N, N·m] (``pin.rnea``)."""
+        q, v, a = self._q(q), self._v(v), self._v(a, "a")
+        if not external:
+            return pin.rnea(self._model, self._data, q, v, a).copy()
+        fext = self.external_forces(q, external)
+        return pin.rnea(self._model, self._data, q, v, a, fext).copy()
+
+    def forward_dynamics(self, q, v, tau, /, *, external: Sequence[ExternalWrench] = ()) -> np.ndarray:
+        """a = M(q)⁻¹ (tau + Σ J_iᵀ f_ext,i − h(q, v)) (nv,) [m/s², rad/s²] (``pin.aba``)."""
+        q, v, tau = self._q(q), self._v(v), self._v(tau, "tau")
+        if not external:
+            return pin.aba(self._model, self._data, q, v, tau).copy()
+        fext = self.external_forces(q, external)
+        return pin.aba(self._model, self._data, q, v, tau, fext).copy()
+
+    def inverse_mass_matrix(self, q: np.ndarray, /) -> np.ndarray:
+        """M(q)⁻¹ (nv, nv), symmetric (``pin.computeMinverse``)."""
+        Mi = pin.computeMinverse(self._model, self._data, self._q(q))
+        return np.triu(Mi) + np.triu(Mi, 1).T
+
+    def rnea_derivatives(self, q, v, a, /, *, external: Sequence[ExternalWrench] = ()
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(∂tau/∂q, ∂tau/∂v, ∂tau/∂a = M), each (nv, nv) (``pin.computeRNEADerivatives``).
+
+        ∂/∂q is taken on the manifold: column k is d tau(integrate(q, ε e_k)) / dε at 0. External wrenches are
+        held fixed *in the joint-local frames* (Pinocchio's convention); for ground-fixed loads the exact
+        q-derivative also contains the rotation of the load into the moving frame, which this omits.
+        """
+        q, v, a = self._q(q), self._v(v), self._v(a, "a")
+        if external:
+            fext = self.external_forces(q, external)
+            dq, dv, M = pin.computeRNEADerivatives(self._model, self._data, q, v, a, fext)
+        else:
+            dq, dv, M = pin.computeRNEADerivatives(self._model, self._data, q, v, a)
+        return dq.copy(), dv.copy(), np.triu(M) + np.triu(M, 1).T
+
+    def aba_derivatives(self, q, v, tau, /, *, external: Sequence[ExternalWrench] = ()
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(∂a/∂q, ∂a/∂v, ∂a/∂tau = M⁻¹), each (nv, nv) (``pin.computeABADerivatives``).
+
+        Same manifold and external-load conventions as :meth:`rnea_derivatives`.
+        """
+        q, v, tau = self._q(q), self._v(v), self._v(tau, "tau")
+        if external:
+            fext = self.external_forces(q, external)
+            dq, dv, Mi = pin.computeABADerivatives(self._model, self._data, q, v, tau, fext)
+        else:
+            dq, dv, Mi = pin.computeABADerivatives(self._model, self._data, q, v, tau)
+        return dq.copy(), dv.copy(), np.triu(Mi) + np.triu(Mi, 1).T
+
+    def integrate_jacobian(self, q: np.ndarray, dq: np.ndarray, /) -> np.ndarray:
+        """∂ integrate(q, dq) / ∂dq (nv, nv) in the tangent space at the result (``pin.dIntegrate``, ARG1)."""
+        return pin.dIntegrate(self._model, self._q(q), self._v(dq, "dq"), pin.ArgumentPosition.ARG1)
+
+    # ------------------------------------------------------------------ kinematics
+    def body_placement(self, q: np.ndarray, body: str, /) -> tuple[np.ndarray, np.ndarray]:
+        """(R (3, 3), p (3,)): orientation and origin of ``body`` (any frame name) in ground [m]."""
+        pin.forwardKinematics(self._model, self._data, self._q(q))
+        X = self._frame_placement_current(body)
+        return X.rotation.copy(), X.translation.copy()
+
+    frame_placement = body_placement
+
+    def body_placements(self, q: np.ndarray, /) -> tuple[np.ndarray, np.ndarray]:
+        """Placements of all bodies: R (nb, 3, 3), p (nb, 3) in ground, in :attr:`body_names` order."""
+        pin.forwardKinematics(self._model, self._data, self._q(q))
+        Xs = [self._frame_placement_current(b) for b in self._body_names]
+        return np.array([X.rotation for X in Xs]), np.array([X.translation for X in Xs])
+
+    def body_jacobian(self, q: np.ndarray, body: str, /, *, reference: str = "local_world_aligned") -> np.ndarray:
+        """Jacobian (6, nv) of ``body`` (any frame name), rows [linear; angular]; see the module docstring."""
+        if reference not in _REFERENCE:
+            raise ConfigError(f"reference must be one of {list(_REFERENCE)}; got {reference!r}")
+        pin.computeJointJacobians(self._model, self._data, self._q(q))
+        pin.updateFramePlacements(self._model, self._data)
+        return pin.getFrameJacobian(self._model, self._data, self._frame_id(body), _REFERENCE[reference]).copy()
+
+    frame_jacobian = body_jacobian
+
+    def point_positions(self, q: np.ndarray, bodies: Sequence[str], points, /) -> np.ndarray:
+        """Ground positions (M, 3) [m] of body-fixed points ``points`` (M, 3) [m, body frames] on ``bodies``."""
+        points = np.asarray(points, dtype=float).reshape(len(bodies), 3)
+        pin.forwardKinematics(self._model, self._data, self._q(q))
+        out = np.empty_like(points)
+        for k, b in enumerate(bodies):
+            out[k] = self._frame_placement_current(b).act(points[k])
+        return out
+
+    def point_jacobians(self, q: np.ndarray, bodies: Sequence[str], points, /) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (M, 3) and linear-velocity Jacobians (M, 3, nv) in ground of body-fixed points.
+
+        ``ṗ_k = J_k v``, with ``J_k = J_lin(o_b) − [R_b r_k]× J_ang`` from one ``computeJointJacobians``.
+        """
+        points = np.asarray(points, dtype=float).reshape(len(bodies), 3)
+        model, data = self._model, self._data
+        pin.computeJointJacobians(model, data, self._q(q))
+        pos = np.empty_like(points)
+        J = np.empty((len(bodies), 3, self.nv))
+        cache: dict[str, np.ndarray] = {}
+        for k, b in enumerate(bodies):
+            X = self._frame_placement_current(b)
+            if b not in cache:
+                fr = model.frames[self._frame_id(b)]
+                cache[b] = pin.getJointJacobian(model, data, fr.parentJoint, pin.ReferenceFrame.WORLD)
+            Jw = cache[b]  # spatial (WORLD) Jacobian: v(point p) = v_O + ω × p
+            p = X.act(points[k])
+            pos[k] = p
+            J[k] = Jw[:3] - _skew(p) @ Jw[3:]
+        return pos, J
+
+    def centre_of_mass(self, q: np.ndarray, /) -> np.ndarray:
+        """Whole-body centre of mass (3,) in ground [m]."""
+        return pin.centerOfMass(self._model, self._data, self._q(q), False).copy()
+
+    center_of_mass = centre_of_mass
+
+    def centre_of_mass_jacobian(self, q: np.ndarray, /) -> np.ndarray:
+        """Jacobian (3, nv) of the centre of mass in ground."""
+        return pin.jacobianCenterOfMass(self._model, self._data, self._q(q), False).copy()
+
+    # ------------------------------------------------------------------ batches over time (first axis)
+    def _batch(self, Q, V, A) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        Q = np.asarray(Q, dtype=float)
+        V = np.asarray(V, dtype=float)
+        A = np.asarray(A, dtype=float)
+        n = Q.shape[0] if Q.ndim == 2 else -1
+        for nm, X, w in (("Q", Q, self.nq), ("V", V, self.nv), ("A", A, self.nv)):
+            if X.ndim != 2 or X.shape != (n, w):
+                raise ShapeError(f"{nm} must have shape (N, {w}) with the same N for Q, V, A (model "
+                                 f"{self.name!r}); got Q {Q.shape}, V {V.shape}, A {A.shape}")
+        return Q, V, A
+
+    def inverse_dynamics_batch(self, Q, V, A, /, *, external=()) -> np.ndarray:
+        """Inverse dynamics over N frames: tau (N, nv) for Q (N, nq), V (N, nv), A (N, nv).
+
+        Parameters
+        ----------
+        external : sequence of biodyn.trial.Wrench
+            Time series of wrenches (each (N, 3) force, moment, point) with ``applied_to`` a body. Rows with
+            non-finite values are treated as zero wrench.
+
+        Notes
+        -----
+        Without external wrenches the frames are computed by ``pin.rneaInParallel`` (C++ loop, one thread);
+        with them, by one ``forwardKinematics`` + ``rnea`` per frame.
+        """
+        Q, V, A = self._batch(Q, V, A)
+        N = Q.shape[0]
+        if not external:
+            return self._rnea_parallel(Q, V, A)
+        model, data = self._model, self._data
+        loads = self._batch_loads(external, N)
+        out = np.empty((N, self.nv))
+        fext = [pin.Force.Zero() for _ in range(model.njoints)]
+        for n in range(N):
+            q = Q[n]
+            pin.forwardKinematics(model, data, q)
+            for j in range(model.njoints):
+                fext[j].setZero()
+            for j, frame_f, frame_p, F, Mo, P in loads:
+                f, m, p = F[n], Mo[n], P[n]
+                if frame_f is not None:
+                    R = self._frame_placement_current(frame_f).rotation
+                    f, m = R @ f, R @ m
+                if frame_p is not None:
+                    p = self._frame_placement_current(frame_p).act(p)
+                fext[j] += data.oMi[j].actInv(pin.Force(f, m + np.cross(p, f)))
+            out[n] = pin.rnea(model, data, q, V[n], A[n], fext)
+        return out
+
+    def _batch_loads(self, external, N: int) -> list:
+        loads = []
+        for w in external:
+            arrs = []
+            for k in ("force", "moment", "point"):
+                x = np.asarray(getattr(w, k), dtype=float)
+                if x.shape != (N, 3):
+                    raise ShapeError(f"external wrench {getattr(w, 'name', '') or w.applied_to!r}: {k} must have "
+                                     f"shape (N, 3)=({N}, 3); got {x.shape}")
+                arrs.append(x)
+            bad = ~np.all(np.isfinite(np.hstack(arrs)), axis=1)
+            arrs = [np.where(bad[:, None], 0.0, x) for x in arrs]
+            fe = None if w.expressed_in == "ground" else w.expressed_in
+            pe = None if w.point_expressed_in == "ground" else w.point_expressed_in
+            for fr in (fe, pe):
+                if fr is not None:
+                    self._frame_id(fr)
+            loads.append((self.body_index(w.applied_to), fe, pe, *arrs))
+        return loads
+
+    def _rnea_parallel(self, Q, V, A) -> np.ndarray:
+        if self._pool is None:
+            self._pool = pin.ModelPool(self._model, 1)
+        tau = np.zeros((self.nv, Q.shape[0]), order="F")
+        pin.rneaInParallel(1, self._pool, np.asfortranarray(Q.T), np.asfortranarray(V.T), np.asfortranarray(A.T),
+                           tau)
+        return np.ascontiguousarray(tau.T)
+
+    def forward_dynamics_batch(self, Q, V, T, /) -> np.ndarray:
+        """Forward dynamics over N frames: a (N, nv) for Q (N, nq), V (N, nv), tau T (N, nv)."""
+        Q, V, T = self._batch(Q, V, T)
+        if self._pool is None:
+            self._pool = pin.ModelPool(self._model, 1)
+        a = np.zeros((self.nv, Q.shape[0]), order="F")
+        pin.abaInParallel(1, self._pool, np.asfortranarray(Q.T), np.asfortranarray(V.T), np.asfortranarray(T.T), a)
+        return np.ascontiguousarray(a.T)
+
+    def mass_matrix_batch(self, Q, /) -> np.ndarray:
+        """M(q) for N frames: (N, nv, nv)."""
+        Q = np.asarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != self.nq:
+            raise ShapeError(f"Q must have shape (N, nq)=(N, {self.nq}); got {Q.shape}")
+        return np.array([self.mass_matrix(q) for q in Q])
+
+
+def _skew(p: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])

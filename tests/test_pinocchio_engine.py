@@ -1,0 +1,224 @@
+"""PinocchioEngine on the 18-segment model: identities between algorithms, finite differences on the manifold,
+external-wrench equivalences and metamorphic checks (rotated lab frame, supporting ground wrench)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from biodyn.dynamics.engine import Engine, ExternalWrench
+from biodyn.errors import ConfigError, ShapeError
+from biodyn.models import build_18seg, standing_configuration
+from biodyn.trial import Wrench
+
+MASS, HEIGHT = 85.0, 1.82
+
+
+@pytest.fixture(scope="module")
+def eng():
+    return build_18seg(height_m=HEIGHT, mass_kg=MASS)
+
+
+def _state(eng, rng):
+    q = eng.random_configuration(rng)
+    return q, rng.normal(size=eng.nv), rng.normal(size=eng.nv)
+
+
+def _rel(a, b):
+    return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300))
+
+
+def test_is_an_engine(eng):
+    assert isinstance(eng, Engine)
+    assert (eng.nq, eng.nv) == (75, 57)
+    assert len(eng.coordinate_names) == 57 and len(set(eng.coordinate_names)) == 57
+    assert eng.coordinate_names[:6] == ("pelvis_tx", "pelvis_ty", "pelvis_tz", "pelvis_rx", "pelvis_ry", "pelvis_rz")
+    assert len(eng.body_names) == 18
+
+
+def test_total_mass_is_subject_mass(eng):
+    assert eng.total_mass == pytest.approx(MASS, rel=1e-13)
+
+
+def test_rnea_aba_round_trip(eng, rng):
+    for _ in range(5):
+        q, v, a = _state(eng, rng)
+        tau = eng.inverse_dynamics(q, v, a)
+        assert _rel(eng.forward_dynamics(q, v, tau), a) < 1e-10
+        assert _rel(eng.inverse_dynamics(q, v, eng.forward_dynamics(q, v, tau)), tau) < 1e-10
+
+
+def test_mass_matrix_is_finite_difference_of_rnea_in_a(eng, rng):
+    q, v, a = _state(eng, rng)
+    M = eng.mass_matrix(q)
+    assert np.array_equal(M, M.T)
+    tau0 = eng.inverse_dynamics(q, v, a)
+    E = np.eye(eng.nv)
+    Mfd = np.column_stack([eng.inverse_dynamics(q, v, a + E[k]) - tau0 for k in range(eng.nv)])
+    assert _rel(Mfd, M) < 1e-10
+    assert np.all(np.linalg.eigvalsh(M) > 0)
+    assert _rel(eng.inverse_mass_matrix(q) @ M, np.eye(eng.nv)) < 1e-9
+
+
+def test_bias_and_gravity_are_rnea_at_zero(eng, rng):
+    q, v, _ = _state(eng, rng)
+    z = np.zeros(eng.nv)
+    assert _rel(eng.bias_forces(q, v), eng.inverse_dynamics(q, v, z)) < 1e-13
+    assert _rel(eng.gravity_forces(q), eng.inverse_dynamics(q, z, z)) < 1e-13
+
+
+def _fd_q(fun, eng, q, h=1e-6):
+    """Central differences on the manifold: column k = d fun(integrate(q, ε e_k)) / dε."""
+    E = np.eye(eng.nv)
+    return np.column_stack([(fun(eng.integrate(q, h * E[k])) - fun(eng.integrate(q, -h * E[k]))) / (2 * h)
+                            for k in range(eng.nv)])
+
+
+def _fd_v(fun, v, h=1e-6):
+    E = np.eye(v.size)
+    return np.column_stack([(fun(v + h * E[k]) - fun(v - h * E[k])) / (2 * h) for k in range(v.size)])
+
+
+def test_rnea_derivatives_vs_finite_differences(eng, rng):
+    q, v, a = _state(eng, rng)
+    dq, dv, M = eng.rnea_derivatives(q, v, a)
+    assert _rel(dq, _fd_q(lambda x: eng.inverse_dynamics(x, v, a), eng, q)) < 1e-7
+    assert _rel(dv, _fd_v(lambda x: eng.inverse_dynamics(q, x, a), v)) < 1e-7
+    assert _rel(M, eng.mass_matrix(q)) < 1e-13
+
+
+def test_aba_derivatives_vs_finite_differences(eng, rng):
+    q, v, _ = _state(eng, rng)
+    tau = eng.inverse_dynamics(q, v, rng.normal(size=eng.nv))
+    dq, dv, Minv = eng.aba_derivatives(q, v, tau)
+    assert _rel(dq, _fd_q(lambda x: eng.forward_dynamics(x, v, tau), eng, q)) < 1e-6
+    assert _rel(dv, _fd_v(lambda x: eng.forward_dynamics(q, x, tau), v)) < 1e-6
+    assert _rel(Minv @ eng.mass_matrix(q), np.eye(eng.nv)) < 1e-9
+
+
+def test_integrate_difference_inverse(eng, rng):
+    q0, q1 = eng.random_configuration(rng), eng.random_configuration(rng)
+    d = eng.difference(q0, q1)
+    assert np.allclose(eng.difference(eng.integrate(q0, d), q1), 0.0, atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2 ** 31 - 1), body=st.sampled_from(["hindfoot_r", "hand_l", "head", "pelvis"]),
+       frame=st.sampled_from(["torso", "forefoot_l", "arm_r"]))
+def test_external_wrench_equivalent_forms(eng, seed, body, frame):
+    """A pure force f at point p equals (f, (p − o) × f) about o, in ground or in any body frame."""
+    rng = np.random.default_rng(seed)
+    q, v, a = _state(eng, rng)
+    f, p, o = rng.normal(size=3) * 300, rng.normal(size=3), rng.normal(size=3)
+    tau_ref = eng.inverse_dynamics(q, v, a, external=[ExternalWrench(body, f, np.zeros(3), p)])
+    about_o = ExternalWrench(body, f, np.cross(p - o, f), o)
+    R, t = eng.body_placement(q, frame)
+    in_frame = ExternalWrench(body, R.T @ f, R.T @ np.cross(p - o, f), R.T @ (o - t), expressed_in=frame,
+                              point_expressed_in=frame)
+    mixed = ExternalWrench(body, R.T @ f, np.zeros(3), p, expressed_in=frame, point_expressed_in="ground")
+    for w in (about_o, in_frame, mixed):
+        assert _rel(eng.inverse_dynamics(q, v, a, external=[w]), tau_ref) < 1e-11
+    # forward dynamics sees the same load
+    assert _rel(eng.forward_dynamics(q, v, tau_ref, external=[in_frame]), a) < 1e-9
+
+
+def test_external_force_is_minus_point_jacobian_transpose(eng, rng):
+    q, v, a = _state(eng, rng)
+    r = np.array([0.05, -0.02, 0.03])
+    pos, J = eng.point_jacobians(q, ["shank_l"], [r])
+    f = rng.normal(size=3) * 100
+    tau = eng.inverse_dynamics(q, v, a, external=[ExternalWrench("shank_l", f, point=pos[0])])
+    assert _rel(tau, eng.inverse_dynamics(q, v, a) - J[0].T @ f) < 1e-12
+
+
+def test_static_pose_with_exact_ground_wrench_has_zero_pelvis_residual(eng, rng):
+    for q in (standing_configuration(eng.spec), eng.random_configuration(rng)):
+        z = np.zeros(eng.nv)
+        weight = eng.total_mass * eng.gravity
+        support = ExternalWrench("hindfoot_r", -weight, np.zeros(3), eng.centre_of_mass(q))
+        tau = eng.inverse_dynamics(q, z, z, external=[support])
+        assert np.abs(tau[:6]).max() < 1e-10 * np.linalg.norm(weight)
+        # without the support the pelvis residual carries the whole weight
+        assert np.linalg.norm(eng.inverse_dynamics(q, z, z)[:3]) == pytest.approx(np.linalg.norm(weight), rel=1e-12)
+
+
+def test_rotating_the_lab_frame_leaves_generalized_forces_unchanged(eng, rng):
+    Rl = Rotation.random(random_state=7).as_matrix()
+    eng_rot = eng.with_gravity(Rl @ eng.gravity)
+    for _ in range(3):
+        q, v, a = _state(eng, rng)
+        q2 = q.copy()
+        q2[:3] = Rl @ q[:3]
+        q2[3:7] = (Rotation.from_matrix(Rl) * Rotation.from_quat(q[3:7])).as_quat()
+        f, p = rng.normal(size=3) * 200, rng.normal(size=3)
+        w = ExternalWrench("forefoot_r", f, rng.normal(size=3) * 10, p)
+        w2 = ExternalWrench("forefoot_r", Rl @ f, Rl @ w.moment, Rl @ p)
+        tau = eng.inverse_dynamics(q, v, a, external=[w])
+        assert _rel(eng_rot.inverse_dynamics(q2, v, a, external=[w2]), tau) < 1e-11
+        assert _rel(eng_rot.mass_matrix(q2), eng.mass_matrix(q)) < 1e-12
+
+
+def test_batch_inverse_dynamics_matches_per_frame(eng, rng):
+    N = 20
+    Q = np.array([eng.random_configuration(rng) for _ in range(N)])
+    V, A = rng.normal(size=(N, eng.nv)), rng.normal(size=(N, eng.nv))
+    T = eng.inverse_dynamics_batch(Q, V, A)
+    for n in (0, 7, N - 1):
+        assert _rel(T[n], eng.inverse_dynamics(Q[n], V[n], A[n])) < 1e-13
+    F, Mo, P = rng.normal(size=(N, 3)) * 100, rng.normal(size=(N, 3)), rng.normal(size=(N, 3))
+    F[3] = np.nan  # a gap: zero wrench in that frame
+    plate = Wrench(np.arange(N) * 0.01, F, Mo, P, applied_to="hindfoot_l")
+    local = Wrench(np.arange(N) * 0.01, F, Mo, P, applied_to="hand_r", expressed_in="torso",
+                   point_expressed_in="hand_r")
+    Te = eng.inverse_dynamics_batch(Q, V, A, external=[plate, local])
+    for n in (0, 3, 11):
+        ok = np.all(np.isfinite(F[n]))
+        ws = [ExternalWrench("hindfoot_l", F[n], Mo[n], P[n]),
+              ExternalWrench("hand_r", F[n], Mo[n], P[n], expressed_in="torso", point_expressed_in="hand_r")]
+        expect = eng.inverse_dynamics(Q[n], V[n], A[n], external=ws if ok else [])
+        assert _rel(Te[n], expect) < 1e-12
+    assert _rel(eng.forward_dynamics_batch(Q, V, T), A) < 1e-9
+
+
+def test_point_and_com_jacobians_vs_finite_differences(eng, rng):
+    q = eng.random_configuration(rng)
+    bodies = ["hand_r", "forefoot_l", "pelvis"]
+    pts = rng.normal(size=(3, 3)) * 0.1
+    pos, J = eng.point_jacobians(q, bodies, pts)
+    assert np.allclose(pos, eng.point_positions(q, bodies, pts), atol=1e-14)
+    Jfd = _fd_q(lambda x: eng.point_positions(x, bodies, pts).ravel(), eng, q).reshape(3, 3, eng.nv)
+    assert _rel(J, Jfd) < 1e-8
+    Jc = eng.centre_of_mass_jacobian(q)
+    assert _rel(Jc, _fd_q(eng.centre_of_mass, eng, q)) < 1e-8
+    # the body Jacobian (local_world_aligned) is the point Jacobian of the body origin
+    Jb = eng.body_jacobian(q, "hand_r")
+    _, Jo = eng.point_jacobians(q, ["hand_r"], [np.zeros(3)])
+    assert _rel(Jb[:3], Jo[0]) < 1e-13
+
+
+def test_centre_of_mass_is_mass_weighted_segment_cms(eng, rng):
+    q = eng.random_configuration(rng)
+    spec = eng.spec
+    R, p = eng.body_placements(q)
+    cms = np.array([p[i] + R[i] @ np.asarray(spec.segment(b).com) for i, b in enumerate(eng.body_names)])
+    masses = np.array([spec.segment(b).mass for b in eng.body_names])
+    assert np.allclose(eng.centre_of_mass(q), masses @ cms / masses.sum(), atol=1e-13)
+
+
+def test_copy_has_its_own_workspace(eng, rng):
+    q, v, a = _state(eng, rng)
+    other = eng.copy()
+    assert other.model is eng.model and other.data is not eng.data
+    assert np.array_equal(other.inverse_dynamics(q, v, a), eng.inverse_dynamics(q, v, a))
+
+
+def test_bad_input_names_the_problem(eng):
+    with pytest.raises(ShapeError, match=r"q must have shape \(nq,\)=\(75,\).*did you pass v"):
+        eng.inverse_dynamics(np.zeros(57), np.zeros(57), np.zeros(57))
+    with pytest.raises(ConfigError, match="body 'femur_r' is not in model"):
+        eng.inverse_dynamics(eng.neutral(), np.zeros(57), np.zeros(57),
+                             external=[ExternalWrench("femur_r", np.ones(3))])
+    with pytest.raises(ShapeError, match=r"Q must have shape \(N, 75\)"):
+        eng.inverse_dynamics_batch(np.zeros((3, 57)), np.zeros((3, 57)), np.zeros((3, 57)))
