@@ -61,8 +61,74 @@ def bench(
     mod.run(json_path=json_path, quiet=quiet)
 
 
+@app.command()
+def run(
+    setup: Path = typer.Argument(..., help="Set-up file (TOML); `biodyn print-config` prints a commented template."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (default: <setup name>_results beside it)."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress output."),
+):
+    """Run the pipeline: read → filter → IK → inverse dynamics (3 methods) → tracking → results.json + report.html."""
+    from biodyn.config import load_config
+    from biodyn.pipeline import run_pipeline
+
+    cfg = load_config(setup)
+    target = out if out is not None else setup.resolve().parent / f"{setup.stem}_results"
+    res = run_pipeline(cfg, out=target, quiet=quiet)
+    if not quiet:
+        typer.echo(f"{res.message}; results: {res.results_path}" + (f", report: {res.report_path}" if res.report_path
+                                                                      else ""))
+
+
+@app.command("print-config")
+def print_config(
+    setup: Optional[Path] = typer.Argument(None, help="Print this set-up with every default filled in (default: the template)."),
+):
+    """Print a commented set-up template (units and defaults stated); redirect it to a .toml file and edit."""
+    from biodyn.config import format_config, load_config
+
+    typer.echo(format_config(load_config(setup) if setup else None), nl=False)
+
+
+@app.command()
+def demo(
+    out: Path = typer.Option(Path("demo"), "--out", help="Output directory (created)."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress output."),
+):
+    """The whole pipeline on a synthetic trial biodyn generates itself; writes OUT/report.html and OUT/results.json."""
+    from biodyn.demo import run_demo
+
+    res = run_demo(out=out, quiet=quiet)
+    if not quiet:
+        typer.echo(f"{res.message}; open {res.report_path}")
+
+
+@app.command()
+def batch(
+    setup: Path = typer.Argument(..., help="Set-up file (TOML) applied to every trial."),
+    trials: List[Path] = typer.Argument(..., help="Marker files (.trc with <stem>.mot forces beside it, or .c3d)."),
+    out: Path = typer.Option(Path("batch_results"), "--out", help="Output directory: one folder per trial + summary."),
+    workers: int = typer.Option(2, "--workers", help="Worker processes of the local Dask cluster."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Address of an existing Dask scheduler."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress output."),
+):
+    """Run many trials through one set-up on Dask distributed; writes OUT/summary.csv and OUT/summary.json."""
+    from biodyn.batch import run_batch
+
+    res = run_batch(setup, [str(t) for t in trials], out=out, workers=workers, scheduler=scheduler, quiet=quiet)
+    if not quiet:
+        typer.echo(f"{res.message}; summary: {res.summary_csv}")
+    if not res.success:
+        sys.exit(1)
+
+
 def main(argv: List[str] | None = None) -> None:
     """Entry point; biodyn errors are printed as one clear line (exit code 2), not a traceback."""
+    import warnings
+
+    def _show(message, category, filename, lineno, file=None, line=None):
+        print(f"biodyn: warning: {category.__name__}: {message}", file=sys.stderr)
+
+    warnings.showwarning = _show
     try:
         app(args=argv, standalone_mode=False)
     except BiodynError as exc:

@@ -49,7 +49,7 @@ def _f(default, doc: str, unit: str = "", choices: tuple = ()):
 class TrialConfig:
     """Where the measured trial is and how to read it."""
 
-    markers: str = _f("", "marker file (.c3d or .trc), relative to the set-up file; empty = the built-in synthetic trial")
+    markers: str = _f("", "marker file (.c3d or .trc), relative to the set-up file (required)")
     forces: str = _f("", "force-plate file (.c3d or .mot); empty = the plates of the marker file when it is a C3D")
     length_unit: str = _f("auto", "unit of marker coordinates in the file; 'auto' guesses from the values and warns",
                           choices=("auto", "m", "cm", "mm"))
@@ -57,6 +57,7 @@ class TrialConfig:
                          "else guesses and warns", choices=("auto", "rad", "deg"))
     max_gap_frames: int = _f(10, "longest marker gap (run of NaN frames) filled by cubic interpolation; longer gaps are "
                              "an error", "frames")
+    truth: str = _f("", "optional .mot of known true coordinates and joint moments (synthetic trials), for validation")
     time_start_s: float = _f(-math.inf, "first time analysed (-inf = start of the file)", "s")
     time_end_s: float = _f(math.inf, "last time analysed (inf = end of the file)", "s")
 
@@ -75,10 +76,10 @@ class ModelConfig:
     """Which multibody model the trial is analysed with."""
 
     kind: str = _f("planar", "model: 'planar' = the sagittal n-link model of Cahouët et al. (2002) with the feet on "
-                   "one plate", choices=("planar",))
-    n_links: int = _f(3, "number of links above the feet of the planar model (3 = legs, trunk, arms)")
+                   "one plate (feet, legs, head-arms-trunk, arms; joints ankle, hip, shoulder)", choices=("planar",))
     marker_names: list = _f(["ankle", "hip", "shoulder", "wrist"],
-                            "names of the joint-centre markers in the file, from the ankle upward (n_links + 1 names)")
+                            "names of the joint-centre markers in the file, from the ankle upward (ankle, hip, shoulder, "
+                            "wrist for the planar model)")
 
 
 @dataclass(frozen=True)
@@ -97,9 +98,12 @@ class InverseDynamicsConfig:
     methods: list = _f(list(ID_METHODS), "methods to run", choices=ID_METHODS)
     force_rows: list = _f(["fx", "fy", "mz"], "plate rows the optimal method uses (it runs on any subset)",
                           choices=("fx", "fy", "mz"))
-    marker_uncertainty_m: float = _f(0.0008, "marker-coordinate resolution E (ISO-GUM: standard uncertainty E/(2√3))", "m")
-    force_uncertainty_n: list = _f([1.0, 3.0], "force resolution E_fx, E_fy (Cahouët 2002: 1 N, 3 N)", "N")
-    moment_uncertainty_nm: float = _f(3.0, "moment resolution E_Mz (Cahouët 2002: 3 N·m)", "N·m")
+    angle_resolution_deg: float = _f(1.0, "joint-angle resolution E_θ for the optimal method's ISO-GUM weights "
+                                     "(Cahouët 2002: 1°); must be > 0", "deg")
+    marker_resolution_m: float = _f(0.0008, "marker-coordinate resolution E (Cahouët 2002: 1/2500 of the field of "
+                                    "view); drives the Monte-Carlo bands", "m")
+    force_resolution_n: list = _f([1.0, 3.0], "force resolution E_fx, E_fy (Cahouët 2002: 1 N, 3 N)", "N")
+    moment_resolution_nm: float = _f(3.0, "moment resolution E_Mz (Cahouët 2002: 3 N·m)", "N·m")
     band_draws: int = _f(16, "Monte-Carlo re-runs of filter → IK → ID for the uncertainty bands (0 = no bands)")
     seed: int = _f(20021, "seed of the Monte-Carlo draws (same seed, same results)")
 
@@ -248,17 +252,21 @@ def parse_config(data: dict, /, *, base_dir: str | Path = ".", source: str = "se
 
 def _check_consistency(cfg: PipelineConfig, source: str) -> None:
     m = cfg.model
-    if m.n_links < 1:
-        raise ConfigError(f"{source}: model.n_links must be >= 1, found {m.n_links}")
-    if len(m.marker_names) != m.n_links + 1:
-        raise ConfigError(f"{source}: model.marker_names must list n_links + 1 = {m.n_links + 1} joint-centre markers "
-                          f"(ankle upward), found {len(m.marker_names)}: {m.marker_names}")
+    if m.kind == "planar" and len(m.marker_names) != 4:
+        raise ConfigError(f"{source}: model.marker_names must list the 4 joint-centre markers of the planar model "
+                          f"(ankle, hip, shoulder, wrist), found {len(m.marker_names)}: {m.marker_names}")
+    if len(set(m.marker_names)) != len(m.marker_names):
+        raise ConfigError(f"{source}: model.marker_names has duplicates: {m.marker_names}")
     for key in ("mass_kg", "height_m"):
         if not getattr(cfg.subject, key) > 0:
             raise ConfigError(f"{source}: subject.{key} must be > 0, found {getattr(cfg.subject, key)!r}")
-    if len(cfg.inverse_dynamics.force_uncertainty_n) != 2:
-        raise ConfigError(f"{source}: inverse_dynamics.force_uncertainty_n must be [E_fx, E_fy], found "
-                          f"{cfg.inverse_dynamics.force_uncertainty_n}")
+    idc = cfg.inverse_dynamics
+    if len(idc.force_resolution_n) != 2:
+        raise ConfigError(f"{source}: inverse_dynamics.force_resolution_n must be [E_fx, E_fy], found "
+                          f"{idc.force_resolution_n}")
+    for key in ("marker_resolution_m", "moment_resolution_nm", "angle_resolution_deg"):
+        if getattr(idc, key) < 0:
+            raise ConfigError(f"{source}: inverse_dynamics.{key} must be >= 0, found {getattr(idc, key)!r}")
     if not cfg.tracking.dt_s > 0:
         raise ConfigError(f"{source}: tracking.dt_s must be > 0 s, found {cfg.tracking.dt_s!r}")
     if cfg.trial.max_gap_frames < 0:

@@ -54,8 +54,26 @@ th{background:#eee}img{max-width:100%;border:1px solid #ddd}figure{margin:1em 0}
 .pass{color:#060;font-weight:bold}.fail{color:#a00;font-weight:bold}"""
 
 
+#: Inline check run by the browser once the page has loaded: every ``<img>`` must have decoded (naturalWidth > 0).
+#: It sets ``data-figures="ok"`` (or ``"failed"``) and ``data-figures-count`` on ``<body>`` — what the headless-
+#: browser test reads from ``chromium --dump-dom``.
+_RENDER_CHECK = """<script>
+window.addEventListener("load", function () {
+  var imgs = Array.prototype.slice.call(document.images);
+  var bad = imgs.filter(function (im) { return !(im.complete && im.naturalWidth > 0); });
+  document.body.setAttribute("data-figures", bad.length === 0 ? "ok" : "failed");
+  document.body.setAttribute("data-figures-count", String(imgs.length));
+  document.body.setAttribute("data-figures-failed", String(bad.length));
+});
+</script>"""
+
+
 def write_report(path, /, *, title: str, sections: Sequence[Section], intro_html: str = "") -> Path:
-    """Write one self-contained HTML file (figures embedded) and return its path."""
+    """Write one self-contained HTML file (figures embedded) and return its path.
+
+    The page carries a small inline script that, on load, marks ``<body data-figures="ok">`` when every figure
+    decoded (``"failed"`` otherwise) — a browser-level check that the report renders.
+    """
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -71,6 +89,7 @@ def write_report(path, /, *, title: str, sections: Sequence[Section], intro_html
             uri = fig if isinstance(fig, str) else figure_to_data_uri(fig)
             parts.append(f'<figure><img class="figure" alt="{html.escape(cap or s.heading)}" src="{uri}">'
                          f"<figcaption>{html.escape(cap)}</figcaption></figure>")
+    parts.append(_RENDER_CHECK)
     parts.append("</body></html>")
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)

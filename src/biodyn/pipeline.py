@@ -1,0 +1,633 @@
+"""The biodyn pipeline: read → check → filter → IK → inverse dynamics (three methods) → tracking → report.
+
+``biodyn run SETUP.toml`` calls :func:`run_pipeline` on :func:`biodyn.config.load_config` of the file. Every stage
+is a plain function of the previous stage's output, so scripts can run any prefix of the chain:
+
+1. :func:`read_trial` — markers (TRC or C3D) and force plates (MOT or the C3D's plates) through :mod:`biodyn.io`
+   (units from the file or the set-up's explicit flags; truncated/corrupt files raise
+   :class:`~biodyn.errors.InputFileError` naming file and line/byte).
+2. :func:`prepare_trial` — time window, marker names the model needs (:class:`~biodyn.errors.UnknownMarkerError`),
+   NaN gaps (filled up to ``trial.max_gap_frames`` with a :class:`~biodyn.errors.GapFilledWarning`, longer ones a
+   :class:`~biodyn.errors.DataGapError` naming marker and frames), zero-lag low-pass filters, force plates
+   resampled onto the marker time base (:class:`~biodyn.errors.ResampledWarning`), missing plate channels noted.
+3. the model back end (:mod:`biodyn.pipeline_planar` for ``model.kind = "planar"``) — inverse kinematics,
+   inverse dynamics by each method, forward-dynamics tracking with each drive.
+4. :func:`compute_uncertainty_bands` — Monte-Carlo re-runs of stages 2–3 with the raw measurements perturbed by
+   their stated uncertainties.
+5. :func:`write_outputs` — ``results.json`` (always, deterministic: same input, same bytes) and ``report.html``.
+
+Warnings raised by any stage are shown to the user *and* listed under ``notes`` in results.json and the report.
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, Sequence
+
+import numpy as np
+
+from biodyn._version import __version__
+from biodyn.config import PipelineConfig, config_to_dict
+from biodyn.errors import (BiodynError, ConfigError, DataGapError, InputFileError, MissingChannelError,
+                           ResampledWarning, TimeAxisError, UnknownMarkerError)
+from biodyn.results import Result, write_json
+from biodyn.timeseries import TimeSeries
+
+__all__ = [
+    "PLATE_ROWS",
+    "PreparedTrial",
+    "MethodResult",
+    "TrackingRun",
+    "PipelineResult",
+    "ModelBackend",
+    "get_backend",
+    "align_angles",
+    "read_trial",
+    "prepare_trial",
+    "compute_uncertainty_bands",
+    "run_pipeline",
+    "write_outputs",
+]
+
+#: The planar ground-reaction rows of Cahouët et al. (2002): φ0 = (f_x0 [N], f_y0 [N], M_z0 [N·m]) at the lab origin.
+PLATE_ROWS = ("fx", "fy", "mz")
+_ROW_UNITS = {"fx": "N", "fy": "N", "mz": "N·m"}
+_BACKENDS = {"planar": "biodyn.pipeline_planar"}
+
+
+@dataclass(frozen=True)
+class RawTrial:
+    """What the files hold, converted to SI: markers at their rate, the plate rows at theirs.
+
+    Attributes
+    ----------
+    markers : TimeSeries
+        ``(N, n_markers, 3)`` [m], lab frame, NaN where missing.
+    plate : TimeSeries or None
+        ``(N_p, 3)`` rows :data:`PLATE_ROWS` summed over plates, moment about the lab origin; a column of NaN
+        is a channel the file does not have.
+    missing_rows : dict
+        Plate row -> what is missing in the file for it (``{"mz": "ground_torque_z"}``).
+    source : str
+        File names, for messages and the report.
+    truth : dict
+        Known true values for a synthetic trial (``q`` (N, n) [rad], ``moments`` (N, n) [N·m]); empty otherwise.
+    """
+
+    markers: TimeSeries
+    plate: TimeSeries | None
+    missing_rows: dict = field(default_factory=dict)
+    source: str = ""
+    truth: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class PreparedTrial:
+    """Checked, gap-filled, filtered trial on the marker time base (what every back end consumes).
+
+    Attributes
+    ----------
+    time : (N,) ndarray [s]
+    markers : TimeSeries
+        Filtered ``(N, n_markers, 3)`` [m], only the markers the model uses, in the model's order.
+    plate : (N, 3) ndarray
+        Filtered rows :data:`PLATE_ROWS` resampled at ``time``; NaN columns for missing channels.
+    available_rows : tuple of str
+        Plate rows present in the file.
+    missing_rows : dict
+        Row -> what is missing in the file.
+    fs_hz : float
+        Marker sampling rate [Hz].
+    notes : list of str
+        What the preparation changed (gaps filled, resampling, units guessed).
+    truth : dict
+        Known truth of a synthetic trial at ``time`` (``q`` (N, n) [rad], ``moments`` (N, n) [N·m]); else empty.
+    """
+
+    time: np.ndarray
+    markers: TimeSeries
+    plate: np.ndarray
+    available_rows: tuple
+    missing_rows: dict
+    fs_hz: float
+    notes: list = field(default_factory=list)
+    truth: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class MethodResult(Result):
+    """One inverse-dynamics method on one trial.
+
+    Attributes
+    ----------
+    moments : (N, nj) ndarray
+        Net joint moments [N·m] (``applied_to`` the distal segment of each joint, about z, lab frame).
+    ground_reaction : (N, 3) ndarray
+        Ground reaction φ0 predicted by the method (fx, fy [N], mz [N·m] about the lab origin); NaN when the
+        method takes the plate as input.
+    residual_force : (N, 2) ndarray
+        Force no joint supplies [N] (predicted − measured ground reaction, or the top-segment residual).
+    residual_moment : (N, 1) ndarray
+        Moment no joint supplies [N·m].
+    accelerations : (N, n) ndarray
+        Joint angular accelerations the method used [rad/s²].
+    """
+
+    moments: np.ndarray | None = None
+    ground_reaction: np.ndarray | None = None
+    residual_force: np.ndarray | None = None
+    residual_moment: np.ndarray | None = None
+    accelerations: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class TrackingRun(Result):
+    """One forward-dynamics tracking run.
+
+    Attributes
+    ----------
+    drive : str
+    time : (M,) ndarray [s]
+        Simulated instants (shorter than the trial when the run diverged).
+    error : (M, n) ndarray
+        Simulated − reference coordinates [rad].
+    completed : bool
+    diverged_at_s : float or None
+    """
+
+    drive: str = ""
+    time: np.ndarray | None = None
+    error: np.ndarray | None = None
+    completed: bool = False
+    diverged_at_s: float | None = None
+
+
+class ModelBackend(Protocol):
+    """What the pipeline needs from a model (one implementation per ``model.kind``)."""
+
+    coordinate_names: tuple
+    joint_names: tuple
+    marker_names: tuple
+
+    def inverse_kinematics(self, trial: PreparedTrial, /, *, quiet: bool = True) -> tuple[np.ndarray, dict]:
+        """Coordinates (N, n) [rad] and diagnostics (marker RMS error ...)."""
+
+    def inverse_dynamics(self, trial: PreparedTrial, q: np.ndarray, /, *, method: str) -> MethodResult:
+        """Joint moments by ``method`` (one of ``top_down``, ``bottom_up``, ``optimal``)."""
+
+    def track(self, trial: PreparedTrial, q: np.ndarray, /, *, drive: str) -> TrackingRun:
+        """Forward-dynamics tracking of ``q`` with the ``drive`` (reference actuation: the model's inverse dynamics
+        along a B-spline of ``q``)."""
+
+
+def get_backend(cfg: PipelineConfig, /) -> ModelBackend:
+    """The model back end of ``cfg.model.kind``, built for ``cfg.subject``."""
+    try:
+        module = importlib.import_module(_BACKENDS[cfg.model.kind])
+    except KeyError:
+        raise ConfigError(f"model.kind = {cfg.model.kind!r} has no pipeline back end; available: "
+                          f"{', '.join(sorted(_BACKENDS))}") from None
+    return module.build_backend(cfg)
+
+
+# ------------------------------------------------------------------------------------------------ reading
+def _plate_rows_from_table(table: TimeSeries, /, *, source: str) -> tuple[TimeSeries, dict]:
+    """Sum the OpenSim GRF columns (``[prefix]ground_force_v{x,y}``, ``_p{x,y}``, ``ground_torque_z``) of all
+    plates into φ0 about the lab origin."""
+    labels = table.labels
+    prefixes = sorted({s[: -len("ground_force_vx")] for s in labels if s.endswith("ground_force_vx")}
+                      | {s[: -len("ground_force_vy")] for s in labels if s.endswith("ground_force_vy")})
+    if not prefixes:
+        raise MissingChannelError(
+            f"{source}: no ground-reaction columns; expected OpenSim GRF labels such as ground_force_vx, "
+            f"ground_force_vy, ground_force_px, ground_force_py, ground_torque_z (found: {', '.join(labels[:12])}"
+            f"{' ...' if len(labels) > 12 else ''})")
+    n = table.n_samples
+    out = np.zeros((n, 3))
+    missing: dict = {}
+
+    def col(name):
+        return table.get(name) if name in labels else None
+
+    for p in prefixes:
+        fx, fy = col(p + "ground_force_vx"), col(p + "ground_force_vy")
+        px, py, tz = col(p + "ground_force_px"), col(p + "ground_force_py"), col(p + "ground_torque_z")
+        for row, need in (("fx", [("ground_force_vx", fx)]), ("fy", [("ground_force_vy", fy)]),
+                          ("mz", [("ground_force_vx", fx), ("ground_force_vy", fy), ("ground_force_px", px),
+                                  ("ground_force_py", py), ("ground_torque_z", tz)])):
+            absent = [p + name for name, c in need if c is None]
+            if absent:
+                missing.setdefault(row, []).extend(absent)
+        if fx is not None:
+            out[:, 0] += fx
+        if fy is not None:
+            out[:, 1] += fy
+        if "mz" not in missing:
+            out[:, 2] += tz + px * fy - py * fx
+    for row, absent in missing.items():
+        out[:, PLATE_ROWS.index(row)] = np.nan
+    plate = TimeSeries(table.time, out, labels=PLATE_ROWS, unit=tuple(_ROW_UNITS[r] for r in PLATE_ROWS),
+                       meta={"source": source})
+    return plate, {r: ", ".join(v) for r, v in missing.items()}
+
+
+def _plate_rows_from_force_plates(plates: Sequence, /, *, source: str) -> TimeSeries:
+    """φ0 = Σ plates (fx, fy, mz about the lab origin) from :class:`~biodyn.trial.ForcePlate` objects."""
+    t = np.asarray(plates[0].time, dtype=float)
+    out = np.zeros((t.size, 3))
+    for fp in plates:
+        f, m, o = np.asarray(fp.force), np.asarray(fp.moment), np.asarray(fp.origin, dtype=float)
+        out[:, 0] += f[:, 0]
+        out[:, 1] += f[:, 1]
+        out[:, 2] += m[:, 2] + o[0] * f[:, 1] - o[1] * f[:, 0]
+    return TimeSeries(t, out, labels=PLATE_ROWS, unit=tuple(_ROW_UNITS[r] for r in PLATE_ROWS),
+                      meta={"source": source})
+
+
+def read_trial(cfg: PipelineConfig, /) -> RawTrial:
+    """Stage 1: read the marker and force files named in ``cfg.trial`` (SI, lab frame).
+
+    An empty ``trial.markers`` reads the built-in synthetic trial of the model back end (what ``biodyn demo``
+    analyses). Units: ``trial.length_unit`` / ``trial.angle_unit`` are passed to the readers as explicit units
+    (``"auto"`` lets them use the file's declaration or guess, with a warning saying how to silence it).
+
+    Raises
+    ------
+    InputFileError
+        Truncated or corrupt file, naming the file and the position.
+    TimeAxisError
+        Non-increasing or duplicated time, naming the file, row and values.
+    MissingChannelError
+        A force file without any ground-reaction column.
+    """
+    t = cfg.trial
+    if not t.markers:
+        raise ConfigError("trial.markers is empty: name the marker file (.trc or .c3d) in the set-up "
+                          "(`biodyn demo --out DIR` writes a complete example set-up and trial)")
+    path = cfg.resolve(t.markers)
+    units = None if t.length_unit == "auto" else t.length_unit
+    suffix = path.suffix.lower()
+    plates = None
+    missing: dict = {}
+    if suffix == ".trc":
+        from biodyn.io.opensim_files import read_trc
+
+        markers = read_trc(path, units=units)
+    elif suffix == ".c3d":
+        from biodyn.io import c3d
+
+        trial = c3d.read_c3d(path, units=units)
+        markers = trial.markers
+        if trial.force_plates and not t.forces:
+            plates = _plate_rows_from_force_plates(trial.force_plates, source=str(path))
+    else:
+        raise InputFileError(path, f"unknown marker file type {suffix or '(none)'!r}; expected .trc or .c3d",
+                             position="file name")
+    if t.forces:
+        fpath = cfg.resolve(t.forces)
+        fs = fpath.suffix.lower()
+        if fs in (".mot", ".sto"):
+            from biodyn.io.opensim_files import read_mot
+
+            angle = None if t.angle_unit == "auto" else t.angle_unit
+            plates, missing = _plate_rows_from_table(read_mot(fpath, rotational=(), angle_unit=angle),
+                                                     source=str(fpath))
+        elif fs == ".c3d":
+            from biodyn.io import c3d
+
+            ftrial = c3d.read_c3d(fpath, units=units)
+            if not ftrial.force_plates:
+                raise MissingChannelError(f"{fpath}: the C3D has no force platform (FORCE_PLATFORM:USED = 0)")
+            plates = _plate_rows_from_force_plates(ftrial.force_plates, source=str(fpath))
+        else:
+            raise InputFileError(fpath, f"unknown force file type {fs or '(none)'!r}; expected .mot, .sto or .c3d",
+                                 position="file name")
+    source = path.name + (f" + {Path(t.forces).name}" if t.forces else "")
+    truth = _read_truth(cfg.resolve(t.truth)) if t.truth else {}
+    return RawTrial(markers=markers, plate=plates, missing_rows=missing, source=source, truth=truth)
+
+
+def _read_truth(path: Path, /) -> dict:
+    """Known true coordinates (columns ``q_<name>`` [rad]) and moments (``<name>_moment`` [N·m]) of a synthetic trial."""
+    from biodyn.io.opensim_files import read_mot
+
+    table = read_mot(path)  # q_* columns are rotational by their names, *_moment columns are not
+    q = [s for s in table.labels if s.startswith("q_")]
+    m = [s for s in table.labels if s.endswith("_moment")]
+    return {"time": table.time, "q_labels": tuple(s[2:] for s in q), "q": table.select(q).values if q else None,
+            "moment_labels": tuple(s[: -len("_moment")] for s in m), "moments": table.select(m).values if m else None}
+
+
+# ------------------------------------------------------------------------------------------------ preparation
+def _check_marker_names(markers: TimeSeries, expected: Sequence[str], /, *, source: str) -> None:
+    absent = [m for m in expected if m not in markers.labels]
+    if absent:
+        unknown = [m for m in markers.labels if m not in expected]
+        raise UnknownMarkerError(
+            f"{source}: the model needs marker(s) {', '.join(absent)} which the file does not have. "
+            f"Markers in the file the model does not know: {', '.join(unknown) or '(none)'}. "
+            f"Expected names (model.marker_names): {', '.join(expected)}. "
+            "Rename the markers in the file or list the file's names in model.marker_names (ankle upward).")
+
+
+def _fill_gaps(markers: TimeSeries, /, *, max_gap_frames: int, source: str) -> TimeSeries:
+    from biodyn.signal.gaps import fill_gaps
+
+    return fill_gaps(markers, max_gap_frames=max_gap_frames, source=source)
+
+
+def _resample_plate(plate: TimeSeries, time: np.ndarray, /, *, source: str, notes: list) -> np.ndarray:
+    """The (filtered) plate rows at the marker instants ``time`` by cubic interpolation."""
+    from scipy.interpolate import make_interp_spline
+
+    same = plate.n_samples == time.size and np.allclose(plate.time, time, rtol=0, atol=1e-9)
+    if same:
+        return plate.values.copy()
+    lo, hi = plate.time[0], plate.time[-1]
+    tol = 0.5 / plate.rate_hz
+    if time[0] < lo - tol or time[-1] > hi + tol:
+        raise TimeAxisError(
+            f"{source}: the force-plate time [{lo:g}, {hi:g}] s does not cover the marker time [{time[0]:g}, "
+            f"{time[-1]:g}] s; crop the trial with trial.time_start_s / trial.time_end_s")
+    out = np.full((time.size, plate.values.shape[1]), np.nan)
+    tt = np.clip(time, lo, hi)
+    for j in range(out.shape[1]):
+        col = plate.values[:, j]
+        if np.isfinite(col).all():
+            out[:, j] = make_interp_spline(plate.time, col, k=3)(tt)
+    msg = (f"{source}: force plate at {plate.rate_hz:.6g} Hz resampled to the marker rate "
+           f"{(time.size - 1) / (time[-1] - time[0]):.6g} Hz (cubic spline of the filtered signals)")
+    notes.append(msg)
+    warnings.warn(msg, ResampledWarning, stacklevel=3)
+    return out
+
+
+def prepare_trial(raw: RawTrial, cfg: PipelineConfig, /, *, marker_names: Sequence[str]) -> PreparedTrial:
+    """Stage 2: check the trial against the model and bring it onto one filtered time base.
+
+    Parameters
+    ----------
+    raw : RawTrial
+        From :func:`read_trial`.
+    cfg : PipelineConfig
+    marker_names : sequence of str, keyword-only
+        Markers the model needs, in its order.
+
+    Returns
+    -------
+    PreparedTrial
+
+    Raises
+    ------
+    UnknownMarkerError
+        The file lacks markers the model needs (names the unknown and the expected markers).
+    DataGapError
+        A marker gap longer than ``trial.max_gap_frames`` (names marker and frames).
+    TimeAxisError
+        An empty time window, or plates that do not cover the marker time.
+    """
+    notes: list = []
+    src = raw.source or "trial"
+    markers = raw.markers
+    _check_marker_names(markers, marker_names, source=src)
+    markers = markers.select(list(marker_names))
+    t0, t1 = cfg.trial.time_start_s, cfg.trial.time_end_s
+    if np.isfinite(t0) or np.isfinite(t1):
+        markers = markers.slice_time(t0, t1)
+        if markers.n_samples < 2:
+            raise TimeAxisError(f"{src}: the window trial.time_start_s={t0:g} s .. trial.time_end_s={t1:g} s holds "
+                                f"{markers.n_samples} marker frame(s); the file spans [{raw.markers.time[0]:g}, "
+                                f"{raw.markers.time[-1]:g}] s")
+    if np.isnan(markers.values).any():
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            markers = _fill_gaps(markers, max_gap_frames=cfg.trial.max_gap_frames, source=src)
+        for w in caught:
+            notes.append(str(w.message))
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    from biodyn.signal.filters import filter_butterworth
+
+    fs = markers.rate_hz
+    filt = cfg.filter
+    markers_f = filter_butterworth(markers, cutoff_hz=filt.marker_cutoff_hz, order=filt.order)
+    time = markers.time
+    plate = np.full((time.size, 3), np.nan)
+    available: tuple = ()
+    missing = dict(raw.missing_rows)
+    if raw.plate is None:
+        missing.update({r: "no force file" for r in PLATE_ROWS})
+    else:
+        pv = raw.plate.values
+        ok = [j for j in range(3) if np.isfinite(pv[:, j]).all()]
+        for j in range(3):
+            if j not in ok and PLATE_ROWS[j] not in missing:
+                bad = np.flatnonzero(~np.isfinite(pv[:, j]))
+                missing[PLATE_ROWS[j]] = f"non-finite samples at plate rows {bad[:5].tolist()}"
+        pf = pv.copy()
+        if ok:
+            pf[:, ok] = filter_butterworth(pv[:, ok], cutoff_hz=filt.force_cutoff_hz, order=filt.order,
+                                           fs_hz=raw.plate.rate_hz)
+        plate = _resample_plate(raw.plate.with_values(pf), time, source=src, notes=notes)
+        available = tuple(PLATE_ROWS[j] for j in ok)
+    for row, what in missing.items():
+        notes.append(f"{src}: plate row {row} unavailable ({what})")
+    return PreparedTrial(time=time, markers=markers_f, plate=plate, available_rows=available, missing_rows=missing,
+                         fs_hz=fs, notes=notes, truth=_align_truth(raw.truth, time))
+
+
+def align_angles(q, reference, /) -> np.ndarray:
+    """``q`` moved by whole turns (2π k per column) to lie closest to ``reference`` on average [rad].
+
+    Joint angles from markers are defined modulo 2π; comparing them with another source needs the same branch.
+    """
+    q, reference = np.asarray(q, dtype=float), np.asarray(reference, dtype=float)
+    k = np.round(np.mean(reference - q, axis=0) / (2 * np.pi))
+    return q + 2 * np.pi * k
+
+
+def _align_truth(truth: dict, time: np.ndarray, /) -> dict:
+    """The truth columns at the instants ``time`` (cubic spline; the truth file spans the trial)."""
+    if not truth:
+        return {}
+    from scipy.interpolate import make_interp_spline
+
+    out = {}
+    for key in ("q", "moments"):
+        v = truth.get(key)
+        if v is not None:
+            out[key] = make_interp_spline(truth["time"], v, k=3, axis=0)(time)
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ uncertainty
+def _perturbed(raw: RawTrial, cfg: PipelineConfig, rng: np.random.Generator) -> RawTrial:
+    """``raw`` with every measurement moved by a uniform error of the sensor resolution E (σ = E/(2√3), ISO GUM)."""
+    idc = cfg.inverse_dynamics
+    e = idc.marker_resolution_m
+    mk = raw.markers
+    markers = mk.with_values(mk.values + rng.uniform(-e / 2, e / 2, size=mk.values.shape))
+    plate = raw.plate
+    if plate is not None:
+        res = np.array([*idc.force_resolution_n, idc.moment_resolution_nm])
+        plate = plate.with_values(plate.values + rng.uniform(-0.5, 0.5, size=plate.values.shape) * res)
+    return dataclasses.replace(raw, markers=markers, plate=plate)
+
+
+def compute_uncertainty_bands(raw: RawTrial, cfg: PipelineConfig, backend: ModelBackend, /, *,
+                              methods: Sequence[str], quiet: bool = True) -> dict:
+    """Standard uncertainty of each method's joint moments by Monte Carlo over the measurement errors.
+
+    Each of ``cfg.inverse_dynamics.band_draws`` draws adds to every raw marker coordinate and plate sample an
+    independent error uniform on ``[-E/2, E/2]`` (E = the set-up's resolutions; standard uncertainty E/(2√3), the
+    ISO-GUM model of Cahouët et al. 2002, eq. 7) and re-runs preparation (filters), IK and inverse dynamics.
+    The band is the sample standard deviation over the draws, per frame and joint.
+
+    Returns
+    -------
+    dict
+        Method -> (N, nj) ndarray of standard uncertainties [N·m] (methods that failed are left out).
+    """
+    from biodyn.progress import progress_bar
+
+    draws = cfg.inverse_dynamics.band_draws
+    if draws < 2:
+        return {}
+    rng = np.random.default_rng(cfg.inverse_dynamics.seed)
+    samples: dict = {m: [] for m in methods}
+    for _ in progress_bar(range(draws), description="uncertainty bands", quiet=quiet):
+        raw_k = _perturbed(raw, cfg, rng)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            prep = prepare_trial(raw_k, cfg, marker_names=backend.marker_names)
+            q, _ = backend.inverse_kinematics(prep)
+            for m in methods:
+                try:
+                    samples[m].append(backend.inverse_dynamics(prep, q, method=m).moments)
+                except BiodynError:
+                    samples[m] = None
+    return {m: np.std(np.stack(s), axis=0, ddof=1) for m, s in samples.items() if s}
+
+
+# ------------------------------------------------------------------------------------------------ the run
+@dataclass(frozen=True)
+class PipelineResult(Result):
+    """Outcome of :func:`run_pipeline`.
+
+    Attributes
+    ----------
+    results : dict
+        What ``results.json`` holds.
+    summary : dict
+        One row of a batch summary (scalars only).
+    results_path, report_path : Path or None
+    """
+
+    results: dict = field(default_factory=dict)
+    summary: dict = field(default_factory=dict)
+    results_path: Path | None = None
+    report_path: Path | None = None
+
+
+def _record(notes: list, caught) -> None:
+    for w in caught:
+        text = f"{w.category.__name__}: {w.message}"
+        if text not in notes:
+            notes.append(text)
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+
+def _failed(exc: BiodynError) -> MethodResult:
+    return MethodResult(success=False, message=f"{type(exc).__name__}: {exc}",
+                        diagnostics={"error_type": type(exc).__name__})
+
+
+def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> PipelineResult:
+    """Run every stage on the trial of ``cfg`` and write ``OUT/results.json`` (and ``OUT/report.html``).
+
+    Parameters
+    ----------
+    cfg : PipelineConfig
+        The set-up (:func:`biodyn.config.load_config`).
+    out : str or Path, keyword-only
+        Output directory (created).
+    quiet : bool, keyword-only
+        No progress output.
+
+    Returns
+    -------
+    PipelineResult
+
+    Raises
+    ------
+    BiodynError
+        Bad input found by reading or preparation (see :func:`read_trial`, :func:`prepare_trial`). A method that
+        cannot run on this trial (e.g. bottom-up without a moment channel, a rank-deficient least-squares system)
+        does not stop the pipeline: its entry in results.json says ``success: false`` with the error.
+    """
+    from biodyn.progress import progress_bar, status
+
+    out = Path(out)
+    notes: list = []
+    backend = get_backend(cfg)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        raw = read_trial(cfg)
+        prepared = prepare_trial(raw, cfg, marker_names=backend.marker_names)
+    _record(notes, caught)
+    for n in prepared.notes:
+        if not any(n in x for x in notes):
+            notes.append(n)
+    status(f"read {raw.source or 'synthetic trial'}: {prepared.time.size} frames at {prepared.fs_hz:.6g} Hz, "
+           f"plate rows {', '.join(prepared.available_rows) or 'none'}", quiet=quiet)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        q, ik_diag = backend.inverse_kinematics(prepared, quiet=quiet)
+        methods: dict = {}
+        for m in progress_bar(cfg.inverse_dynamics.methods, description="inverse dynamics", quiet=quiet):
+            try:
+                methods[m] = backend.inverse_dynamics(prepared, q, method=m)
+            except (MissingChannelError, DataGapError, BiodynError) as exc:
+                methods[m] = _failed(exc)
+                warnings.warn(f"inverse dynamics, method {m!r} did not run: {exc}", stacklevel=2)
+    _record(notes, caught)
+    ok = [m for m, r in methods.items() if r.success]
+    sigma = compute_uncertainty_bands(raw, cfg, backend, methods=ok, quiet=quiet) if ok else {}
+    runs: dict = {}
+    reference = "inverse dynamics of the simulation model along a quintic B-spline of the IK coordinates"
+    if cfg.tracking.enabled:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            for d in progress_bar(cfg.tracking.drives, description="tracking", quiet=quiet):
+                try:
+                    runs[d] = backend.track(prepared, q, drive=d)
+                except BiodynError as exc:
+                    runs[d] = TrackingRun(success=False, message=f"{type(exc).__name__}: {exc}", drive=d)
+        _record(notes, caught)
+    return write_outputs(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs, out=out, notes=notes,
+                         tracking_reference=reference, quiet=quiet)
+
+
+def write_outputs(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs, /, *, out: Path, notes: list,
+                  tracking_reference: str | None, quiet: bool = True) -> PipelineResult:
+    """Stage 5: ``results.json`` (always) and ``report.html`` (when ``report.enabled``)."""
+    from biodyn.progress import status
+    from biodyn.report.pipeline_report import build_results, write_pipeline_report
+
+    out.mkdir(parents=True, exist_ok=True)
+    results, summary = build_results(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs, notes=notes,
+                                     tracking_reference=tracking_reference, version=__version__,
+                                     config=config_to_dict(cfg))
+    results_path = out / "results.json"
+    write_json(results_path, results)
+    report_path = None
+    if cfg.report.enabled:
+        report_path = write_pipeline_report(out / "report.html", cfg, backend, raw, prepared, q, methods, sigma, runs,
+                                            results=results)
+    status(f"wrote {results_path}" + (f" and {report_path}" if report_path else ""), quiet=quiet)
+    failed = [m for m, r in methods.items() if not r.success]
+    msg = "all stages ran" if not failed else f"method(s) {', '.join(failed)} did not run (see results.json)"
+    return PipelineResult(success=not failed, message=msg, results=results, summary=summary,
+                          results_path=results_path, report_path=report_path)

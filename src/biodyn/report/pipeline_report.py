@@ -1,0 +1,238 @@
+"""results.json and report.html of the pipeline (:func:`biodyn.pipeline.run_pipeline`).
+
+``results.json`` is a pure function of the set-up and the input files: no wall times, no absolute paths, keys
+sorted, floats written by ``repr`` — the same input gives the same bytes.
+"""
+from __future__ import annotations
+
+import html
+from pathlib import Path
+
+import numpy as np
+
+from biodyn.report.checklist import grade_residuals
+
+__all__ = ["build_results", "write_pipeline_report", "relative_rms_pct"]
+
+_GRADE_ORDER = {"n/a": -1, "pass": 0, "marginal": 1, "fail": 2}
+
+
+def relative_rms_pct(s1, s2, /) -> float:
+    """Relative RMS error of eq. (10′) of Cahouët et al. (2002) [%]: RMS(s1 − s2) over the mean peak-to-peak.
+
+    References
+    ----------
+    Cahouët, V., Martin, L., Amarantini, D. (2002). J. Biomech. 35, 1507–1513. doi:10.1016/S0021-9290(02)00176-8
+    """
+    s1, s2 = np.asarray(s1, dtype=float), np.asarray(s2, dtype=float)
+    m = np.isfinite(s1) & np.isfinite(s2)
+    if not m.any():
+        return float("nan")
+    a, b = s1[m], s2[m]
+    ptp = 0.5 * (np.ptp(a) + np.ptp(b))
+    return float(np.sqrt(np.mean((a - b) ** 2)) / ptp * 100.0) if ptp > 0 else float("nan")
+
+
+def _rms(x, axis=0):
+    return np.sqrt(np.nanmean(np.asarray(x, dtype=float) ** 2, axis=axis))
+
+
+def _per(names, values):
+    return {n: float(v) for n, v in zip(names, values)}
+
+
+def _method_entry(name, r, backend, prepared, sigma, truth):
+    if not r.success:
+        return {"success": False, "error": r.message, "error_type": r.diagnostics.get("error_type", "")}
+    joints = backend.joint_names
+    e = {"success": True, "message": r.message, "diagnostics": r.diagnostics,
+         "peak_moment_Nm": _per(joints, np.nanmax(np.abs(r.moments), axis=0)),
+         "rms_moment_Nm": _per(joints, _rms(r.moments))}
+    rows = grade_residuals(r.residual_force, r.residual_moment, force_labels=("Fx", "Fy"), moment_labels=("Mz",))
+    e["residuals"] = rows
+    e["worst_residual_grade"] = max((x["grade"] for x in rows), key=_GRADE_ORDER.get, default="n/a")
+    if r.ground_reaction is not None and np.isfinite(r.ground_reaction).any():
+        e["grf_rel_rms_pct"] = {row: relative_rms_pct(r.ground_reaction[:, j], prepared.plate[:, j])
+                                for j, row in enumerate(("fx", "fy", "mz")) if row in prepared.available_rows}
+    if name in sigma:
+        e["mean_sigma_Nm"] = _per(joints, np.mean(sigma[name], axis=0))
+    if truth.get("moments") is not None:
+        e["moment_rms_vs_truth_Nm"] = _per(joints, _rms(r.moments - truth["moments"]))
+    return e
+
+
+def _tracking_entry(run, names):
+    if not run.success and run.error is None:
+        return {"success": False, "error": run.message, "completed": False}
+    err = np.asarray(run.error)
+    deg = np.degrees(err)
+    return {"success": run.success, "message": run.message, "completed": bool(run.completed),
+            "diverged_at_s": run.diverged_at_s, "n_steps": int(err.shape[0]),
+            "rms_error_deg": _per(names, _rms(deg)), "max_error_deg": _per(names, np.max(np.abs(deg), axis=0)),
+            "diagnostics": run.diagnostics}
+
+
+def build_results(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs, /, *, notes, tracking_reference,
+                  version, config) -> tuple[dict, dict]:
+    """The results.json document and the one-row batch summary.
+
+    Returns
+    -------
+    results : dict
+    summary : dict
+        Scalars: ``n_frames``, ``duration_s``, ``methods``, ``worst_residual_grade``, ``max_residual_force_N``,
+        ``max_residual_moment_Nm``, ``tracking_completed``.
+    """
+    t = prepared.time
+    coords = backend.coordinate_names
+    ik_deg = np.degrees(q)
+    results = {
+        "biodyn_version": version,
+        "config": {k: v for k, v in config.items()},
+        "trial": {"source": raw.source or "synthetic", "n_frames": int(t.size), "rate_hz": prepared.fs_hz,
+                  "duration_s": float(t[-1] - t[0]), "plate_rows_available": list(prepared.available_rows),
+                  "plate_rows_missing": dict(prepared.missing_rows), "truth_available": bool(prepared.truth)},
+        "notes": list(notes),
+        "inverse_kinematics": {"coordinates": list(coords), "unit": "rad", "diagnostics": ik_diag,
+                               "range_deg": {c: [float(ik_deg[:, j].min()), float(ik_deg[:, j].max())]
+                                             for j, c in enumerate(coords)}},
+        "inverse_dynamics": {m: _method_entry(m, r, backend, prepared, sigma, prepared.truth) for m, r in methods.items()},
+        "tracking": {"reference": tracking_reference,
+                     "drives": {d: _tracking_entry(run, coords) for d, run in runs.items()}},
+        "series": {"time_s": t, "q_rad": q,
+                   "moments_Nm": {m: r.moments for m, r in methods.items() if r.success},
+                   "sigma_Nm": sigma},
+    }
+    if prepared.truth.get("q") is not None:
+        from biodyn.pipeline import align_angles
+
+        dq = q - align_angles(prepared.truth["q"], q)
+        results["inverse_kinematics"]["rms_vs_truth_deg"] = _per(coords, _rms(np.degrees(dq)))
+    ok = {m: e for m, e in results["inverse_dynamics"].items() if e["success"]}
+    res_f = [x["value"] for e in ok.values() for x in e["residuals"] if x["quantity"] == "force" and
+             x["statistic"] == "peak"]
+    res_m = [x["value"] for e in ok.values() for x in e["residuals"] if x["quantity"] == "moment" and
+             x["statistic"] == "peak"]
+    summary = {"n_frames": int(t.size), "duration_s": float(t[-1] - t[0]), "methods": " ".join(ok),
+               "worst_residual_grade": max((e["worst_residual_grade"] for e in ok.values()), key=_GRADE_ORDER.get,
+                                           default="n/a"),
+               "max_residual_force_N": max(res_f, default=None), "max_residual_moment_Nm": max(res_m, default=None),
+               "tracking_completed": " ".join(f"{d}:{'yes' if e.get('completed') else 'no'}"
+                                              for d, e in results["tracking"]["drives"].items())}
+    results["summary"] = summary
+    return results, summary
+
+
+def _fmt(x):
+    if x is None:
+        return "—"
+    if isinstance(x, float):
+        return f"{x:.4g}"
+    return str(x)
+
+
+def _residual_table(results) -> str:
+    head = ("method", "component", "statistic", "value", "unit", "pass ≤", "fail >", "grade")
+    out = ["<table><tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>"]
+    for m, e in results["inverse_dynamics"].items():
+        if not e["success"]:
+            out.append(f"<tr><td>{html.escape(m)}</td><td colspan='7' class='fail'>{html.escape(e['error'])}</td></tr>")
+            continue
+        for x in e["residuals"]:
+            cls = {"pass": "pass", "fail": "fail"}.get(x["grade"], "")
+            cells = [m, x["component"], x["statistic"], _fmt(x["value"]), x["unit"], _fmt(x["good"]), _fmt(x["limit"])]
+            out.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells)
+                       + f"<td class='{cls}'>{html.escape(x['grade'])}</td></tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def _dict_table(rows: dict, cols, /, *, first: str) -> str:
+    from biodyn.report.html import table_html
+
+    return table_html([[k] + [_fmt(v.get(c)) for c in cols] for k, v in rows.items()], header=[first, *cols])
+
+
+def write_pipeline_report(path, cfg, backend, raw, prepared, q, methods, sigma, runs, /, *, results) -> Path:
+    """The self-contained HTML report of one pipeline run (figures embedded as PNG data URIs).
+
+    Sections: trial and notes; kinematics; ground reactions measured vs predicted; joint moments by the methods
+    with ±2σ bands; residuals graded against OpenSim's checklist; tracking errors per drive.
+    """
+    from biodyn.report import figures
+    from biodyn.report.html import Section, table_html, write_report
+
+    t = prepared.time
+    coords, joints = backend.coordinate_names, backend.joint_names
+    truth = dict(prepared.truth)
+    if truth.get("q") is not None:
+        from biodyn.pipeline import align_angles
+
+        truth["q"] = align_angles(truth["q"], q)
+    ok = {m: r for m, r in methods.items() if r.success}
+    tr = results["trial"]
+    intro = table_html([["source", tr["source"]], ["frames", tr["n_frames"]], ["rate [Hz]", tr["rate_hz"]],
+                        ["duration [s]", tr["duration_s"]], ["plate rows", ", ".join(tr["plate_rows_available"])
+                                                             or "none"],
+                        ["model", f"{cfg.model.kind}, {len(coords)} coordinates"],
+                        ["subject", f"{cfg.subject.name}, {cfg.subject.mass_kg:g} kg, {cfg.subject.height_m:g} m"]])
+    if results["notes"]:
+        intro += "<h3>Notes</h3><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in results["notes"]) + "</ul>"
+    sections = []
+    ik = results["inverse_kinematics"]
+    body = "<p>Joint angles from the filtered joint-centre markers.</p>"
+    if "rms_vs_truth_deg" in ik:
+        body += "<p>RMS error vs the known truth [deg]: " + ", ".join(
+            f"{k} {v:.3g}" for k, v in ik["rms_vs_truth_deg"].items()) + "</p>"
+    sections.append(Section("Kinematics", body, [figures.plot_kinematics(t, q, labels=coords, truth=truth.get("q"))],
+                            ["Inverse-kinematics coordinates" + (" (dashed: truth)" if truth.get("q") is not None
+                                                                 else "")]))
+    pred = {m: r.ground_reaction for m, r in ok.items()
+            if r.ground_reaction is not None and np.isfinite(r.ground_reaction).any()}
+    grf_rows = {m: e.get("grf_rel_rms_pct", {}) for m, e in results["inverse_dynamics"].items() if e["success"]}
+    body = ("<p>Ground reaction φ0 (about the lab origin) measured by the plate and predicted from the kinematics "
+            "by each method; relative RMS error [%] of eq. (10′) of Cahouët et al. (2002):</p>"
+            + _dict_table({m: v for m, v in grf_rows.items() if v}, ("fx", "fy", "mz"), first="method"))
+    sections.append(Section("Ground reactions: measured vs predicted", body,
+                            [figures.plot_ground_reactions(t, prepared.plate, pred, labels=("fx", "fy", "mz"),
+                                                           units=("N", "N", "N·m"))],
+                            ["Measured (black) and predicted ground reactions"]))
+    body = "<p>Net joint moments; shaded: ±2σ from Monte-Carlo re-runs with the measurement uncertainties.</p>"
+    stats = {m: {**e["rms_moment_Nm"], **{f"σ̄ {k}": v for k, v in e.get("mean_sigma_Nm", {}).items()}}
+             for m, e in results["inverse_dynamics"].items() if e["success"]}
+    if stats:
+        cols = list(next(iter(stats.values())).keys())
+        body += "<p>RMS moment and mean standard uncertainty [N·m]:</p>" + _dict_table(stats, cols, first="method")
+    vs = {m: e["moment_rms_vs_truth_Nm"] for m, e in results["inverse_dynamics"].items() if
+          e.get("moment_rms_vs_truth_Nm")}
+    if vs:
+        body += "<p>RMS error vs the known truth [N·m]:</p>" + _dict_table(vs, joints, first="method")
+    figs = [figures.plot_joint_moments(t, {m: r.moments for m, r in ok.items()}, labels=joints, sigma=sigma,
+                                       truth=truth.get("moments"))] if ok else []
+    sections.append(Section("Joint moments by method", body, figs, ["Joint moments (±2σ bands)"]))
+    body = ("<p>Residual force and moment — the wrench no joint supplies (predicted − measured ground reaction; for "
+            "bottom-up the top-segment residual) — graded against OpenSim's simulation checklist (residual "
+            "reduction items: peak force ≤ 10–25 N, RMS force ≤ 5–15 N, peak moment ≤ 75 N·m, RMS moment ≤ 50 N·m; "
+            "<i>Simulation with OpenSim – Best Practices</i>, OpenSim documentation; Hicks et al. 2015, "
+            "doi:10.1115/1.4029304). Pass: at or below the lower bound; marginal: within the range; fail: above.</p>"
+            + _residual_table(results))
+    res = {m: np.column_stack([r.residual_force, r.residual_moment]) for m, r in ok.items()}
+    figs = [figures.plot_residuals(t, res, labels=("Fx", "Fy", "Mz"), units=("N", "N", "N·m"))] if res else []
+    sections.append(Section("Residuals (OpenSim checklist)", body, figs, ["Residual force and moment per method"]))
+    trk = results["tracking"]
+    if trk["drives"]:
+        rows = []
+        for d, e in trk["drives"].items():
+            if "rms_error_deg" not in e:
+                rows.append([d, "error", e.get("error", "")] + [""] * len(coords))
+                continue
+            done = "completed" if e["completed"] else f"diverged at {e['diverged_at_s']:.4g} s"
+            rows.append([d, done, _fmt(max(e["max_error_deg"].values()))] + [_fmt(e["rms_error_deg"][c]) for c in coords])
+        body = (f"<p>Forward-dynamics tracking of the inverse-kinematics motion, implicit trapezoidal rule, dt = "
+                f"{cfg.tracking.dt_s:g} s; reference actuation: {html.escape(str(trk['reference']))}.</p>"
+                + table_html(rows, header=["drive", "run", "max error [deg]"] + [f"RMS {c} [deg]" for c in coords]))
+        errs = {d: (r.time, r.error) for d, r in runs.items() if r.error is not None and len(r.error)}
+        figs = [figures.plot_tracking_errors(errs, labels=coords)] if errs else []
+        sections.append(Section("Tracking errors per drive", body, figs, ["Simulated − reference coordinates"]))
+    title = cfg.report.title or f"biodyn — {cfg.subject.name} — {tr['source']}"
+    return write_report(path, title=title, sections=sections, intro_html=intro)
