@@ -242,7 +242,8 @@ def solve_segment_newton_euler(kinematics: PlanarSegmentKinematics, /, *, segmen
     .. math::
 
         \\mathbf F_p &= m(\\mathbf a - \\mathbf g) - \\mathbf F_d, \\\\
-        M_p &= I\\alpha - M_d - (\\mathbf r_p - \\mathbf c)\\times\\mathbf F_p - (\\mathbf r_d - \\mathbf c)\\times\\mathbf F_d.
+        M_p &= I\\alpha - M_d - (\\mathbf r_p - \\mathbf c)\\times\\mathbf F_p
+               - (\\mathbf r_d - \\mathbf c)\\times\\mathbf F_d.
 
     References
     ----------

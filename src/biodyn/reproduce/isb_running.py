@@ -302,8 +302,8 @@ def _write_report(out: Path, data: IsbRunningData, clean_moments, noisy_trials, 
                 + ": the part of the error due to sampling and filter distortion (impact) rather than noise.</p>"),
     ]
     intro = ("<p>Known-answer check on van den Bogert's simulated running (ISB inverse-dynamics test data, via "
-             "demotu/BMC): bottom-up 2D Newton–Euler inverse dynamics foot → shank → thigh with the ground reaction "
-             "at the centre of pressure, compared with the simulation's true joint moments.</p>")
+             "demotu/BMC): bottom-up 2D Newton–Euler inverse dynamics foot → shank → thigh with the ground "
+             "reaction at the centre of pressure, compared with the simulation's true joint moments.</p>")
     return write_report(out / "report.html", title="ISB simulated running: inverse dynamics vs truth",
                         sections=sections, intro_html=intro)
 

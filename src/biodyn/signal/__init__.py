@@ -2,6 +2,10 @@
 from biodyn.signal.filters import butterworth_design_cutoff, filter_butterworth
 from biodyn.signal.differentiate import differentiate_centred, differentiate_centred_second
 from biodyn.signal.residual import ResidualAnalysis, select_cutoff_residual
+from biodyn.signal.bspline import BSplineFit, fit_bspline
+from biodyn.signal.ssa import compute_ssa_spectrum, filter_ssa
+from biodyn.signal.gaps import Gap, fill_gaps, find_gaps
+from biodyn.signal.resampling import resample
 
 __all__ = [
     "filter_butterworth",
@@ -10,4 +14,12 @@ __all__ = [
     "differentiate_centred_second",
     "ResidualAnalysis",
     "select_cutoff_residual",
+    "BSplineFit",
+    "fit_bspline",
+    "compute_ssa_spectrum",
+    "filter_ssa",
+    "Gap",
+    "find_gaps",
+    "fill_gaps",
+    "resample",
 ]
