@@ -206,8 +206,13 @@ class OpenSimEngine:
         for i, c in enumerate(self._coords):
             s.setQ(osim.Vector(self._nQ, 0.0))
             s.setU(osim.Vector(self._nU, 0.0))
+            locked, clamped = c.getLocked(s), c.getClamped(s)
+            c.setLocked(s, False)  # a locked or clamped coordinate would ignore or clip the probe value
+            c.setClamped(s, False)
             c.setValue(s, 0.37, False)
             c.setSpeedValue(s, 0.53)
+            c.setLocked(s, locked)
+            c.setClamped(s, clamped)
             qi = np.flatnonzero(s.getQ().to_numpy() != 0.0)
             ui = np.flatnonzero(s.getU().to_numpy() != 0.0)
             if len(qi) != 1 or len(ui) != 1:

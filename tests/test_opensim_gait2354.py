@@ -1,0 +1,117 @@
+"""opensim-gait2354: biodyn's ID of OpenSim's gait example vs OpenSim's own ID output (issue 3, part 7)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from biodyn.signal.opensim_processing import (
+    filter_lowpass_iir_opensim,
+    fit_natural_spline,
+    pad_reflect_odd,
+    process_coordinates_like_opensim_id,
+)
+
+DATA = "opensim_subject01_walk1"
+
+
+@pytest.fixture(scope="module")
+def results(shared_data, tmp_path_factory):
+    from biodyn.reproduce.opensim_gait2354 import run
+
+    out = tmp_path_factory.mktemp("opensim_gait2354")
+    res = run(out=out, data=shared_data / DATA, seeds=1, quiet=True)
+    assert (out / "report.html").stat().st_size > 1000
+    return res, json.loads((out / "results.json").read_text())
+
+
+def test_floors_every_leg_coordinate_and_pelvis_residual(results):
+    res, on_disk = results
+    pct = on_disk["rms_diff_pct_of_peak"]
+    legs = [k for k in pct if k.rsplit("_", 1)[0].endswith(("_r", "_l"))]
+    pelvis = [k for k in pct if k.startswith("pelvis_")]
+    assert len(legs) == 14 and len(pelvis) == 6
+    assert sorted(pelvis) == sorted(["pelvis_tilt_moment", "pelvis_list_moment", "pelvis_rotation_moment",
+                                     "pelvis_tx_force", "pelvis_ty_force", "pelvis_tz_force"])
+    for k in legs:
+        assert pct[k] <= 3.0, k
+    for k in pelvis:
+        assert pct[k] <= 5.0, k
+    assert on_disk["pass"] == {"legs": True, "pelvis": True}
+    assert on_disk["n_frames"] == 73
+    assert res["max_rms_diff_pct_of_peak"]["legs"] == max(pct[k] for k in legs)
+
+
+def test_the_6hz_lowpass_is_what_makes_the_two_agree(results):
+    # metamorphic: dropping the set-up's coordinate filter must move biodyn far from OpenSim's output
+    _, on_disk = results
+    filtered = on_disk["max_rms_diff_pct_of_peak"]
+    unfiltered = on_disk["unfiltered_max_rms_diff_pct_of_peak"]
+    assert unfiltered["legs"] > 10.0 and unfiltered["pelvis"] > 100.0
+    assert unfiltered["legs"] > 100 * filtered["legs"]
+
+
+def test_coordinate_processing_equals_opensim_storage_and_gcvsplines(shared_data):
+    """Our numpy/scipy rebuild vs OpenSim's own primitives (Storage.pad, lowpassIIR, GCVSplineSet) on the IK file."""
+    osim = pytest.importorskip("opensim")
+    from biodyn.io.opensim_files import read_mot
+
+    ik_path = shared_data / DATA / "gait2354/OutputReference/subject01_walk1_ik.mot"
+    ik = read_mot(ik_path, rotational=(), angle_unit="deg")
+    rot = np.array([lab not in ("pelvis_tx", "pelvis_ty", "pelvis_tz") for lab in ik.labels])
+    pc = process_coordinates_like_opensim_id(ik.time, ik.values, labels=ik.labels, rotational=rot, in_degrees=True,
+                                             cutoff_hz=6.0, time_range=(0.4, 1.6))
+    st = osim.Storage(str(ik_path))
+    st.pad(st.getSize() // 2)
+    st.lowpassIIR(6.0)
+    times = np.array([st.getStateVector(i).getTime() for i in range(st.getSize())])
+    np.testing.assert_allclose(pc.time, times[36:36 + 73], rtol=0, atol=1e-12)
+    gcv = osim.GCVSplineSet(5, st)
+    for k, lab in enumerate(ik.labels):
+        g = gcv.get(lab)
+        scale = np.pi / 180 if rot[k] else 1.0
+        for order, ours in ((0, pc.q), (1, pc.qd), (2, pc.qdd)):
+            ref = np.array([g.calcValue(osim.Vector(1, t)) if order == 0 else
+                            g.calcDerivative(osim.StdVectorInt([0] * order), osim.Vector(1, t)) for t in pc.time])
+            err = np.max(np.abs(ours[:, k] - scale * ref)) / max(np.max(np.abs(scale * ref)), 1e-6)
+            assert err < 1e-9, (lab, order, err)
+
+
+def test_lowpass_iir_equals_opensim_recursion_with_its_startup_rule():
+    # the recursion of OpenSim's Signal::LowpassIIR written out (first three outputs = inputs), both passes
+    rng = np.random.default_rng(5)
+    x = np.cumsum(rng.normal(size=(90, 2)), axis=0)
+    fs, fc = 60.0, 6.0
+    wa = np.tan(np.pi * fc / fs)
+    d = (wa + 1) * (wa * wa + wa + 1)
+    a = np.array([wa ** 3, 3 * wa ** 3, 3 * wa ** 3, wa ** 3]) / d
+    b = np.array([1, (3 * wa ** 3 + 2 * wa ** 2 - 2 * wa - 3) / d, (3 * wa ** 3 - 2 * wa ** 2 - 2 * wa + 3) / d,
+                  (wa - 1) * (wa ** 2 - wa + 1) / d])
+
+    def one(s):
+        y = s.copy()
+        for i in range(3, len(s)):
+            y[i] = a @ s[i - 3:i + 1][::-1] - b[1:] @ y[i - 3:i][::-1]
+        return y
+
+    ref = np.column_stack([one(one(x[:, j])[::-1])[::-1] for j in range(2)])
+    np.testing.assert_allclose(filter_lowpass_iir_opensim(x, cutoff_hz=fc, fs_hz=fs), ref, rtol=0, atol=1e-10)
+
+
+def test_pad_reflect_odd_keeps_value_and_slope_at_the_ends():
+    t = np.linspace(0.0, 1.0, 11)
+    y = 3.0 + 2.0 * t  # a line is its own odd reflection
+    p = pad_reflect_odd(y, n=5)
+    np.testing.assert_allclose(p, 3.0 + 2.0 * np.linspace(-0.5, 1.5, 21), atol=1e-14)
+
+
+def test_natural_quintic_spline_interpolates_and_has_vanishing_end_derivatives():
+    rng = np.random.default_rng(2)
+    t = np.sort(rng.uniform(0, 1, 20))
+    y = rng.normal(size=20)
+    s = fit_natural_spline(t, y, degree=5)
+    np.testing.assert_allclose(s(t), y, atol=1e-10)
+    for order in (3, 4):
+        assert abs(s(t[0], order)) < 1e-6 * np.abs(s(t, order)).max()
+        assert abs(s(t[-1], order)) < 1e-6 * np.abs(s(t, order)).max()
