@@ -1,0 +1,450 @@
+"""Global weighted least-squares inverse kinematics from markers, and smoothing of the coordinates.
+
+Inverse kinematics
+------------------
+For each frame, with visible markers ``m`` (measured ``y_m`` [m], model ``p_m(q)`` on body ``b_m`` at local
+position ``l_m``) and weights ``w_m``,
+
+.. math:: \\min_q \\sum_m w_m \\lVert p_m(q) - y_m \\rVert^2 .
+
+Levenberg–Marquardt on the tangent space: with the stacked point Jacobian ``J = ∂p/∂v`` (from Pinocchio's world
+joint Jacobians, ``J_p = J_lin − [p]× J_ang`` on the support of ``b_m``), ``W = diag(w)`` and residual ``e``,
+
+.. math:: (J^T W J + \\lambda\\, \\mathrm{diag}(J^T W J))\\, \\delta = -J^T W e,\\qquad q \\leftarrow q \\oplus \\delta
+
+(``pin.integrate``; never ``q + δ``). Markers that are NaN in a frame are dropped in that frame. Each frame starts
+from the previous solution (warm start); the first from a per-segment Kabsch fit of the markers. The covariance of
+``q`` (tangent space) is estimated from the IK residual, :math:`\\Sigma_q = (J^T W J)^{-1} \\hat\\sigma^2` with
+:math:`\\hat\\sigma^2 = e^T W e / (3 M_{vis} - n_v)`.
+
+Smoothing
+---------
+:func:`smooth_coordinates` maps the configurations to a chart ``d(t) = q_ref ⊖ q(t)`` about the middle frame,
+smooths ``d`` (B-spline, SSA or Butterworth, :mod:`biodyn.signal`), differentiates the spline analytically and
+maps back: ``q = q_ref ⊕ d``, ``v = J_⊕(d) ḋ``, ``a = J_⊕(d) d̈ + (∂J_⊕/∂d · ḋ) ḋ`` with ``J_⊕`` Pinocchio's
+``dIntegrate`` (the directional derivative by a central difference along ``ḋ``), at any output rate.
+
+References
+----------
+Lu, T.-W., O'Connor, J.J. (1999). Bone position estimation from skin marker co-ordinates using global optimisation
+with joint constraints. J. Biomech. 32, 129–134. doi:10.1016/S0021-9290(98)00158-4
+Madsen, K., Nielsen, H.B., Tingleff, O. (2004). Methods for Non-Linear Least Squares Problems, 2nd ed., §3.2 (LM).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from biodyn.errors import ConfigError, ShapeError, UnknownMarkerError
+from biodyn.results import Result
+from biodyn.timeseries import TimeSeries
+
+__all__ = ["IKResult", "CoordinateKinematics", "solve_ik", "smooth_coordinates", "marker_table",
+           "configuration_labels"]
+
+
+def _pin():
+    import pinocchio as pin
+
+    return pin
+
+
+def _model_of(engine):
+    pin = _pin()
+    if isinstance(engine, pin.Model):
+        return engine
+    m = getattr(engine, "model", None)
+    if isinstance(m, pin.Model):
+        return m
+    raise ConfigError("inverse kinematics needs a Pinocchio model (PinocchioEngine or pinocchio.Model); "
+                      f"found {type(engine).__name__}")
+
+
+def marker_table(marker_set, /) -> dict:
+    """Marker name → (body name, local position (3,) [m]) from a mapping or a marker-set object.
+
+    Accepted: ``{name: (body, xyz)}``; or an object with ``markers`` (mapping or sequence) whose entries have
+    ``body``/``segment`` and ``position``/``local``/``offset`` attributes (:mod:`biodyn.models.markersets`).
+    """
+    src = getattr(marker_set, "markers", marker_set)
+    out = {}
+    items = src.items() if isinstance(src, Mapping) else ((getattr(m, "name"), m) for m in src)
+    for name, m in items:
+        if isinstance(m, (tuple, list)) and len(m) == 2:
+            body, pos = m
+        else:
+            body = next((getattr(m, k) for k in ("body", "segment") if hasattr(m, k)), None)
+            pos = next((getattr(m, k) for k in ("position", "local", "offset", "location") if hasattr(m, k)), None)
+            if body is None or pos is None:
+                raise ConfigError(f"marker {name!r}: cannot read its body and local position from {m!r}")
+        p = np.asarray(pos, float).reshape(3)
+        out[str(name)] = (str(body), p)
+    return out
+
+
+def configuration_labels(model, /) -> tuple[str, ...]:
+    """Names of the ``nq`` configuration entries (free-flyer ``_x,_y,_z,_qx,_qy,_qz,_qw``; spherical ``_qx..._qw``)."""
+    labels = []
+    for j in range(1, model.njoints):
+        jn, jm = model.names[j], model.joints[j]
+        short = jm.shortname()
+        if short == "JointModelFreeFlyer":
+            labels += [f"{jn}_{s}" for s in ("x", "y", "z", "qx", "qy", "qz", "qw")]
+        elif short == "JointModelSpherical":
+            labels += [f"{jn}_{s}" for s in ("qx", "qy", "qz", "qw")]
+        elif jm.nq == 1:
+            labels.append(jn)
+        else:
+            labels += [f"{jn}_{i}" for i in range(jm.nq)]
+    return tuple(labels)
+
+
+@dataclass(frozen=True)
+class IKResult(Result):
+    """Result of :func:`solve_ik`.
+
+    Attributes
+    ----------
+    coordinates : TimeSeries
+        ``q`` (N, nq), labels :func:`configuration_labels`.
+    marker_names : tuple of str
+    marker_errors : (N, M) ndarray
+        Distance model–measured marker [m] (NaN where the marker is missing).
+    marker_rms_m, marker_max_m : (M,) ndarray
+        Per-marker RMS and maximum over the frames [m].
+    rms_m, max_m : float
+        RMS over all visible marker-frames and the largest error [m].
+    sigma_q : (N, nv) ndarray
+        Standard uncertainty of ``q`` in the tangent space, from the IK residual (NaN if unobservable).
+    covariance : (N, nv, nv) ndarray
+        :math:`(J^T W J)^{-1} \\hat\\sigma^2`.
+    iterations : (N,) ndarray of int
+    """
+
+    coordinates: TimeSeries | None = None
+    marker_names: tuple = ()
+    marker_errors: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    marker_rms_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    marker_max_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    rms_m: float = float("nan")
+    max_m: float = float("nan")
+    sigma_q: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    iterations: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.coordinates.values
+
+
+class _MarkerKinematics:
+    """Marker positions and point Jacobians for one model (workspace owned here)."""
+
+    def __init__(self, model, table: dict, names):
+        pin = _pin()
+        self.pin, self.model, self.data = pin, model, model.createData()
+        joints, local = [], []
+        for nm in names:
+            body, p = table[nm]
+            if model.existFrame(body):
+                fr = model.frames[model.getFrameId(body)]
+                j, pl = int(fr.parentJoint), fr.placement
+            elif model.existJointName(body):
+                j, pl = int(model.getJointId(body)), pin.SE3.Identity()
+            else:
+                raise UnknownMarkerError(f"marker {nm!r} is on body {body!r}, which model {model.name!r} does not have")
+            joints.append(j)
+            local.append(pl.act(p))
+        self.joint = np.array(joints)
+        self.local = np.array(local)
+        self.ujoints = np.unique(self.joint)
+        self.mask = np.zeros((len(names), model.nv), bool)
+        for i, j in enumerate(joints):
+            for s in model.supports[j]:
+                if s > 0:
+                    js = model.joints[s]
+                    self.mask[i, js.idx_v:js.idx_v + js.nv] = True
+
+    def positions(self, q, with_jacobian: bool):
+        pin, m, d = self.pin, self.model, self.data
+        if with_jacobian:
+            J = pin.computeJointJacobians(m, d, q)
+        else:
+            pin.forwardKinematics(m, d, q)
+        R = np.empty((m.njoints, 3, 3))
+        t = np.empty((m.njoints, 3))
+        for j in self.ujoints:
+            M = d.oMi[int(j)]
+            R[j], t[j] = M.rotation, M.translation
+        p = t[self.joint] + np.einsum("mij,mj->mi", R[self.joint], self.local)
+        if not with_jacobian:
+            return p, None
+        Jl, Ja = J[:3], J[3:]
+        Jp = Jl[None] - np.cross(p[:, None, :], Ja.T[None]).transpose(0, 2, 1)
+        return p, Jp * self.mask[:, None, :]
+
+
+def _kabsch(local, obs):
+    cl, co = local.mean(0), obs.mean(0)
+    H = (local - cl).T @ (obs - co)
+    U, _, Vt = np.linalg.svd(H)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    R = Vt.T @ D @ U.T
+    return R, co - R @ cl
+
+
+def _initial_guess(mk: _MarkerKinematics, y, q_start):
+    """Per-joint Kabsch fits of the markers carried by each joint (≥ 3 visible), root first."""
+    pin, m, d = mk.pin, mk.model, mk.data
+    q = q_start.copy()
+    vis = np.all(np.isfinite(y), axis=1)
+    for j in range(1, m.njoints):
+        sel = (mk.joint == j) & vis
+        jm = m.joints[j]
+        if sel.sum() < 3 or jm.shortname() not in ("JointModelFreeFlyer", "JointModelSpherical"):
+            if j == 1 and jm.shortname() == "JointModelFreeFlyer" and vis.any():
+                p, _ = mk.positions(q, False)
+                q[:3] += y[vis].mean(0) - p[vis].mean(0)
+            continue
+        R, tr = _kabsch(mk.local[sel], y[sel])
+        if jm.shortname() == "JointModelFreeFlyer":
+            q[jm.idx_q:jm.idx_q + 7] = pin.SE3ToXYZQUAT(pin.SE3(R, tr))
+        else:
+            pin.forwardKinematics(m, d, q)
+            parent = d.oMi[int(m.parents[j])] * m.jointPlacements[j]
+            Rrel = parent.rotation.T @ R
+            q[jm.idx_q:jm.idx_q + 4] = pin.Quaternion(Rrel).coeffs()
+    return q
+
+
+def _solve_frame(mk, y, w, q, *, max_iter, tol):
+    pin, m = mk.pin, mk.model
+    vis = np.all(np.isfinite(y), axis=1)
+    if vis.sum() == 0:
+        return q, 0, np.full(len(y), np.nan), None, np.nan
+    sw = np.sqrt(w[vis])
+
+    def evaluate(qq, jac):
+        p, Jp = mk.positions(qq, jac)
+        e = (p[vis] - y[vis]) * sw[:, None]
+        return e, (Jp[vis] * sw[:, None, None]).reshape(-1, m.nv) if jac else None
+
+    e, J = evaluate(q, True)
+    cost = float(np.sum(e * e))
+    lam = None
+    it = 0
+    for it in range(1, max_iter + 1):
+        H = J.T @ J
+        g = J.T @ e.ravel()
+        dH = np.diag(H).copy()
+        dH[dH <= 0] = 1.0
+        if lam is None:
+            lam = 1e-3
+        accepted = False
+        for _ in range(12):
+            try:
+                step = -np.linalg.solve(H + lam * np.diag(dH), g)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            q_new = pin.integrate(m, q, step)
+            e_new, _ = evaluate(q_new, False)
+            c_new = float(np.sum(e_new * e_new))
+            if c_new <= cost:
+                accepted = True
+                break
+            lam *= 5.0
+        if not accepted:
+            break
+        q, lam = q_new, max(lam / 3.0, 1e-12)
+        converged = np.linalg.norm(step) < tol or (cost - c_new) <= 1e-14 * max(cost, 1e-30)
+        cost = c_new
+        e, J = evaluate(q, True)
+        if converged:
+            break
+    p, _ = mk.positions(q, False)
+    err = np.where(vis, np.linalg.norm(p - y, axis=1), np.nan)
+    return q, it, err, J, cost
+
+
+def solve_ik(engine, markers: TimeSeries, marker_set, /, *, weights: Mapping | None = None, q0=None,
+             max_iter: int = 30, max_iter_first: int = 200, tol: float = 1e-9,
+             min_markers: int = 3) -> IKResult:
+    """Weighted least-squares inverse kinematics, frame by frame with warm start (see the module docstring).
+
+    Parameters
+    ----------
+    engine : PinocchioEngine or pinocchio.Model
+    markers : TimeSeries
+        ``(N, M, 3)`` [m] in ground, labels = marker names; NaN = missing.
+    marker_set : mapping or marker-set object
+        Marker → (body, local position); see :func:`marker_table`. Markers of ``markers`` not in the set are
+        ignored; markers of the set not measured raise :class:`~biodyn.errors.UnknownMarkerError`.
+    weights : mapping, keyword-only
+        Marker name → weight (default 1).
+    q0 : (nq,) ndarray, keyword-only
+        Start of the first frame (default: neutral, then per-segment Kabsch fits).
+    max_iter, max_iter_first : int, keyword-only
+        LM iterations per frame (first frame).
+    tol : float, keyword-only
+        Step norm that ends the iterations.
+    min_markers : int, keyword-only
+        Frames with fewer visible markers keep the previous configuration (and NaN uncertainty).
+
+    Returns
+    -------
+    IKResult
+    """
+    pin = _pin()
+    model = _model_of(engine)
+    table = marker_table(marker_set)
+    if markers.values.ndim != 3 or markers.values.shape[2] != 3:
+        raise ShapeError(f"markers must be (N, M, 3), found {markers.values.shape}")
+    missing = [nm for nm in table if nm not in markers.labels]
+    if missing:
+        raise UnknownMarkerError(f"the marker set needs markers the trial does not have: {', '.join(missing)}; "
+                                 f"trial markers: {', '.join(markers.labels)}")
+    names = tuple(nm for nm in markers.labels if nm in table)
+    Y = markers.values[:, [markers.labels.index(nm) for nm in names]]
+    w = np.array([float((weights or {}).get(nm, 1.0)) for nm in names])
+    if np.any(w < 0) or not np.all(np.isfinite(w)):
+        raise ConfigError("marker weights must be finite and >= 0")
+    mk = _MarkerKinematics(model, table, names)
+    n, nv = Y.shape[0], model.nv
+    Q = np.empty((n, model.nq))
+    errs = np.full((n, len(names)), np.nan)
+    cov = np.full((n, nv, nv), np.nan)
+    iters = np.zeros(n, int)
+    q = pin.neutral(model) if q0 is None else np.asarray(q0, float).copy()
+    first = True
+    for k in range(n):
+        vis = np.all(np.isfinite(Y[k]), axis=1)
+        if vis.sum() < min_markers:
+            Q[k] = q
+            continue
+        if first and q0 is None:
+            q = _initial_guess(mk, Y[k], q)
+        q, it, err, J, cost = _solve_frame(mk, Y[k], w, q, max_iter=max_iter_first if first else max_iter, tol=tol)
+        first = False
+        Q[k], errs[k], iters[k] = q, err, it
+        dof = 3 * int(vis.sum()) - nv
+        if J is not None and dof > 0:
+            H = J.T @ J
+            if np.linalg.matrix_rank(H) == nv:
+                cov[k] = np.linalg.inv(H) * (cost / dof)
+    sig = np.sqrt(np.diagonal(cov, axis1=1, axis2=2))
+    with np.errstate(invalid="ignore"):
+        m_rms = np.sqrt(np.nanmean(errs**2, axis=0))
+        m_max = np.nanmax(np.where(np.isfinite(errs), errs, -np.inf), axis=0)
+    m_max = np.where(np.isfinite(m_max), m_max, np.nan)
+    fin = errs[np.isfinite(errs)]
+    ts = TimeSeries(markers.time, Q, labels=configuration_labels(model), unit="", frame="ground",
+                    meta={"kind": "pinocchio configuration", "model": model.name})
+    rms = float(np.sqrt(np.mean(fin**2))) if fin.size else float("nan")
+    mx = float(fin.max()) if fin.size else float("nan")
+    return IKResult(success=bool(fin.size), message=f"IK over {n} frames, {len(names)} markers: RMS {rms * 1000:.1f} mm, "
+                    f"max {mx * 1000:.1f} mm", diagnostics={"rms_m": rms, "max_m": mx,
+                                                             "mean_iterations": float(iters.mean())},
+                    coordinates=ts, marker_names=names, marker_errors=errs, marker_rms_m=m_rms, marker_max_m=m_max,
+                    rms_m=rms, max_m=mx, sigma_q=sig, covariance=cov, iterations=iters)
+
+
+@dataclass(frozen=True)
+class CoordinateKinematics:
+    """Smoothed configurations and their tangent-space derivatives on one time grid.
+
+    Attributes
+    ----------
+    time : (N,) ndarray [s]
+    q : (N, nq) ndarray
+    v, a : (N, nv) ndarray
+        Velocity and acceleration (Pinocchio tangent space: free-flyer in the base frame).
+    method : str
+    settings : dict
+    """
+
+    time: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    method: str
+    settings: dict = field(default_factory=dict)
+
+
+def smooth_coordinates(engine, coordinates: TimeSeries, /, *, method: str = "bspline", rate_hz: float | None = None,
+                       smoothing=0.0, cutoff_hz: float = 6.0, ssa_window: int | None = None,
+                       ssa_components: int | None = None, ssa_variance: float | None = None,
+                       degree: int = 5, trim: int = 0) -> CoordinateKinematics:
+    """Smooth configurations in a chart about the middle frame and differentiate analytically.
+
+    Parameters
+    ----------
+    engine : PinocchioEngine or pinocchio.Model
+    coordinates : TimeSeries
+        ``q`` (N, nq), e.g. :attr:`IKResult.coordinates`.
+    method : {"bspline", "butterworth", "ssa", "none"}, keyword-only
+        ``bspline``: smoothing B-spline (``smoothing`` = noise standard deviation of the chart coordinates, 0 =
+        interpolation); ``butterworth``: zero-lag low-pass at ``cutoff_hz`` then an interpolating spline;
+        ``ssa``: singular spectrum analysis (seed 1) then an interpolating spline; ``none``: interpolating spline.
+    rate_hz : float, keyword-only
+        Output rate (default: the input rate; resampled on the spline).
+    trim : int, keyword-only
+        Output samples dropped at each end (filter edge effects).
+
+    Returns
+    -------
+    CoordinateKinematics
+    """
+    from biodyn.signal import filter_butterworth, filter_ssa, fit_bspline
+
+    pin = _pin()
+    model = _model_of(engine)
+    Q = np.asarray(coordinates.values, float)
+    t = coordinates.time
+    if Q.ndim != 2 or Q.shape[1] != model.nq:
+        raise ShapeError(f"coordinates must be (N, nq={model.nq}), found {Q.shape}")
+    q_ref = Q[Q.shape[0] // 2].copy()
+    D = np.array([pin.difference(model, q_ref, qk) for qk in Q])
+    fs = coordinates.rate_hz
+    settings: dict = {"method": method, "chart": "q_ref ⊕ d, q_ref = middle frame", "degree": degree}
+    if method == "butterworth":
+        D = filter_butterworth(D, cutoff_hz=cutoff_hz, fs_hz=fs)
+        settings["cutoff_hz"] = cutoff_hz
+        fit = fit_bspline(D, time=t, degree=degree)
+    elif method == "ssa":
+        window = ssa_window or max(2, int(round(fs / 10.0)))
+        if ssa_components is None and ssa_variance is None:
+            ssa_components = 2
+        D = filter_ssa(D, window=window, n_components=ssa_components, variance=ssa_variance, time=t)
+        settings.update(ssa_window=window, ssa_components=ssa_components, ssa_variance=ssa_variance)
+        fit = fit_bspline(D, time=t, degree=degree)
+    elif method == "bspline":
+        fit = fit_bspline(D, time=t, degree=degree, smoothing=smoothing)
+        settings["smoothing"] = smoothing
+    elif method == "none":
+        fit = fit_bspline(D, time=t, degree=degree)
+    else:
+        raise ConfigError(f"method must be 'bspline', 'butterworth', 'ssa' or 'none', found {method!r}")
+    rate = fs if rate_hz is None else float(rate_hz)
+    settings["rate_hz"] = rate
+    t_out = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * rate * (1 + 1e-12))) + 1) / rate
+    if trim:
+        t_out = t_out[trim:-trim]
+    d = fit.evaluate(t_out)
+    dd = fit.evaluate(t_out, derivative=1)
+    ddd = fit.evaluate(t_out, derivative=2)
+    n = t_out.size
+    q = np.empty((n, model.nq))
+    v = np.empty((n, model.nv))
+    a = np.empty((n, model.nv))
+    arg = pin.ArgumentPosition.ARG1
+    for k in range(n):
+        q[k] = pin.integrate(model, q_ref, d[k])
+        Jk = pin.dIntegrate(model, q_ref, d[k], arg)
+        h = 1e-6 / max(1.0, float(np.linalg.norm(dd[k])))
+        dJ = (pin.dIntegrate(model, q_ref, d[k] + h * dd[k], arg) - pin.dIntegrate(model, q_ref, d[k] - h * dd[k], arg)) / (2 * h)
+        v[k] = Jk @ dd[k]
+        a[k] = Jk @ ddd[k] + dJ @ dd[k]
+    return CoordinateKinematics(time=t_out, q=q, v=v, a=a, method=method, settings=settings)
