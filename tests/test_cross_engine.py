@@ -125,3 +125,15 @@ def test_configuration_map_is_the_same_pose(engines, rng):
     q1 = pin.integrate(model, q, v * dt)
     qo1, _, _ = opensim_state_from_pinocchio(spec, q1)
     np.testing.assert_allclose(os_eng.difference(qo, qo1), vo * dt, atol=50 * dt * dt * (1 + np.abs(v).max()) ** 2)
+
+
+def test_opensim_baseline_solves_the_same_inverse_dynamics(engines, rng):
+    """The computation the speed baseline times is OpenSim's InverseDynamicsSolver giving Pinocchio's answer."""
+    from biodyn.bench._opensim_baseline import solve_opensim_id, time_opensim_id
+
+    spec, model, data, _ = engines
+    states = [_random_pin_state(model, rng) for _ in range(3)]
+    Q, V, A = (np.array([s[i] for s in states]) for i in range(3))
+    ref = np.array([pin.rnea(model, data, q, v, a) for q, v, a in states])
+    assert _rel(solve_opensim_id(spec, Q, V, A), ref) <= REL
+    assert time_opensim_id(spec, Q, V, A, repeats=1) > 0.0
