@@ -119,7 +119,10 @@ class TrackingConfig:
     pd_kp: float = _f(350.0, "PD proportional gain K_p (Cuadrado et al., Table I)", "N·m/rad")
     pd_kd: float = _f(1.0, "PD derivative gain K_d", "N·m·s/rad")
     ctc_gain: float = _f(1000.0, "computed-torque gain c_p (c_d = 2√c_p)", "1/s²")
-    divergence_threshold_rad: float = _f(0.5, "tracking error at which a run is declared diverged", "rad")
+    divergence_threshold_rad: float = _f(0.5, "tracking error at which a run is stopped and declared diverged",
+                                         "rad")
+    fail_on_divergence: bool = _f(False, "a diverged run is an error (SimulationDivergedError) instead of a "
+                                  "reported result")
 
 
 @dataclass(frozen=True)

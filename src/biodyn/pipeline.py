@@ -32,7 +32,7 @@ import numpy as np
 from biodyn._version import __version__
 from biodyn.config import PipelineConfig, config_to_dict
 from biodyn.errors import (BiodynError, ConfigError, DataGapError, InputFileError, MissingChannelError,
-                           ResampledWarning, TimeAxisError, UnknownMarkerError)
+                           ResampledWarning, SimulationDivergedError, TimeAxisError, UnknownMarkerError)
 from biodyn.results import Result, write_json
 from biodyn.timeseries import TimeSeries
 
@@ -250,8 +250,7 @@ def _plate_rows_from_force_plates(plates: Sequence, /, *, source: str) -> TimeSe
 def read_trial(cfg: PipelineConfig, /) -> RawTrial:
     """Stage 1: read the marker and force files named in ``cfg.trial`` (SI, lab frame).
 
-    An empty ``trial.markers`` reads the built-in synthetic trial of the model back end (what ``biodyn demo``
-    analyses). Units: ``trial.length_unit`` / ``trial.angle_unit`` are passed to the readers as explicit units
+    Units: ``trial.length_unit`` / ``trial.angle_unit`` are passed to the readers as explicit units
     (``"auto"`` lets them use the file's declaration or guess, with a warning saying how to silence it).
 
     Raises
@@ -292,9 +291,7 @@ def read_trial(cfg: PipelineConfig, /) -> RawTrial:
         if fs in (".mot", ".sto"):
             from biodyn.io.opensim_files import read_mot
 
-            angle = None if t.angle_unit == "auto" else t.angle_unit
-            plates, missing = _plate_rows_from_table(read_mot(fpath, rotational=(), angle_unit=angle),
-                                                     source=str(fpath))
+            plates, missing = _plate_rows_from_table(read_mot(fpath, rotational=()), source=fpath.name)
         elif fs == ".c3d":
             from biodyn.io import c3d
 
@@ -306,15 +303,20 @@ def read_trial(cfg: PipelineConfig, /) -> RawTrial:
             raise InputFileError(fpath, f"unknown force file type {fs or '(none)'!r}; expected .mot, .sto or .c3d",
                                  position="file name")
     source = path.name + (f" + {Path(t.forces).name}" if t.forces else "")
-    truth = _read_truth(cfg.resolve(t.truth)) if t.truth else {}
+    angle = None if t.angle_unit == "auto" else t.angle_unit
+    truth = _read_truth(cfg.resolve(t.truth), angle_unit=angle) if t.truth else {}
     return RawTrial(markers=markers, plate=plates, missing_rows=missing, source=source, truth=truth)
 
 
-def _read_truth(path: Path, /) -> dict:
-    """Known true coordinates (columns ``q_<name>`` [rad]) and moments (``<name>_moment`` [N·m]) of a synthetic trial."""
+def _read_truth(path: Path, /, *, angle_unit: str | None) -> dict:
+    """Known true coordinates (columns ``q_<name>``) and moments (``<name>_moment`` [N·m]) of a synthetic trial.
+
+    The ``q_`` columns are angles in the unit of the file's ``inDegrees`` header, or ``angle_unit`` when given
+    (``trial.angle_unit``); without either the unit is guessed from the values with a UnitsWarning.
+    """
     from biodyn.io.opensim_files import read_mot
 
-    table = read_mot(path)  # q_* columns are rotational by their names, *_moment columns are not
+    table = read_mot(path, angle_unit=angle_unit)  # q_* columns are rotational by their names, *_moment are not
     q = [s for s in table.labels if s.startswith("q_")]
     m = [s for s in table.labels if s.endswith("_moment")]
     return {"time": table.time, "q_labels": tuple(s[2:] for s in q), "q": table.select(q).values if q else None,
@@ -336,7 +338,11 @@ def _check_marker_names(markers: TimeSeries, expected: Sequence[str], /, *, sour
 def _fill_gaps(markers: TimeSeries, /, *, max_gap_frames: int, source: str) -> TimeSeries:
     from biodyn.signal.gaps import fill_gaps
 
-    return fill_gaps(markers, max_gap_frames=max_gap_frames, source=source)
+    try:
+        return fill_gaps(markers, max_gap_frames=max_gap_frames)
+    except DataGapError as exc:
+        raise DataGapError(f"{source}: {exc} (frames count from the first analysed frame; the set-up keys are "
+                           "trial.max_gap_frames, trial.time_start_s and trial.time_end_s)") from None
 
 
 def _resample_plate(plate: TimeSeries, time: np.ndarray, /, *, source: str, notes: list) -> np.ndarray:
@@ -606,8 +612,27 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
                 except BiodynError as exc:
                     runs[d] = TrackingRun(success=False, message=f"{type(exc).__name__}: {exc}", drive=d)
         _record(notes, caught)
+        _check_divergence(runs, cfg, source=raw.source)
     return write_outputs(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs, out=out, notes=notes,
                          tracking_reference=reference, quiet=quiet)
+
+
+def _check_divergence(runs: dict, cfg: PipelineConfig, /, *, source: str) -> None:
+    """With ``tracking.fail_on_divergence``, a run that did not complete is an error naming drive, time and where."""
+    if not cfg.tracking.fail_on_divergence:
+        return
+    bad = [r for r in runs.values() if not r.completed]
+    if bad:
+        parts = []
+        for r in bad:
+            where = r.diagnostics.get("diverged_coordinate") or "unknown coordinate"
+            when = f"t = {r.diverged_at_s:.4g} s" if r.diverged_at_s is not None else r.message
+            parts.append(f"drive {r.drive!r} diverged at {when} ({where}; threshold "
+                         f"{cfg.tracking.divergence_threshold_rad:g} rad)")
+        raise SimulationDivergedError(
+            f"{source}: tracking did not complete: " + "; ".join(parts)
+            + ". Use a feedback drive (pd, ctc), a smaller tracking.dt_s, or set tracking.fail_on_divergence = false "
+            "to report divergence without failing")
 
 
 def write_outputs(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs, /, *, out: Path, notes: list,
