@@ -152,9 +152,7 @@ class OpenSimEngine:
         self._bodies = {bodies.get(i).getName(): bodies.get(i) for i in range(bodies.getSize())}
         self._mobod = {n: int(b.getMobilizedBodyIndex()) for n, b in self._bodies.items()}
         self._nmobod = max(self._mobod.values(), default=0) + 1
-        self._mass = {n: b.getMass() for n, b in self._bodies.items()}
-        self._com = {n: b.getMassCenter().to_numpy() for n, b in self._bodies.items()}
-        self._gravity = m.getGravity().to_numpy()
+        self._ids = osim.InverseDynamicsSolver(m)
         self._blocks = self._classify_joints()
         self._zero_sv = osim.SpatialVec(osim.Vec3(0.0), osim.Vec3(0.0))
 
@@ -345,7 +343,7 @@ class OpenSimEngine:
         tau = self._check(tau, self.nv, "tau")
         self._set_state(q, v)
         self.model.realizeVelocity(self._state)
-        rhs = -self._residual(tau, np.zeros(self.nv), external)  # tau + J^T f - h
+        rhs = -self._residual(tau, np.zeros(self.nv), external)  # tau + Σ Jᵀ f − h
         G, b = self._constraint_terms() if constrained else (np.zeros((0, self.nv)), np.zeros(0))
         if G.shape[0] == 0:
             out = self._osim.Vector()
@@ -379,12 +377,18 @@ class OpenSimEngine:
         return Gn[:, self._uidx], bn
 
     def _residual(self, tau, a, external):
-        """Simbody residual ``M a + h − tau − Σ Jᵀ f`` at the realised (velocity-stage) state, coordinate order."""
+        """``M a + h − Σ Jᵀ f − tau`` (nv,) at the realised (velocity-stage) state, coordinate order.
+
+        ``M a + h`` (gravity included, model forces disabled) is OpenSim's ``InverseDynamicsSolver``; the wrenches
+        enter as ``Jᵀ F`` (Simbody ``multiplyBySystemJacobianTranspose``, body forces at the body origins, ground).
+        """
         osim, s = self._osim, self._state
-        F = self._body_forces(external)
-        out = osim.Vector()
-        self._matter.calcResidualForceIgnoringConstraints(s, self._to_u(tau), F, self._to_u(a), out)
-        return out.to_numpy()[self._uidx]
+        r = self._ids.solve(s, self._to_u(a)).to_numpy()
+        if external:
+            jtf = osim.Vector()
+            self._matter.multiplyBySystemJacobianTranspose(s, self._body_forces(external), jtf)
+            r = r - jtf.to_numpy()
+        return r[self._uidx] - tau
 
     def _frame_pose(self, name):
         """Rotation (3, 3) and origin (3,) of a body frame in ground at the current state."""
@@ -399,7 +403,7 @@ class OpenSimEngine:
         return Rn, T.p().to_numpy()
 
     def _body_forces(self, external):
-        """Simbody body forces (gravity + external), one SpatialVec [moment about body origin, force] in ground."""
+        """Simbody body forces of the wrenches: one SpatialVec [moment about the body origin, force] in ground."""
         osim = self._osim
         acc: dict[str, np.ndarray] = {}
         poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -409,12 +413,6 @@ class OpenSimEngine:
                 poses[name] = self._frame_pose(name)
             return poses[name]
 
-        for name, mass in self._mass.items():
-            if mass == 0.0:
-                continue
-            R, o = pose(name)
-            f = mass * self._gravity
-            acc[name] = np.concatenate([np.cross(R @ self._com[name], f), f])
         for w in external:
             if w.applied_to not in self._bodies:
                 raise ModelError(f"ExternalWrench applied_to={w.applied_to!r}: not a body of "
