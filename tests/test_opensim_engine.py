@@ -31,6 +31,7 @@ def _random_state(rng, n):
 
 
 def _set(twin, eng, q, v):
+    """Put the engine-ordered (q, v) into an OpenSim (model, state) pair through the engine's slot maps."""
     m, s = twin
     Q = np.zeros(s.getNQ())
     Q[eng.state_q_index] = q
@@ -153,14 +154,7 @@ def test_ball_free_integrate_difference_and_qdot(rng):
     # integrate(q, v dt) follows OpenSim's own qdot = N(q) u to first order
     v = rng.normal(size=12)
     m = eng.model
-    s = osim.State(m.getWorkingState())
-    Q = np.zeros(s.getNQ())
-    Q[eng.state_q_index] = q
-    U = np.zeros(s.getNU())
-    U[eng.state_u_index] = v
-    s.setQ(osim.Vector.createFromMat(Q))
-    s.setU(osim.Vector.createFromMat(U))
-    m.realizeVelocity(s)
+    s = _set((m, osim.State(m.getWorkingState())), eng, q, v)
     qdot = s.getQDot().to_numpy()[eng.state_q_index]
     for dt in (1e-4, 1e-5):
         err = np.abs((eng.integrate(q, v * dt) - q) / dt - qdot).max()
@@ -207,13 +201,7 @@ def test_constrained_forward_dynamics_equals_opensim_realize_acceleration(lock, 
     assert G.shape == ((2, 3) if lock else (1, 3))
     # OpenSim itself: realizeAcceleration of a passive copy of the model
     m = _coupled_pendulum(lock)
-    s = m.initSystem()
-    Q = np.zeros(3)
-    Q[eng.state_q_index] = q
-    U = np.zeros(3)
-    U[eng.state_u_index] = v
-    s.setQ(osim.Vector.createFromMat(Q))
-    s.setU(osim.Vector.createFromMat(U))
+    s = _set((m, m.initSystem()), eng, q, v)
     m.realizeAcceleration(s)
     ref = s.getUDot().to_numpy()[eng.state_u_index]
     np.testing.assert_allclose(a, ref, atol=1e-10 * np.abs(ref).max())
