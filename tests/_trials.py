@@ -30,10 +30,10 @@ def write_trial(directory, /, *, markers=None, grf=None, truth=None, duration_s=
     write_mot(d / "grf.mot", gr, in_degrees=False, rotational=())
     write_mot(d / "truth.mot", th, in_degrees=False)
     sections = {k: dict(v) for k, v in FAST.items()}
+    sections["trial"] = {"markers": "trial.trc", "forces": "grf.mot", "truth": "truth.mot"}
     for k, v in changes.items():
         sections[k] = {**sections.get(k, {}), **v}
-    cfg = PipelineConfig().replace(trial={"markers": "trial.trc", "forces": "grf.mot", "truth": "truth.mot"},
-                                   **sections)
+    cfg = PipelineConfig().replace(**sections)
     write_config(cfg, d / "setup.toml")
     return load_config(d / "setup.toml")
 

@@ -32,7 +32,8 @@ import numpy as np
 from biodyn._version import __version__
 from biodyn.config import PipelineConfig, config_to_dict
 from biodyn.errors import (BiodynError, ConfigError, DataGapError, InputFileError, MissingChannelError,
-                           ResampledWarning, SimulationDivergedError, TimeAxisError, UnknownMarkerError)
+                           ResampledWarning, SimulationDivergedError, TimeAxisError, UnitsWarning,
+                           UnknownMarkerError)
 from biodyn.results import Result, write_json
 from biodyn.timeseries import TimeSeries
 
@@ -537,8 +538,17 @@ class PipelineResult(Result):
     report_path: Path | None = None
 
 
+_UNITS_HINT = (" In a biodyn set-up the explicit units are trial.length_unit (marker files) and trial.angle_unit "
+               "(.mot angles).")
+
+
 def _record(notes: list, caught) -> None:
+    """Keep the warnings in ``notes`` and show them again to the caller (units warnings get the set-up keys)."""
     for w in caught:
+        message = w.message
+        if issubclass(w.category, UnitsWarning) and _UNITS_HINT not in str(message):
+            message = w.category(f"{message}{_UNITS_HINT}")
+        w = warnings.WarningMessage(message, w.category, w.filename, w.lineno)
         text = f"{w.category.__name__}: {w.message}"
         if text not in notes:
             notes.append(text)
