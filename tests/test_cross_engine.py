@@ -20,9 +20,9 @@ from biodyn.dynamics.opensim_engine import OpenSimEngine  # noqa: E402
 from biodyn.dynamics.pinocchio_engine import PinocchioEngine  # noqa: E402
 from biodyn.models.osim_build import (  # noqa: E402
     build_opensim_model,
-    opensim_coordinate_names,
-    opensim_state_from_pinocchio,
-    opensim_velocity_map,
+    name_opensim_coordinates,
+    convert_pinocchio_state_to_opensim,
+    compute_opensim_velocity_map,
 )
 from biodyn.models.segments18 import ModelSpec, Segment, build_pinocchio_model, segments18_spec  # noqa: E402
 
@@ -68,7 +68,7 @@ def _random_pin_state(model, rng):
 def test_same_model_same_coordinates(engines):
     spec, model, _, os_eng = engines
     assert os_eng.nv == model.nv
-    assert os_eng.coordinate_names == opensim_coordinate_names(spec)
+    assert os_eng.coordinate_names == name_opensim_coordinates(spec)
     assert set(os_eng.body_names) == set(spec.names)
 
 
@@ -81,11 +81,11 @@ def test_mass_matrix_and_generalized_forces_agree_to_1e8(engines, rng):
         h = np.array(pin.rnea(model, data, q, v, np.zeros(model.nv)))
         M = np.array(pin.crba(model, data, q))
         M = np.triu(M) + np.triu(M, 1).T
-        qo, vo, ao = opensim_state_from_pinocchio(spec, q, v, a)
-        T = opensim_velocity_map(spec, q)
+        qo, vo, ao = convert_pinocchio_state_to_opensim(spec, q, v, a)
+        T = compute_opensim_velocity_map(spec, q)
         worst["M"] = max(worst["M"], _rel(T.T @ os_eng.mass_matrix(qo) @ T, M))
         worst["tau"] = max(worst["tau"], _rel(T.T @ os_eng.inverse_dynamics(qo, vo, ao), tau))
-        _, _, a0 = opensim_state_from_pinocchio(spec, q, v, np.zeros(model.nv))
+        _, _, a0 = convert_pinocchio_state_to_opensim(spec, q, v, np.zeros(model.nv))
         worst["h"] = max(worst["h"], _rel(T.T @ os_eng.inverse_dynamics(qo, vo, a0), h))
         # forward dynamics: OpenSim's acceleration under the mapped tau is the mapped Pinocchio acceleration
         tau_os = np.linalg.solve(T.T, tau)
@@ -104,8 +104,8 @@ def test_external_wrenches_agree_between_engines(engines, rng):
                                 point=rng.normal(size=3) * 0.2, expressed_in=str(frame),
                                 point_expressed_in=str(body)),
                  ExternalWrench(names[-1], force=np.array([10.0, 600.0, -20.0]), point=np.array([0.3, 0.0, 0.1]))]
-        qo, vo, ao = opensim_state_from_pinocchio(spec, q, v, a)
-        T = opensim_velocity_map(spec, q)
+        qo, vo, ao = convert_pinocchio_state_to_opensim(spec, q, v, a)
+        T = compute_opensim_velocity_map(spec, q)
         tau_pin = pe.inverse_dynamics(q, v, a, external=loads)
         tau_os = os_eng.inverse_dynamics(qo, vo, ao, external=loads)
         assert _rel(T.T @ tau_os, tau_pin) <= REL
@@ -115,7 +115,7 @@ def test_configuration_map_is_the_same_pose(engines, rng):
     """Euler angles from the map rebuild Pinocchio's relative rotations; integrate matches pin.integrate."""
     spec, model, _, os_eng = engines
     q, v, _ = _random_pin_state(model, rng)
-    qo, vo, _ = opensim_state_from_pinocchio(spec, q, v)
+    qo, vo, _ = convert_pinocchio_state_to_opensim(spec, q, v)
     quats = np.vstack([q[3:7], q[7:].reshape(-1, 4)])
     rot = [i for i, n in enumerate(os_eng.coordinate_names) if n.endswith(("_rx", "_ry", "_rz"))]
     eul = qo[rot].reshape(-1, 3)
@@ -123,7 +123,7 @@ def test_configuration_map_is_the_same_pose(engines, rng):
                                atol=1e-12)
     dt = 1e-3
     q1 = pin.integrate(model, q, v * dt)
-    qo1, _, _ = opensim_state_from_pinocchio(spec, q1)
+    qo1, _, _ = convert_pinocchio_state_to_opensim(spec, q1)
     np.testing.assert_allclose(os_eng.difference(qo, qo1), vo * dt, atol=50 * dt * dt * (1 + np.abs(v).max()) ** 2)
 
 

@@ -212,3 +212,49 @@ def test_constrained_forward_dynamics_equals_opensim_realize_acceleration(lock, 
     free = eng.forward_dynamics(q, v, np.zeros(3))
     assert abs(free[1] - 0.5 * free[0]) > 1e-3
     np.testing.assert_allclose(eng.inverse_dynamics(q, v, free), 0.0, atol=1e-10)
+
+
+# --------------------------------------------------------------------------------- any .osim of the shared data
+def test_every_shared_osim_model_loads_and_its_queries_agree(shared_data, rng):
+    paths = sorted(shared_data.glob("**/*.osim"))
+    assert len(paths) >= 10
+    for path in paths:
+        eng = OpenSimEngine(path)
+        q, v, a = _random_state(rng, eng.nv)
+        q *= 0.5
+        tau = eng.inverse_dynamics(q, v, a)
+        scale = np.abs(tau).max()
+        np.testing.assert_allclose(tau, eng.mass_matrix(q) @ a + eng.bias_forces(q, v), atol=1e-10 * scale,
+                                   err_msg=str(path))
+        np.testing.assert_allclose(eng.forward_dynamics(q, v, tau), a, atol=1e-9 * np.abs(a).max(), err_msg=str(path))
+
+
+@pytest.mark.parametrize("rel", ["bmc_duarte_gait_and_running/opensim_running_ModSim2018/Scale/Rajagopal2015_scaled.osim",
+                                 "opensim_hamner2010_subject02_running/outputReference/subject02_scaled.osim"])
+def test_real_locks_and_patella_couplers_match_opensim_realize_acceleration(shared_data, rel, rng):
+    path = shared_data / rel
+    eng = OpenSimEngine(path)
+    assert len(eng.locked_coordinates) == 8
+    m = load_opensim_model(path)
+    fs = m.getForceSet()
+    for i in range(fs.getSize()):
+        fs.get(i).set_appliesForce(False)
+    twin = (m, m.initSystem())
+    cs = m.getCoordinateSet()
+    q = np.array([cs.get(n).getDefaultValue() for n in eng.coordinate_names]) + rng.uniform(-0.1, 0.1, eng.nv)
+    v = 0.5 * rng.normal(size=eng.nv)
+    s = _set(twin, eng, q, v)
+    m.realizeAcceleration(s)
+    ref = s.getUDot().to_numpy()[eng.state_u_index]
+    a = eng.forward_dynamics(q, v, np.zeros(eng.nv), constrained=True)
+    np.testing.assert_allclose(a, ref, atol=1e-10 * np.abs(ref).max())
+    locked = [eng.coordinate_names.index(n) for n in eng.locked_coordinates]
+    assert np.abs(a[locked]).max() < 1e-10
+    assert eng.constraint_jacobian(q).shape[0] >= len(locked) + (1 if "Rajagopal" in rel else 0)
+
+
+def test_copy_is_independent_and_identical(gait, rng):
+    q, v, a = _random_state(rng, gait.nv)
+    other = gait.copy()
+    assert other is not gait and other.model is not gait.model
+    np.testing.assert_array_equal(other.inverse_dynamics(q, v, a), gait.inverse_dynamics(q, v, a))

@@ -21,7 +21,7 @@ __all__ = ["time_opensim_id", "solve_opensim_id"]
 def _prepare(spec, q, v, a):
     """(state, solver, frames as prebuilt opensim Vectors, engine) for the frames ``(q, v, a)``."""
     from biodyn.dynamics.opensim_engine import OpenSimEngine, _import_opensim
-    from biodyn.models.osim_build import build_opensim_model, opensim_state_from_pinocchio
+    from biodyn.models.osim_build import build_opensim_model, convert_pinocchio_state_to_opensim
 
     q, v, a = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, v, a))
     if not (q.shape[0] == v.shape[0] == a.shape[0]) or v.shape != a.shape:
@@ -35,7 +35,7 @@ def _prepare(spec, q, v, a):
     nQ, nU = state.getNQ(), state.getNU()
     frames = []
     for k in range(q.shape[0]):
-        qo, vo, ao = opensim_state_from_pinocchio(spec, q[k], v[k], a[k])
+        qo, vo, ao = convert_pinocchio_state_to_opensim(spec, q[k], v[k], a[k])
         Q, U, Ud = np.zeros(nQ), np.zeros(nU), np.zeros(nU)
         Q[qi], U[ui], Ud[ui] = qo, vo, ao
         frames.append(tuple(osim.Vector.createFromMat(x) for x in (Q, U, Ud)))
@@ -45,9 +45,9 @@ def _prepare(spec, q, v, a):
 def solve_opensim_id(spec, q, v, a, /) -> np.ndarray:
     """OpenSim ``InverseDynamicsSolver`` generalized forces of the frames, mapped to Pinocchio's ``v`` (N, nv).
 
-    The computation :func:`time_opensim_id` times; ``tau_pin = Tᵀ tau_os`` (:func:`opensim_velocity_map`).
+    The computation :func:`time_opensim_id` times; ``tau_pin = Tᵀ tau_os`` (:func:`compute_opensim_velocity_map`).
     """
-    from biodyn.models.osim_build import opensim_velocity_map
+    from biodyn.models.osim_build import compute_opensim_velocity_map
 
     state, solver, frames, engine = _prepare(spec, q, v, a)
     q = np.atleast_2d(np.asarray(q, dtype=float))
@@ -56,7 +56,7 @@ def solve_opensim_id(spec, q, v, a, /) -> np.ndarray:
         state.setQ(Q)
         state.setU(U)
         tau_os = solver.solve(state, Ud).to_numpy()[engine.state_u_index]
-        out.append(opensim_velocity_map(spec, q[k]).T @ tau_os)
+        out.append(compute_opensim_velocity_map(spec, q[k]).T @ tau_os)
     return np.array(out)
 
 

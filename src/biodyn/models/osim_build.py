@@ -17,9 +17,9 @@ spherical configuration       quaternion of child in parent                 X-Y-
 spherical velocity            ω(child rel. parent) in the **child** frame   same ω in the **parent** frame
 ============================  ============================================  ==========================================
 
-so ``v_os = T(q) v_pin`` with ``T`` block-diagonal (:func:`opensim_velocity_map`), ``tau_pin = Tᵀ tau_os`` and
+so ``v_os = T(q) v_pin`` with ``T`` block-diagonal (:func:`compute_opensim_velocity_map`), ``tau_pin = Tᵀ tau_os`` and
 ``M_pin = Tᵀ M_os T``; accelerations map with ``T`` plus, for the root translation, ``R₀ (ω × v_lin)``
-(:func:`opensim_state_from_pinocchio`).
+(:func:`convert_pinocchio_state_to_opensim`).
 """
 from __future__ import annotations
 
@@ -28,14 +28,14 @@ from scipy.spatial.transform import Rotation
 
 from biodyn.errors import ShapeError
 
-__all__ = ["build_opensim_model", "opensim_coordinate_names", "opensim_velocity_map",
-           "opensim_state_from_pinocchio"]
+__all__ = ["build_opensim_model", "name_opensim_coordinates", "compute_opensim_velocity_map",
+           "convert_pinocchio_state_to_opensim"]
 
 _ROT = ("rx", "ry", "rz")
 _TRANS = ("tx", "ty", "tz")
 
 
-def opensim_coordinate_names(spec, /) -> tuple[str, ...]:
+def name_opensim_coordinates(spec, /) -> tuple[str, ...]:
     """Coordinate names of :func:`build_opensim_model` in CoordinateSet order (root: rotations first)."""
     names = []
     for s in spec.segments:
@@ -57,7 +57,7 @@ def build_opensim_model(spec, /, *, gravity=None):
     -------
     opensim.Model
         Bodies named after the segments, joints after ``Segment.joint``, coordinates
-        :func:`opensim_coordinate_names`. Pass it to :class:`~biodyn.dynamics.opensim_engine.OpenSimEngine`.
+        :func:`name_opensim_coordinates`. Pass it to :class:`~biodyn.dynamics.opensim_engine.OpenSimEngine`.
     """
     from biodyn.dynamics.opensim_engine import _import_opensim
 
@@ -99,10 +99,10 @@ def _relative_rotations(spec, q):
     return Rotation.from_quat(quats).as_matrix()
 
 
-def opensim_velocity_map(spec, q, /) -> np.ndarray:
+def compute_opensim_velocity_map(spec, q, /) -> np.ndarray:
     """``T`` (nv, nv) with ``v_os = T v_pin`` at the Pinocchio configuration ``q`` (orthogonal blocks).
 
-    Rows follow :func:`opensim_coordinate_names`, columns Pinocchio's ``v``.
+    Rows follow :func:`name_opensim_coordinates`, columns Pinocchio's ``v``.
     """
     R = _relative_rotations(spec, q)
     nv = 6 + 3 * (len(spec.segments) - 1)
@@ -115,7 +115,7 @@ def opensim_velocity_map(spec, q, /) -> np.ndarray:
     return T
 
 
-def opensim_state_from_pinocchio(spec, q, v=None, a=None, /):
+def convert_pinocchio_state_to_opensim(spec, q, v=None, a=None, /):
     """OpenSimEngine ``(q, v, a)`` of the same motion as Pinocchio's ``(q, v, a)`` (``None`` stays ``None``).
 
     Parameters
@@ -129,7 +129,7 @@ def opensim_state_from_pinocchio(spec, q, v=None, a=None, /):
     Returns
     -------
     q_os : (nv,) ndarray
-        Euler angles [rad] and root position [m], in :func:`opensim_coordinate_names` order.
+        Euler angles [rad] and root position [m], in :func:`name_opensim_coordinates` order.
     v_os, a_os : (nv,) ndarray or None
     """
     R = _relative_rotations(spec, q)
@@ -138,7 +138,7 @@ def opensim_state_from_pinocchio(spec, q, v=None, a=None, /):
     q_os = np.concatenate([eul[0], q[0:3], eul[1:].ravel()])
     if v is None:
         return q_os, None, None
-    T = opensim_velocity_map(spec, q)
+    T = compute_opensim_velocity_map(spec, q)
     v = np.asarray(v, dtype=float)
     v_os = T @ v
     if a is None:
