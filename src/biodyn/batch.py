@@ -21,7 +21,7 @@ from biodyn.config import PipelineConfig, config_to_dict, load_config, parse_con
 from biodyn.errors import ConfigError
 from biodyn.results import Result, write_json
 
-__all__ = ["BatchResult", "run_batch", "run_trial_safely", "SUMMARY_COLUMNS"]
+__all__ = ["BatchResult", "run_batch", "run_trial_safely", "trial_files", "SUMMARY_COLUMNS"]
 
 #: Columns of ``summary.csv`` (the JSON rows carry the same keys).
 SUMMARY_COLUMNS = ("trial", "status", "error", "wall_time_s", "n_frames", "duration_s", "methods",
@@ -61,6 +61,26 @@ def _trial_name(trial: str, index: int, used: set) -> str:
     return name
 
 
+def trial_files(markers: str, /) -> dict:
+    """The files of one batch trial: the marker file and the force/truth files found beside it.
+
+    For ``DIR/<stem>.trc`` the forces are ``DIR/<stem>.mot`` or ``DIR/<stem>_grf.mot`` (first found), the truth (synthetic
+    trials) ``DIR/<stem>_truth.mot``; a ``.c3d`` carries its own plates. The set-up's ``trial.markers``, ``forces``
+    and ``truth`` are replaced by these; every other key of the set-up applies to all trials.
+    """
+    p = Path(markers)
+    out = {"markers": str(p), "forces": "", "truth": ""}
+    if p.suffix.lower() != ".c3d":
+        for cand in (p.with_suffix(".mot"), p.with_name(p.stem + "_grf.mot")):
+            if cand.exists():
+                out["forces"] = str(cand)
+                break
+    truth = p.with_name(p.stem + "_truth.mot")
+    if truth.exists():
+        out["truth"] = str(truth)
+    return out
+
+
 def run_trial_safely(config: dict, trial: str, out_dir: str, /, *, base_dir: str, name: str,
                      report: bool = True) -> dict:
     """Run one trial of a batch and return its summary row; never raises (the error goes into the row).
@@ -70,8 +90,7 @@ def run_trial_safely(config: dict, trial: str, out_dir: str, /, *, base_dir: str
     config : dict
         The set-up as plain data (:func:`biodyn.config.config_to_dict`), cheap to send to a worker.
     trial : str
-        Marker file of the trial (``trial.markers``); ``""`` for the built-in synthetic trial. A C3D carries its
-        plates; for a TRC the force file is taken as ``<stem>.mot`` beside it when it exists.
+        Marker file of the trial, absolute (its force and truth files are found beside it, :func:`trial_files`).
     out_dir : str
         Directory of this trial's outputs.
     base_dir : str, keyword-only
@@ -95,13 +114,7 @@ def run_trial_safely(config: dict, trial: str, out_dir: str, /, *, base_dir: str
     row.update(trial=name, out_dir=str(out_dir))
     try:
         cfg = parse_config(config, base_dir=base_dir)
-        changes = {"markers": trial}
-        if trial:
-            p = cfg.resolve(trial)
-            mot = p.with_suffix(".mot")
-            if p.suffix.lower() != ".c3d" and mot.exists() and not cfg.trial.forces:
-                changes["forces"] = str(mot)
-        cfg = cfg.replace(trial=changes, report={"enabled": report and cfg.report.enabled})
+        cfg = cfg.replace(trial=trial_files(trial), report={"enabled": report and cfg.report.enabled})
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = run_pipeline(cfg, out=Path(out_dir), quiet=True)
@@ -135,7 +148,8 @@ def run_batch(setup, trials: Sequence[str], /, *, out, workers: int = 2, schedul
     setup : str, Path or PipelineConfig
         The set-up file (or an already loaded set-up).
     trials : sequence of str
-        Marker files (paths relative to the current directory or absolute); ``""`` = the built-in synthetic trial.
+        Marker files (paths relative to the current directory or absolute); forces and truth are found beside each
+        (:func:`trial_files`).
     out : str or Path, keyword-only
         Output directory: one sub-directory per trial plus ``summary.csv`` / ``summary.json``.
     workers : int, keyword-only
@@ -178,7 +192,7 @@ def run_batch(setup, trials: Sequence[str], /, *, out, workers: int = 2, schedul
             client = Client(cluster)
     try:
         t0 = time.perf_counter()
-        futures = [client.submit(run_trial_safely, data, str(Path(t).resolve()) if t else "", str(out / n),
+        futures = [client.submit(run_trial_safely, data, str(Path(t).resolve()), str(out / n),
                                  base_dir=cfg.base_dir, name=n, report=report, pure=False, key=f"biodyn-trial-{n}-{i}")
                    for i, (t, n) in enumerate(zip(trials, names))]
         by_key = {}
