@@ -229,8 +229,11 @@ def test_every_shared_osim_model_loads_and_its_queries_agree(shared_data, rng):
         np.testing.assert_allclose(eng.forward_dynamics(q, v, tau), a, atol=1e-9 * np.abs(a).max(), err_msg=str(path))
 
 
-@pytest.mark.parametrize("rel", ["bmc_duarte_gait_and_running/opensim_running_ModSim2018/Scale/Rajagopal2015_scaled.osim",
-                                 "opensim_hamner2010_subject02_running/outputReference/subject02_scaled.osim"])
+RAJAGOPAL = "bmc_duarte_gait_and_running/opensim_running_ModSim2018/Scale/Rajagopal2015_scaled.osim"
+HAMNER = "opensim_hamner2010_subject02_running/outputReference/subject02_scaled.osim"
+
+
+@pytest.mark.parametrize("rel", [RAJAGOPAL, HAMNER])
 def test_real_locks_and_patella_couplers_match_opensim_realize_acceleration(shared_data, rel, rng):
     path = shared_data / rel
     eng = OpenSimEngine(path)
