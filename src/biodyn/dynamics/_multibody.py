@@ -24,12 +24,7 @@ import numpy as np
 from biodyn.dynamics.engine import ExternalWrench
 from biodyn.errors import ModelError, ShapeError
 
-__all__ = ["PinocchioTerms", "EngineTerms", "make_terms", "cross_batched", "spatial_force_at_origin"]
-
-
-def cross_batched(a, b):
-    """Row-wise cross product of (..., 3) arrays."""
-    return np.cross(a, b)
+__all__ = ["PinocchioTerms", "EngineTerms", "make_terms", "frame_id", "spatial_force_at_origin"]
 
 
 def spatial_force_at_origin(force, moment, point, /) -> np.ndarray:
@@ -42,6 +37,16 @@ def _pin():
     import pinocchio as pin
 
     return pin
+
+
+def frame_id(model, name: str) -> int:
+    """Frame id of ``name``, the BODY frame when a joint frame has the same name (-1 if none)."""
+    pin = _pin()
+    if model.existFrame(name, pin.FrameType.BODY):
+        return int(model.getFrameId(name, pin.FrameType.BODY))
+    if model.existFrame(name):
+        return int(model.getFrameId(name))
+    return -1
 
 
 def _pin_model_of(engine):
@@ -101,8 +106,9 @@ class PinocchioTerms:
     def joint_of(self, body: str) -> int:
         """Joint id carrying ``body`` (a Pinocchio frame name, or a joint name)."""
         m = self.model
-        if m.existFrame(body):
-            return int(m.frames[m.getFrameId(body)].parentJoint)
+        fid = frame_id(m, body)
+        if fid >= 0:
+            return int(m.frames[fid].parentJoint)
         if m.existJointName(body):
             return int(m.getJointId(body))
         raise ModelError(f"no body {body!r} in model {m.name!r}; known bodies: {', '.join(self.body_names)}")
@@ -184,7 +190,7 @@ class PinocchioTerms:
     def body_positions(self, q, bodies, /) -> dict:
         """Origins (N, 3) in ground of the named bodies (frames)."""
         pin, m, d = self._pin, self.model, self.data
-        fids = {b: (m.getFrameId(b) if m.existFrame(b) else None) for b in bodies}
+        fids = {b: (frame_id(m, b) if frame_id(m, b) >= 0 else None) for b in bodies}
         out = {b: np.empty((q.shape[0], 3)) for b in bodies}
         for k in range(q.shape[0]):
             pin.forwardKinematics(m, d, q[k])
@@ -202,8 +208,8 @@ class PinocchioTerms:
         for k in range(q.shape[0]):
             pin.forwardKinematics(m, d, q[k])
             for b in bodies:
-                if m.existFrame(b):
-                    out[b][k] = pin.updateFramePlacement(m, d, m.getFrameId(b)).rotation
+                if frame_id(m, b) >= 0:
+                    out[b][k] = pin.updateFramePlacement(m, d, frame_id(m, b)).rotation
                 else:
                     out[b][k] = d.oMi[self.joint_of(b)].rotation
         return out

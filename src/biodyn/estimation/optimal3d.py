@@ -121,23 +121,34 @@ def acceleration_sigma_from_coordinates(sigma_q, /, *, fs_hz: float, step: int =
 
 
 def plate_wrench_covariance(*, force_sigma_N, moment_sigma_Nm, origin) -> np.ndarray:
-    """Covariance (6, 6) of a plate's wrench at the world origin ``[F; M_O]`` from its channel uncertainties.
+    """Covariance of a plate's wrench at the world origin ``[F; M_O]`` from its channel uncertainties.
 
-    The plate measures ``F`` and the moment ``M_p`` about its origin ``o`` (ground); ``M_O = M_p + o × F``, so
-    ``Σ_O = X diag(σ_F², σ_M²) Xᵀ`` with ``X = [[I, 0], [[o]×, I]]`` (uncorrelated channels, seed 0 eq. 6).
+    The plate measures ``F`` and the moment ``M_p`` about a point ``o`` (its origin, or the COP for files that
+    give the wrench at the COP); ``M_O = M_p + o × F``, so ``Σ_O = X diag(σ_F², σ_M²) Xᵀ`` with
+    ``X = [[I, 0], [[o]×, I]]`` (uncorrelated channels, seed 0 eq. 6).
 
     Parameters
     ----------
     force_sigma_N, moment_sigma_Nm : (3,) array_like, keyword-only
         Standard uncertainties of the force and moment channels, ground axes.
-    origin : (3,) array_like, keyword-only
-        Plate origin [m] in ground.
+    origin : (3,) or (N, 3) array_like, keyword-only
+        The point ``o`` [m] in ground (per frame when 2-D).
+
+    Returns
+    -------
+    (6, 6) or (N, 6, 6) ndarray
     """
     o = np.asarray(origin, float)
-    ox = np.array([[0, -o[2], o[1]], [o[2], 0, -o[0]], [-o[1], o[0], 0]])
-    X = np.block([[np.eye(3), np.zeros((3, 3))], [ox, np.eye(3)]])
+    single = o.ndim == 1
+    o = np.atleast_2d(o)
+    n = o.shape[0]
+    X = np.tile(np.eye(6), (n, 1, 1))
+    zero = np.zeros(n)
+    X[:, 3:, :3] = np.stack([np.stack([zero, -o[:, 2], o[:, 1]], -1), np.stack([o[:, 2], zero, -o[:, 0]], -1),
+                             np.stack([-o[:, 1], o[:, 0], zero], -1)], 1)  # [o]×
     sig = np.concatenate([np.broadcast_to(force_sigma_N, 3), np.broadcast_to(moment_sigma_Nm, 3)]).astype(float)
-    return X @ np.diag(sig**2) @ X.T
+    out = np.einsum("nij,j,nkj->nik", X, sig**2, X)
+    return out[0] if single else out
 
 
 def compute_base_covariance(terms, q, v, a, /, *, J=None, plate_covariances=(), sigma_q=None, sigma_v=None,
@@ -150,7 +161,7 @@ def compute_base_covariance(terms, q, v, a, /, *, J=None, plate_covariances=(), 
     q, v, a : (N, nq), (N, nv), (N, nv) ndarray
     J : (N, 6, nv) ndarray, keyword-only
         World joint Jacobians (computed when omitted).
-    plate_covariances : sequence of (6, 6) ndarray, keyword-only
+    plate_covariances : sequence of (6, 6) or (N, 6, 6) ndarray, keyword-only
         Per plate, :func:`plate_wrench_covariance`.
     sigma_q, sigma_v : (N, nv) or (nv,) ndarray, keyword-only
         Coordinate and velocity standard uncertainties (tangent space); propagated through the analytic RNEA
@@ -169,7 +180,8 @@ def compute_base_covariance(terms, q, v, a, /, *, J=None, plate_covariances=(), 
             J = terms.centroidal(q)[0]
         J0 = J[:, :, :6]
         for i, S in enumerate(plate_covariances):
-            c = np.einsum("nji,jk,nkl->nil", J0, np.asarray(S, float), J0)
+            S = np.broadcast_to(np.asarray(S, float), (n, 6, 6))
+            c = np.einsum("nji,njk,nkl->nil", J0, S, J0)
             if loaded is not None:
                 c = c * np.asarray(loaded[i], float)[:, None, None]
             cov += c

@@ -42,7 +42,7 @@ from biodyn.results import Result
 from biodyn.timeseries import TimeSeries
 
 __all__ = ["IKResult", "CoordinateKinematics", "solve_ik", "smooth_coordinates", "marker_table",
-           "configuration_labels"]
+           "configuration_labels", "propagate_smoothing_uncertainty"]
 
 
 def _pin():
@@ -60,6 +60,14 @@ def _model_of(engine):
         return m
     raise ConfigError("inverse kinematics needs a Pinocchio model (PinocchioEngine or pinocchio.Model); "
                       f"found {type(engine).__name__}")
+
+
+def _frame_id(model, name: str) -> int:
+    """Frame id of ``name``, the BODY frame when a joint frame has the same name."""
+    pin = _pin()
+    if model.existFrame(name, pin.FrameType.BODY):
+        return int(model.getFrameId(name, pin.FrameType.BODY))
+    return int(model.getFrameId(name))
 
 
 def marker_table(marker_set, /) -> dict:
@@ -149,7 +157,7 @@ class _MarkerKinematics:
         for nm in names:
             body, p = table[nm]
             if model.existFrame(body):
-                fr = model.frames[model.getFrameId(body)]
+                fr = model.frames[_frame_id(model, body)]
                 j, pl = int(fr.parentJoint), fr.placement
             elif model.existJointName(body):
                 j, pl = int(model.getJointId(body)), pin.SE3.Identity()
@@ -219,29 +227,35 @@ def _initial_guess(mk: _MarkerKinematics, y, q_start):
     return q
 
 
-def _solve_frame(mk, y, w, q, *, max_iter, tol):
+def _solve_frame(mk, y, w, q, *, max_iter, tol, prior):
     pin, m = mk.pin, mk.model
     vis = np.all(np.isfinite(y), axis=1)
     if vis.sum() == 0:
         return q, 0, np.full(len(y), np.nan), None, np.nan
     sw = np.sqrt(w[vis])
+    q_id = pin.neutral(m)
+    sp = np.sqrt(prior)
+    has_prior = bool(np.any(prior > 0))
 
     def evaluate(qq, jac):
         p, Jp = mk.positions(qq, jac)
-        e = (p[vis] - y[vis]) * sw[:, None]
-        return e, (Jp[vis] * sw[:, None, None]).reshape(-1, m.nv) if jac else None
+        e = ((p[vis] - y[vis]) * sw[:, None]).ravel()
+        J = (Jp[vis] * sw[:, None, None]).reshape(-1, m.nv) if jac else None
+        if has_prior:
+            e = np.concatenate([e, sp * pin.difference(m, q_id, qq)])
+            if jac:
+                J = np.vstack([J, sp[:, None] * pin.dDifference(m, q_id, qq, pin.ArgumentPosition.ARG1)])
+        return e, J
 
     e, J = evaluate(q, True)
-    cost = float(np.sum(e * e))
-    lam = None
+    cost = float(e @ e)
+    lam = 1e-3
     it = 0
     for it in range(1, max_iter + 1):
         H = J.T @ J
-        g = J.T @ e.ravel()
+        g = J.T @ e
         dH = np.diag(H).copy()
         dH[dH <= 0] = 1.0
-        if lam is None:
-            lam = 1e-3
         accepted = False
         for _ in range(12):
             try:
@@ -251,7 +265,7 @@ def _solve_frame(mk, y, w, q, *, max_iter, tol):
                 continue
             q_new = pin.integrate(m, q, step)
             e_new, _ = evaluate(q_new, False)
-            c_new = float(np.sum(e_new * e_new))
+            c_new = float(e_new @ e_new)
             if c_new <= cost:
                 accepted = True
                 break
@@ -271,7 +285,7 @@ def _solve_frame(mk, y, w, q, *, max_iter, tol):
 
 def solve_ik(engine, markers: TimeSeries, marker_set, /, *, weights: Mapping | None = None, q0=None,
              max_iter: int = 30, max_iter_first: int = 200, tol: float = 1e-9,
-             min_markers: int = 3) -> IKResult:
+             min_markers: int = 3, prior_weight: float = 0.0, joint_prior: Mapping | None = None) -> IKResult:
     """Weighted least-squares inverse kinematics, frame by frame with warm start (see the module docstring).
 
     Parameters
@@ -283,7 +297,7 @@ def solve_ik(engine, markers: TimeSeries, marker_set, /, *, weights: Mapping | N
         Marker → (body, local position); see :func:`marker_table`. Markers of ``markers`` not in the set are
         ignored; markers of the set not measured raise :class:`~biodyn.errors.UnknownMarkerError`.
     weights : mapping, keyword-only
-        Marker name → weight (default 1).
+        Marker name → weight (default: the marker set's ``weight``, else 1).
     q0 : (nq,) ndarray, keyword-only
         Start of the first frame (default: neutral, then per-segment Kabsch fits).
     max_iter, max_iter_first : int, keyword-only
@@ -292,6 +306,11 @@ def solve_ik(engine, markers: TimeSeries, marker_set, /, *, weights: Mapping | N
         Step norm that ends the iterations.
     min_markers : int, keyword-only
         Frames with fewer visible markers keep the previous configuration (and NaN uncertainty).
+    prior_weight : float, keyword-only
+        λ [m²/rad²]: adds ``λ ‖q_j ⊖ identity‖²`` for every non-root joint, so joints the markers do not
+        determine (a forefoot with one marker) stay near the neutral stance; 0 = none.
+    joint_prior : mapping, keyword-only
+        Joint name → λ overriding ``prior_weight`` (e.g. ``{"mtp_r": 1000}``, OpenSim's locked-coordinate task).
 
     Returns
     -------
@@ -308,11 +327,20 @@ def solve_ik(engine, markers: TimeSeries, marker_set, /, *, weights: Mapping | N
                                  f"trial markers: {', '.join(markers.labels)}")
     names = tuple(nm for nm in markers.labels if nm in table)
     Y = markers.values[:, [markers.labels.index(nm) for nm in names]]
-    w = np.array([float((weights or {}).get(nm, 1.0)) for nm in names])
+    default_w = {str(getattr(m, "name", "")): float(m.weight) for m in getattr(marker_set, "markers", ())
+                 if hasattr(m, "weight")}
+    w = np.array([float((weights or {}).get(nm, default_w.get(nm, 1.0))) for nm in names])
     if np.any(w < 0) or not np.all(np.isfinite(w)):
         raise ConfigError("marker weights must be finite and >= 0")
     mk = _MarkerKinematics(model, table, names)
     n, nv = Y.shape[0], model.nv
+    prior = np.zeros(nv)
+    for j in range(2 if model.joints[1].shortname() == "JointModelFreeFlyer" else 1, model.njoints):
+        jm = model.joints[j]
+        prior[jm.idx_v:jm.idx_v + jm.nv] = float((joint_prior or {}).get(model.names[j], prior_weight))
+    unknown = sorted(set(joint_prior or {}) - set(model.names))
+    if unknown:
+        raise ConfigError(f"joint_prior names joints {unknown} that model {model.name!r} does not have")
     Q = np.empty((n, model.nq))
     errs = np.full((n, len(names)), np.nan)
     cov = np.full((n, nv, nv), np.nan)
@@ -326,7 +354,8 @@ def solve_ik(engine, markers: TimeSeries, marker_set, /, *, weights: Mapping | N
             continue
         if first and q0 is None:
             q = _initial_guess(mk, Y[k], q)
-        q, it, err, J, cost = _solve_frame(mk, Y[k], w, q, max_iter=max_iter_first if first else max_iter, tol=tol)
+        q, it, err, J, cost = _solve_frame(mk, Y[k], w, q, max_iter=max_iter_first if first else max_iter, tol=tol,
+                                           prior=prior)
         first = False
         Q[k], errs[k], iters[k] = q, err, it
         dof = 3 * int(vis.sum()) - nv
@@ -397,8 +426,6 @@ def smooth_coordinates(engine, coordinates: TimeSeries, /, *, method: str = "bsp
     -------
     CoordinateKinematics
     """
-    from biodyn.signal import filter_butterworth, filter_ssa, fit_bspline
-
     pin = _pin()
     model = _model_of(engine)
     Q = np.asarray(coordinates.values, float)
@@ -407,8 +434,36 @@ def smooth_coordinates(engine, coordinates: TimeSeries, /, *, method: str = "bsp
         raise ShapeError(f"coordinates must be (N, nq={model.nq}), found {Q.shape}")
     q_ref = Q[Q.shape[0] // 2].copy()
     D = np.array([pin.difference(model, q_ref, qk) for qk in Q])
-    fs = coordinates.rate_hz
-    settings: dict = {"method": method, "chart": "q_ref ⊕ d, q_ref = middle frame", "degree": degree}
+    opts = dict(method=method, smoothing=smoothing, cutoff_hz=cutoff_hz, ssa_window=ssa_window,
+                ssa_components=ssa_components, ssa_variance=ssa_variance, degree=degree)
+    fit, settings = _fit_chart(D, t, **opts)
+    settings["chart"] = "q_ref ⊕ d, q_ref = middle frame"
+    t_out = _output_grid(t, rate_hz, trim)
+    settings.update(rate_hz=float(1.0 / np.mean(np.diff(t_out))) if t_out.size > 1 else float("nan"), trim=trim)
+    d = fit.evaluate(t_out)
+    dd = fit.evaluate(t_out, derivative=1)
+    ddd = fit.evaluate(t_out, derivative=2)
+    n = t_out.size
+    q = np.empty((n, model.nq))
+    v = np.empty((n, model.nv))
+    a = np.empty((n, model.nv))
+    arg = pin.ArgumentPosition.ARG1
+    for k in range(n):
+        q[k] = pin.integrate(model, q_ref, d[k])
+        Jk = pin.dIntegrate(model, q_ref, d[k], arg)
+        h = 1e-6 / max(1.0, float(np.linalg.norm(dd[k])))
+        dJ = (pin.dIntegrate(model, q_ref, d[k] + h * dd[k], arg) - pin.dIntegrate(model, q_ref, d[k] - h * dd[k], arg)) / (2 * h)
+        v[k] = Jk @ dd[k]
+        a[k] = Jk @ ddd[k] + dJ @ dd[k]
+    return CoordinateKinematics(time=t_out, q=q, v=v, a=a, method=method, settings=settings)
+
+
+def _fit_chart(D, t, *, method, smoothing, cutoff_hz, ssa_window, ssa_components, ssa_variance, degree):
+    """The smoothing chain on chart coordinates ``D`` (N, C): filter, then a B-spline for the derivatives."""
+    from biodyn.signal import filter_butterworth, filter_ssa, fit_bspline
+
+    fs = float((t.size - 1) / (t[-1] - t[0]))
+    settings: dict = {"method": method, "degree": degree}
     if method == "butterworth":
         D = filter_butterworth(D, cutoff_hz=cutoff_hz, fs_hz=fs)
         settings["cutoff_hz"] = cutoff_hz
@@ -427,24 +482,47 @@ def smooth_coordinates(engine, coordinates: TimeSeries, /, *, method: str = "bsp
         fit = fit_bspline(D, time=t, degree=degree)
     else:
         raise ConfigError(f"method must be 'bspline', 'butterworth', 'ssa' or 'none', found {method!r}")
-    rate = fs if rate_hz is None else float(rate_hz)
-    settings["rate_hz"] = rate
-    t_out = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * rate * (1 + 1e-12))) + 1) / rate
-    if trim:
-        t_out = t_out[trim:-trim]
-    d = fit.evaluate(t_out)
-    dd = fit.evaluate(t_out, derivative=1)
-    ddd = fit.evaluate(t_out, derivative=2)
-    n = t_out.size
-    q = np.empty((n, model.nq))
-    v = np.empty((n, model.nv))
-    a = np.empty((n, model.nv))
-    arg = pin.ArgumentPosition.ARG1
-    for k in range(n):
-        q[k] = pin.integrate(model, q_ref, d[k])
-        Jk = pin.dIntegrate(model, q_ref, d[k], arg)
-        h = 1e-6 / max(1.0, float(np.linalg.norm(dd[k])))
-        dJ = (pin.dIntegrate(model, q_ref, d[k] + h * dd[k], arg) - pin.dIntegrate(model, q_ref, d[k] - h * dd[k], arg)) / (2 * h)
-        v[k] = Jk @ dd[k]
-        a[k] = Jk @ ddd[k] + dJ @ dd[k]
-    return CoordinateKinematics(time=t_out, q=q, v=v, a=a, method=method, settings=settings)
+    return fit, settings
+
+
+def _output_grid(t, rate_hz, trim):
+    rate = float((t.size - 1) / (t[-1] - t[0])) if rate_hz is None else float(rate_hz)
+    t_out = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * rate * (1 + 1e-9))) + 1) / rate
+    return t_out[trim:t_out.size - trim] if trim else t_out
+
+
+def propagate_smoothing_uncertainty(time, sigma, /, *, rate_hz: float | None = None, trim: int = 0,
+                                    method: str = "bspline", smoothing=0.0, cutoff_hz: float = 6.0,
+                                    ssa_window: int | None = None, ssa_components: int | None = None,
+                                    ssa_variance: float | None = None, degree: int = 5):
+    """Standard uncertainties of the smoothed values, first and second derivatives (ISO-GUM, linear chain).
+
+    For a linear smoothing chain (Butterworth then interpolating spline, or interpolating spline) the output is
+    ``A_d x``; with independent input errors of standard uncertainty ``σ_j`` per sample,
+    ``u(y_k)² = Σ_j A_d[k, j]² σ_j²``. ``A_d`` is obtained by passing the identity (unit impulses) through the
+    same chain. SSA and smoothing splines are data-dependent (not linear in ``x``): for them the interpolating
+    spline alone is used, which over-states the uncertainty (conservative weights).
+
+    Parameters
+    ----------
+    time : (N,) ndarray [s]
+    sigma : (N, C) ndarray
+        Input standard uncertainties (e.g. :attr:`IKResult.sigma_q`); NaN treated as the largest finite value.
+    (other parameters as :func:`smooth_coordinates`)
+
+    Returns
+    -------
+    (3,) tuple of (M, C) ndarray
+        Uncertainties of ``d``, ``ḋ``, ``d̈`` on the output grid.
+    """
+    t = np.asarray(time, float)
+    sig = np.asarray(sigma, float)
+    finite = sig[np.isfinite(sig)]
+    sig = np.where(np.isfinite(sig), sig, finite.max() if finite.size else 0.0)
+    n = t.size
+    method_lin = "butterworth" if method == "butterworth" else "none"
+    fit, _ = _fit_chart(np.eye(n), t, method=method_lin, smoothing=smoothing, cutoff_hz=cutoff_hz,
+                        ssa_window=ssa_window, ssa_components=ssa_components, ssa_variance=ssa_variance,
+                        degree=degree)
+    t_out = _output_grid(t, rate_hz, trim)
+    return tuple(np.sqrt(fit.evaluate(t_out, derivative=d) ** 2 @ sig**2) for d in (0, 1, 2))
