@@ -115,3 +115,38 @@ def test_natural_quintic_spline_interpolates_and_has_vanishing_end_derivatives()
     for order in (3, 4):
         assert abs(s(t[0], order)) < 1e-6 * np.abs(s(t, order)).max()
         assert abs(s(t[-1], order)) < 1e-6 * np.abs(s(t, order)).max()
+
+
+def test_like_opensim_id_refuses_what_it_cannot_do(shared_data):
+    from biodyn.dynamics.opensim_engine import OpenSimEngine
+    from biodyn.dynamics.opensim_id import solve_inverse_dynamics_like_opensim
+    from biodyn.errors import MissingChannelError, ModelError
+    from biodyn.models.osim_build import build_opensim_model
+    from biodyn.models.segments18 import segments18_spec
+    from biodyn.timeseries import TimeSeries
+
+    t = np.arange(20) / 60.0
+    ball = OpenSimEngine(build_opensim_model(segments18_spec(height_m=1.7, mass_kg=70.0)))
+    assert not ball.speeds_are_coordinate_rates
+    with pytest.raises(ModelError, match="Ball/Free"):
+        solve_inverse_dynamics_like_opensim(ball, TimeSeries(t, np.zeros((20, 57)), labels=ball.coordinate_names))
+    gait = OpenSimEngine(shared_data / DATA / "gait2354/OutputReference/subject01_simbody.osim")
+    assert gait.speeds_are_coordinate_rates
+    with pytest.raises(MissingChannelError, match="lumbar_rotation"):
+        solve_inverse_dynamics_like_opensim(gait, TimeSeries(t, np.zeros((20, 22)), labels=gait.coordinate_names[:22]))
+
+
+def test_like_opensim_id_of_a_static_pose_is_gravity(shared_data):
+    """Constant coordinates, no loads: tau is the engine's gravity term at every instant (filter passes constants)."""
+    from biodyn.dynamics.opensim_engine import OpenSimEngine
+    from biodyn.dynamics.opensim_id import solve_inverse_dynamics_like_opensim
+    from biodyn.timeseries import TimeSeries
+
+    gait = OpenSimEngine(shared_data / DATA / "gait2354/OutputReference/subject01_simbody.osim")
+    q = np.linspace(-0.2, 0.2, gait.nv)
+    t = np.round(np.arange(40) / 60.0, 8)
+    out = solve_inverse_dynamics_like_opensim(gait, TimeSeries(t, np.tile(q, (40, 1)), labels=gait.coordinate_names),
+                                              cutoff_hz=6.0)
+    g = gait.bias_forces(q, np.zeros(gait.nv))
+    np.testing.assert_allclose(out.values, np.tile(g, (out.n_samples, 1)), atol=1e-8 * np.abs(g).max())
+    assert out.labels == gait.generalized_force_labels

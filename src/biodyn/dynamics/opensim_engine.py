@@ -178,6 +178,11 @@ class OpenSimEngine:
         return self._motion_rot.copy()
 
     @property
+    def speeds_are_coordinate_rates(self) -> bool:
+        """True when ``v == dq/dt`` for every coordinate (no Ball/Free joints): ``integrate`` is ``q + dq``."""
+        return all(b.kind == "vector" for b in self._blocks)
+
+    @property
     def locked_coordinates(self) -> tuple[str, ...]:
         """Coordinates locked by default in the model (held by a constraint only in ``constrained=True`` FD)."""
         return tuple(c.getName() for c in self._coords if c.getDefaultLocked())

@@ -7,7 +7,8 @@ mapped to the feet by ``gait2354/subject01_walk1_grf.xml``, and the ID set-up
 ``gait2354/subject01_Setup_InverseDynamics.xml`` (time range 0.4–1.6 s, coordinates low-passed at 6 Hz,
 muscles excluded). The reference is OpenSim's output ``OutputReference/ResultsInverseDynamics/inverse_dynamics.sto``.
 
-biodyn's pipeline, not OpenSim's ``InverseDynamicsTool``:
+biodyn's pipeline (:func:`biodyn.dynamics.opensim_id.solve_inverse_dynamics_like_opensim`), not OpenSim's
+``InverseDynamicsTool``:
 
 * coordinates: :func:`biodyn.signal.opensim_processing.process_coordinates_like_opensim_id` — the tool's padding,
   resampling at the smallest time step, 3rd-order Butterworth passes with its start-up rule, and natural quintic
@@ -32,12 +33,10 @@ from pathlib import Path
 import numpy as np
 
 from biodyn.datasets import dataset_path
-from biodyn.dynamics.engine import ExternalWrench
-from biodyn.errors import DataNotFoundError, InputFileError, MissingChannelError
+from biodyn.errors import DataNotFoundError, InputFileError
 from biodyn.io.external_loads import build_external_wrenches, read_external_loads
 from biodyn.io.opensim_files import read_mot
 from biodyn.results import write_json
-from biodyn.signal.opensim_processing import fit_natural_spline, process_coordinates_like_opensim_id
 
 __all__ = ["DATASET", "FLOOR_LEGS_PCT", "FLOOR_PELVIS_PCT", "IdSetup", "read_id_setup", "compute_inverse_dynamics",
            "compare_with_reference", "run"]
@@ -108,19 +107,6 @@ def read_id_setup(path, /) -> IdSetup:
                    tuple(text("forces_to_exclude").split()), str(path))
 
 
-def _wrenches_at(wrenches, t):
-    """ExternalWrench lists (one per time in ``t``) from Wrench series, interpolated by natural cubic splines."""
-    per_load = []
-    for w in wrenches:
-        f = fit_natural_spline(w.time, w.force, degree=3)(t)
-        m = fit_natural_spline(w.time, w.moment, degree=3)(t)
-        p = fit_natural_spline(w.time, w.point, degree=3)(t)
-        per_load.append((w, f, m, p))
-    return [[ExternalWrench(w.applied_to, force=f[i], moment=m[i], point=p[i], expressed_in=w.expressed_in,
-                            point_expressed_in=w.point_expressed_in) for (w, f, m, p) in per_load]
-            for i in range(t.shape[0])]
-
-
 def compute_inverse_dynamics(data=None, /, *, cutoff_hz="setup"):
     """biodyn's inverse dynamics of the gait2354 example trial.
 
@@ -141,25 +127,19 @@ def compute_inverse_dynamics(data=None, /, *, cutoff_hz="setup"):
         OpenSim column names (``<coordinate>_moment`` / ``<coordinate>_force``), model coordinate order.
     """
     from biodyn.dynamics.opensim_engine import OpenSimEngine
+    from biodyn.dynamics.opensim_id import solve_inverse_dynamics_like_opensim
 
     folder = Path(data) if data is not None else dataset_path(DATASET)
     setup = read_id_setup(folder / _SETUP)
     engine = OpenSimEngine(folder / _MODEL)
-    ik = read_mot(folder / _IK, rotational=(), angle_unit="deg")  # raw file values; units handled below
-    missing = [c for c in engine.coordinate_names if c not in ik.labels]
-    if missing:
-        raise MissingChannelError(f"{folder / _IK}: coordinates {', '.join(missing)} of the model are not columns")
-    raw = ik.select(engine.coordinate_names)
-    in_degrees = bool(ik.meta.get("in_degrees", True))
-    cut = setup.cutoff_hz if cutoff_hz == "setup" else cutoff_hz
-    pc = process_coordinates_like_opensim_id(raw.time, raw.values, labels=raw.labels, rotational=engine.rotational,
-                                             in_degrees=in_degrees, cutoff_hz=cut, time_range=setup.time_range)
+    rotational = [n for n, r in zip(engine.coordinate_names, engine.rotational) if r]
+    ik = read_mot(folder / _IK, rotational=rotational)  # the model decides which columns are angles -> rad
     loads = read_external_loads(Path(setup.source).parent / setup.external_loads_file)
     wrenches = build_external_wrenches(loads, data=folder / _GRF)
-    ext = _wrenches_at(wrenches, pc.time)
-    tau = np.array([engine.inverse_dynamics(pc.q[i], pc.qd[i], pc.qdd[i], external=ext[i])
-                    for i in range(pc.time.shape[0])])
-    return pc.time, tau, engine.generalized_force_labels
+    cut = setup.cutoff_hz if cutoff_hz == "setup" else cutoff_hz
+    out = solve_inverse_dynamics_like_opensim(engine, ik, wrenches=wrenches, cutoff_hz=cut,
+                                              time_range=setup.time_range)
+    return out.time, out.values, out.labels
 
 
 def _group(label):
