@@ -10,6 +10,7 @@ Writes ``{"speedup_2_workers": t1 / t2, "floor": 1.7, ...}``.
 """
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -79,12 +80,17 @@ def measure_batch_speedup(*, n_trials: int = 8, duration_s: float = 8.0, workdir
             setup = setup or s
             trials.append(str(root / f"t{k}" / "trial" / "arm_swing.trc"))
         # each trial named arm_swing.trc: run_batch makes the names unique (arm_swing, arm_swing_2, ...)
+        load_before = os.getloadavg()[0]
         t1 = _time_batch(setup, trials, root / "out1", 1)
         t2 = _time_batch(setup, trials, root / "out2", 2)
+        load_after = os.getloadavg()[0]
         rows = json.loads((root / "out2" / "summary.json").read_text())["trials"]
     return {"speedup_2_workers": t1 / t2, "wall_1_worker_s": t1, "wall_2_workers_s": t2, "n_trials": n_trials,
             "trial_duration_s": duration_s, "mean_trial_s": sum(r["wall_time_s"] for r in rows) / len(rows),
-            "floor": FLOOR, "meets_floor": t1 / t2 >= FLOOR}
+            "floor": FLOOR, "meets_floor": t1 / t2 >= FLOOR, "cpu_count": os.cpu_count(),
+            # other processes on the machine compete with the workers: the 1-minute load average is recorded so a
+            # low ratio on a busy machine can be told from a scheduling problem
+            "load_average_1min_before": load_before, "load_average_1min_after": load_after}
 
 
 def run(*, json_path, quiet: bool = False) -> dict:
@@ -96,5 +102,7 @@ def run(*, json_path, quiet: bool = False) -> dict:
     if not quiet:
         print(f"batch of {res['n_trials']} trials: 1 worker {res['wall_1_worker_s']:.2f} s, 2 workers "
               f"{res['wall_2_workers_s']:.2f} s -> speedup_2_workers = {res['speedup_2_workers']:.3f} "
-              f"(floor {FLOOR}; {'met' if res['meets_floor'] else 'NOT met'}); mean trial {res['mean_trial_s']:.2f} s")
+              f"(floor {FLOOR}; {'met' if res['meets_floor'] else 'NOT met'}); mean trial {res['mean_trial_s']:.2f} s; "
+              f"load average {res['load_average_1min_before']:.2f} -> {res['load_average_1min_after']:.2f} on "
+              f"{res['cpu_count']} CPUs")
     return res
