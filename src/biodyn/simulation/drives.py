@@ -27,6 +27,7 @@ __all__ = [
     "TableIGains",
     "table_i_gains",
     "coordinate_segments",
+    "absolute_coordinate_map",
 ]
 
 
@@ -44,11 +45,9 @@ class OpenLoopDrive:
             tau = T[k]
             return fd(q, v, tau), tau, diff(q, Q[k])
 
+        zero = np.zeros(ops.nv)
+        rhs.gains = lambda k: (zero, zero)
         return rhs
-
-    def feedback_gains(self, nv: int, /):
-        """(g_q, g_v): ∂tau/∂q ≈ −diag(g_q), ∂tau/∂v = −diag(g_v) (zero for the open loop)."""
-        return np.zeros(nv), np.zeros(nv)
 
 
 @dataclass(frozen=True)
@@ -59,28 +58,53 @@ class PDDrive:
     ----------
     kp : (nv,) ndarray [N/m or N·m/rad]
     kd : (nv,) ndarray [N·s/m or N·m·s/rad]
+    coordinates : {"segment", "joint"}
+        ``"segment"`` (the paper's): the gains act on the paper's independent coordinates ``z`` — the lumbar point
+        in ground and the *absolute* orientation of every segment — through ``ż = Z(q) v``
+        (:func:`absolute_coordinate_map`): ``tau = tau_ref + Zᵀ (K_p ⊙ Z e + K_d ⊙ Z ė)`` with ``Z`` evaluated on the
+        reference at each instant (linearized about it: exact to O(|e|²)). ``"joint"``: directly on the engine's
+        coordinates, ``tau = tau_ref + K_p ⊙ e + K_d ⊙ ė``.
+
+    Notes
+    -----
+    A tree model's joint coordinates are relative: a gain on the neck joint must then hold the whole head–neck
+    subtree against gravity, which Table I's ``0.009 K_p m_neck`` does not, so the ``"joint"`` variant drifts in the
+    neck. With ``"segment"`` each gain only holds its own segment, as in the paper.
     """
 
     kp: np.ndarray
     kd: np.ndarray
+    coordinates: str = "segment"
     name: str = "pd"
 
     def make_rhs(self, ops, ref, /):
-        """``rhs(k, q, v) -> (a, tau, e)``."""
+        """``rhs(k, q, v) -> (a, tau, e)``; ``rhs.gains(k)`` gives the Newton feedback gains at instant ``k``."""
         kp, kd = np.asarray(self.kp, float), np.asarray(self.kd, float)
         if kp.shape != (ops.nv,) or kd.shape != (ops.nv,):
             raise ShapeError(f"PD gains must have shape (nv,)=({ops.nv},); got kp {kp.shape}, kd {kd.shape}")
+        if self.coordinates not in ("segment", "joint"):
+            raise ConfigError(f"PDDrive.coordinates must be 'segment' or 'joint'; got {self.coordinates!r}")
         fd, diff, Q, V, T = ops.fd, ops.difference, ref.q, ref.v, ref.tau
+        if self.coordinates == "joint":
+            def rhs(k, q, v):
+                e = diff(q, Q[k])
+                tau = T[k] + kp * e + kd * (V[k] - v)
+                return fd(q, v, tau), tau, e
+
+            rhs.gains = lambda k: (kp, kd)
+            return rhs
+        data = ops.pin_model.createData() if ops.pin_model is not None else None
+        Z = np.array([absolute_coordinate_map(ops.engine, qk, data=data) for qk in Q])
+        ZT = np.ascontiguousarray(np.transpose(Z, (0, 2, 1)))
 
         def rhs(k, q, v):
             e = diff(q, Q[k])
-            tau = T[k] + kp * e + kd * (V[k] - v)
+            Zk = Z[k]
+            tau = T[k] + ZT[k] @ (kp * (Zk @ e) + kd * (Zk @ (V[k] - v)))
             return fd(q, v, tau), tau, e
 
+        rhs.gains = lambda k: (ZT[k] @ (kp[:, None] * Z[k]), ZT[k] @ (kd[:, None] * Z[k]))
         return rhs
-
-    def feedback_gains(self, nv: int, /):
-        return np.asarray(self.kp, float), np.asarray(self.kd, float)
 
 
 @dataclass(frozen=True)
@@ -124,11 +148,9 @@ class ComputedTorqueDrive:
             tau = idyn(q, v, A[k] + cd * (V[k] - v) + cp * e)
             return fd(q, v, tau), tau, e
 
+        gq, gv = np.full(ops.nv, cp), np.full(ops.nv, cd)
+        rhs.gains = lambda k: (gq, gv)  # closed loop: ∂a/∂q ≈ −c_p I, ∂a/∂v = −c_d I
         return rhs
-
-    def feedback_gains(self, nv: int, /):
-        """Closed-loop gains: ∂a/∂q ≈ −c_p I, ∂a/∂v = −c_d I."""
-        return np.full(nv, float(self.cp)), np.full(nv, float(self.cd))
 
 
 def coordinate_segments(engine, /) -> tuple[tuple[str, ...], np.ndarray]:
@@ -174,6 +196,61 @@ def coordinate_segments(engine, /) -> tuple[tuple[str, ...], np.ndarray]:
     return segs, trans
 
 
+def absolute_coordinate_map(engine, q, /, *, data=None) -> np.ndarray:
+    """``Z(q)`` (nv, nv) with ``ż = Z v``: rates of the paper's independent coordinates from the engine's velocity.
+
+    Rows in the engine's coordinate order: for the free-flyer root, the velocity of the root origin (the lumbar
+    point of the 18-segment model) in ground [m/s], then the root segment's absolute angular velocity in its own
+    frame; for every other joint, the absolute angular velocity of its child segment in that segment's frame
+    [rad/s]. Orientation errors map the same way to first order (``e_z ≈ Z e``). ``data``: a Pinocchio ``Data``
+    to reuse (avoids an allocation per call).
+
+    Notes
+    -----
+    Pinocchio: LOCAL joint Jacobians (angular rows) and the LOCAL_WORLD_ALIGNED linear rows of the root. Other
+    engines must provide ``body_jacobian(q, body, reference=...)``; vector-space (translation + angle) engines whose
+    coordinates already are the paper's ``z`` can use ``PDDrive(coordinates="joint")``.
+    """
+    from biodyn.simulation._backend import find_pinocchio_model
+
+    m = find_pinocchio_model(engine)
+    nv = int(engine.nv)
+    Z = np.zeros((nv, nv))
+    if m is not None:
+        import pinocchio as pin
+
+        d = m.createData() if data is None else data
+        pin.computeJointJacobians(m, d, np.asarray(q, dtype=float))
+        for j in range(1, m.njoints):
+            jm = m.joints[j]
+            i0 = jm.idx_v
+            local = pin.getJointJacobian(m, d, j, pin.ReferenceFrame.LOCAL)
+            if jm.shortname() == "JointModelFreeFlyer":
+                Z[i0:i0 + 3] = pin.getJointJacobian(m, d, j, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+                Z[i0 + 3:i0 + 6] = local[3:]
+            elif jm.nv == 3:
+                Z[i0:i0 + 3] = local[3:]
+            elif jm.shortname() in ("JointModelRX", "JointModelRY", "JointModelRZ"):
+                Z[i0] = local[3 + "XYZ".index(jm.shortname()[-1])]
+            else:
+                Z[i0:i0 + jm.nv] = np.eye(nv)[i0:i0 + jm.nv]
+        return Z
+    if not hasattr(engine, "body_jacobian"):
+        raise ConfigError(f"engine {getattr(engine, 'name', '?')!r} has no body_jacobian: use "
+                          f"PDDrive(coordinates='joint') or an engine with body Jacobians")
+    segs, trans = coordinate_segments(engine)
+    i = 0
+    while i < nv:
+        seg = segs[i]
+        idx = [j for j in range(nv) if segs[j] == seg]
+        jac = np.asarray(engine.body_jacobian(q, seg, reference="local"))
+        rows = jac[3:] if not trans[idx[0]] else np.vstack(
+            [np.asarray(engine.body_jacobian(q, seg, reference="local_world_aligned"))[:3], jac[3:]])
+        Z[idx[0]:idx[0] + len(idx)] = rows[:len(idx)]
+        i = idx[-1] + 1
+    return Z
+
+
 @dataclass(frozen=True)
 class TableIGains:
     """PD gains in the form of Cuadrado et al. (2014), Table I: ``k = ratio × K × m_segment``.
@@ -194,6 +271,7 @@ class TableIGains:
     force_ratios_kd: Mapping[str, float] = field(default_factory=lambda: {"ap": 1.0, "ml": 1.0, "vertical": 8.0})
     torque_ratio_kp: float = 0.009
     torque_ratio_kd: float = 0.003
+    root_force_mass: str = "total"
 
 
 def table_i_gains(engine, /, *, segment_mass: Mapping[str, float] | None = None,
@@ -219,9 +297,11 @@ def table_i_gains(engine, /, *, segment_mass: Mapping[str, float] | None = None,
 
     Notes
     -----
-    Root translations use the root (pelvis) segment's mass; every rotational coordinate uses the mass of the segment
-    it rotates. The paper's angles are absolute segment orientations; here they are the engine's coordinates (joint
-    rotations for a tree model), so the same table acts on relative rotations.
+    Every rotational coordinate uses the mass of the segment it rotates. The paper leaves the "link mass" of the
+    lumbar-force actuators open; ``table.root_force_mass`` = ``"total"`` (default) uses the whole-body mass — the
+    generalized mass of the lumbar translation in the paper's coordinates — and ``"root"`` the pelvis mass. Use
+    the gains with ``PDDrive(coordinates="segment")``, which applies them to absolute segment orientations as in
+    the paper.
     """
     from biodyn.simulation._backend import find_pinocchio_model
 
@@ -246,6 +326,10 @@ def table_i_gains(engine, /, *, segment_mass: Mapping[str, float] | None = None,
     for i in range(nv):
         mass = segment_mass[segs[i]]
         if trans[i]:
+            if table.root_force_mass == "total":
+                mass = float(sum(segment_mass[x] for x in dict.fromkeys(segs)))
+            elif table.root_force_mass != "root":
+                raise ConfigError(f"root_force_mass must be 'total' or 'root'; got {table.root_force_mass!r}")
             axis = next(it, None)
             if axis is None:
                 raise ConfigError("more than 3 translational coordinates: Table I has 3 root-force actuators")

@@ -309,16 +309,17 @@ def _run_rk4(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton):
 class _NewtonJacobian:
     """``J⁻¹`` of the trapezoidal step: a scalar for a closed-loop drive, else a dense inverse kept across steps."""
 
-    def __init__(self, ops, drive, h, newton):
+    def __init__(self, ops, drive, rhs, h, newton):
         self.ops, self.h, self.newton = ops, h, newton
-        self.gq, self.gv = drive.feedback_gains(ops.nv)
+        self.gains = rhs.gains
         self.closed_loop = bool(getattr(drive, "closed_loop", False))
         self.scalar = None
         self.inv = None
         self.age = 0
         self.builds = 0
         if self.closed_loop:
-            cp, cd = float(self.gq[0]), float(self.gv[0])
+            gq, gv = rhs.gains(0)
+            cp, cd = float(gq[0]), float(gv[0])
             self.scalar = 1.0 / (1.0 + 0.5 * h * cd + 0.25 * h * h * cp)
 
     def solve(self, r):
@@ -326,13 +327,14 @@ class _NewtonJacobian:
             return self.scalar * r
         return self.inv @ r
 
-    def refresh(self, q, v, tau):
+    def refresh(self, k, q, v, tau):
         if self.scalar is not None:
             return
         h = self.h
         aq, av, minv = self.ops.aba_derivatives(q, v, tau)
-        fq = aq - minv * self.gq[None, :]
-        fv = av - minv * self.gv[None, :]
+        gq, gv = self.gains(k)
+        fq = aq - (minv @ gq if gq.ndim == 2 else minv * gq[None, :])
+        fv = av - (minv @ gv if gv.ndim == 2 else minv * gv[None, :])
         jac = np.eye(self.ops.nv) - 0.5 * h * fv - 0.25 * h * h * fq
         self.inv = np.linalg.inv(jac)
         self.age = 0
@@ -346,7 +348,7 @@ class _NewtonJacobian:
 def _run_trapezoidal(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton):
     integrate = ops.integrate
     Q, V, A, T, E = rec.q, rec.v, rec.a, rec.tau, rec.e
-    jac = _NewtonJacobian(ops, drive, h, newton)
+    jac = _NewtonJacobian(ops, drive, rhs, h, newton)
     a, tau, e = rhs(0, q, v)
     Q[0], V[0], A[0], T[0], E[0] = q, v, a, tau, e
     a_prev = a
@@ -360,7 +362,7 @@ def _run_trapezoidal(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton):
         converged = False
         for attempt in range(2):
             if jac.needs_build:
-                jac.refresh(integrate(q, hh * (v + v_pred)), v_pred, tau)
+                jac.refresh(k + 1, integrate(q, hh * (v + v_pred)), v_pred, tau)
             v1 = v_pred
             prev = np.inf
             for it in range(max_iter):
@@ -376,7 +378,7 @@ def _run_trapezoidal(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton):
                     converged = True
                     break
                 if it >= 1 and nrm > slow * prev and jac.scalar is None:
-                    jac.refresh(q1, v1, tau1)
+                    jac.refresh(k + 1, q1, v1, tau1)
                 prev = nrm
             iters_max = max(iters_max, it + 1)
             if converged:

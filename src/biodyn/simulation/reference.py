@@ -16,7 +16,7 @@ import numpy as np
 from biodyn.errors import ConfigError, ShapeError, TimeAxisError
 from biodyn.simulation._backend import DynamicsOps
 
-__all__ = ["ReferenceSamples", "TrackingReference", "fit_tracking_reference"]
+__all__ = ["ReferenceSamples", "TrackingReference", "fit_tracking_reference", "make_trapezoidal_consistent"]
 
 
 @dataclass(frozen=True)
@@ -171,3 +171,47 @@ def fit_tracking_reference(engine, time, q, /, *, knot_spacing_s: float | None =
         knots = np.r_[[t[0]] * 6, interior, [t[-1]] * 6]
         spline = make_lsq_spline(t, delta, knots, k=5)
     return TrackingReference(engine, base, spline, (t[0], t[-1]))
+
+
+def make_trapezoidal_consistent(engine, samples: ReferenceSamples, /) -> ReferenceSamples:
+    """The reference as an exact solution of the implicit trapezoidal rule on its own grid.
+
+    The B-spline accelerations ``a_k`` are integrated kinematically with the trapezoidal rule from the first
+    sample's ``(q_0, v_0)``::
+
+        v_{k+1} = v_k + h/2 (a_k + a_{k+1}),   q_{k+1} = integrate(q_k, h/2 (v_k + v_{k+1}))
+
+    and the ID torques recomputed, ``tau_k = ID(q_k, v_k, a_k)``. Then ``FD(q_k, v_k, tau_k) = a_k`` and the
+    trapezoidal rule driven by ``tau`` reproduces ``(q_k, v_k)`` exactly: a forward simulation departs from this
+    reference only through round-off, the Newton tolerance and the instability of the motion, not through
+    integration error. The kinematics differs from the B-spline by the rule's O(h²) defect (e.g. ~1e-6 rad over a
+    gait cycle at h = 1 ms).
+
+    Parameters
+    ----------
+    engine : Engine
+    samples : ReferenceSamples
+        On a uniform grid of spacing h (the integration step).
+
+    Returns
+    -------
+    ReferenceSamples
+        Same times and accelerations; trapezoid-consistent ``q``, ``v`` and ``tau``.
+    """
+    t = samples.time
+    h = np.diff(t)
+    if len(t) < 2 or not np.allclose(h, h[0], rtol=1e-9, atol=1e-12):
+        raise ShapeError("samples must be on a uniform grid (the integration step) to be made trapezoid-consistent")
+    h = float(h[0])
+    ops = DynamicsOps(engine)
+    q = np.empty_like(samples.q)
+    v = np.empty_like(samples.v)
+    tau = np.empty_like(samples.tau)
+    q[0], v[0] = samples.q[0], samples.v[0]
+    a = samples.a
+    for k in range(len(t) - 1):
+        v[k + 1] = v[k] + 0.5 * h * (a[k] + a[k + 1])
+        q[k + 1] = ops.integrate(q[k], 0.5 * h * (v[k] + v[k + 1]))
+    for k in range(len(t)):
+        tau[k] = ops.id(q[k], v[k], a[k])
+    return ReferenceSamples(time=t.copy(), q=q, v=v, a=a.copy(), tau=tau)

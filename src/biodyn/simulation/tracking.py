@@ -1,0 +1,234 @@
+"""Tracking runs against an inverse-dynamics reference, and their errors in the form of Cuadrado et al. (2014).
+
+"Errors against the ID reference" are taken at the integration instants, against the reference *resampled at those
+instants* (B-spline kinematics and the model's own ID of it — :mod:`biodyn.simulation.reference`): the simulated
+motion minus the reference motion, and the simulated actuation minus the ID actuation at the same instant. For the PD
+drive the actuation error is exactly the PD correction (eq. 7); for the computed-torque drive it is
+``Q_CTC − tau_ref`` (eqs. 8–9).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from biodyn.errors import ConfigError
+from biodyn.results import Result
+from biodyn.simulation._backend import find_pinocchio_model
+from biodyn.simulation.drives import coordinate_segments
+from biodyn.simulation.integrators import DivergenceCriterion, NewtonOptions, SimulationResult, simulate
+from biodyn.simulation.reference import ReferenceSamples, make_trapezoidal_consistent
+
+__all__ = ["TrackingErrors", "TrackingRun", "compute_tracking_errors", "run_tracking"]
+
+LOWER_LIMB_SEGMENTS = tuple(f"{s}_{side}" for side in ("r", "l") for s in ("thigh", "shank", "hindfoot", "forefoot"))
+
+
+@dataclass(frozen=True)
+class TrackingErrors:
+    """Differences between a forward simulation and its ID reference at the simulated instants.
+
+    Attributes
+    ----------
+    time : (K,) ndarray [s]
+    position_error : (K, 3) ndarray [m]
+        Lumbar point (ground frame), simulated − reference.
+    orientation_error : (K, n_segments) ndarray [rad]
+        Geodesic angle ‖log(R_refᵀ R)‖ of every segment.
+    segment_names : tuple of str
+    reaction_force_error : (K, 3) ndarray [N]
+        Root (pelvis) force actuators, simulated − reference (root frame).
+    torque_error : (K, n_lower) ndarray [N·m]
+        Norm of the 3-vector torque difference of each lower-limb joint.
+    lower_limb_joints : tuple of str
+    max_position_error_m, max_orientation_error_rad, max_reaction_force_error_N, max_torque_error_Nm : float
+        Maxima over time of ‖position_error‖, of orientation_error over segments, of ‖reaction_force_error‖,
+        and of torque_error over lower-limb joints.
+    """
+
+    time: np.ndarray
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    segment_names: tuple
+    reaction_force_error: np.ndarray
+    torque_error: np.ndarray
+    lower_limb_joints: tuple
+    max_position_error_m: float
+    max_orientation_error_rad: float
+    max_reaction_force_error_N: float
+    max_torque_error_Nm: float
+
+
+@dataclass(frozen=True)
+class TrackingRun(Result):
+    """One tracking run: the simulation, its reference on the step grid, and the errors.
+
+    Attributes
+    ----------
+    simulation : SimulationResult
+    reference : ReferenceSamples
+        The reference at the simulation's step instants (all of them, including those not reached).
+    errors : TrackingErrors
+    fraction_of_cycle : (K,) ndarray
+        Simulated instants as fractions of the gait cycle (``(t − t_cycle_start) / cycle_duration``).
+    diverged_at_fraction_of_cycle : float or None
+    """
+
+    simulation: SimulationResult = None
+    reference: ReferenceSamples = None
+    errors: TrackingErrors = None
+    fraction_of_cycle: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    diverged_at_fraction_of_cycle: float | None = None
+
+
+def _rotations_and_lumbar(engine, Q, segment_names, lumbar_frame):
+    """(R (K, nseg, 3, 3), p_lumbar (K, 3)) from forward kinematics."""
+    m = find_pinocchio_model(engine)
+    if m is None:
+        if not hasattr(engine, "body_placement"):
+            raise ConfigError(f"engine {getattr(engine, 'name', '?')!r} gives no body placements: tracking errors "
+                              f"need a Pinocchio model or an engine.body_placement(q, body) method")
+        R = np.array([[engine.body_placement(q, s)[0] for s in segment_names] for q in Q])
+        p = np.array([engine.body_placement(q, lumbar_frame)[1] for q in Q])
+        return R, p
+    import pinocchio as pin
+
+    d = m.createData()
+    fids = [m.getFrameId(s, pin.FrameType.BODY) for s in segment_names]
+    lid = m.getFrameId(lumbar_frame, pin.FrameType.BODY)
+    if lid >= len(m.frames) or any(f >= len(m.frames) for f in fids):
+        raise ConfigError(f"frames {list(segment_names)} / lumbar {lumbar_frame!r} not all in model {m.name!r}")
+    R = np.empty((len(Q), len(fids), 3, 3))
+    p = np.empty((len(Q), 3))
+    for k, q in enumerate(Q):
+        pin.framesForwardKinematics(m, d, q)
+        for i, f in enumerate(fids):
+            R[k, i] = d.oMf[f].rotation
+        p[k] = d.oMf[lid].translation
+    return R, p
+
+
+def _geodesic(Ra, Rb):
+    """Angle of Raᵀ Rb for stacks (..., 3, 3) [rad], robust near 0 and π."""
+    rel = np.einsum("...ji,...jk->...ik", Ra, Rb)
+    skew = np.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0], rel[..., 1, 0] - rel[..., 0, 1]],
+                    axis=-1)
+    s = 0.5 * np.linalg.norm(skew, axis=-1)
+    c = 0.5 * (np.trace(rel, axis1=-2, axis2=-1) - 1.0)
+    return np.arctan2(s, c)
+
+
+def compute_tracking_errors(engine, simulation: SimulationResult, reference: ReferenceSamples, /, *,
+                            lumbar_frame: str = "torso", segments: Sequence[str] | None = None,
+                            lower_limb_segments: Sequence[str] = LOWER_LIMB_SEGMENTS,
+                            root_force_slice: slice = slice(0, 3)) -> TrackingErrors:
+    """Errors of ``simulation`` against ``reference`` at the simulated instants.
+
+    Parameters
+    ----------
+    engine : Engine
+    simulation : SimulationResult
+    reference : ReferenceSamples
+        At least the simulated instants, in the same order (extra trailing instants are ignored).
+    lumbar_frame : str
+        Frame whose origin is the lumbar point (18-segment model: the torso frame, origin at the lumbar joint).
+    segments : sequence of str, optional
+        Segments whose orientation is compared; default every body of the engine.
+    lower_limb_segments : sequence of str
+        Segments whose joint torques are compared (seed: thigh, shank, hindfoot, forefoot of both legs).
+    root_force_slice : slice
+        Components of ``tau`` that are the root forces [N] (Pinocchio free-flyer: 0:3).
+    """
+    K = len(simulation.time)
+    if K == 0:
+        raise ConfigError("the simulation has no samples (it stopped at its initial state)")
+    if len(reference) < K or not np.allclose(reference.time[:K], simulation.time, atol=1e-9):
+        raise ConfigError("the reference must be sampled at the simulated instants (same grid)")
+    seg_of, _ = coordinate_segments(engine)
+    segments = tuple(dict.fromkeys(seg_of)) if segments is None else tuple(segments)
+    R_sim, p_sim = _rotations_and_lumbar(engine, simulation.q, segments, lumbar_frame)
+    R_ref, p_ref = _rotations_and_lumbar(engine, reference.q[:K], segments, lumbar_frame)
+    pos = p_sim - p_ref
+    ori = _geodesic(R_ref, R_sim)
+    dtau = simulation.tau - reference.tau[:K]
+    force = dtau[:, root_force_slice]
+    lower = [s for s in dict.fromkeys(seg_of) if s in set(lower_limb_segments)]
+    if not lower:
+        raise ConfigError(f"none of the lower-limb segments {list(lower_limb_segments)} is in the model "
+                          f"(segments: {sorted(set(seg_of))})")
+    names = tuple(getattr(engine, "coordinate_names", ())) or tuple(f"v{i}" for i in range(engine.nv))
+    torque = np.column_stack([np.linalg.norm(dtau[:, [i for i, s in enumerate(seg_of) if s == seg]], axis=1)
+                              for seg in lower])
+    joints = tuple(names[next(i for i, s in enumerate(seg_of) if s == seg)].rsplit("_", 1)[0] for seg in lower)
+
+    def mx(x):
+        return float(np.max(x)) if x.size else float("nan")
+
+    return TrackingErrors(
+        time=simulation.time.copy(), position_error=pos, orientation_error=ori, segment_names=segments,
+        reaction_force_error=force, torque_error=torque, lower_limb_joints=joints,
+        max_position_error_m=mx(np.linalg.norm(pos, axis=1)), max_orientation_error_rad=mx(ori),
+        max_reaction_force_error_N=mx(np.linalg.norm(force, axis=1)), max_torque_error_Nm=mx(torque))
+
+
+def run_tracking(engine, reference, drive, /, *, dt: float, method: str = "trapezoidal",
+                 t_start: float | None = None, t_end: float | None = None,
+                 cycle: tuple[float, float] | None = None,
+                 divergence: DivergenceCriterion = DivergenceCriterion(), newton: NewtonOptions = NewtonOptions(),
+                 consistency: str = "bspline", lumbar_frame: str = "torso",
+                 lower_limb_segments: Sequence[str] = LOWER_LIMB_SEGMENTS) -> TrackingRun:
+    """Simulate ``drive`` tracking ``reference`` and measure the errors against the ID reference.
+
+    Parameters
+    ----------
+    engine : Engine
+    reference : TrackingReference
+        B-spline reference (resampled at the step instants; the ID torques are recomputed there).
+    drive : OpenLoopDrive, PDDrive or ComputedTorqueDrive
+    dt : float [s]
+    method : str
+        See :func:`biodyn.simulation.simulate`.
+    t_start, t_end : float [s], optional
+        Simulated span (default: the reference's).
+    cycle : (float, float) [s], optional
+        Start and end of the gait cycle, for fractions of the cycle (default: the simulated span).
+    divergence, newton
+        See :func:`biodyn.simulation.simulate`.
+    consistency : {"bspline", "trapezoidal"}
+        ``"bspline"``: the reference is the B-spline motion and its ID at the step instants (the simulation then also
+        carries the integrator's O(h²) error). ``"trapezoidal"``: the reference made an exact solution of the
+        trapezoidal rule on the step grid (:func:`~biodyn.simulation.make_trapezoidal_consistent`), so the errors
+        measure only what the drive adds to round-off, Newton tolerance and instability (trapezoidal method only).
+    lumbar_frame, lower_limb_segments
+        See :func:`compute_tracking_errors`.
+
+    Returns
+    -------
+    TrackingRun
+    """
+    lo, hi = reference.t_span
+    t0 = lo if t_start is None else float(t_start)
+    t1 = hi if t_end is None else float(t_end)
+    n_steps = int(np.floor((t1 - t0) / dt + 1e-9))
+    if n_steps < 1 or t0 < lo - 1e-9 or t1 > hi + 1e-9:
+        raise ConfigError(f"span [{t0}, {t1}] s must lie inside the reference [{lo}, {hi}] s and hold one step "
+                          f"of {dt} s")
+    sub = 2 if method == "rk4" else 1
+    grid = reference.sample(t0 + np.arange(n_steps * sub + 1) * (dt / sub))
+    if consistency == "trapezoidal":
+        if method != "trapezoidal":
+            raise ConfigError(f"consistency='trapezoidal' needs method='trapezoidal'; got {method!r}")
+        grid = make_trapezoidal_consistent(engine, grid)
+    elif consistency != "bspline":
+        raise ConfigError(f"consistency must be 'bspline' or 'trapezoidal'; got {consistency!r}")
+    sim = simulate(engine, grid, drive, method=method, dt=dt, divergence=divergence, newton=newton)
+    steps = ReferenceSamples(*(getattr(grid, f)[::sub] for f in ("time", "q", "v", "a", "tau")))
+    errors = compute_tracking_errors(engine, sim, steps, lumbar_frame=lumbar_frame,
+                                     lower_limb_segments=lower_limb_segments)
+    c0, c1 = cycle if cycle is not None else (t0, t1)
+    frac = (sim.time - c0) / (c1 - c0)
+    div = None if sim.completed else float((sim.diverged_at_s - c0) / (c1 - c0))
+    return TrackingRun(success=sim.completed, message=sim.message, diagnostics=dict(sim.diagnostics),
+                       simulation=sim, reference=steps, errors=errors, fraction_of_cycle=frac,
+                       diverged_at_fraction_of_cycle=div)
