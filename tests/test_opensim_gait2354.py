@@ -50,6 +50,9 @@ def test_the_6hz_lowpass_is_what_makes_the_two_agree(results):
     unfiltered = on_disk["unfiltered_max_rms_diff_pct_of_peak"]
     assert unfiltered["legs"] > 10.0 and unfiltered["pelvis"] > 100.0
     assert unfiltered["legs"] > 100 * filtered["legs"]
+    # and "close" processing (a 4th-order zero-lag Butterworth at the same 6 Hz) is not equivalent either
+    approx = on_disk["butterworth4_max_rms_diff_pct_of_peak"]
+    assert approx["pelvis"] > 100 * filtered["pelvis"] and approx["legs"] > 100 * filtered["legs"]
 
 
 def test_coordinate_processing_equals_opensim_storage_and_gcvsplines(shared_data):

@@ -22,7 +22,8 @@ biodyn's pipeline (:func:`biodyn.dynamics.opensim_id.solve_inverse_dynamics_like
 
 Figure: ``rms_diff_pct_of_peak`` per generalized force, 100 · RMS(biodyn − OpenSim) / max |OpenSim| over the
 73 frames. Floors: ≤ 3 % for every leg coordinate, ≤ 5 % for the six pelvis residuals. For contrast the same
-pipeline is run without the 6 Hz low-pass (``unfiltered_*``).
+pipeline is run without the 6 Hz low-pass (``unfiltered_*``) and with biodyn's usual 4th-order zero-lag Butterworth
+at 6 Hz in place of OpenSim's filter (``butterworth4_*``): close is not equivalent.
 """
 from __future__ import annotations
 
@@ -33,10 +34,11 @@ from pathlib import Path
 import numpy as np
 
 from biodyn.datasets import dataset_path
-from biodyn.errors import DataNotFoundError, InputFileError
+from biodyn.errors import ConfigError, DataNotFoundError, InputFileError
 from biodyn.io.external_loads import build_external_wrenches, read_external_loads
 from biodyn.io.opensim_files import read_mot
 from biodyn.results import write_json
+from biodyn.signal import filter_butterworth
 
 __all__ = ["DATASET", "FLOOR_LEGS_PCT", "FLOOR_PELVIS_PCT", "IdSetup", "read_id_setup", "compute_inverse_dynamics",
            "compare_with_reference", "run"]
@@ -107,7 +109,7 @@ def read_id_setup(path, /) -> IdSetup:
                    tuple(text("forces_to_exclude").split()), str(path))
 
 
-def compute_inverse_dynamics(data=None, /, *, cutoff_hz="setup"):
+def compute_inverse_dynamics(data=None, /, *, cutoff_hz="setup", processing: str = "opensim"):
     """biodyn's inverse dynamics of the gait2354 example trial.
 
     Parameters
@@ -116,6 +118,10 @@ def compute_inverse_dynamics(data=None, /, *, cutoff_hz="setup"):
         The ``opensim_subject01_walk1`` folder. Default: ``dataset_path("opensim_subject01_walk1")``.
     cutoff_hz : float, None or "setup", keyword-only
         Coordinate low-pass [Hz]; ``"setup"`` (default) takes the set-up's value (6 Hz); None disables it.
+    processing : {"opensim", "butterworth4"}, keyword-only
+        ``"opensim"`` (default): the ID tool's own processing. ``"butterworth4"``: for comparison, biodyn's usual
+        zero-lag 4th-order Butterworth (:func:`biodyn.signal.filter_butterworth`, net cut-off ``cutoff_hz``) on the
+        60 Hz samples, then the same natural quintic splines — close, but not OpenSim's filter.
 
     Returns
     -------
@@ -137,6 +143,11 @@ def compute_inverse_dynamics(data=None, /, *, cutoff_hz="setup"):
     loads = read_external_loads(Path(setup.source).parent / setup.external_loads_file)
     wrenches = build_external_wrenches(loads, data=folder / _GRF)
     cut = setup.cutoff_hz if cutoff_hz == "setup" else cutoff_hz
+    if processing not in ("opensim", "butterworth4"):
+        raise ConfigError(f"processing must be 'opensim' or 'butterworth4', found {processing!r}")
+    if processing == "butterworth4" and cut is not None:
+        ik = ik.with_values(filter_butterworth(ik.values, cutoff_hz=cut, fs_hz=ik.rate_hz, order=4))
+        cut = None
     out = solve_inverse_dynamics_like_opensim(engine, ik, wrenches=wrenches, cutoff_hz=cut,
                                               time_range=setup.time_range)
     return out.time, out.values, out.labels
@@ -198,6 +209,8 @@ def run(*, out, data=None, seeds=1, quiet=False):
     per = compare_with_reference(time, tau, labels, reference)
     _, tau_raw, _ = compute_inverse_dynamics(folder, cutoff_hz=None)
     per_raw = compare_with_reference(time, tau_raw, labels, reference)
+    _, tau_bw, _ = compute_inverse_dynamics(folder, processing="butterworth4")
+    per_bw = compare_with_reference(time, tau_bw, labels, reference)
     legs, pelvis = _max_pct(per, "legs"), _max_pct(per, "pelvis")
     results = {
         "reproduction": "opensim-gait2354",
@@ -212,6 +225,8 @@ def run(*, out, data=None, seeds=1, quiet=False):
         "pass": {"legs": bool(legs <= FLOOR_LEGS_PCT), "pelvis": bool(pelvis <= FLOOR_PELVIS_PCT)},
         "unfiltered_max_rms_diff_pct_of_peak": {"legs": _max_pct(per_raw, "legs"),
                                                 "pelvis": _max_pct(per_raw, "pelvis")},
+        "butterworth4_max_rms_diff_pct_of_peak": {"legs": _max_pct(per_bw, "legs"),
+                                                  "pelvis": _max_pct(per_bw, "pelvis")},
         "processing": {"coordinates": "OpenSim ID-tool equivalent: odd-reflection pad n/2, quintic-spline "
                                       "resample at min dt, 3rd-order Butterworth fwd+bwd (first 3 samples kept), "
                                       "natural quintic interpolating spline derivatives",
@@ -225,7 +240,10 @@ def run(*, out, data=None, seeds=1, quiet=False):
     if not quiet:
         print(f"opensim-gait2354: max rms_diff_pct_of_peak legs {legs:.2e} % (floor {FLOOR_LEGS_PCT} %), "
               f"pelvis {pelvis:.2e} % (floor {FLOOR_PELVIS_PCT} %); without the 6 Hz low-pass: legs "
-              f"{results['unfiltered_max_rms_diff_pct_of_peak']['legs']:.0f} %  -> {out / 'results.json'}")
+              f"{results['unfiltered_max_rms_diff_pct_of_peak']['legs']:.1f} %, pelvis "
+              f"{results['unfiltered_max_rms_diff_pct_of_peak']['pelvis']:.1f} %; with a 4th-order Butterworth "
+              f"instead: legs {results['butterworth4_max_rms_diff_pct_of_peak']['legs']:.1f} %, pelvis "
+              f"{results['butterworth4_max_rms_diff_pct_of_peak']['pelvis']:.1f} %  -> {out / 'results.json'}")
     return results
 
 
@@ -252,7 +270,11 @@ def _write_report(out, results, time, tau, labels, reference):
     mx = results["max_rms_diff_pct_of_peak"]
     body = (f"<p>Max rms_diff_pct_of_peak: legs {mx['legs']:.3f} % (floor {FLOOR_LEGS_PCT} %), pelvis "
             f"{mx['pelvis']:.3f} % (floor {FLOOR_PELVIS_PCT} %). Without the 6 Hz low-pass: legs "
-            f"{results['unfiltered_max_rms_diff_pct_of_peak']['legs']:.0f} %.</p>"
+            f"{results['unfiltered_max_rms_diff_pct_of_peak']['legs']:.1f} %, pelvis "
+            f"{results['unfiltered_max_rms_diff_pct_of_peak']['pelvis']:.1f} %; with biodyn's 4th-order "
+            f"Butterworth instead of OpenSim's filter: legs "
+            f"{results['butterworth4_max_rms_diff_pct_of_peak']['legs']:.1f} %, pelvis "
+            f"{results['butterworth4_max_rms_diff_pct_of_peak']['pelvis']:.1f} %.</p>"
             + table_html(rows, header=["generalized force", "rms diff [% of peak]", "peak |OpenSim|"]))
     write_report(out / "report.html", title="OpenSim gait2354 inverse dynamics, reproduced by biodyn",
                  sections=[Section("Generalized forces vs OpenSim", body, [fig], ["right leg and pelvis_ty"])])
