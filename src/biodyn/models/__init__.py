@@ -2,6 +2,15 @@
 
 Importing this package does not import Pinocchio; the builders import it when called.
 """
+from biodyn.models.calibration import CalibrationResult, PoseFit, calibrate_markerset, fit_pose_to_markers
+from biodyn.models.markersets import (
+    BUILTIN_MARKERSETS,
+    Marker,
+    MarkerSet,
+    load_markerset,
+    read_markerset_toml,
+    write_markerset_toml,
+)
 from biodyn.models.segments18 import (
     Geometry,
     ModelSpec,
@@ -20,4 +29,14 @@ __all__ = [
     "build_pinocchio_model",
     "segments18_spec",
     "standing_configuration",
+    "BUILTIN_MARKERSETS",
+    "Marker",
+    "MarkerSet",
+    "load_markerset",
+    "read_markerset_toml",
+    "write_markerset_toml",
+    "CalibrationResult",
+    "PoseFit",
+    "calibrate_markerset",
+    "fit_pose_to_markers",
 ]

@@ -1,0 +1,293 @@
+"""Calibration of a marker set from a static trial, and the single-pose marker fit it uses.
+
+Method (:func:`calibrate_markerset`)
+------------------------------------
+1. The model is built from the subject's height and mass (no marker-based segment scaling); the marker set's
+   default positions are scaled to the height (:meth:`MarkerSet.for_height`).
+2. The static trial is averaged over time (NaN samples ignored) and the pose ``q`` of the model is fitted to the
+   averaged positions by :func:`fit_pose_to_markers` (weighted least squares, Levenberg–Marquardt on the manifold).
+3. Every marker not flagged ``fixed`` is moved to its measured position expressed in its fitted segment frame,
+   ``r_k ← R_b(k)ᵀ (m_k − o_b(k))`` — OpenSim Scale's "move markers to match the static pose" step. The fitted pose
+   with the calibrated markers then reproduces the static trial exactly for the moved markers; the residuals before
+   calibration are reported.
+4. Optionally (``frames=...``) several frames of any trial are used jointly: poses and local positions are found by
+   alternating least squares. Useful when the static pose is unrepresentative of the motion — on OpenSim's
+   subject01 the T-pose static trial moves the shoulder markers several centimetres away from where the walking
+   trial sees them (see ``tests/test_markersets.py``).
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from biodyn.errors import BiodynWarning, ConfigError, ShapeError
+from biodyn.models.markersets import MarkerSet
+
+__all__ = ["PoseFit", "CalibrationResult", "fit_pose_to_markers", "calibrate_markerset"]
+
+
+@dataclass(frozen=True)
+class PoseFit:
+    """Result of :func:`fit_pose_to_markers`.
+
+    Attributes
+    ----------
+    q : (nq,) ndarray
+    residuals_m : (M,) ndarray
+        Distance between model and measured marker [m].
+    rms_m : float
+    iterations : int
+    success : bool
+    message : str
+    """
+
+    q: np.ndarray
+    residuals_m: np.ndarray
+    rms_m: float
+    iterations: int
+    success: bool
+    message: str
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """Result of :func:`calibrate_markerset`.
+
+    Attributes
+    ----------
+    markerset : MarkerSet
+        Calibrated (subject-specific) marker set, ``reference_height_m = None``.
+    q : (nq,) ndarray
+        Fitted static pose.
+    residuals_before_m, residuals_after_m : (M,) ndarray
+        Marker distances [m] at ``q`` with the default and with the calibrated positions.
+    rms_before_m, rms_after_m : float
+    fit : PoseFit
+    """
+
+    markerset: MarkerSet
+    q: np.ndarray
+    residuals_before_m: np.ndarray
+    residuals_after_m: np.ndarray
+    rms_before_m: float
+    rms_after_m: float
+    fit: PoseFit
+
+
+def _initial_root(engine, ms: MarkerSet, meas: np.ndarray) -> np.ndarray:
+    """Neutral pose with the root placed by a Kabsch fit of the root segment's markers (or of all markers)."""
+    q = engine.neutral()
+    root = engine.body_names[0]
+    sel = [i for i, s in enumerate(ms.segments) if s == root]
+    if len(sel) < 3:
+        sel = list(range(len(ms)))
+    model_pts = engine.point_positions(q, [ms.segments[i] for i in sel], ms.positions[sel])
+    a = meas[sel] - meas[sel].mean(axis=0)
+    b = model_pts - model_pts.mean(axis=0)
+    R = Rotation.align_vectors(a, b)[0] if len(sel) >= 3 and np.linalg.matrix_rank(b, tol=1e-6) >= 2 \
+        else Rotation.identity()
+    q[3:7] = R.as_quat()
+    q[:3] = meas[sel].mean(axis=0) - R.apply(model_pts.mean(axis=0))
+    return q
+
+
+def fit_pose_to_markers(engine, markerset: MarkerSet, positions, /, *, q0=None, prior_weight: float = 1e-4,
+                        max_iter: int = 100, tol: float = 1e-10) -> PoseFit:
+    """Configuration of ``engine`` whose markers best match measured ``positions`` (one frame).
+
+    Parameters
+    ----------
+    engine : PinocchioEngine
+        Free-flyer root first.
+    markerset : MarkerSet
+        Positions for this subject (already :meth:`~MarkerSet.for_height`).
+    positions : (M, 3) ndarray
+        Measured positions [m], ground frame, in ``markerset`` order.
+    q0 : (nq,) ndarray, optional
+        Start (default: neutral, root from a Kabsch fit).
+    prior_weight : float
+        λ [m²/rad²] of the prior that keeps each joint rotation near identity where the markers do not
+        determine it (a hand without markers).
+    max_iter : int
+    tol : float
+        Stop when the step norm is below ``tol``.
+
+    Returns
+    -------
+    PoseFit
+
+    Notes
+    -----
+    With ``r(q) = W^{1/2} (p(q) − m)`` (3M,), ``J = W^{1/2} ∂p/∂v`` from the point Jacobians and ``d`` the rotation
+    vectors of the joints (relative to identity), each iteration solves
+
+    ``(Jᵀ J + λ P + μ I) δ = −(Jᵀ r + λ Pᵀ d)``,  ``q ← integrate(q, δ)``,
+
+    with ``P`` selecting the joint (non-root) coordinates and μ the Levenberg–Marquardt damping (×10 on a rejected
+    step, ×0.3 on an accepted one).
+    """
+    meas = np.asarray(positions, dtype=float)
+    if meas.shape != (len(markerset), 3):
+        raise ShapeError(f"positions must have shape (M, 3)=({len(markerset)}, 3) for marker set "
+                         f"{markerset.name!r}; got {meas.shape}")
+    if not np.all(np.isfinite(meas)):
+        raise ConfigError("positions contain NaN/Inf: drop those markers (MarkerSet.subset) before fitting")
+    markerset.check_segments(engine.body_names)
+    bodies, local = list(markerset.segments), markerset.positions
+    sw = np.sqrt(np.repeat(markerset.weights, 3))
+    nv = engine.nv
+    P = np.ones(nv)
+    P[:6] = 0.0
+    q_id = engine.neutral()
+    q = _initial_root(engine, markerset, meas) if q0 is None else np.asarray(q0, dtype=float).copy()
+
+    def cost_of(qq):
+        p = engine.point_positions(qq, bodies, local)
+        r = sw * (p - meas).ravel()
+        d = engine.difference(q_id, qq) * P
+        return 0.5 * (r @ r + prior_weight * d @ d), r, d
+
+    cost, r, d = cost_of(q)
+    mu, it, success, msg = 1e-3, 0, False, "maximum iterations reached"
+    for it in range(1, max_iter + 1):
+        _, J = engine.point_jacobians(q, bodies, local)
+        J = sw[:, None] * J.reshape(-1, nv)
+        A = J.T @ J + np.diag(prior_weight * P)
+        g = J.T @ r + prior_weight * P * d
+        while True:
+            step = -np.linalg.solve(A + mu * np.eye(nv), g)
+            q_new = engine.integrate(q, step)
+            c_new, r_new, d_new = cost_of(q_new)
+            if c_new <= cost or mu > 1e12:
+                break
+            mu *= 10.0
+        if c_new > cost:
+            # no decrease even for tiny steps: converged to rounding (or a stall if the gradient is not small)
+            success = bool(np.linalg.norm(g) <= 1e-8 * max(1.0, np.sqrt(2.0 * cost)))
+            msg = "converged (no further decrease)" if success else "no descent step found"
+            break
+        q, cost, r, d = q_new, c_new, r_new, d_new
+        mu = max(mu * 0.3, 1e-12)
+        if np.linalg.norm(step) < tol:
+            success, msg = True, "step below tolerance"
+            break
+    res = np.linalg.norm(engine.point_positions(q, bodies, local) - meas, axis=1)
+    return PoseFit(q, res, float(np.sqrt(np.mean(res ** 2))), it, success, msg)
+
+
+def _trial_frames(trial, labels, frames):
+    if hasattr(trial, "values") and hasattr(trial, "labels"):
+        labels = trial.labels if labels is None else labels
+        values = trial.values
+    else:
+        values = trial
+    if labels is None:
+        raise ConfigError("labels are required when the trial is an array (or pass a TimeSeries)")
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 2:
+        values = values[None]
+    if values.ndim != 3 or values.shape[1:] != (len(labels), 3):
+        raise ShapeError(f"the trial must have shape (N, M, 3) or (M, 3) with M={len(labels)} labels; "
+                         f"got {values.shape}")
+    if frames is None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: handled by the caller
+            return np.nanmean(values, axis=0)[None], list(labels)
+    idx = np.asarray(frames, dtype=int).ravel()
+    if idx.size == 0 or idx.min() < -values.shape[0] or idx.max() >= values.shape[0]:
+        raise ConfigError(f"frames must be indices into the {values.shape[0]} frames of the trial; got {frames!r}")
+    return values[idx], list(labels)
+
+
+def calibrate_markerset(markerset: MarkerSet, engine, trial, /, *, labels=None, frames=None,
+                        height_m: float | None = None, ignore_unknown: bool = False, prior_weight: float = 1e-4,
+                        max_rounds: int = 20, tol_m: float = 1e-6) -> CalibrationResult:
+    """Subject-specific marker positions from a static trial (or from frames of any trial).
+
+    Parameters
+    ----------
+    markerset : MarkerSet
+        Default set (e.g. ``load_markerset("opensim_gait")``).
+    engine : PinocchioEngine
+        The subject's model (e.g. :func:`~biodyn.models.build_18seg`).
+    trial : TimeSeries or (N, M, 3) / (M, 3) ndarray
+        Marker positions [m], ground frame.
+    labels : sequence of str, optional
+        Marker labels of ``trial`` (taken from the TimeSeries if omitted).
+    frames : sequence of int, optional
+        ``None`` (default): a static trial, averaged over time (NaN ignored), one pose. Otherwise the frames to use
+        jointly, one pose each (e.g. a few frames of a walking trial when the static pose is unrepresentative).
+    height_m : float, optional
+        Stature used to scale the default positions (default: ``engine.spec.height_m``).
+    ignore_unknown : bool
+        Skip labels the marker set does not know (else :class:`~biodyn.errors.UnknownMarkerError`).
+    prior_weight : float
+        See :func:`fit_pose_to_markers`.
+    max_rounds, tol_m : int, float
+        Multi-frame alternation: stop when no local position moves more than ``tol_m`` [m].
+
+    Returns
+    -------
+    CalibrationResult
+        ``q`` is the pose of the first frame used; residuals are over all frames used (visible samples).
+        Markers of the set never visible in the trial keep their default positions.
+
+    Notes
+    -----
+    With K frames, poses ``q_k`` and local positions ``r_i`` minimise ``Σ_k Σ_i w_i ‖p_i(q_k; r_i) − m_ik‖²`` (plus
+    the joint prior) by alternation: poses by :func:`fit_pose_to_markers` for fixed ``r``; then, for fixed poses,
+    the least-squares ``r_i = mean_k R_b(q_k)ᵀ (m_ik − o_b(q_k))`` (closed form). Each half-step cannot increase the
+    cost. For K = 1 one round is exact (the moved markers then fit with zero residual).
+    """
+    data, labels = _trial_frames(trial, labels, frames)
+    if height_m is None:
+        height_m = getattr(getattr(engine, "spec", None), "height_m", None)
+    ms = markerset if height_m is None else markerset.for_height(height_m)
+    sub, cols = ms.match(labels, ignore_unknown=ignore_unknown)
+    data = data[:, cols]
+    vis = np.all(np.isfinite(data), axis=2)  # (K, M)
+    seen_any = vis.any(axis=0)
+    if seen_any.sum() < 3:
+        raise ConfigError(f"only {int(seen_any.sum())} markers of the trial are known and visible; need at least 3")
+    if not seen_any.all():
+        warnings.warn(f"markers {[sub.names[i] for i in np.flatnonzero(~seen_any)]} are never visible in the "
+                      "calibration frames: they keep their default positions", BiodynWarning, stacklevel=2)
+    names = [n for n, k in zip(sub.names, seen_any) if k]
+    data, vis = data[:, seen_any], vis[:, seen_any]
+    cur = sub.subset(names)
+    movable = np.array([not m.fixed for m in cur.markers])
+    qs: list = [None] * data.shape[0]
+    before = None
+    fits = []
+    for _ in range(max_rounds):
+        fits = []
+        for k in range(data.shape[0]):
+            cols_k = np.flatnonzero(vis[k])
+            fit = fit_pose_to_markers(engine, cur.subset([names[i] for i in cols_k]), data[k, cols_k], q0=qs[k],
+                                      prior_weight=prior_weight)
+            qs[k] = fit.q
+            fits.append((cols_k, fit))
+        if before is None:
+            before = np.concatenate([f.residuals_m for _, f in fits])
+        acc = np.zeros((len(names), 3))
+        cnt = np.zeros(len(names))
+        for k, (cols_k, _) in enumerate(fits):
+            for i in cols_k:
+                R, o = engine.body_placement(qs[k], cur.segments[i])
+                acc[i] += R.T @ (data[k, i] - o)
+                cnt[i] += 1
+        new_local = np.where(movable[:, None], acc / cnt[:, None], cur.positions)
+        change = float(np.abs(new_local - cur.positions).max())
+        cur = cur.with_positions(new_local)
+        if data.shape[0] == 1 or change < tol_m:
+            break
+    after = np.concatenate([np.linalg.norm(engine.point_positions(qs[k], [cur.segments[i] for i in cols_k],
+                                                                  cur.positions[cols_k]) - data[k, cols_k], axis=1)
+                            for k, (cols_k, _) in enumerate(fits)])
+    calibrated = ms.with_positions(cur.positions, names=names)
+    calibrated = MarkerSet(calibrated.name, calibrated.markers, calibrated.model, None)
+    return CalibrationResult(calibrated, qs[0], before, after, float(np.sqrt(np.mean(before ** 2))),
+                             float(np.sqrt(np.mean(after ** 2))), fits[0][1])
