@@ -29,7 +29,7 @@ Cahouët, V., Martin, L., Amarantini, D. (2002). J. Biomech. 35, 1507–1513. do
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -194,7 +194,7 @@ def build_cahouet_model(height_m: float, mass_kg: float, /, *, plate_to_ankle_m:
     thigh = compute_segment_parameters("Thigh", f["thigh"] * H, M, reverse=True)
     legs1 = combine_segments("leg", [leg, thigh], [0.0, leg.length], length=leg.length + thigh.length)
     trunk_len = (f["shoulder_height"] - f["hip_height"]) * H
-    hat = compute_segment_parameters("Trunk head neck", trunk_len, M)
+    hat = replace(compute_segment_parameters("Trunk head neck", trunk_len, M), name="hat_without_arms")
     ua = compute_segment_parameters("Upper arm", f["upper_arm"] * H, M)
     fa = compute_segment_parameters("Forearm", f["forearm"] * H, M)
     hand = compute_segment_parameters("Hand", f["hand"] * H, M)

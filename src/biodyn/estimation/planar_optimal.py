@@ -51,6 +51,7 @@ from biodyn.signal import differentiate_centred, differentiate_centred_second
 
 __all__ = [
     "FORCE_ROWS",
+    "MeasurementChain",
     "OptimalAccelerationResult",
     "estimate_optimal_accelerations",
     "propagate_acceleration_covariance",
@@ -112,6 +113,63 @@ class OptimalAccelerationResult:
     diagnostics: dict = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class MeasurementChain:
+    """Linearised map from independent raw measurements to the estimator's inputs (full-chain ISO-GUM).
+
+    Attributes
+    ----------
+    theta_sensitivity : (N, n, Z) ndarray
+        ∂θ(t)/∂z for Z independent raw kinematic inputs z (e.g. every marker coordinate at every sample, through
+        the position filter and the angle computation).
+    theta_variances : (Z,) ndarray
+        σ_z² of the raw kinematic inputs.
+    plate_sensitivity : (N, 3, Y) ndarray or None
+        ∂φ_0(t)/∂y for Y independent raw plate samples (through the force filter).
+    plate_variances : (Y,) ndarray or None
+    """
+
+    theta_sensitivity: np.ndarray
+    theta_variances: np.ndarray
+    plate_sensitivity: np.ndarray | None = None
+    plate_variances: np.ndarray | None = None
+
+
+def _foot_jacobian(model, fidx):
+    """∂(φ_0 + λ_0)/∂φ_0 restricted to the force rows used, (mf, 3)."""
+    f = model.foot
+    return np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [f.height, -f.ankle_x, 1.0]])[fidx]
+
+
+def _residual_sensitivity(model, theta, theta_dot, theta_ddot, fidx, chain, d1, d2):
+    """d e / d(z, y) for e = [φ_1(θ, θ̇, θ̈) - φ_0 - λ_0 (force rows); θ̈ - δ(θ)] at fixed θ̈.
+
+    Returns (N, m, Z) and (N, m, Y) (the latter None without plate sensitivity). With θ̈ = 0 this is -ds/d(z, y).
+    """
+    n = theta.shape[1]
+    S = np.asarray(chain.theta_sensitivity, dtype=float)
+    if S.ndim != 3 or S.shape[:2] != theta.shape:
+        raise ShapeError(f"theta_sensitivity must have shape ({theta.shape[0]}, {n}, Z), found {S.shape}")
+    e_th = differentiate_complex_step(lambda th: compute_ankle_wrench(model, th, theta_dot, theta_ddot), theta)
+    C = compute_quadratic_coefficients(model, theta)
+    e_td = 2.0 * np.einsum("tijk,tk->tij", C, theta_dot)
+    dz = np.concatenate([np.einsum("tij,tjz->tiz", e_th[:, fidx], S)
+                         + np.einsum("tij,tjz->tiz", e_td[:, fidx], d1(S)), -d2(S)], axis=1)
+    dy = None
+    if chain.plate_sensitivity is not None and len(fidx):
+        Sp = np.asarray(chain.plate_sensitivity, dtype=float)
+        dy = np.zeros((theta.shape[0], len(fidx) + n, Sp.shape[-1]))
+        dy[:, :len(fidx)] = -np.einsum("mk,tkz->tmz", _foot_jacobian(model, fidx), Sp)
+    return dz, dy
+
+
+def _chain_covariance(dz, dy, chain):
+    cov = propagate_covariance(dz, chain.theta_variances)
+    if dy is not None:
+        cov = cov + propagate_covariance(dy, chain.plate_variances)
+    return cov
+
+
 def _plate_array(plate, n_samples, rows):
     """(N, 3) array fx, fy, mz with NaN for channels not given."""
     if isinstance(plate, Mapping):
@@ -153,8 +211,9 @@ def _kappa_jacobians(model, theta, theta_dot):
 
 
 def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, fs_hz: float,
-                                   e_theta_rad: float, e_force=(1.0, 3.0, 3.0),
+                                   e_theta_rad=None, e_force=(1.0, 3.0, 3.0),
                                    rows=FORCE_ROWS, weighting: str = "diagonal",
+                                   chain: MeasurementChain | None = None,
                                    edge: str = "one-sided", rcond: float = 1e-10) -> OptimalAccelerationResult:
     """Optimal joint accelerations consistent with angles and force-plate data (eq. 10).
 
@@ -169,14 +228,19 @@ def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, 
         (filtered). A mapping ``{"fx": ..., "fy": ...}`` may omit channels not measured.
     fs_hz : float, keyword-only
         Δf_e [Hz].
-    e_theta_rad : float, keyword-only
-        E_θ, angular resolution [rad] (paper: 1° = π/180); Δθ = E_θ/(2√3).
+    e_theta_rad : float or (n,) array, keyword-only
+        E_θ, angular resolution [rad] (paper: 1° = π/180), per joint or common; Δθ = E_θ/(2√3). The θ
+        samples are treated as independent inputs, as in the paper. Not used when ``chain`` is given.
     e_force : (3,) sequence, keyword-only
         E_fx [N], E_fy [N], E_Mz [N·m] (paper: 1, 3, 3).
     rows : sequence of {"fx", "fy", "mz"}, keyword-only
         Force rows to use (any subset, also empty; e.g. ``("fx", "fy")`` without M_z0).
     weighting : {"diagonal", "full"}, keyword-only
         ``"diagonal"``: eq. (8), W = diag(1/Δs²). ``"full"``: W = Σ_s⁻¹ with the correlations between rows.
+    chain : MeasurementChain, keyword-only
+        If given, Σ_s(t) is propagated from the raw measurements through the whole processing chain
+        (filters, angle computation, differences) with all correlations (JCGM 100 §5.2) instead of from
+        independent E_θ, E_f; ``e_theta_rad`` and ``e_force`` are then ignored.
     edge : str, keyword-only
         Edge handling of the difference operators (see :func:`biodyn.signal.differentiate_centred_second`).
     rcond : float, keyword-only
@@ -203,10 +267,12 @@ def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, 
         raise ShapeError(f"theta must have shape (N, {model.n}), found {theta.shape}")
     N, n = theta.shape
     plate = _plate_array(plate, N, rows)
-    if not (e_theta_rad > 0):
-        raise RankDeficientError(f"e_theta_rad must be > 0 (weights are 1/Δs²), found {e_theta_rad!r}")
-    sig_th = float(standard_uncertainty_from_resolution(e_theta_rad))
-    sig_f = standard_uncertainty_from_resolution(np.asarray(e_force, dtype=float).reshape(3))
+    if chain is None:
+        if e_theta_rad is None or not (np.asarray(e_theta_rad) > 0).all():
+            raise RankDeficientError(f"e_theta_rad must be > 0 (weights are 1/Δs²), found {e_theta_rad!r}; "
+                                     "give the angular resolution E_θ [rad] or a MeasurementChain")
+        sig_th = np.broadcast_to(standard_uncertainty_from_resolution(e_theta_rad), (n,))
+        sig_f = standard_uncertainty_from_resolution(np.asarray(e_force, dtype=float).reshape(3))
     fidx = [FORCE_ROWS.index(r) for r in rows]
     mf = len(fidx)
     m = mf + n
@@ -220,20 +286,22 @@ def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, 
     U = np.concatenate([P[:, fidx], np.broadcast_to(np.eye(n), (N, n, n))], axis=1)
     s = np.concatenate([(phi0_lam + kappa)[:, fidx], delta], axis=1)
 
-    # --- GUM covariance of s (eq. 6 with correlations kept between rows of one sample) ---
-    b1 = compute_operator_bands(d1, N, reach=_REACH)          # (N, B)
-    b2 = compute_operator_bands(d2, N, reach=_REACH)
-    j_th, j_td = _kappa_jacobians(model, theta, theta_dot)    # (N, 3, n)
-    B = 2 * _REACH + 1
-    Js = np.zeros((N, B, m, n))                               # ∂s(t)/∂θ(t+o)
-    Js[:, :, :mf] = j_td[:, None, fidx] * b1[:, :, None, None]
-    Js[:, _REACH, :mf] += j_th[:, fidx]
-    Js[:, :, mf:] = b2[:, :, None, None] * np.eye(n)
-    Sig = np.einsum("tbin,tbjn->tij", Js, Js) * sig_th**2
-    # plate part: ∂(φ0 + λ0)/∂φ0
-    f = model.foot
-    dlam = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [f.height, -f.ankle_x, 1.0]])[fidx]
-    Sig[:, :mf, :mf] += (dlam * sig_f**2) @ dlam.T
+    if chain is None:
+        # --- eq. (6): independent θ samples and plate components; rows of one sample share inputs ---
+        b1 = compute_operator_bands(d1, N, reach=_REACH)          # (N, B)
+        b2 = compute_operator_bands(d2, N, reach=_REACH)
+        j_th, j_td = _kappa_jacobians(model, theta, theta_dot)    # (N, 3, n)
+        B = 2 * _REACH + 1
+        Js = np.zeros((N, B, m, n))                               # ∂s(t)/∂θ(t+o)
+        Js[:, :, :mf] = j_td[:, None, fidx] * b1[:, :, None, None]
+        Js[:, _REACH, :mf] += j_th[:, fidx]
+        Js[:, :, mf:] = b2[:, :, None, None] * np.eye(n)
+        Sig = np.einsum("tbin,tbjn,n->tij", Js, Js, sig_th**2)
+        dlam = _foot_jacobian(model, fidx)
+        Sig[:, :mf, :mf] += (dlam * sig_f**2) @ dlam.T
+    else:
+        dz, dy = _residual_sensitivity(model, theta, theta_dot, np.zeros_like(theta), fidx, chain, d1, d2)
+        Sig = _chain_covariance(dz, dy, chain)
     var = np.diagonal(Sig, axis1=1, axis2=2).copy()
     weights = 1.0 / var
 
@@ -271,9 +339,9 @@ def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, 
         diagnostics=diag)
 
 
-def propagate_acceleration_covariance(model: PlanarChainModel, result: OptimalAccelerationResult, /, *,
-                                      theta_sensitivity, theta_variances, plate_sensitivity=None,
-                                      plate_variances=None, fs_hz: float, edge: str = "one-sided") -> np.ndarray:
+def propagate_acceleration_covariance(model: PlanarChainModel, result: OptimalAccelerationResult,
+                                      chain: MeasurementChain, /, *, fs_hz: float, edge: str = "one-sided"
+                                      ) -> np.ndarray:
     """First-order covariance of θ̂̈ from raw-measurement uncertainties, through the whole processing chain.
 
     Parameters
@@ -281,14 +349,8 @@ def propagate_acceleration_covariance(model: PlanarChainModel, result: OptimalAc
     model : PlanarChainModel
     result : OptimalAccelerationResult
         The estimate to linearise about (its weights are held fixed).
-    theta_sensitivity : (N, n, Z) ndarray, keyword-only
-        ∂θ(t)/∂z for Z independent raw kinematic inputs z (e.g. marker coordinates at every sample, through the
-        filter and the angle computation).
-    theta_variances : (Z,) ndarray, keyword-only
-        σ_z².
-    plate_sensitivity : (N, 3, Y) ndarray, keyword-only
-        ∂φ_0(t)/∂y for Y independent raw plate inputs (through the force filter).
-    plate_variances : (Y,) ndarray, keyword-only
+    chain : MeasurementChain
+        Sensitivities of θ and φ_0 to the independent raw inputs, and their variances.
     fs_hz : float, keyword-only
         Must match the estimate.
 
@@ -301,36 +363,20 @@ def propagate_acceleration_covariance(model: PlanarChainModel, result: OptimalAc
     Notes
     -----
     Differentiating the normal equations ``Aᵀ(Aθ̂ - b) = 0`` at fixed weights and dropping the term proportional
-    to the residual (second order) gives ``dθ̂ = -G de`` with ``G = (AᵀA)⁻¹ AᵀW^{1/2}`` (diagonal W) and the
-    residual ``e = Uθ̂ - s`` varied at fixed θ̂. Its force rows are ``φ_1(θ, θ̇, θ̂) - φ_0 - λ_0(φ_0)`` (exact
-    Jacobian by complex step in θ, ``2Cθ̇`` in θ̇); its kinematic rows ``θ̂ - δ(θ)``.
+    to the residual (second order) gives ``dθ̂ = -G de`` with ``G = (AᵀA)⁻¹ AᵀΩ``, ``A = ΩU``, Ω = W^{1/2}
+    (diagonal weighting) or L⁻¹ (full), and the residual ``e = Uθ̂ - s`` varied at fixed θ̂: force rows
+    ``φ_1(θ, θ̇, θ̂) - φ_0 - λ_0(φ_0)`` (exact Jacobian by complex step in θ, ``2Cθ̇`` in θ̇), kinematic rows
+    ``θ̂ - δ(θ)``.
     """
-    theta, theta_dot, x = result.theta, result.theta_dot, result.theta_ddot
-    N, n = theta.shape
     fidx = [FORCE_ROWS.index(r) for r in result.force_rows]
-    mf = len(fidx)
     if result.weighting == "diagonal":
-        wh = np.broadcast_to(np.eye(result.weights.shape[1]), result.s_covariance.shape) * \
-            np.sqrt(result.weights)[:, :, None]
+        wh = np.sqrt(result.weights)[:, :, None] * np.eye(result.weights.shape[1])
     else:
         wh = np.linalg.inv(np.linalg.cholesky(result.s_covariance))
-    A = wh @ result.U
-    G = np.linalg.solve(np.swapaxes(A, 1, 2) @ A, np.swapaxes(A, 1, 2) @ wh)    # (N, n, m)
-    e_th = differentiate_complex_step(lambda th: compute_ankle_wrench(model, th, theta_dot, x), theta)[:, fidx]
-    C = compute_quadratic_coefficients(model, theta)
-    e_td = 2.0 * np.einsum("tijk,tk->tij", C, theta_dot)[:, fidx]
+    Q, R = np.linalg.qr(wh @ result.U)
+    G = np.linalg.solve(R, np.swapaxes(Q, 1, 2) @ wh)                      # (N, n, m) = (AᵀA)⁻¹AᵀΩ
     d1, d2 = _diff_ops(fs_hz, edge)
-    S = np.asarray(theta_sensitivity, dtype=float)
-    if S.shape[:2] != (N, n):
-        raise ShapeError(f"theta_sensitivity must have shape ({N}, {n}, Z), found {S.shape}")
-    de = np.concatenate([np.einsum("tij,tjz->tiz", e_th, S) + np.einsum("tij,tjz->tiz", e_td, d1(S)),
-                         -d2(S)], axis=1)
-    K = -np.einsum("tim,tmz->tiz", G, de)
-    cov = propagate_covariance(K, theta_variances)
-    if plate_sensitivity is not None and mf:
-        f = model.foot
-        dlam = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [f.height, -f.ankle_x, 1.0]])[fidx]
-        Sp = np.asarray(plate_sensitivity, dtype=float)
-        Kp = np.einsum("tim,mk,tkz->tiz", G[:, :, :mf], dlam, Sp)
-        cov = cov + propagate_covariance(Kp, plate_variances)
-    return cov
+    dz, dy = _residual_sensitivity(model, result.theta, result.theta_dot, result.theta_ddot, fidx, chain, d1, d2)
+    Kz = -np.einsum("tim,tmz->tiz", G, dz)
+    Ky = None if dy is None else -np.einsum("tim,tmz->tiz", G, dy)
+    return _chain_covariance(Kz, Ky, chain)

@@ -1,0 +1,193 @@
+"""Figures and HTML report of the Cahouët et al. (2002) re-run (equivalents of the paper's Figs. 2–4).
+
+Figures are built with :class:`matplotlib.figure.Figure` (no pyplot state), saved as PNG next to the report and
+embedded in ``report.html`` through :func:`biodyn.report.html.write_report`.
+
+References
+----------
+Cahouët, V., Martin, L., Amarantini, D. (2002). J. Biomech. 35, 1507–1513. doi:10.1016/S0021-9290(02)00176-8
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from biodyn.report.html import Section, table_html, write_report
+
+__all__ = [
+    "plot_accelerations",
+    "plot_ground_reactions_cahouet",
+    "plot_joint_moments_cahouet",
+    "plot_gum_sigma",
+    "write_cahouet_report",
+]
+
+_JOINTS = ("ankle", "hip", "shoulder")
+_GRF = (("fx", "f_x0 [N]"), ("fy", "f_y0 [N]"), ("mz", "M_z0 [N·m]"))
+
+
+def _panels(n, *, ncols):
+    from matplotlib.figure import Figure
+
+    nrows = int(np.ceil(n / ncols))
+    fig = Figure(figsize=(4.0 * ncols, 2.8 * nrows), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    return fig, axes
+
+
+def _decorate(fig, axes, title):
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("time [s]")
+    axes[0].legend(fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def plot_accelerations(time, acc_diff, acc_opt, /, *, truth=None):
+    """Fig. 2: angular accelerations, double-differentiated (diff) vs optimal (opt), per joint [rad/s²]."""
+    fig, axes = _panels(3, ncols=3)
+    for j, ax in enumerate(axes):
+        ax.plot(time, acc_diff[:, j], lw=1.0, label="diff")
+        ax.plot(time, acc_opt[:, j], lw=1.0, label="opt")
+        if truth is not None:
+            ax.plot(time, truth[:, j], "k--", lw=0.7, label="truth")
+        ax.set_title(f"({'abc'[j]}) {_JOINTS[j]}", fontsize=9)
+        ax.set_ylabel("θ̈ [rad/s²]")
+    return _decorate(fig, axes, "Fig. 2 equivalent: accelerations")
+
+
+def plot_ground_reactions_cahouet(time, grf_diff, grf_opt, plate, /):
+    """Fig. 3: ground reactions from differentiated (diff) and optimal (opt) accelerations, and the plate (pff)."""
+    fig, axes = _panels(3, ncols=3)
+    for j, ax in enumerate(axes):
+        ax.plot(time, grf_diff[:, j], lw=1.0, label="diff")
+        ax.plot(time, grf_opt[:, j], lw=1.0, label="opt")
+        ax.plot(time, plate[:, j], "k:", lw=1.0, label="pff (plate)")
+        ax.set_ylabel(_GRF[j][1])
+    return _decorate(fig, axes, "Fig. 3 equivalent: ground reactions")
+
+
+def plot_joint_moments_cahouet(time, pid, bottom_up, optimal, residual, /, *, truth=None):
+    """Fig. 4: joint moments PID / bottom-up (bot) / optimal (opt), and (d) the bottom-up residual moment [N·m]."""
+    fig, axes = _panels(4, ncols=2)
+    for j in range(3):
+        ax = axes[j]
+        ax.plot(time, pid[:, j], lw=1.0, label="PID")
+        ax.plot(time, bottom_up[:, j], lw=1.0, label="bot")
+        ax.plot(time, optimal[:, j], lw=1.0, label="opt")
+        if truth is not None:
+            ax.plot(time, truth[:, j], "k--", lw=0.7, label="truth")
+        ax.set_title(f"({'abc'[j]}) {_JOINTS[j]}", fontsize=9)
+        ax.set_ylabel("M_z [N·m]")
+    axes[3].plot(time, residual, color="tab:red", lw=1.0, label="bottom-up residual")
+    axes[3].set_title("(d) residual moment at the top segment (about the shoulder)", fontsize=9)
+    axes[3].set_ylabel("[N·m]")
+    return _decorate(fig, axes, "Fig. 4 equivalent: net joint moments")
+
+
+def plot_gum_sigma(time, sigma_gum, sigma_mc, /):
+    """σ of the optimal accelerations: whole-chain GUM vs Monte Carlo, per joint [rad/s²]."""
+    fig, axes = _panels(3, ncols=3)
+    for j, ax in enumerate(axes):
+        ax.plot(time, sigma_gum[:, j], lw=1.0, label="GUM (linearised chain)")
+        ax.plot(time, sigma_mc[:, j], lw=1.0, ls="--", label="Monte Carlo")
+        ax.set_title(_JOINTS[j], fontsize=9)
+        ax.set_ylabel("σ(θ̂̈) [rad/s²]")
+    return _decorate(fig, axes, "Uncertainty of the optimal accelerations")
+
+
+def _fmt(node):
+    return f"{node['mean']:.3g} ± {node['std']:.2g}"
+
+
+def write_cahouet_report(out, res: dict, signals: dict, /) -> Path:
+    """Write the PNG figures and ``report.html`` into ``out``; returns the report path."""
+    from biodyn.report.html import figure_to_data_uri
+
+    out = Path(out)
+    seed = res["seed_paper"]
+    primary = res["primary_weighting"]
+    agg = res[primary]
+    truth = signals["truth"]
+    ex = signals["examples"][primary]
+    t = truth["time"]
+    figs = {
+        "fig2_accelerations.png": plot_accelerations(t, ex["acc_diff"], ex["estimate"].theta_ddot,
+                                                     truth=truth["theta_ddot"]),
+        "fig3_ground_reactions.png": plot_ground_reactions_cahouet(t, ex["grf_diff"], ex["grf_opt"], ex["plate"]),
+        "fig4_joint_moments.png": plot_joint_moments_cahouet(
+            t, ex["pid"].joint_moment, ex["bottom_up"].joint_moment, ex["optimal"].joint_moment,
+            ex["bottom_up"].top_residual[:, 2], truth=truth["moment"]),
+    }
+    if "sigma_t" in signals["examples"]:
+        st = signals["examples"]["sigma_t"]
+        figs["gum_vs_monte_carlo.png"] = plot_gum_sigma(t, st["gum"], st["mc"])
+    uris = {}
+    for name, fig in figs.items():
+        fig.savefig(out / name, dpi=110, metadata={"Software": None})
+        uris[name] = figure_to_data_uri(fig)
+
+    rows = []
+    for j in _JOINTS:
+        rows.append([f"acc rel RMS diff vs opt, {j} [%]", seed["acc_rel_rms_pct_diff_vs_opt"][j],
+                     _fmt(agg["acc_rel_rms_pct_diff_vs_opt"][j])])
+    for m in ("diff", "optimal"):
+        for k, _ in _GRF:
+            rows.append([f"GRF rel RMS {m} vs plate, {k} [%]", seed["grf_rel_rms_pct"][m][k],
+                         _fmt(agg["grf_rel_rms_pct"][m][k])])
+    for m in ("pid", "bottom_up"):
+        for j in _JOINTS:
+            rows.append([f"moment abs RMS {m} vs optimal, {j} [N·m]", seed["moment_abs_rms_vs_optimal_Nm"][m][j],
+                         _fmt(agg["moment_abs_rms_vs_optimal_Nm"][m][j])])
+    rows.append(["bottom-up residual moment, max [N·m]", seed["bottom_up_residual_moment_max_Nm"],
+                 _fmt(agg["top_residual_moment_max_Nm"]["bottom_up"])])
+    paper_tab = table_html(rows, header=["quantity", "paper (§3)", f"ours ({res['seeds']} seeds, mean ± std)"])
+
+    truth_rows = []
+    for w in (k for k in res if isinstance(res.get(k), dict) and "moment_rms_vs_truth_Nm" in res[k]):
+        mom = res[w]["moment_rms_vs_truth_Nm"]
+        for m in ("pid", "bottom_up", "optimal"):
+            truth_rows.append([w, m] + [_fmt(mom[m][j]) for j in _JOINTS]
+                              + [_fmt(res[w]["grf_rel_rms_pct"]["optimal"][k]) if m == "optimal" else ""
+                                 for k, _ in _GRF])
+    truth_tab = table_html(truth_rows, header=["weighting", "method", *(f"{j} [N·m]" for j in _JOINTS),
+                                               *(f"opt GRF {k} [%]" for k, _ in _GRF)])
+    floors = res.get("floors", {})
+    floor_html = "<ul>" + "".join(
+        f"<li>{k}: <span class='{'pass' if v else 'fail'}'>{'PASS' if v else 'FAIL'}</span></li>"
+        for k, v in floors.items()) + "</ul>"
+    gm = res.get("gum_monte_carlo", {})
+    gum_html = ""
+    if gm:
+        gum_html = table_html([[j, gm["sigma_gum_rms"][j], gm["sigma_mc_rms"][j], gm["ratio"][j]] for j in _JOINTS],
+                              header=["joint", "GUM σ RMS [rad/s²]", "MC σ RMS [rad/s²]", "ratio"])
+        gum_html += f"<p>{gm['n_draws']} Monte-Carlo draws.</p>"
+    sens = res.get("sensitivity_arms_hanging")
+    sens_html = ""
+    if sens:
+        sens_html = ("<p>Same experiment, arms starting vertical (0° → 150°): the f_y0 row of P is then nearly "
+                     "singular and the paper's weights turn plate noise into shoulder accelerations.</p>"
+                     + table_html([[w, m] + [_fmt(sens[w]["moment_rms_vs_truth_Nm"][m][j]) for j in _JOINTS]
+                                   for w in sens for m in ("pid", "bottom_up", "optimal")],
+                                  header=["weighting", "method", *(f"{j} [N·m]" for j in _JOINTS)]))
+    intro = (f"<p>{seed['citation']}. Simulated re-run with known truth; primary weighting <b>{primary}</b> "
+             "(eq. 8 with the paper's E_θ = 1°). Settings: <code>"
+             + ", ".join(f"{k}={v}" for k, v in res["config"].items()) + "</code></p>")
+    sections = [
+        Section("Paper vs re-run", paper_tab),
+        Section("Errors against the known truth (RMS) and optimal GRF fit, every weighting", truth_tab),
+        Section("Floors", floor_html),
+        Section("Figures", "", [uris["fig2_accelerations.png"], uris["fig3_ground_reactions.png"],
+                                uris["fig4_joint_moments.png"]],
+                ["Fig. 2: accelerations (first noise seed)", "Fig. 3: ground reactions",
+                 "Fig. 4: joint moments and bottom-up residual"]),
+        Section("GUM (whole chain) vs Monte Carlo", gum_html,
+                [uris["gum_vs_monte_carlo.png"]] if "gum_vs_monte_carlo.png" in uris else [],
+                ["σ of the optimal accelerations over time"]),
+    ]
+    if sens_html:
+        sections.append(Section("Sensitivity: arms hanging at the start", sens_html))
+    return write_report(out / "report.html", title="Cahouët et al. 2002 — optimal accelerations, re-run",
+                        sections=sections, intro_html=intro)

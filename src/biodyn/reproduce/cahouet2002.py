@@ -1,0 +1,516 @@
+"""Cahouët et al. (2002) re-run with known truth: rapid symmetric arm swings from upright stance.
+
+``biodyn reproduce cahouet2002 --out DIR [--seeds 20]`` writes ``DIR/results.json``, ``DIR/report.html`` and
+``DIR/fig2_accelerations.png``, ``DIR/fig3_ground_reactions.png``, ``DIR/fig4_joint_moments.png``.
+
+The experiment (§2.3 of the paper, simulated):
+
+- subject 1.82 m / 70 kg, four-segment model (feet; legs with locked knees; HAT without arms; both arms) from
+  Winter/Dempster (:func:`biodyn.anthropometry.winter.build_cahouet_model`);
+- true motion: from 0.5 s of quiet stance with the arms in front of the body (20° shoulder flexion), two rapid
+  arm swings (shoulder 20° → 150° → 20° in 1 s each, profile ``sin⁴(π t / 1 s)``, smooth to the third
+  derivative) with small postural adjustments at hip (+2.5°) and ankle (+1.2°) on the same profile, then 0.5 s
+  of stance; angles, velocities and accelerations are analytic. (The feet are static by assumption; the
+  centre of pressure of this fast swing leaves the foot, which a real subject would avoid — irrelevant to the
+  numerical comparison, reported in ``results.json`` as ``truth_cop_range_m``);
+- true ground reactions from the model (eqs. 1–2), exact;
+- measurements at 100 Hz: four sagittal markers (ankle, hip, shoulder, wrist) with a uniform error of
+  ±E_m/2, E_m = field of view / 2500 = 1 mm (2.5 m field of view; quantisation with random dither);
+  plate with uniform errors of width E_fx = 1 N, E_fy = 3 N, E_Mz = 3 N·m;
+- processing as the paper: zero-lag 4th-order Butterworth, net 6 Hz on marker coordinates and 9 Hz on the plate,
+  angles from the filtered markers, centred differences (θ̇ over ±Δt, δ over ±2Δt), weights of eq. (8) with
+  E_θ = 1° (the paper's value), E_fx, E_fy, E_Mz (primary); other weightings in :data:`WEIGHTINGS`.
+
+Metrics are computed over the samples ``trim:-trim`` (edge effects of filters and one-sided differences
+excluded; ``trim`` = 10 samples = 0.1 s of quiet stance each end).
+
+References
+----------
+Cahouët, V., Martin, L., Amarantini, D. (2002). Static optimal estimation of joint accelerations for inverse
+dynamics problem solution. J. Biomech. 35, 1507–1513. doi:10.1016/S0021-9290(02)00176-8
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from biodyn.anthropometry.winter import build_cahouet_model
+from biodyn.dynamics.planar import (
+    compute_inverse_dynamics_bottom_up,
+    compute_inverse_dynamics_optimal,
+    compute_inverse_dynamics_top_down,
+)
+from biodyn.estimation.gum import compute_operator_matrix, standard_uncertainty_from_resolution
+from biodyn.estimation.planar_optimal import (
+    MeasurementChain,
+    estimate_optimal_accelerations,
+    propagate_acceleration_covariance,
+)
+from biodyn.metrics import compute_relative_rms_error, compute_rms_error
+from biodyn.models.planar import PlanarChainModel, compute_ground_reaction, compute_segment_kinematics
+from biodyn.results import write_json
+from biodyn.signal import differentiate_centred, differentiate_centred_second, filter_butterworth
+
+__all__ = [
+    "SEED_FIGURES",
+    "CahouetExperiment",
+    "design_arm_swing",
+    "compute_marker_positions",
+    "compute_angles_from_markers",
+    "compute_angle_jacobian",
+    "simulate_measurements",
+    "process_trial",
+    "evaluate_trial",
+    "compute_gum_monte_carlo",
+    "run_experiment",
+    "run",
+]
+
+JOINTS = ("ankle", "hip", "shoulder")
+GRF = ("fx", "fy", "mz")
+
+#: Figures reported by Cahouët, Martin & Amarantini (2002), J. Biomech. 35:1507–1513, §3 (Results) and §4.
+SEED_FIGURES = {
+    "citation": "Cahouët V, Martin L, Amarantini D (2002) J Biomech 35:1507-1513, doi:10.1016/S0021-9290(02)00176-8, "
+                "section 3 and 4",
+    "acc_rel_rms_pct_diff_vs_opt": {"ankle": 12.2, "hip": 13.0, "shoulder": 6.2},
+    "grf_rel_rms_pct": {"diff": {"fx": 38.8, "fy": 4.5, "mz": 9.2}, "optimal": {"fx": 1.5, "fy": 0.05, "mz": 0.1}},
+    "grf_rel_rms_pct_diff_vs_opt": {"fx": 21.6, "fy": 4.7, "mz": 10.1},
+    "moment_abs_rms_vs_optimal_Nm": {"pid": {"ankle": 34.0, "hip": 19.9, "shoulder": 12.9},
+                                     "bottom_up": {"ankle": 0.04, "hip": 2.6, "shoulder": 14.0}},
+    "bottom_up_residual_moment_max_Nm": 58.0,
+}
+
+
+@dataclass(frozen=True)
+class CahouetExperiment:
+    """Settings of the simulated experiment (defaults = the paper's set-up where it states one).
+
+    Attributes
+    ----------
+    height_m, mass_kg : float
+        Subject (1.82 m, 70 kg).
+    fs_hz : float
+        Δf_e (100 Hz, cameras and plate).
+    field_of_view_m : float
+        Camera field of view; marker resolution = field of view / 2500.
+    e_force : tuple
+        E_fx [N], E_fy [N], E_Mz [N·m] (1, 3, 3).
+    e_theta_deg : float
+        The paper's E_θ [°] (1°), used by the ``"paper_1deg"`` weighting. The default weighting derives E_θ per
+        joint from the marker resolution instead (:func:`compute_angle_resolution`).
+    cutoff_position_hz, cutoff_force_hz : float
+        Net cut-offs (6, 9 Hz).
+    shoulder_amplitude_deg, hip_amplitude_deg, ankle_amplitude_deg : float
+        Peak excursions of the swings.
+    swing_s, stance_s : float
+        Duration of one up-down swing and of the quiet stance before and after.
+    n_swings : int
+    plate_to_ankle_m : float
+        d_0.
+    trim : int
+        Samples excluded at each end from the metrics.
+    n_monte_carlo : int
+        Draws for the GUM check (≥ 500).
+    """
+
+    height_m: float = 1.82
+    mass_kg: float = 70.0
+    fs_hz: float = 100.0
+    field_of_view_m: float = 2.5
+    e_force: tuple = (1.0, 3.0, 3.0)
+    e_theta_deg: float = 1.0
+    cutoff_position_hz: float = 6.0
+    cutoff_force_hz: float = 9.0
+    shoulder_start_deg: float = 20.0
+    shoulder_amplitude_deg: float = 130.0
+    hip_amplitude_deg: float = 2.5
+    ankle_amplitude_deg: float = 1.2
+    swing_s: float = 1.0
+    stance_s: float = 0.5
+    n_swings: int = 2
+    plate_to_ankle_m: float = 0.10
+    trim: int = 10
+    n_monte_carlo: int = 500
+
+    @property
+    def marker_resolution_m(self) -> float:
+        """E_m = field of view / 2500 [m]."""
+        return self.field_of_view_m / 2500.0
+
+
+def _swing_profile(t, t0, T):
+    """sin⁴(π(t - t0)/T) on [t0, t0 + T], 0 outside, with its first two time derivatives."""
+    u = (t - t0) / T
+    inside = (u >= 0) & (u <= 1)
+    x = 2 * np.pi * u
+    w = np.pi / T
+    f = np.where(inside, 3 / 8 - np.cos(x) / 2 + np.cos(2 * x) / 8, 0.0)
+    fd = np.where(inside, w * (np.sin(x) - np.sin(2 * x) / 2), 0.0)
+    fdd = np.where(inside, w**2 * (2 * np.cos(x) - 2 * np.cos(2 * x)), 0.0)
+    return f, fd, fdd
+
+
+def design_arm_swing(cfg: CahouetExperiment, /):
+    """True motion: time (N,), θ, θ̇, θ̈ (N, 3) [rad, rad/s, rad/s²], joints ankle, hip, shoulder.
+
+    Initial posture: θ_1 = -1.5° (slight forward lean), θ_2 = +1.5°, θ_3 = 180° + ``shoulder_start_deg``
+    (180° = arms hanging; x points forward, so flexion increases θ_3).
+    """
+    dur = 2 * cfg.stance_s + cfg.n_swings * cfg.swing_s
+    t = np.arange(int(round(dur * cfg.fs_hz)) + 1) / cfg.fs_hz
+    f = np.zeros_like(t)
+    fd = np.zeros_like(t)
+    fdd = np.zeros_like(t)
+    for k in range(cfg.n_swings):
+        a, b, c = _swing_profile(t, cfg.stance_s + k * cfg.swing_s, cfg.swing_s)
+        f, fd, fdd = f + a, fd + b, fdd + c
+    amp = np.deg2rad([cfg.ankle_amplitude_deg, cfg.hip_amplitude_deg, cfg.shoulder_amplitude_deg])
+    q0 = np.deg2rad([-1.5, 1.5, 180.0 + cfg.shoulder_start_deg])
+    return t, q0 + f[:, None] * amp, fd[:, None] * amp, fdd[:, None] * amp
+
+
+def compute_marker_positions(model: PlanarChainModel, theta, /) -> np.ndarray:
+    """Ankle, hip, shoulder and wrist markers in the plate frame [m], shape (N, 4, 2)."""
+    z = np.zeros_like(theta)
+    kin = compute_segment_kinematics(model, theta, z, z)
+    return kin.joints + np.array([model.foot.ankle_x, model.foot.height])
+
+
+def compute_angles_from_markers(markers, /) -> np.ndarray:
+    """Relative angles θ (N, 3) [rad] of Fig. 1 from marker pairs (absolute angles unwrapped in time).
+
+    Segment k points from marker k to marker k+1; ``α_k = atan2(-Δx, Δy)`` (the direction ``(-sin α, cos α)``).
+    """
+    d = np.diff(np.asarray(markers, dtype=float), axis=1)        # (N, 3, 2)
+    alpha = np.unwrap(np.arctan2(-d[..., 0], d[..., 1]), axis=0)
+    return np.diff(alpha, axis=1, prepend=0.0)
+
+
+def compute_angle_jacobian(markers, /) -> np.ndarray:
+    """∂θ(t)/∂(marker coordinates at t), shape (N, 3, 8), columns (x, y) of ankle, hip, shoulder, wrist.
+
+    ``dα = (Δx dΔy - Δy dΔx) / |Δ|²`` for ``α = atan2(-Δx, Δy)``; θ = Dα with D the first-difference matrix.
+    """
+    d = np.diff(np.asarray(markers, dtype=float), axis=1)
+    rho2 = (d**2).sum(-1)
+    ja = np.zeros(d.shape[:1] + (3, 8))
+    for k in range(3):
+        gx, gy = -d[:, k, 1] / rho2[:, k], d[:, k, 0] / rho2[:, k]   # ∂α_k/∂Δx, ∂α_k/∂Δy
+        ja[:, k, 2 * k + 2], ja[:, k, 2 * k + 3] = gx, gy               # distal marker
+        ja[:, k, 2 * k], ja[:, k, 2 * k + 1] = -gx, -gy                 # proximal marker
+    jt = ja.copy()
+    jt[:, 1:] -= ja[:, :-1]
+    return jt
+
+
+def simulate_measurements(truth_markers, truth_plate, cfg: CahouetExperiment, rng, /):
+    """Raw markers (N, 4, 2) [m] and plate (N, 3) with uniform errors of full width E (resolution)."""
+    em = cfg.marker_resolution_m
+    markers = truth_markers + rng.uniform(-em / 2, em / 2, truth_markers.shape)
+    plate = truth_plate + rng.uniform(-0.5, 0.5, truth_plate.shape) * np.asarray(cfg.e_force)
+    return markers, plate
+
+
+#: Weighting variants: name -> (estimator weighting, W from the measurement chain?)
+WEIGHTINGS = {"paper_1deg": ("diagonal", "paper"), "resolution_markers": ("diagonal", "markers"),
+              "chain_diagonal": ("diagonal", "chain"), "chain_full": ("full", "chain")}
+
+
+def compute_angle_resolution(markers, cfg: CahouetExperiment, /) -> np.ndarray:
+    """Angular resolution E_θ per joint [rad] implied by the marker resolution E_m.
+
+    The resolution is the full width of the interval the angle error can take when every marker coordinate is off
+    by at most ±E_m/2: ``E_θj = E_m Σ_c |∂θ_j/∂m_c|`` (first order, averaged over the trial). Eq. (7) then gives
+    Δθ = E_θ/(2√3), as the paper does with its E_θ. For 1 mm markers this is about 0.13°, 0.33°, 0.28° (ankle,
+    hip, shoulder); the paper's 1° is its own estimate for the real set-up (skin artefacts, calibration), which a
+    simulation with 1 mm marker errors does not have.
+    """
+    H = compute_angle_jacobian(markers)
+    return cfg.marker_resolution_m * np.mean(np.abs(H).sum(-1), axis=0)
+
+
+def build_measurement_chain(filtered_markers, cfg: CahouetExperiment, /) -> MeasurementChain:
+    """Raw marker coordinates and plate samples → θ and φ_0, linearised (filters as matrices from impulses)."""
+    N = filtered_markers.shape[0]
+    F6, F9 = _filter_matrices(N, cfg)
+    H = compute_angle_jacobian(filtered_markers)                         # (N, 3, 8)
+    S = np.einsum("tjc,ts->tjsc", H, F6).reshape(N, 3, -1)             # ∂θ(t)/∂m(s, c)
+    Sp = np.einsum("ts,kl->tksl", F9, np.eye(3)).reshape(N, 3, -1)      # ∂φ0(t)/∂y(s, l)
+    var_m = np.full(S.shape[-1], float(standard_uncertainty_from_resolution(cfg.marker_resolution_m)) ** 2)
+    var_p = np.tile(standard_uncertainty_from_resolution(np.asarray(cfg.e_force)) ** 2, N)
+    return MeasurementChain(S, var_m, Sp, var_p)
+
+
+_FILTER_CACHE: dict = {}
+
+
+def _filter_matrices(N, cfg):
+    key = (N, cfg.fs_hz, cfg.cutoff_position_hz, cfg.cutoff_force_hz)
+    if key not in _FILTER_CACHE:
+        _FILTER_CACHE.clear()
+        _FILTER_CACHE[key] = tuple(
+            compute_operator_matrix(lambda x, fc=fc: filter_butterworth(x, cutoff_hz=fc, fs_hz=cfg.fs_hz), N)
+            for fc in (cfg.cutoff_position_hz, cfg.cutoff_force_hz))
+    return _FILTER_CACHE[key]
+
+
+def process_trial(model: PlanarChainModel, markers, plate, cfg: CahouetExperiment, /, *, weighting="paper_1deg",
+                  rows=GRF):
+    """The paper's processing: filters, angles, differences, optimal accelerations, three inverse dynamics.
+
+    ``weighting`` is a key of :data:`WEIGHTINGS`: ``"resolution_markers"`` = eq. (6)–(8) as in the paper
+    (independent θ samples and plate components, diagonal W) with E_θ per joint from the marker resolution
+    (:func:`compute_angle_resolution`);
+    ``"paper_1deg"`` = the same with the paper's E_θ = 1°; ``"chain_diagonal"`` = eq. (8) with Δs² propagated from the raw marker and plate errors
+    through the filters and the angle computation (correlations kept in the propagation); ``"chain_full"`` =
+    W = Σ_s⁻¹ from the same propagation.
+
+    Returns
+    -------
+    dict
+        ``theta``, ``theta_dot``, ``acc_diff``, ``plate``, ``markers`` (filtered), ``estimate``
+        (:class:`~biodyn.estimation.planar_optimal.OptimalAccelerationResult`), ``pid``, ``bottom_up``,
+        ``optimal`` (:class:`~biodyn.dynamics.planar.PlanarInverseDynamicsResult`), ``bottom_up_optimal``
+        (bottom-up with the optimal accelerations), ``grf_diff``, ``grf_opt`` (predicted φ_0, eq. 3).
+    """
+    fs = cfg.fs_hz
+    mk = filter_butterworth(markers.reshape(markers.shape[0], -1), cutoff_hz=cfg.cutoff_position_hz, fs_hz=fs)
+    mk = mk.reshape(markers.shape)
+    pl = filter_butterworth(plate, cutoff_hz=cfg.cutoff_force_hz, fs_hz=fs)
+    theta = compute_angles_from_markers(mk)
+    w, source = WEIGHTINGS[weighting]
+    chain = build_measurement_chain(mk, cfg) if source == "chain" else None
+    e_theta = np.deg2rad(cfg.e_theta_deg) if source == "paper" else compute_angle_resolution(mk, cfg)
+    est = estimate_optimal_accelerations(model, theta, {k: pl[:, i] for i, k in enumerate(GRF)}, fs_hz=fs,
+                                         e_theta_rad=e_theta, e_force=cfg.e_force,
+                                         rows=rows, weighting=w, chain=chain)
+    td, acc = est.theta_dot, est.theta_ddot_diff
+    return {
+        "theta": theta, "theta_dot": td, "acc_diff": acc, "plate": pl, "markers": mk, "estimate": est,
+        "chain": chain,
+        "pid": compute_inverse_dynamics_top_down(model, theta, td, acc),
+        "bottom_up": compute_inverse_dynamics_bottom_up(model, theta, td, acc, pl),
+        "optimal": compute_inverse_dynamics_optimal(model, theta, td, est),
+        "bottom_up_optimal": compute_inverse_dynamics_bottom_up(model, theta, td, est.theta_ddot, pl),
+        "grf_diff": compute_ground_reaction(model, theta, td, acc),
+        "grf_opt": compute_ground_reaction(model, theta, td, est.theta_ddot),
+    }
+
+
+def evaluate_trial(proc, truth, cfg: CahouetExperiment, /) -> dict:
+    """Metrics of one processed trial (see :func:`run` for the keys)."""
+    sl = slice(cfg.trim, -cfg.trim)
+    mom = {k: proc[k].joint_moment[sl] for k in ("pid", "bottom_up", "optimal")}
+    acc_opt = proc["estimate"].theta_ddot[sl]
+
+    def per(names, values):
+        return {n: float(v) for n, v in zip(names, values)}
+    return {
+        "grf_rel_rms_pct": {
+            "diff": per(GRF, compute_relative_rms_error(proc["grf_diff"][sl], proc["plate"][sl])),
+            "optimal": per(GRF, compute_relative_rms_error(proc["grf_opt"][sl], proc["plate"][sl]))},
+        "grf_rel_rms_pct_diff_vs_opt": per(GRF, compute_relative_rms_error(proc["grf_diff"][sl],
+                                                                           proc["grf_opt"][sl])),
+        "acc_rel_rms_pct_diff_vs_opt": per(JOINTS, compute_relative_rms_error(proc["acc_diff"][sl], acc_opt)),
+        "acc_rms_vs_truth": {"diff": per(JOINTS, compute_rms_error(proc["acc_diff"][sl], truth["theta_ddot"][sl])),
+                             "optimal": per(JOINTS, compute_rms_error(acc_opt, truth["theta_ddot"][sl]))},
+        "moment_rms_vs_truth_Nm": {k: per(JOINTS, compute_rms_error(v, truth["moment"][sl]))
+                                   for k, v in mom.items()},
+        "moment_abs_rms_vs_optimal_Nm": {k: per(JOINTS, compute_rms_error(mom[k], mom["optimal"]))
+                                         for k in ("pid", "bottom_up")},
+        "top_residual_moment_rms_Nm": {
+            "bottom_up": float(compute_rms_error(proc["bottom_up"].top_residual[sl, 2], 0 * mom["pid"][:, 0])),
+            "optimal": float(compute_rms_error(proc["bottom_up_optimal"].top_residual[sl, 2],
+                                               0 * mom["pid"][:, 0]))},
+        "top_residual_moment_max_Nm": {
+            "bottom_up": float(np.abs(proc["bottom_up"].top_residual[sl, 2]).max()),
+            "optimal": float(np.abs(proc["bottom_up_optimal"].top_residual[sl, 2]).max())},
+    }
+
+
+def _truth(cfg):
+    model, segments = build_cahouet_model(cfg.height_m, cfg.mass_kg, plate_to_ankle_m=cfg.plate_to_ankle_m)
+    t, th, td, tdd = design_arm_swing(cfg)
+    truth = {"time": t, "theta": th, "theta_dot": td, "theta_ddot": tdd,
+             "plate": compute_ground_reaction(model, th, td, tdd),
+             "markers": compute_marker_positions(model, th),
+             "moment": compute_inverse_dynamics_top_down(model, th, td, tdd).joint_moment}
+    return model, segments, truth
+
+
+def compute_gum_monte_carlo(model, truth, cfg: CahouetExperiment, rng, /, *, weighting="paper_1deg") -> dict:
+    """GUM σ of the optimal accelerations through the whole chain vs Monte-Carlo σ over ``n_monte_carlo`` draws.
+
+    The GUM covariance is linearised at one noisy realisation: marker errors (σ = E_m/(2√3)) → 6 Hz filter
+    (its matrix from unit impulses) → angle Jacobian → differences → estimator; plate errors → 9 Hz filter →
+    estimator (:func:`~biodyn.estimation.planar_optimal.propagate_acceleration_covariance`).
+
+    Returns
+    -------
+    dict
+        ``ratio`` per joint (sqrt(mean σ_GUM²) / sqrt(mean σ_MC²) over the trimmed samples), ``sigma_gum``,
+        ``sigma_mc`` (RMS over time) [rad/s²], ``n_draws``; ``_sigma_t`` arrays for the figures.
+    """
+    fs = cfg.fs_hz
+    N = truth["time"].size
+    sl = slice(cfg.trim, -cfg.trim)
+    markers, plate = simulate_measurements(truth["markers"], truth["plate"], cfg, rng)
+    proc = process_trial(model, markers, plate, cfg, weighting=weighting)
+    chain = proc["chain"] if proc["chain"] is not None else build_measurement_chain(proc["markers"], cfg)
+    cov = propagate_acceleration_covariance(model, proc["estimate"], chain, fs_hz=fs)
+    sig_gum = np.sqrt(np.diagonal(cov, axis1=1, axis2=2))
+    draws = np.empty((cfg.n_monte_carlo, N, 3))
+    for k in range(cfg.n_monte_carlo):
+        m_k, p_k = simulate_measurements(truth["markers"], truth["plate"], cfg, rng)
+        draws[k] = process_trial(model, m_k, p_k, cfg, weighting=weighting)["estimate"].theta_ddot
+    sig_mc = draws.std(axis=0, ddof=1)
+    g = np.sqrt(np.mean(sig_gum[sl] ** 2, axis=0))
+    m = np.sqrt(np.mean(sig_mc[sl] ** 2, axis=0))
+    return {"ratio": {j: float(a / b) for j, a, b in zip(JOINTS, g, m)},
+            "sigma_gum_rms": {j: float(a) for j, a in zip(JOINTS, g)},
+            "sigma_mc_rms": {j: float(b) for j, b in zip(JOINTS, m)},
+            "n_draws": cfg.n_monte_carlo, "_sigma_t": {"gum": sig_gum, "mc": sig_mc}}
+
+
+def _aggregate(per_seed):
+    """Mean and std over seeds of nested dicts of floats."""
+    first = per_seed[0]
+    if isinstance(first, dict):
+        return {k: _aggregate([p[k] for p in per_seed]) for k in first}
+    v = np.array(per_seed, dtype=float)
+    return {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if v.size > 1 else 0.0}
+
+
+def _pick(agg, stat):
+    """The ``"mean"`` or ``"std"`` leaves of an aggregate, same nesting."""
+    if "mean" in agg and not isinstance(agg["mean"], dict):
+        return agg[stat]
+    return {k: _pick(v, stat) for k, v in agg.items()}
+
+
+def check_floors(means: dict, gum_ratio: dict) -> dict:
+    """The acceptance floors of the reproduction (seed's optimal GRF figures; moments; GUM vs MC)."""
+    grf_floor = SEED_FIGURES["grf_rel_rms_pct"]["optimal"]
+    mom = means["moment_rms_vs_truth_Nm"]
+    out = {f"grf_optimal_{k}_le_{grf_floor[k]}pct": means["grf_rel_rms_pct"]["optimal"][k] <= grf_floor[k]
+           for k in GRF}
+    for j in JOINTS:
+        out[f"moment_optimal_{j}_le_1.05_min"] = mom["optimal"][j] <= 1.05 * min(mom["pid"][j], mom["bottom_up"][j])
+        out[f"gum_mc_{j}_in_0.9_1.1"] = 0.9 <= gum_ratio[j] <= 1.1
+    return out
+
+
+def _run_seeds(model, truth, cfg, weighting, children, /):
+    per_seed, first = [], None
+    for k, ch in enumerate(children):
+        markers, plate = simulate_measurements(truth["markers"], truth["plate"], cfg, np.random.default_rng(ch))
+        proc = process_trial(model, markers, plate, cfg, weighting=weighting)
+        per_seed.append(evaluate_trial(proc, truth, cfg))
+        first = proc if k == 0 else first
+    return _aggregate(per_seed), first
+
+
+def run_experiment(cfg: CahouetExperiment = CahouetExperiment(), /, *, seeds: int = 20, master_seed: int = 2002,
+                   weightings=tuple(WEIGHTINGS), monte_carlo: bool = True, sensitivity: bool = True):
+    """Run the whole experiment.
+
+    Returns
+    -------
+    results : dict
+        See :func:`run`; the first weighting is the primary one (the headline keys and the floors).
+    signals : dict
+        ``truth``, ``examples`` (first seed's processed trial per weighting, ``sigma_t``), ``model``, ``segments``.
+    """
+    model, segments, truth = _truth(cfg)
+    children = np.random.SeedSequence(master_seed).spawn(seeds + 1)
+    out = {"config": asdict(cfg), "seeds": seeds, "model": {
+        "lengths_m": model.lengths, "masses_kg": model.masses, "com_m": model.com_distances,
+        "inertias_kgm2": model.inertias, "foot": asdict(model.foot)},
+        "truth_cop_range_m": [float(v) for v in np.percentile(truth["plate"][:, 2] / truth["plate"][:, 1]
+                                                             - cfg.plate_to_ankle_m, [0, 100])],
+        "e_theta_from_markers_deg": dict(zip(JOINTS, np.rad2deg(
+            compute_angle_resolution(truth["markers"], cfg)).tolist()))}
+    examples = {}
+    for w in weightings:
+        out[w], examples[w] = _run_seeds(model, truth, cfg, w, children[:seeds])
+    out["primary_weighting"] = weightings[0]
+    means, stds = _pick(out[weightings[0]], "mean"), _pick(out[weightings[0]], "std")
+    for key in ("grf_rel_rms_pct", "acc_rel_rms_pct_diff_vs_opt", "moment_rms_vs_truth_Nm",
+                "moment_abs_rms_vs_optimal_Nm", "top_residual_moment_rms_Nm"):
+        out[key] = means[key]
+        out[key + "_std"] = stds[key]
+    if monte_carlo:
+        gm = compute_gum_monte_carlo(model, truth, cfg, np.random.default_rng(children[-1]), weighting=weightings[0])
+        examples["sigma_t"] = gm.pop("_sigma_t")
+        out["gum_vs_monte_carlo_sigma_ratio"] = gm["ratio"]
+        out["gum_monte_carlo"] = gm
+        out["floors"] = check_floors(means, gm["ratio"])
+    if sensitivity:
+        cfg0 = replace(cfg, shoulder_start_deg=0.0, shoulder_amplitude_deg=150.0)
+        model0, _, truth0 = _truth(cfg0)
+        out["sensitivity_arms_hanging"] = {
+            w: _run_seeds(model0, truth0, cfg0, w, children[:seeds])[0] for w in weightings}
+    out["seed_paper"] = SEED_FIGURES
+    return out, {"truth": truth, "examples": examples, "model": model, "segments": segments}
+
+
+def run(*, out, data=None, seeds: int = 20, quiet: bool = False) -> dict:
+    """CLI entry: ``biodyn reproduce cahouet2002 --out DIR [--seeds N]`` (``data`` is not used).
+
+    Writes ``results.json`` with (means over the noise seeds; ``*_std`` = their standard deviation):
+    ``grf_rel_rms_pct`` {diff, optimal} × {fx, fy, mz} (predicted vs filtered plate, eq. 10′),
+    ``acc_rel_rms_pct_diff_vs_opt`` per joint, ``moment_rms_vs_truth_Nm`` {pid, bottom_up, optimal} × joints,
+    ``moment_abs_rms_vs_optimal_Nm`` {pid, bottom_up} × joints, ``top_residual_moment_rms_Nm``
+    {bottom_up, optimal (= bottom-up run with the optimal accelerations)}, ``gum_vs_monte_carlo_sigma_ratio`` per
+    joint, ``floors`` (pass/fail), the full per-weighting aggregates (mean, std) under each key of
+    :data:`WEIGHTINGS`, ``sensitivity_arms_hanging`` (the same with the arms starting vertical), and the paper's
+    figures under ``seed_paper``.
+    """
+    from biodyn.report.cahouet_figures import write_cahouet_report
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    res, signals = run_experiment(CahouetExperiment(), seeds=seeds)
+    write_json(out / "results.json", res)
+    write_cahouet_report(out, res, signals)
+    if not quiet:
+        print(format_comparison(res))
+    return res
+
+
+def format_comparison(res: dict, /) -> str:
+    """Plain-text table: the paper's figures beside ours."""
+    seed = SEED_FIGURES
+    lines = [f"Cahouet et al. 2002 re-run ({res['seeds']} noise seeds; ours = mean ± std)", ""]
+
+    def row(label, paper, key_path):
+        node = res[res["primary_weighting"]]
+        for k in key_path:
+            node = node[k]
+        p = "" if paper is None else f"{paper:g}"
+        lines.append(f"  {label:<46s} paper {p:>7s}   ours {node['mean']:9.3f} ± {node['std']:.3f}")
+    for j in JOINTS:
+        row(f"acc rel RMS diff vs opt [%] {j}", seed["acc_rel_rms_pct_diff_vs_opt"][j],
+            ("acc_rel_rms_pct_diff_vs_opt", j))
+    for m in ("diff", "optimal"):
+        for k in GRF:
+            row(f"GRF rel RMS {m} vs plate [%] {k}", seed["grf_rel_rms_pct"][m][k], ("grf_rel_rms_pct", m, k))
+    for m in ("pid", "bottom_up"):
+        for j in JOINTS:
+            row(f"moment abs RMS {m} vs optimal [N·m] {j}", seed["moment_abs_rms_vs_optimal_Nm"][m][j],
+                ("moment_abs_rms_vs_optimal_Nm", m, j))
+    row("bottom-up top residual max [N·m]", seed["bottom_up_residual_moment_max_Nm"],
+        ("top_residual_moment_max_Nm", "bottom_up"))
+    row("top residual RMS bottom-up [N·m]", None, ("top_residual_moment_rms_Nm", "bottom_up"))
+    row("top residual RMS optimal [N·m]", None, ("top_residual_moment_rms_Nm", "optimal"))
+    for m in ("pid", "bottom_up", "optimal"):
+        for j in JOINTS:
+            row(f"moment RMS vs truth {m} [N·m] {j}", None, ("moment_rms_vs_truth_Nm", m, j))
+    if "gum_vs_monte_carlo_sigma_ratio" in res:
+        lines.append("  GUM/MC sigma ratio: " + ", ".join(f"{j} {v:.3f}" for j, v in
+                                                          res["gum_vs_monte_carlo_sigma_ratio"].items()))
+        lines.append("  floors: " + ", ".join(f"{k}={'PASS' if v else 'FAIL'}" for k, v in res["floors"].items()))
+    return "\n".join(lines)
