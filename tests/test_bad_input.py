@@ -242,3 +242,47 @@ def test_diverging_simulation_is_reported_with_time_and_coordinate(tmp_path):
     with pytest.raises(SimulationDivergedError, match=r"drive 'open_loop' diverged at t = [\d.]+ s \(\w+: \w+; "
                                                       r"threshold 0\.002 rad\)"):
         _quiet_run(cfg.replace(tracking={"fail_on_divergence": True}), tmp_path)
+
+
+# ------------------------------------------------------------------------------------------------ C3D
+_GAIT = ("c3d_gait_samples", "btk_others", "Gait.c3d")
+
+
+def _c3d_setup(tmp_path, c3d, **trial):
+    from biodyn.config import PipelineConfig
+
+    return PipelineConfig(base_dir=str(tmp_path)).replace(
+        trial={"markers": str(c3d), "vertical_axis": "z", "time_start_s": 1.4, "time_end_s": 3.2, **trial},
+        inverse_dynamics={"band_draws": 0}, tracking={"enabled": False}, report={"enabled": False})
+
+
+@pytest.mark.data
+def test_c3d_marker_names_the_model_does_not_know(shared_data, tmp_path):
+    cfg = _c3d_setup(tmp_path, shared_data.joinpath(*_GAIT))
+    with pytest.raises(UnknownMarkerError, match=r"Gait\.c3d: the model needs marker\(s\) ankle, hip, shoulder, "
+                                                 r"wrist .*does not know: RSHO, ROFF, RELB, RWRI"):
+        _quiet_run(cfg, tmp_path)
+    # mapped onto the file's names the pipeline runs on the real C3D: two plates at 1000 Hz summed and resampled
+    cfg = cfg.replace(model={"marker_names": ["RANK", "RASI", "RSHO", "RWRI"]})
+    with pytest.warns(ResampledWarning, match=r"Gait\.c3d: force plate at 1000 Hz resampled to the marker rate 100 Hz"):
+        res = _run(cfg, tmp_path)
+    assert res.results["trial"]["plate_rows_available"] == ["fx", "fy", "mz"]
+    assert res.results["trial"]["n_frames"] == 181
+
+
+@pytest.mark.data
+def test_c3d_edge_gap_names_marker_frames_and_the_set_up_keys(shared_data, tmp_path):
+    cfg = _c3d_setup(tmp_path, shared_data.joinpath(*_GAIT), time_start_s=-np.inf, time_end_s=np.inf)
+    cfg = cfg.replace(model={"marker_names": ["RANK", "RASI", "RSHO", "RWRI"]})
+    with pytest.raises(DataGapError, match=r"Gait\.c3d: gap at the start/end of the trial.*RANK: frames 0–132 "
+                                           r"\(133 frames.*trial\.time_start_s"):
+        _quiet_run(cfg, tmp_path)
+
+
+@pytest.mark.data
+def test_truncated_c3d_names_file_and_byte(shared_data, tmp_path):
+    data = shared_data.joinpath(*_GAIT).read_bytes()
+    cut = tmp_path / "cut.c3d"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputFileError, match=r"cut\.c3d.*byte"):
+        _quiet_run(_c3d_setup(tmp_path, cut), tmp_path)

@@ -55,6 +55,8 @@ class TrialConfig:
                           choices=("auto", "m", "cm", "mm"))
     angle_unit: str = _f("auto", "unit of angles in .mot coordinate files; 'auto' trusts the inDegrees header, "
                          "else guesses and warns", choices=("auto", "rad", "deg"))
+    vertical_axis: str = _f("y", "lab axis pointing up in the marker/plate file; 'z' (common in C3D) is turned into y-up "
+                            "by a rotation about x (x stays forward)", choices=("y", "z"))
     max_gap_frames: int = _f(10, "longest marker gap (run of NaN frames) filled by cubic interpolation; longer gaps are "
                              "an error", "frames")
     truth: str = _f("", "optional .mot of known true coordinates and joint moments (synthetic trials), for validation")

@@ -235,12 +235,21 @@ def _plate_rows_from_table(table: TimeSeries, /, *, source: str) -> tuple[TimeSe
     return plate, {r: ", ".join(v) for r, v in missing.items()}
 
 
-def _plate_rows_from_force_plates(plates: Sequence, /, *, source: str) -> TimeSeries:
-    """φ0 = Σ plates (fx, fy, mz about the lab origin) from :class:`~biodyn.trial.ForcePlate` objects."""
+#: Rotation about x taking a z-up lab frame to the y-up frame of the planar model: (x, y, z) -> (x, z, -y).
+_Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
+
+def _plate_rows_from_force_plates(plates: Sequence, /, *, source: str, z_up: bool = False) -> TimeSeries:
+    """φ0 = Σ plates (fx, fy, mz about the lab origin) from :class:`~biodyn.trial.ForcePlate` objects.
+
+    With ``z_up`` the plate vectors are first rotated into the y-up frame (:data:`_Z_UP_TO_Y_UP`).
+    """
     t = np.asarray(plates[0].time, dtype=float)
     out = np.zeros((t.size, 3))
+    rot = _Z_UP_TO_Y_UP if z_up else np.eye(3)
     for fp in plates:
-        f, m, o = np.asarray(fp.force), np.asarray(fp.moment), np.asarray(fp.origin, dtype=float)
+        f, m = np.asarray(fp.force) @ rot.T, np.asarray(fp.moment) @ rot.T
+        o = rot @ np.asarray(fp.origin, dtype=float)
         out[:, 0] += f[:, 0]
         out[:, 1] += f[:, 1]
         out[:, 2] += m[:, 2] + o[0] * f[:, 1] - o[1] * f[:, 0]
@@ -282,7 +291,7 @@ def read_trial(cfg: PipelineConfig, /) -> RawTrial:
         trial = c3d.read_c3d(path, units=units)
         markers = trial.markers
         if trial.force_plates and not t.forces:
-            plates = _plate_rows_from_force_plates(trial.force_plates, source=str(path))
+            plates = _plate_rows_from_force_plates(trial.force_plates, source=path.name, z_up=t.vertical_axis == "z")
     else:
         raise InputFileError(path, f"unknown marker file type {suffix or '(none)'!r}; expected .trc or .c3d",
                              position="file name")
@@ -299,10 +308,13 @@ def read_trial(cfg: PipelineConfig, /) -> RawTrial:
             ftrial = c3d.read_c3d(fpath, units=units)
             if not ftrial.force_plates:
                 raise MissingChannelError(f"{fpath}: the C3D has no force platform (FORCE_PLATFORM:USED = 0)")
-            plates = _plate_rows_from_force_plates(ftrial.force_plates, source=str(fpath))
+            plates = _plate_rows_from_force_plates(ftrial.force_plates, source=fpath.name,
+                                                   z_up=t.vertical_axis == "z")
         else:
             raise InputFileError(fpath, f"unknown force file type {fs or '(none)'!r}; expected .mot, .sto or .c3d",
                                  position="file name")
+    if t.vertical_axis == "z":
+        markers = markers.with_values(markers.values @ _Z_UP_TO_Y_UP.T)
     source = path.name + (f" + {Path(t.forces).name}" if t.forces else "")
     angle = None if t.angle_unit == "auto" else t.angle_unit
     truth = _read_truth(cfg.resolve(t.truth), angle_unit=angle) if t.truth else {}
