@@ -1,0 +1,188 @@
+"""The measured-gait reference of the Cuadrado et al. reproduction: subject01_walk1 on the 18-segment model.
+
+Kinematics: OpenSim's own inverse kinematics (``InverseKinematicsTool`` with the trial's ``subject01_Setup_IK.xml``
+marker weights, on the scaled Gait2354 model ``OutputReference/subject01_simbody.osim``) over the gait cycle, mapped
+onto the 18-segment model segment by segment: every OpenSim body's rotation from its default pose,
+``S_i(t) = R_i(t) R_i(0)ᵀ``, gives the 18-segment relative rotations ``S_parentᵀ S_child`` (pelvis ← pelvis,
+thigh ← femur, shank ← tibia, hindfoot ← calcn (talus + subtalar), forefoot ← toes, torso ← torso); the neck, head
+and arms, which Gait2354 does not have, keep their neutral pose relative to the torso. The lumbar point is placed so
+that the model's mid-hip point coincides with the mid-point of OpenSim's hip joint centres.
+
+Gait events come from the vertical ground reaction force of each foot (20 N threshold): the cycle runs from a right
+heel strike to the next one; the simulated span continues to the following left toe-off (≈ 113 % here, 116 % in the
+seed), as in Cuadrado et al. (2014), Sec. IV.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from biodyn.errors import DataNotFoundError
+
+__all__ = ["GaitCycle", "detect_gait_cycle", "opensim_ik_on_18seg"]
+
+_OSIM_BODY = {"pelvis": "pelvis", "thigh_r": "femur_r", "shank_r": "tibia_r", "hindfoot_r": "calcn_r",
+              "forefoot_r": "toes_r", "thigh_l": "femur_l", "shank_l": "tibia_l", "hindfoot_l": "calcn_l",
+              "forefoot_l": "toes_l", "torso": "torso"}
+
+
+@dataclass(frozen=True)
+class GaitCycle:
+    """Events of one gait cycle [s]: right heel strike, next right heel strike, and the following left toe-off."""
+
+    start_s: float
+    end_s: float
+    left_toe_off_s: float
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+
+def detect_gait_cycle(grf_path, /, *, threshold_n: float = 20.0) -> GaitCycle:
+    """Right heel strike → right heel strike → left toe-off from an OpenSim ``*_grf.mot`` (right: ``ground_force_vy``,
+    left: ``1_ground_force_vy``)."""
+    from biodyn.io.opensim_files import read_mot
+
+    g = read_mot(grf_path)
+    labels = list(g.labels)
+    t = np.asarray(g.time)
+
+    def crossings(col):
+        on = (g.values[:, labels.index(col)] > threshold_n).astype(int)
+        d = np.diff(on)
+        return t[1:][d == 1], t[1:][d == -1]
+
+    r_on, _ = crossings("ground_force_vy")
+    _, l_off = crossings("1_ground_force_vy")
+    if len(r_on) < 2:
+        raise DataNotFoundError(f"{grf_path}: fewer than two right heel strikes (vertical force > {threshold_n} N)")
+    start, end = float(r_on[0]), float(r_on[1])
+    after = l_off[l_off > end]
+    toe_off = float(after[0]) if after.size else float(end + 0.16 * (end - start))
+    return GaitCycle(start, end, toe_off)
+
+
+@contextlib.contextmanager
+def _quiet_native_output():
+    """Send what OpenSim's C++ code prints on stdout/stderr (model summaries, per-frame IK lines) to /dev/null."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 1)
+        os.dup2(null, 2)
+        yield
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, null):
+            os.close(fd)
+
+
+def _run_ik(data: Path, t0: float, t1: float, workdir: Path) -> Path:
+    import opensim as osim
+
+    setup = data / "gait2354" / "subject01_Setup_IK.xml"
+    model_path = data / "gait2354" / "OutputReference" / "subject01_simbody.osim"
+    trc = data / "experimental" / "subject01_walk1.trc"
+    for p in (setup, model_path, trc):
+        if not p.exists():
+            raise DataNotFoundError(f"{p} is missing from the subject01_walk1 data set")
+    out = workdir / "subject01_walk1_ik_cycle.mot"
+    osim.Logger.setLevelString("error")
+    with _quiet_native_output():
+        tool = osim.InverseKinematicsTool(str(setup))
+        model = osim.Model(str(model_path))
+        model.initSystem()
+    tool.setModel(model)
+    tool.setMarkerDataFileName(str(trc))
+    tool.setStartTime(t0)
+    tool.setEndTime(t1)
+    tool.setOutputMotionFileName(str(out))
+    tool.setResultsDir(str(workdir))
+    with _quiet_native_output():
+        ok = tool.run()
+    if not ok:
+        raise DataNotFoundError(f"OpenSim InverseKinematicsTool failed on {trc}")
+    return out
+
+
+def opensim_ik_on_18seg(engine, data, /, *, t0: float, t1: float, workdir=None):
+    """OpenSim IK of subject01_walk1 over [t0, t1] s mapped onto the 18-segment ``engine``.
+
+    Returns
+    -------
+    time : (N,) ndarray [s]
+    q : (N, nq) ndarray
+        18-segment configurations (Pinocchio convention).
+    ik_path : Path
+        The OpenSim IK motion file written in ``workdir``.
+    """
+    import opensim as osim
+    import pinocchio as pin
+
+    from biodyn.io.opensim_files import read_mot
+
+    data = Path(data)
+    own_tmp = workdir is None
+    workdir = Path(tempfile.mkdtemp(prefix="biodyn_ik_")) if own_tmp else Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    ik_path = _run_ik(data, t0, t1, workdir)
+    ik = read_mot(ik_path)
+    with _quiet_native_output():
+        model = osim.Model(str(data / "gait2354" / "OutputReference" / "subject01_simbody.osim"))
+        state = model.initSystem()
+    coords = {model.getCoordinateSet().get(i).getName(): model.getCoordinateSet().get(i)
+              for i in range(model.getCoordinateSet().getSize())}
+    bodies = {n: model.getBodySet().get(n) for n in set(_OSIM_BODY.values())}
+
+    def placements():
+        model.realizePosition(state)
+        out = {}
+        for n, b in bodies.items():
+            X = b.getTransformInGround(state)
+            R = np.array([[X.R().get(i, j) for j in range(3)] for i in range(3)])
+            p = np.array([X.p().get(i) for i in range(3)])
+            out[n] = (R, p)
+        return out
+
+    for c in coords.values():
+        c.setValue(state, 0.0, False)
+    default = placements()
+    m = engine.model
+    spec = engine.spec
+    hip_mid = 0.5 * (np.asarray(spec.segment("thigh_r").joint_offset) + np.asarray(spec.segment("thigh_l").joint_offset))
+    labels = list(ik.labels)
+    q_all = np.empty((len(ik.time), engine.nq))
+    for k in range(len(ik.time)):
+        for name, c in coords.items():
+            if name in labels:
+                c.setValue(state, float(ik.values[k, labels.index(name)]), False)
+        P = placements()
+        S = {seg: P[b][0] @ default[b][0].T for seg, b in _OSIM_BODY.items()}
+        q = pin.neutral(m)
+        hip_osim = 0.5 * (P["femur_r"][1] + P["femur_l"][1])
+        q[0:3] = hip_osim - S["pelvis"] @ hip_mid
+        q[3:7] = pin.Quaternion(S["pelvis"]).coeffs()
+        for seg in _OSIM_BODY:
+            if seg == "pelvis":
+                continue
+            parent = spec.segment(seg).parent
+            j = m.getJointId(spec.segment(seg).joint)
+            iq = m.joints[j].idx_q
+            q[iq:iq + 4] = pin.Quaternion(S[parent].T @ S[seg]).normalized().coeffs()
+        q_all[k] = q
+    if own_tmp:
+        for f in workdir.iterdir():
+            if f.suffix == ".mot":
+                continue
+            os.remove(f)
+    return np.asarray(ik.time, dtype=float), q_all, ik_path

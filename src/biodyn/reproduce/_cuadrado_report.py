@@ -1,0 +1,198 @@
+"""HTML report of the Cuadrado et al. reproduction: figures equivalent to the seed's Figs. 4–8 and the run table."""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["write_cuadrado_report"]
+
+_LEGS = ("thigh", "shank", "hindfoot", "forefoot")
+_SAGITTAL = (("hip", "thigh"), ("knee", "shank"), ("ankle", "hindfoot"))
+
+
+def _sagittal_angles(engine, q, segment):
+    """Flexion (rotation-vector component about the lateral z axis) of the joint carrying ``segment`` [deg]."""
+    from scipy.spatial.transform import Rotation
+
+    m = engine.model
+    j = m.frames[m.getFrameId(segment)].parentJoint
+    iq = m.joints[j].idx_q
+    return np.degrees(Rotation.from_quat(q[:, iq:iq + 4]).as_rotvec()[:, 2])
+
+
+def _fig_open_loop(engine, run, title):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), sharex=True)
+    pct_sim = 100 * run.fraction_of_cycle
+    c0 = run.fraction_of_cycle[0]
+    pct_ref = 100 * (c0 + (run.reference.time - run.reference.time[0]) /
+                     ((run.simulation.time[-1] - run.simulation.time[0]) / max(run.fraction_of_cycle[-1] - c0, 1e-12)
+                      if len(run.simulation.time) > 1 else 1.0))
+    for row, side in enumerate(("r", "l")):
+        for col, (joint, seg) in enumerate(_SAGITTAL):
+            ax = axes[row, col]
+            ax.plot(pct_ref, _sagittal_angles(engine, run.reference.q, f"{seg}_{side}"), "k--", lw=1.2, label="IDA")
+            ax.plot(pct_sim, _sagittal_angles(engine, run.simulation.q, f"{seg}_{side}"), "C3", lw=1.2, label="FDA")
+            ax.set_title(f"{joint} {'right' if side == 'r' else 'left'}", fontsize=9)
+            if row == 1:
+                ax.set_xlabel("% gait cycle")
+            if col == 0:
+                ax.set_ylabel("flexion [deg]")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _fig_position(run, title):
+    import matplotlib.pyplot as plt
+
+    e = run.errors
+    pct = 100 * run.fraction_of_cycle
+    fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
+    for i, lab in enumerate(("x (forward)", "y (up)", "z (right)")):
+        axes[0].plot(pct, e.position_error[:, i], label=lab)
+    axes[0].set_ylabel("lumbar point [m]")
+    axes[0].legend(fontsize=8, ncol=3)
+    for ax, side in zip(axes[1:], ("l", "r")):
+        for seg in _LEGS:
+            name = f"{seg}_{side}"
+            ax.plot(pct, e.orientation_error[:, e.segment_names.index(name)], label=name)
+        ax.set_ylabel(f"{'left' if side == 'l' else 'right'} leg angle [rad]")
+        ax.legend(fontsize=8, ncol=4)
+    axes[-1].set_xlabel("% gait cycle")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _fig_force(run, title):
+    import matplotlib.pyplot as plt
+
+    e = run.errors
+    pct = 100 * run.fraction_of_cycle
+    fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
+    for i, lab in enumerate(("x", "y", "z")):
+        axes[0].plot(pct, e.reaction_force_error[:, i], label=f"force {lab} (pelvis frame)")
+    axes[0].set_ylabel("lumbar reaction [N]")
+    axes[0].legend(fontsize=8, ncol=3)
+    for ax, side in zip(axes[1:], ("l", "r")):
+        for k, j in enumerate(e.lower_limb_joints):
+            if j.endswith(f"_{side}"):
+                ax.plot(pct, e.torque_error[:, k], label=j)
+        ax.set_ylabel(f"{'left' if side == 'l' else 'right'} leg |Δtorque| [N·m]")
+        ax.legend(fontsize=8, ncol=4)
+    axes[-1].set_xlabel("% gait cycle")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _fig_sweep(records):
+    import matplotlib.pyplot as plt
+
+    keys = (("max_position_error_m", "lumbar position [m]"), ("max_orientation_error_rad", "segment angle [rad]"),
+            ("max_reaction_force_error_N", "lumbar force [N]"), ("max_torque_error_Nm", "lower-limb torque [N·m]"))
+    fig, axes = plt.subplots(1, 4, figsize=(13, 3.4))
+    for ref_kind, ls in (("bspline", "-"), ("trapezoidal", ":")):
+        for dt, c in ((0.001, "C0"), (0.01, "C1")):
+            rs = sorted([r for r in records if r["drive"] == "ctc" and r["dt_s"] == dt and r["reference"] == ref_kind],
+                        key=lambda r: r["gain"])
+            if not rs:
+                continue
+            for ax, (k, lab) in zip(axes, keys):
+                ax.loglog([r["gain"] for r in rs], [max(r[k], 1e-17) for r in rs], ls, color=c, marker="o", ms=3,
+                          label=f"{ref_kind}, dt={dt * 1e3:g} ms")
+                ax.set_xlabel("c_p [1/s²]")
+                ax.set_title(lab, fontsize=9)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Computed-torque control: maximum errors against the ID reference vs gain (c_d = 2√c_p)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _table(records):
+    from biodyn.report.html import table_html
+
+    rows = []
+    for r in records:
+        div = "—" if r["diverged_at_fraction_of_cycle"] is None else (
+            f"{100 * r['diverged_at_fraction_of_cycle']:.1f} % ({r['diverged_where']})")
+        rows.append([r["reference"], r["drive"], f"{r['dt_s'] * 1e3:g} ms", "" if r["gain"] is None else f"{r['gain']:g}",
+                     "yes" if r["completed"] else "no", div, r["max_position_error_m"], r["max_orientation_error_rad"],
+                     r["max_reaction_force_error_N"], r["max_torque_error_Nm"], r["wall_time_s"]])
+    return table_html(rows, header=["reference", "drive", "dt", "gain", "completed", "diverged at (where)",
+                                    "max pos. err [m]", "max angle err [rad]", "max force err [N]",
+                                    "max torque err [N·m]", "wall [s]"], fmt="{:.3g}")
+
+
+def _floors_html(floors):
+    import html
+
+    parts = []
+    for ref_kind, checks in floors.items():
+        items = []
+        for name, c in checks.items():
+            if "met" in c:
+                ok = c["met"]
+            else:
+                ok = c.get("completed", True) and all(v["met"] for v in c.values() if isinstance(v, dict))
+            cls = "pass" if ok else "fail"
+            detail = "; ".join(f"{k}: {v['measured']:.3g} (≤ {v['floor']:g})" for k, v in c.items()
+                               if isinstance(v, dict))
+            items.append(f'<li><span class="{cls}">{"met" if ok else "NOT met"}</span> {html.escape(name)} '
+                         f'{html.escape(detail)}</li>')
+        parts.append(f"<h3>reference = {html.escape(ref_kind)}</h3><ul>{''.join(items)}</ul>")
+    return "".join(parts)
+
+
+def write_cuadrado_report(path, results, runs, cycle, engine, /):
+    """Write the self-contained report (figures embedded) to ``path``."""
+    import html
+
+    from biodyn.report.html import Section, write_report
+
+    engine_runs, eng = runs, engine
+    records = results["runs"]
+    subj = results["reference_source"]["subject"]
+    sections = []
+    figs = []
+    caps = []
+    for ref_kind in ("bspline", "trapezoidal"):
+        r = engine_runs.get((ref_kind, "open-loop", 0.001, None))
+        if r is not None:
+            where = ("completed" if r.simulation.completed else
+                     f"stopped at {100 * r.diverged_at_fraction_of_cycle:.0f} % of the cycle "
+                     f"({r.simulation.diverged_coordinate})")
+            figs.append(_fig_open_loop(eng, r, f"Open loop (ID actuation), dt = 1 ms, reference = {ref_kind}: {where}"))
+            caps.append(f"Fig. 4 equivalent ({ref_kind}): sagittal hip, knee and ankle angles, FDA vs IDA.")
+    sections.append(Section("Method a — ID actuation as input (Fig. 4)", "<p>Open-loop runs stop when a coordinate's "
+                            "tracking error exceeds 0.1 m / 0.5 rad; the table gives when and where.</p>", figs, caps))
+    for drive, gain, label, fign in (("pd", 350.0, "Method b — PD + ID actuation (Figs. 5–6)", (5, 6)),
+                                     ("ctc", 1e3, "Method c — computed-torque control, c_p = 1e3 (Figs. 7–8)", (7, 8))):
+        figs, caps = [], []
+        for ref_kind in ("bspline", "trapezoidal"):
+            r = engine_runs.get((ref_kind, drive, 0.001, gain))
+            if r is None:
+                continue
+            figs.append(_fig_position(r, f"{drive}, dt = 1 ms, reference = {ref_kind}: FDA − IDA, position level"))
+            caps.append(f"Fig. {fign[0]} equivalent ({ref_kind}): lumbar-point error and leg segment angle errors.")
+            figs.append(_fig_force(r, f"{drive}, dt = 1 ms, reference = {ref_kind}: FDA − IDA, force/torque level"))
+            caps.append(f"Fig. {fign[1]} equivalent ({ref_kind}): lumbar reaction force and lower-limb torque errors.")
+        sections.append(Section(label, "", figs, caps))
+    sections.append(Section("Computed-torque gain sweep", "", [_fig_sweep(records)],
+                            ["Maximum errors vs c_p for both steps and both references."]))
+    sections.append(Section("Floors of the issue", _floors_html(results["floors"])))
+    sections.append(Section("All runs", _table(records)))
+    src = results["reference_source"]
+    intro = (f"<p>Trial subject01_walk1 ({subj['mass_kg']} kg, {subj['height_m']} m), gait cycle "
+             f"{cycle.start_s:.4f}–{cycle.end_s:.4f} s (right heel strike to right heel strike), simulated to the "
+             f"next left toe-off at {100 * results['gait_cycle']['simulated_end_fraction']:.0f} % of the cycle, on "
+             f"the 18-segment 57-DOF model, implicit trapezoidal rule.</p><p><b>Reference kinematics:</b> "
+             f"{html.escape(src['source'])} {html.escape(src['bspline'])}.</p><p><b>Two references.</b> "
+             f"<i>bspline</i>: the B-spline motion and its ID at the integration instants (the seed's procedure; the "
+             f"integrator's O(h²) error is part of the result). <i>trapezoidal</i>: the same accelerations integrated "
+             f"by the trapezoidal rule on the step grid, an exact discrete solution of the simulation driven by the "
+             f"ID actuation; errors then show only instability, round-off and Newton tolerance.</p>")
+    write_report(path, title="Cuadrado et al. — forward-dynamics tracking of measured gait", sections=sections,
+                 intro_html=intro)
