@@ -1,0 +1,482 @@
+"""``biodyn id``: a gait-lab trial → joint moments and pelvis residuals, by top-down, bottom-up or optimal ID.
+
+Stages (each a function, so scripts can run any prefix):
+
+1. :func:`load_model` — an ``.osim`` file (OpenSim engine) or a built-in ``18seg`` (Pinocchio; scaled from height
+   and mass, marker set calibrated from a static trial when one is given).
+2. :func:`read_ground_reactions` — ``.mot`` GRF with an ExternalLoads XML (OpenSim), a ``.mot`` with OpenSim's
+   ``ground_force_v/p`` / ``ground_torque_`` columns, or a C3D's force platforms; as wrenches at the COP in ground.
+3. kinematics — from markers (IK, :func:`biodyn.kinematics.ik.solve_ik`, then
+   :func:`~biodyn.kinematics.ik.smooth_coordinates`) or from a coordinates file (OpenSim: the ID tool's own
+   processing, :func:`~biodyn.signal.opensim_processing.process_coordinates_like_opensim_id`).
+4. the method — :func:`~biodyn.dynamics.inverse3d.compute_inverse_dynamics_3d` (``top-down``, ``bottom-up``) or
+   :func:`~biodyn.estimation.optimal3d.estimate_optimal_accelerations_3d` (``optimal``, ISO-GUM weights).
+5. :func:`write_id_outputs` — in ``DIR``:
+
+   * ``inverse_dynamics.sto`` — generalized forces, OpenSim's column names ``<coordinate>_moment`` /
+     ``<coordinate>_force`` (SI, ``inDegrees=no``);
+   * ``kinematics_q.sto``, ``kinematics_v.sto``, ``kinematics_a.sto`` — the kinematics used (for the optimal
+     method ``kinematics_a.sto`` holds the optimal accelerations and ``kinematics_a_measured.sto`` the input);
+   * ``results.json`` — ``residual_rms`` and ``residual_peak``, each ``{"force_N", "moment_Nm"}`` (norms of the
+     pelvis residual force and moment over the frames), ``method``, ``engine``, ``filters``, files;
+   * ``id_arrays.npz`` — for the forward-dynamics helpers: ``time`` (N,) [s], ``q`` (N, nq), ``v`` (N, nv),
+     ``a`` (N, nv) (the accelerations the moments were computed with), ``a_measured`` (N, nv), ``tau`` (N, nv)
+     [N, N·m], ``coordinate_names`` (nv,), ``q_labels`` (nq,), ``residual`` (N, 6) (base generalized forces),
+     ``wrench_applied_to`` (W,), ``wrench_force`` / ``wrench_moment`` / ``wrench_point`` (W, N, 3) in ground
+     (moment about the point), and the strings ``engine``, ``model``, ``method``. ``q``/``v`` follow the engine's
+     convention (Pinocchio: free-flyer position + quaternion xyzw, velocity in the pelvis frame; OpenSim:
+     coordinates in CoordinateSet order, radians).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from biodyn.errors import ConfigError, InputFileError, MissingChannelError
+from biodyn.results import Result, write_json
+from biodyn.timeseries import TimeSeries
+from biodyn.trial import ForcePlate, Wrench
+
+__all__ = [
+    "LoadedModel",
+    "IdRun",
+    "load_model",
+    "read_ground_reactions",
+    "resample_wrenches",
+    "wrenches_to_plates",
+    "run_inverse_dynamics",
+    "write_id_outputs",
+    "run_id",
+    "DEFAULT_FORCE_RESOLUTION_N",
+    "DEFAULT_MOMENT_RESOLUTION_NM",
+]
+
+#: Plate resolutions of Cahouët et al. (2002) §2.3.1 (AMTI): 1 N horizontal, 3 N vertical, 3 N·m.
+DEFAULT_FORCE_RESOLUTION_N = (1.0, 3.0, 1.0)
+DEFAULT_MOMENT_RESOLUTION_NM = 3.0
+_METHODS = ("top-down", "bottom-up", "optimal")
+
+
+@dataclass(frozen=True)
+class LoadedModel:
+    """A model ready for ID: the engine, its kind and (built-ins) the calibrated marker set."""
+
+    engine: object
+    kind: str
+    name: str
+    markerset: object = None
+    info: dict = field(default_factory=dict)
+
+
+def load_model(model: str, /, *, engine: str = "pinocchio", height_m: float | None = None,
+               mass_kg: float | None = None, static=None, markerset: str = "opensim_gait") -> LoadedModel:
+    """The engine for ``model``: an ``.osim`` path (OpenSim engine) or ``"18seg"`` (Pinocchio).
+
+    Parameters
+    ----------
+    model : str
+        ``.osim`` file, or the built-in name ``18seg``.
+    engine : {"pinocchio", "opensim"}, keyword-only
+    height_m, mass_kg : float, keyword-only
+        Subject stature [m] and mass [kg] for a built-in model.
+    static : path or TimeSeries, keyword-only
+        Static trial (TRC/C3D) to calibrate the marker set on the built-in model.
+    markerset : str, keyword-only
+        Built-in marker set name or TOML path (``opensim_gait``, ``plug_in_gait``).
+    """
+    if str(model).endswith(".osim"):
+        if engine != "opensim":
+            raise ConfigError(f"model {model} is an OpenSim model: use --engine opensim (Pinocchio cannot read .osim)")
+        from biodyn.dynamics.opensim_engine import OpenSimEngine
+
+        if not Path(model).exists():
+            raise InputFileError(model, "model file not found")
+        return LoadedModel(OpenSimEngine(Path(model)), "osim", Path(model).stem, info={"file": str(model)})
+    if model == "planar":
+        raise ConfigError("the planar model is the 2D chain of Cahouët et al. (feet fixed on one plate): run it with "
+                          "`biodyn run setup.toml` (model.kind = \"planar\"); `biodyn id` needs a floating-base 3D "
+                          "model: --model 18seg or an .osim file")
+    if model != "18seg":
+        raise ConfigError(f"unknown model {model!r}: give an .osim file or the built-in name '18seg'")
+    if engine != "pinocchio":
+        raise ConfigError("the built-in 18seg model runs on --engine pinocchio")
+    if height_m is None or mass_kg is None:
+        raise ConfigError("the built-in 18seg model is scaled from the subject: give --height (m) and --mass (kg)")
+    from biodyn.models.markersets import load_markerset
+    from biodyn.models.segments18 import build_18seg
+
+    eng = build_18seg(height_m=float(height_m), mass_kg=float(mass_kg))
+    ms = load_markerset(markerset)
+    info = {"height_m": float(height_m), "mass_kg": float(mass_kg), "markerset": markerset}
+    if static is not None:
+        from biodyn.models.calibration import calibrate_markerset
+
+        st = _read_markers(static) if not isinstance(static, TimeSeries) else static
+        cal = calibrate_markerset(ms, eng, st, ignore_unknown=True)
+        ms = cal.markerset
+        info.update(static=str(static), calibration_rms_before_m=cal.rms_before_m,
+                    calibration_rms_after_m=cal.rms_after_m)
+    else:
+        ms = ms.for_height(float(height_m))
+    return LoadedModel(eng, "18seg", "18seg", markerset=ms, info=info)
+
+
+def _read_markers(path) -> TimeSeries:
+    p = Path(path)
+    if p.suffix.lower() == ".trc":
+        from biodyn.io import read_trc
+
+        return read_trc(p)
+    if p.suffix.lower() == ".c3d":
+        return _read_c3d(p).markers
+    raise InputFileError(p, "markers must be a .trc or .c3d file")
+
+
+def _read_c3d(path):
+    from biodyn.io import c3d as _c3d  # provided by biodyn.io (ezc3d)
+
+    return _c3d.read_c3d(path)
+
+
+def read_ground_reactions(path, /, *, external_loads=None) -> tuple[Wrench, ...]:
+    """Ground reactions as wrenches in ground (force [N], moment [N·m] about ``point`` [m]).
+
+    Parameters
+    ----------
+    path : path
+        ``.mot``/``.sto`` (OpenSim GRF) or ``.c3d`` (force platforms: force and free moment at the COP).
+    external_loads : path, keyword-only
+        OpenSim ExternalLoads XML for a ``.mot`` (gives ``applied_to``). Without it the ``<prefix>ground_force_v``,
+        ``_p`` and ``<prefix>ground_torque_`` column triples are found by name and left unassigned.
+    """
+    p = Path(path)
+    if p.suffix.lower() == ".c3d":
+        trial = _read_c3d(p)
+        return tuple(fp.as_wrench() for fp in trial.force_plates)
+    from biodyn.io import build_external_wrenches, read_external_loads, read_mot
+
+    if external_loads is not None:
+        return build_external_wrenches(read_external_loads(external_loads), data=p)
+    table = read_mot(p, rotational=())
+    prefixes = sorted({lab[: -len("ground_force_vx")] for lab in table.labels if lab.endswith("ground_force_vx")})
+    if not prefixes:
+        raise MissingChannelError(f"{p}: no '<prefix>ground_force_vx' columns; give --external-loads XML")
+    out = []
+    for pre in prefixes:
+        cols = {k: [f"{pre}{k}{c}" for c in "xyz"] for k in ("ground_force_v", "ground_force_p", "ground_torque_")}
+        got = {k: np.column_stack([table.get(c) for c in v]) if all(c in table.labels for c in v) else
+               np.zeros((table.n_samples, 3)) for k, v in cols.items()}
+        out.append(Wrench(table.time, got["ground_force_v"], got["ground_torque_"], got["ground_force_p"],
+                          name=f"{pre}ground_force"))
+    return tuple(out)
+
+
+def resample_wrenches(wrenches: Sequence[Wrench], time, /, *, cutoff_hz: float | None = None) -> tuple[Wrench, ...]:
+    """Wrenches at the kinematic ``time`` (natural cubic splines, as OpenSim's ``ExternalForce``), optionally low-passed.
+
+    Parameters
+    ----------
+    wrenches : sequence of Wrench
+    time : (N,) ndarray [s]
+    cutoff_hz : float, keyword-only
+        Zero-lag Butterworth (4th order, net cut-off) of force and moment before resampling; the point is not filtered.
+    """
+    from biodyn.signal import filter_butterworth
+    from biodyn.signal.opensim_processing import fit_natural_spline
+
+    t = np.asarray(time, float)
+    out = []
+    for w in wrenches:
+        F, M, P = (np.nan_to_num(x) for x in (w.force, w.moment, w.point))
+        if cutoff_hz is not None:
+            fs = (w.time.size - 1) / (w.time[-1] - w.time[0])
+            F = filter_butterworth(F, cutoff_hz=cutoff_hz, fs_hz=fs)
+            M = filter_butterworth(M, cutoff_hz=cutoff_hz, fs_hz=fs)
+        if t.min() < w.time[0] - 1e-9 or t.max() > w.time[-1] + 1e-9:
+            raise ConfigError(f"kinematics [{t.min():.4f}, {t.max():.4f}] s extend beyond wrench {w.name} "
+                              f"[{w.time[0]:.4f}, {w.time[-1]:.4f}] s; restrict --time-range")
+        vals = [fit_natural_spline(w.time, X, degree=3)(t) for X in (F, M, P)]
+        out.append(replace(w, time=t, force=vals[0], moment=vals[1], point=vals[2]))
+    return tuple(out)
+
+
+def wrenches_to_plates(wrenches: Sequence[Wrench], /) -> tuple[ForcePlate, ...]:
+    """Ground-frame wrenches at the COP as :class:`~biodyn.trial.ForcePlate` (for automatic foot assignment)."""
+    out = []
+    for w in wrenches:
+        if w.expressed_in != "ground" or w.point_expressed_in != "ground":
+            raise ConfigError(f"wrench {w.name}: automatic assignment needs force and point in ground")
+        out.append(ForcePlate(w.name, w.time, w.force, w.moment + np.cross(w.point, w.force), w.point, w.moment))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class IdRun(Result):
+    """Everything one ``biodyn id`` run computed (see the module docstring for the files)."""
+
+    method: str = ""
+    engine: str = ""
+    model: str = ""
+    time: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    q: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    v: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    a: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    a_measured: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    q_labels: tuple = ()
+    coordinate_names: tuple = ()
+    force_labels: tuple = ()
+    inverse_dynamics: object = None
+    optimal: object = None
+    ik: object = None
+    wrenches: tuple = ()
+    filters: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """``residual_rms`` / ``residual_peak`` {"force_N", "moment_Nm"} and the run description."""
+        fn, mn = self.inverse_dynamics.residual_norms()
+        return {"method": self.method, "engine": self.engine, "model": self.model, "filters": self.filters,
+                "n_frames": int(self.time.size), "time_range_s": [float(self.time[0]), float(self.time[-1])],
+                "residual_rms": {"force_N": float(np.sqrt(np.mean(fn**2))), "moment_Nm": float(np.sqrt(np.mean(mn**2)))},
+                "residual_peak": {"force_N": float(fn.max()), "moment_Nm": float(mn.max())},
+                "info": self.info}
+
+
+def _force_labels(engine, names):
+    labels = getattr(engine, "generalized_force_labels", None)
+    if labels:
+        return tuple(labels)
+    return tuple(n + ("_force" if n.split("_")[-1] in ("tx", "ty", "tz") else "_moment") for n in names)
+
+
+def _opensim_base(engine) -> list[int]:
+    names = list(engine.coordinate_names)
+    want = ["pelvis_tx", "pelvis_ty", "pelvis_tz", "pelvis_tilt", "pelvis_list", "pelvis_rotation"]
+    if all(w in names for w in want):
+        return [names.index(w) for w in want]
+    rot = np.asarray(engine.rotational)
+    first6 = list(range(6))
+    return [i for i in first6 if not rot[i]] + [i for i in first6 if rot[i]]
+
+
+def _opensim_kinematics(engine, path, *, cutoff_hz, time_range):
+    from biodyn.io import read_mot
+    from biodyn.signal.opensim_processing import process_coordinates_like_opensim_id
+
+    ik = read_mot(path, rotational=(), angle_unit="deg")
+    missing = [c for c in engine.coordinate_names if c not in ik.labels]
+    if missing:
+        raise MissingChannelError(f"{path}: coordinates {', '.join(missing)} of the model are not columns")
+    raw = ik.select(engine.coordinate_names)
+    in_deg = bool(ik.meta.get("in_degrees", True))
+    rot = np.asarray(engine.rotational)
+    pc = process_coordinates_like_opensim_id(raw.time, raw.values, labels=raw.labels, rotational=rot,
+                                             in_degrees=in_deg, cutoff_hz=cutoff_hz, time_range=time_range)
+    # ISO-GUM: 1° / 1 mm resolution of the coordinates (seed 0 §2.3.1) through the same linear processing
+    res = np.where(rot, np.deg2rad(1.0), 1e-3) / (2 * np.sqrt(3.0))
+    n = raw.time.size
+    eye = process_coordinates_like_opensim_id(raw.time, np.eye(n), labels=[str(i) for i in range(n)],
+                                              rotational=np.zeros(n, bool), in_degrees=False, cutoff_hz=cutoff_hz,
+                                              time_range=time_range)
+    sig_q = np.sqrt(eye.q**2 @ np.ones(n))[:, None] * res[None]
+    sig_v = np.sqrt(eye.qd**2 @ np.ones(n))[:, None] * res[None]
+    sig_a = np.sqrt(eye.qdd**2 @ np.ones(n))[:, None] * res[None]
+    filt = {"coordinates": f"OpenSim ID processing (pad, 3rd-order IIR {cutoff_hz} Hz fwd+bwd, quintic natural spline)"
+            if cutoff_hz is not None else "none (quintic natural spline)"}
+    return pc.time, pc.q, pc.qd, pc.qdd, (sig_q, sig_v, sig_a), filt
+
+
+def _marker_kinematics(lm: LoadedModel, markers, *, filter_method, cutoff_hz, rate_hz, time_range, weights,
+                       prior_weight, joint_prior):
+    from biodyn.kinematics.ik import propagate_smoothing_uncertainty, smooth_coordinates, solve_ik
+
+    mk = _read_markers(markers) if not isinstance(markers, TimeSeries) else markers
+    if time_range is not None:
+        pad = 0.25
+        mk = mk.slice_time(time_range[0] - pad, time_range[1] + pad)
+    ms = lm.markerset
+    known = [n for n in ms.names if n in mk.labels]
+    sub = ms.subset(known)
+    ik = solve_ik(lm.engine, mk, sub, weights=weights, prior_weight=prior_weight, joint_prior=joint_prior)
+    kw = dict(method=filter_method, cutoff_hz=cutoff_hz, rate_hz=rate_hz)
+    kin = smooth_coordinates(lm.engine, ik.coordinates, **kw)
+    sig = propagate_smoothing_uncertainty(ik.coordinates.time, ik.sigma_q, **kw)
+    sel = np.ones(kin.time.size, bool) if time_range is None else \
+        (kin.time >= time_range[0] - 1e-9) & (kin.time <= time_range[1] + 1e-9)
+    filt = {"coordinates": kin.settings}
+    return (kin.time[sel], kin.q[sel], kin.v[sel], kin.a[sel], tuple(s[sel] for s in sig), filt, ik)
+
+
+def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, coordinates=None,
+                         external_loads=None, filter_method: str = "butterworth", cutoff_hz: float = 6.0,
+                         rate_hz: float | None = None, time_range=None, grf_cutoff_hz: float | None = None,
+                         force_resolution_N=DEFAULT_FORCE_RESOLUTION_N,
+                         moment_resolution_Nm=DEFAULT_MOMENT_RESOLUTION_NM, marker_weights=None,
+                         prior_weight: float = 1e-4, joint_prior=None, plate_override=None,
+                         propagate_kinematic_uncertainty: bool = True) -> IdRun:
+    """Stages 2–4 of the module docstring on a loaded model; returns an :class:`IdRun` (nothing written)."""
+    from biodyn.dynamics._multibody import make_terms
+    from biodyn.dynamics.inverse3d import assign_plates_to_feet, compute_inverse_dynamics_3d
+    from biodyn.estimation.optimal3d import (estimate_optimal_accelerations_3d, plate_wrench_covariance,
+                                             standard_uncertainty_from_resolution)
+
+    if method not in _METHODS:
+        raise ConfigError(f"--method must be one of {', '.join(_METHODS)}, found {method!r}")
+    if (markers is None) == (coordinates is None):
+        raise ConfigError("give exactly one of --markers FILE or --coordinates FILE")
+    eng = lm.engine
+    ik = None
+    if lm.kind == "osim":
+        if markers is not None:
+            raise ConfigError("an .osim model takes --coordinates (OpenSim IK .mot); markers need the built-in 18seg")
+        t, q, v, a, sig, filt = _opensim_kinematics(eng, coordinates, cutoff_hz=cutoff_hz, time_range=time_range)
+        base = _opensim_base(eng)
+        q_labels = tuple(eng.coordinate_names)
+    else:
+        if markers is None:
+            from biodyn.io import read_sto
+            from biodyn.kinematics.ik import propagate_smoothing_uncertainty, smooth_coordinates
+
+            from biodyn.kinematics.ik import configuration_labels as _labels
+
+            cq = read_sto(coordinates, rotational=()).select(_labels(eng.model))
+            kin = smooth_coordinates(eng, cq, method=filter_method, cutoff_hz=cutoff_hz, rate_hz=rate_hz)
+            t, q, v, a = kin.time, kin.q, kin.v, kin.a
+            sig0 = np.full((cq.n_samples, eng.nv), np.deg2rad(1.0) / (2 * np.sqrt(3)))
+            sig = propagate_smoothing_uncertainty(cq.time, sig0, method=filter_method, cutoff_hz=cutoff_hz,
+                                                  rate_hz=rate_hz)
+            filt = {"coordinates": kin.settings}
+            if time_range is not None:
+                sel = (t >= time_range[0] - 1e-9) & (t <= time_range[1] + 1e-9)
+                t, q, v, a, sig = t[sel], q[sel], v[sel], a[sel], tuple(s[sel] for s in sig)
+        else:
+            t, q, v, a, sig, filt, ik = _marker_kinematics(
+                lm, markers, filter_method=filter_method, cutoff_hz=cutoff_hz, rate_hz=rate_hz,
+                time_range=time_range, weights=marker_weights, prior_weight=prior_weight, joint_prior=joint_prior)
+        base = None
+        from biodyn.kinematics.ik import configuration_labels
+
+        q_labels = configuration_labels(eng.model)
+    terms = make_terms(eng, base=base)
+    raw = read_ground_reactions(grf, external_loads=external_loads)
+    wr = resample_wrenches(raw, t, cutoff_hz=grf_cutoff_hz)
+    filt["grf"] = {"resampling": "natural cubic spline at the kinematic times",
+                   "cutoff_hz": grf_cutoff_hz}
+    body_names = set(terms.body_names)
+    if not all(w.applied_to in body_names for w in wr) or plate_override:
+        plates = wrenches_to_plates(wr)
+        wr = assign_plates_to_feet(eng, q, plates, override=plate_override, terms=terms)
+        assignment = "automatic from COP and foot positions" + (f", override {plate_override}" if plate_override else "")
+    else:
+        assignment = "ExternalLoads applied_to"
+    info = dict(lm.info, plate_assignment=assignment, wrenches=[w.name for w in wr])
+    a_meas = a
+    opt = None
+    if method == "optimal":
+        sig_q, sig_v, sig_a = sig
+        sF = standard_uncertainty_from_resolution(np.asarray(force_resolution_N, float))
+        sM = standard_uncertainty_from_resolution(np.broadcast_to(moment_resolution_Nm, 3).astype(float))
+        kinematic = propagate_kinematic_uncertainty and lm.kind != "osim"
+        if lm.kind == "osim":
+            cov = _engine_plate_covariance(terms, q, wr, sF, sM)
+            covs, loaded = (), None
+        else:
+            covs = tuple(plate_wrench_covariance(force_sigma_N=sF, moment_sigma_Nm=sM, origin=w.point) for w in wr)
+            loaded = np.array([np.any(w.force != 0, axis=1) for w in wr]) if wr else None
+            cov = None
+        opt = estimate_optimal_accelerations_3d(
+            eng, q, v, a, wrenches=wr, sigma_a=sig_a, base_covariance=cov, plate_covariances=covs,
+            plate_loaded=loaded, sigma_q=sig_q if kinematic else None, sigma_v=sig_v if kinematic else None,
+            time=t, terms=terms)
+        idr = opt.inverse_dynamics
+        a = opt.a_optimal
+        filt["weights"] = {"plates": f"ISO-GUM E/(2√3), force {list(force_resolution_N)} N, moment "
+                                     f"{moment_resolution_Nm} N·m", "coordinates": "IK residual covariance"
+                           if ik is not None else "1° resolution", "kinematic_propagation": kinematic}
+    else:
+        idr = compute_inverse_dynamics_3d(eng, q, v, a, wrenches=wr if method == "bottom-up" else (),
+                                          method=method, time=t, terms=terms)
+    names = tuple(terms.coordinate_names)
+    return IdRun(success=True, message=f"{method} ID over {t.size} frames", method=method,
+                 engine="opensim" if lm.kind == "osim" else "pinocchio", model=lm.name, time=t, q=q, v=v, a=a, a_measured=a_meas,
+                 q_labels=q_labels, coordinate_names=names, force_labels=_force_labels(eng, names),
+                 inverse_dynamics=idr, optimal=opt, ik=ik, wrenches=tuple(wr), filters=filt, info=info)
+
+
+def _engine_plate_covariance(terms, q, wrenches, sF, sM):
+    """Σ_b through an engine's base rows: G (6×6 per frame) from unit wrenches on the base body."""
+    from biodyn.estimation.optimal3d import plate_wrench_covariance
+
+    n = q.shape[0]
+    base_body = next((b for b in ("pelvis",) if b in terms.body_names), terms.body_names[0])
+    G = np.zeros((n, 6, 6))
+    for i in range(6):
+        e = np.zeros((n, 6))
+        e[:, i] = 1.0
+        G[:, :, i] = terms.external_generalized_direct(q, [(base_body, e)])[:, terms.base]
+    cov = np.zeros((n, 6, 6))
+    for w in wrenches:
+        loaded = np.any(w.force != 0, axis=1)[:, None, None]
+        S = plate_wrench_covariance(force_sigma_N=sF, moment_sigma_Nm=sM, origin=w.point)
+        cov += loaded * np.einsum("nij,njk,nlk->nil", G, S, G)
+    return cov
+
+
+def write_id_outputs(run: IdRun, out, /) -> dict:
+    """Write the files of the module docstring into ``out``; returns the results dict (as in results.json)."""
+    from biodyn.io import write_sto
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tau = run.inverse_dynamics.tau
+    write_sto(out / "inverse_dynamics.sto", TimeSeries(run.time, tau, labels=run.force_labels), in_degrees=False,
+              rotational=(), name="Inverse Dynamics Generalized Forces")
+    write_sto(out / "kinematics_q.sto", TimeSeries(run.time, run.q, labels=run.q_labels), in_degrees=False,
+              rotational=(), name="biodyn id: configurations q")
+    for nm, x in (("v", run.v), ("a", run.a)) + ((("a_measured", run.a_measured),) if run.method == "optimal" else ()):
+        write_sto(out / f"kinematics_{nm}.sto", TimeSeries(run.time, x, labels=run.coordinate_names),
+                  in_degrees=False, rotational=(), name=f"biodyn id: {nm}")
+    W = run.inverse_dynamics.wrenches
+    np.savez(out / "id_arrays.npz", time=run.time, q=run.q, v=run.v, a=run.a, a_measured=run.a_measured, tau=tau,
+             coordinate_names=np.array(run.coordinate_names), q_labels=np.array(run.q_labels),
+             residual=run.inverse_dynamics.residual_generalized,
+             wrench_applied_to=np.array([w.applied_to for w in W]),
+             wrench_force=np.array([w.force for w in W]).reshape(len(W), -1, 3),
+             wrench_moment=np.array([w.moment for w in W]).reshape(len(W), -1, 3),
+             wrench_point=np.array([w.point for w in W]).reshape(len(W), -1, 3),
+             engine=np.array(run.engine), model=np.array(run.model), method=np.array(run.method))
+    res = run.summary()
+    if run.optimal is not None:
+        rb = run.optimal.residual_before
+        res["residual_before_optimal_rms_generalized"] = {
+            "force": float(np.sqrt(np.mean(np.sum(rb[:, :3] ** 2, axis=1)))),
+            "moment": float(np.sqrt(np.mean(np.sum(rb[:, 3:] ** 2, axis=1))))}
+    if run.ik is not None:
+        res["ik"] = {"marker_rms_m": run.ik.rms_m, "marker_max_m": run.ik.max_m,
+                     "markers": list(run.ik.marker_names)}
+    res["files"] = sorted(p.name for p in out.iterdir() if p.name != "results.json") + ["results.json"]
+    write_json(out / "results.json", res)
+    return json.loads((out / "results.json").read_text())
+
+
+def run_id(*, model: str, grf, method: str, out, markers=None, coordinates=None, external_loads=None,
+           engine: str = "pinocchio", height_m: float | None = None, mass_kg: float | None = None, static=None,
+           markerset: str = "opensim_gait", filter_method: str = "butterworth", cutoff_hz: float = 6.0,
+           rate_hz: float | None = None, time_range=None, grf_cutoff_hz: float | None = None,
+           quiet: bool = False) -> dict:
+    """The ``biodyn id`` command: load, compute, write; returns the results dict."""
+    lm = load_model(model, engine=engine, height_m=height_m, mass_kg=mass_kg, static=static, markerset=markerset)
+    run = run_inverse_dynamics(lm, grf=grf, method=method, markers=markers, coordinates=coordinates,
+                               external_loads=external_loads, filter_method=filter_method, cutoff_hz=cutoff_hz,
+                               rate_hz=rate_hz, time_range=time_range, grf_cutoff_hz=grf_cutoff_hz)
+    res = write_id_outputs(run, out)
+    if not quiet:
+        r, p = res["residual_rms"], res["residual_peak"]
+        print(f"biodyn id: {method} on {lm.name} ({run.engine}), {run.time.size} frames -> {out}\n"
+              f"  pelvis residual RMS {r['force_N']:.1f} N, {r['moment_Nm']:.1f} N·m; "
+              f"peak {p['force_N']:.1f} N, {p['moment_Nm']:.1f} N·m")
+    return res
