@@ -222,3 +222,26 @@ def test_bad_input_names_the_problem(eng):
                              external=[ExternalWrench("femur_r", np.ones(3))])
     with pytest.raises(ShapeError, match=r"Q must have shape \(N, 75\)"):
         eng.inverse_dynamics_batch(np.zeros((3, 57)), np.zeros((3, 57)), np.zeros((3, 57)))
+
+
+def test_optional_capabilities(eng):
+    from biodyn.dynamics.engine import DifferentiableEngine, KinematicsEngine
+
+    assert isinstance(eng, DifferentiableEngine) and isinstance(eng, KinematicsEngine)
+
+
+def test_batch_kinematics_match_pinocchio(eng, rng):
+    N = 7
+    Q = np.array([eng.random_configuration(rng) for _ in range(N)])
+    R, p = eng.body_placements_batch(Q)
+    for n in (0, N - 1):
+        Rn, pn = eng.body_placements(Q[n])
+        assert np.allclose(R[n], Rn, atol=1e-14) and np.allclose(p[n], pn, atol=1e-14)
+    bodies, pts = ["hand_l", "forefoot_r", "head"], rng.normal(size=(3, 3)) * 0.1
+    P = eng.point_positions_batch(Q, bodies, pts)
+    assert np.allclose(P[3], eng.point_positions(Q[3], bodies, pts), atol=1e-14)
+    F = rng.normal(size=(N, 3)) * 50
+    w = Wrench(np.arange(N) * 0.01, F, np.zeros((N, 3)), P[:, 1], applied_to="forefoot_r")
+    G = eng.external_generalized_forces_batch(Q, [w])
+    _, J = eng.point_jacobians(Q[2], ["forefoot_r"], [pts[1]])
+    assert _rel(G[2], J[0].T @ F[2]) < 1e-12

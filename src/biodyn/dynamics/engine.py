@@ -19,7 +19,7 @@ from typing import Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-__all__ = ["ExternalWrench", "Engine"]
+__all__ = ["ExternalWrench", "Engine", "DifferentiableEngine", "KinematicsEngine"]
 
 
 @dataclass(frozen=True)
@@ -82,3 +82,41 @@ class Engine(Protocol):
 
     def forward_dynamics(self, q, v, tau, /, *, external: Sequence[ExternalWrench] = ()) -> np.ndarray:
         """a = M(q)⁻¹ (tau + Σ J_iᵀ f_ext,i - h(q, v))  (nv,)."""
+
+
+@runtime_checkable
+class DifferentiableEngine(Engine, Protocol):
+    """An engine with analytic derivatives (the Pinocchio engine). Optional capability: check with ``isinstance``.
+
+    Derivatives with respect to ``q`` are taken on the configuration manifold: column k is
+    d f(integrate(q, ε e_k)) / dε at ε = 0.
+    """
+
+    def rnea_derivatives(self, q, v, a, /, *, external: Sequence[ExternalWrench] = ()
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(∂tau/∂q, ∂tau/∂v, M), each (nv, nv)."""
+
+    def aba_derivatives(self, q, v, tau, /, *, external: Sequence[ExternalWrench] = ()
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(∂a/∂q, ∂a/∂v, ∂a/∂tau = M⁻¹), each (nv, nv)."""
+
+
+@runtime_checkable
+class KinematicsEngine(Engine, Protocol):
+    """An engine that exposes body placements and point Jacobians (used by inverse kinematics, marker fits)."""
+
+    @property
+    def total_mass(self) -> float:
+        """[kg]."""
+
+    def body_placement(self, q: np.ndarray, body: str, /) -> tuple[np.ndarray, np.ndarray]:
+        """(R (3, 3), p (3,)) of ``body`` in ground [m]."""
+
+    def point_positions(self, q: np.ndarray, bodies: Sequence[str], points, /) -> np.ndarray:
+        """Ground positions (M, 3) [m] of body-fixed points (M, 3) [m, body frames]."""
+
+    def point_jacobians(self, q: np.ndarray, bodies: Sequence[str], points, /) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (M, 3) and linear-velocity Jacobians (M, 3, nv) in ground of body-fixed points."""
+
+    def centre_of_mass(self, q: np.ndarray, /) -> np.ndarray:
+        """Whole-body centre of mass (3,) in ground [m]."""

@@ -378,43 +378,158 @@ class PinocchioEngine:
                                  f"{self.name!r}); got Q {Q.shape}, V {V.shape}, A {A.shape}")
         return Q, V, A
 
+    def joint_placements_batch(self, Q, /, *, joints: Sequence[int] | None = None
+                               ) -> tuple[np.ndarray, np.ndarray]:
+        """Placements of the joint frames over N frames: R (N, njoints, 3, 3), p (N, njoints, 3) in ground.
+
+        Index 0 is the universe (identity). Free-flyer and spherical joints are composed in numpy over all frames at
+        once (quaternion → matrix, then down the tree); other joint types fall back to ``pin.forwardKinematics``
+        per frame. With ``joints`` only those joints and their ancestors are computed (the others are left
+        unspecified).
+        """
+        Q = np.asarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != self.nq:
+            raise ShapeError(f"Q must have shape (N, nq)=(N, {self.nq}) for model {self.name!r}; got {Q.shape}")
+        model = self._model
+        N, nj = Q.shape[0], model.njoints
+        R = np.empty((N, nj, 3, 3))
+        p = np.empty((N, nj, 3))
+        R[:, 0] = np.eye(3)
+        p[:, 0] = 0.0
+        if not self._numpy_fk_ok():
+            for n in range(N):
+                pin.forwardKinematics(model, self._data, Q[n])
+                for j in range(1, nj):
+                    R[n, j] = self._data.oMi[j].rotation
+                    p[n, j] = self._data.oMi[j].translation
+            return R, p
+        need = range(1, nj) if joints is None else sorted(self._ancestors(joints))
+        for j in need:
+            jm, par, X = model.joints[j], model.parents[j], model.jointPlacements[j]
+            i = jm.idx_q
+            if jm.nq == 7:
+                t_q, quat = Q[:, i:i + 3], Q[:, i + 3:i + 7]
+            else:
+                t_q, quat = None, Q[:, i:i + 4]
+            Rq = _quat_to_matrix(quat)
+            Rp = R[:, par] @ X.rotation  # parent ∘ joint placement
+            R[:, j] = Rp @ Rq
+            p[:, j] = p[:, par] + R[:, par] @ X.translation
+            if t_q is not None:
+                p[:, j] += np.einsum("nij,nj->ni", Rp, t_q)
+        return R, p
+
+    def _ancestors(self, joints) -> set[int]:
+        out: set[int] = set()
+        for j in joints:
+            while j > 0 and j not in out:
+                out.add(int(j))
+                j = self._model.parents[j]
+        return out
+
+    def _numpy_fk_ok(self) -> bool:
+        return all(self._model.joints[j].shortname() in ("JointModelFreeFlyer", "JointModelSpherical")
+                   for j in range(1, self._model.njoints))
+
+    def body_placements_batch(self, Q, /) -> tuple[np.ndarray, np.ndarray]:
+        """Placements of all bodies over N frames: R (N, nb, 3, 3), p (N, nb, 3), :attr:`body_names` order."""
+        Rj, pj = self.joint_placements_batch(Q)
+        Rs, ps = [], []
+        for b in self._body_names:
+            fr = self._model.frames[self._body_frame[b]]
+            j, X = fr.parentJoint, fr.placement
+            Rs.append(Rj[:, j] @ X.rotation)
+            ps.append(pj[:, j] + Rj[:, j] @ X.translation)
+        return np.stack(Rs, axis=1), np.stack(ps, axis=1)
+
+    def point_positions_batch(self, Q, bodies: Sequence[str], points, /) -> np.ndarray:
+        """Ground positions (N, M, 3) [m] over N frames of body-fixed points (M, 3) on ``bodies``."""
+        points = np.asarray(points, dtype=float).reshape(len(bodies), 3)
+        R, p = self.body_placements_batch(Q)
+        idx = [self._body_names.index(self._check_body(b)) for b in bodies]
+        return p[:, idx] + np.einsum("nmij,mj->nmi", R[:, idx], points)
+
+    def _check_body(self, b: str) -> str:
+        self._frame_id(b, bodies_only=True)
+        return b
+
+    def external_generalized_forces_batch(self, Q, external, /) -> np.ndarray:
+        """Σ J_iᵀ f_ext,i over N frames (N, nv) [N, N·m] for time series of wrenches (see
+        :meth:`inverse_dynamics_batch`); ``inverse_dynamics_batch(..., external=w) = ID − this``."""
+        Q = np.asarray(Q, dtype=float)
+        N = Q.shape[0]
+        loads = self._batch_loads(external, N)
+        model = self._model
+        used = [ld[0] for ld in loads] + [model.frames[self._frame_id(f)].parentJoint for ld in loads
+                                           for f in ld[1:3] if f is not None]
+        Rj, pj = self.joint_placements_batch(Q, joints=used)
+        out = np.zeros((N, self.nv))
+        for j_body, frame_f, frame_p, F, Mo, P in loads:
+            if frame_f is not None:
+                Rf, _ = self._frame_batch(Rj, pj, frame_f)
+                F, Mo = np.einsum("nij,nj->ni", Rf, F), np.einsum("nij,nj->ni", Rf, Mo)
+            if frame_p is not None:
+                Rf, pf = self._frame_batch(Rj, pj, frame_p)
+                P = pf + np.einsum("nij,nj->ni", Rf, P)
+            m_O = Mo + np.cross(P, F)  # moment about the ground origin
+            j = j_body
+            while j > 0:
+                jm = model.joints[j]
+                iv = jm.idx_v
+                m_j = np.einsum("nji,nj->ni", Rj[:, j], m_O - np.cross(pj[:, j], F))  # local, about joint origin
+                if jm.nv == 6:
+                    out[:, iv:iv + 3] += np.einsum("nji,nj->ni", Rj[:, j], F)
+                    out[:, iv + 3:iv + 6] += m_j
+                else:  # spherical: motion subspace [0; I] in the joint frame
+                    out[:, iv:iv + 3] += m_j
+                j = model.parents[j]
+        return out
+
+    def _frame_batch(self, Rj, pj, name: str):
+        fr = self._model.frames[self._frame_id(name)]
+        j, X = fr.parentJoint, fr.placement
+        return Rj[:, j] @ X.rotation, pj[:, j] + Rj[:, j] @ X.translation
+
     def inverse_dynamics_batch(self, Q, V, A, /, *, external=()) -> np.ndarray:
         """Inverse dynamics over N frames: tau (N, nv) for Q (N, nq), V (N, nv), A (N, nv).
 
         Parameters
         ----------
         external : sequence of biodyn.trial.Wrench
-            Time series of wrenches (each (N, 3) force, moment, point) with ``applied_to`` a body. Rows with
-            non-finite values are treated as zero wrench.
+            Time series of wrenches (each (N, 3) force, moment about ``point``, point) with ``applied_to`` a body and
+            ``expressed_in`` / ``point_expressed_in`` ``"ground"`` or a frame name. Rows with non-finite values are
+            treated as zero wrench.
 
         Notes
         -----
-        Without external wrenches the frames are computed by ``pin.rneaInParallel`` (C++ loop, one thread);
-        with them, by one ``forwardKinematics`` + ``rnea`` per frame.
+        ``pin.rneaInParallel`` (C++ loop, one thread) gives M a + h for all frames; the external wrenches are
+        subtracted as generalized forces ``Σ_j S_jᵀ ʲX₀* f_O`` over the joints supporting each loaded body, with the
+        joint placements composed in numpy over all frames (:meth:`joint_placements_batch`).
         """
         Q, V, A = self._batch(Q, V, A)
+        tau = self._rnea_parallel(Q, V, A)
+        if external:
+            if not self._numpy_fk_ok():
+                return self._inverse_dynamics_loop(Q, V, A, external)
+            tau -= self.external_generalized_forces_batch(Q, external)
+        return tau
+
+    def _inverse_dynamics_loop(self, Q, V, A, external) -> np.ndarray:
         N = Q.shape[0]
-        if not external:
-            return self._rnea_parallel(Q, V, A)
-        model, data = self._model, self._data
-        loads = self._batch_loads(external, N)
+        series = self._batch_loads(external, N)
         out = np.empty((N, self.nv))
-        fext = [pin.Force.Zero() for _ in range(model.njoints)]
         for n in range(N):
-            q = Q[n]
-            pin.forwardKinematics(model, data, q)
-            for j in range(model.njoints):
-                fext[j].setZero()
-            for j, frame_f, frame_p, F, Mo, P in loads:
-                f, m, p = F[n], Mo[n], P[n]
-                if frame_f is not None:
-                    R = self._frame_placement_current(frame_f).rotation
-                    f, m = R @ f, R @ m
-                if frame_p is not None:
-                    p = self._frame_placement_current(frame_p).act(p)
-                fext[j] += data.oMi[j].actInv(pin.Force(f, m + np.cross(p, f)))
-            out[n] = pin.rnea(model, data, q, V[n], A[n], fext)
+            ws = [ExternalWrench(self._model.frames[self._body_frame_of_joint(j)].name, F[n], Mo[n], P[n],
+                                 expressed_in=fe or "ground", point_expressed_in=fp or "ground")
+                  for j, fe, fp, F, Mo, P in series]
+            out[n] = self.inverse_dynamics(Q[n], V[n], A[n], external=ws)
         return out
+
+    def _body_frame_of_joint(self, j: int) -> int:
+        for fid in self._body_frame.values():
+            if self._model.frames[fid].parentJoint == j:
+                return fid
+        raise ConfigError(f"joint {j} carries no body frame")
 
     def _batch_loads(self, external, N: int) -> list:
         loads = []
@@ -459,6 +574,16 @@ class PinocchioEngine:
         if Q.ndim != 2 or Q.shape[1] != self.nq:
             raise ShapeError(f"Q must have shape (N, nq)=(N, {self.nq}); got {Q.shape}")
         return np.array([self.mass_matrix(q) for q in Q])
+
+
+def _quat_to_matrix(quat: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions (x, y, z, w), normalised here, → (N, 3, 3) rotation matrices."""
+    x, y, z, w = (quat / np.linalg.norm(quat, axis=1, keepdims=True)).T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=1)
 
 
 def _skew(p: np.ndarray) -> np.ndarray:
