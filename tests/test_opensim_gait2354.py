@@ -43,6 +43,14 @@ def test_floors_every_leg_coordinate_and_pelvis_residual(results):
     assert res["max_rms_diff_pct_of_peak"]["legs"] == max(pct[k] for k in legs)
 
 
+def test_second_case_2d_model_whole_trial_meets_the_same_floors(results):
+    _, on_disk = results
+    other = on_disk["gait10dof18musc"]
+    assert other["n_frames"] == 151 and len(other["rms_diff_pct_of_peak"]) == 10
+    assert other["max_rms_diff_pct_of_peak"]["legs"] <= 3.0
+    assert other["max_rms_diff_pct_of_peak"]["pelvis"] <= 5.0
+
+
 def test_the_6hz_lowpass_is_what_makes_the_two_agree(results):
     # metamorphic: dropping the set-up's coordinate filter must move biodyn far from OpenSim's output
     _, on_disk = results

@@ -23,7 +23,9 @@ biodyn's pipeline (:func:`biodyn.dynamics.opensim_id.solve_inverse_dynamics_like
 Figure: ``rms_diff_pct_of_peak`` per generalized force, 100 · RMS(biodyn − OpenSim) / max |OpenSim| over the
 73 frames. Floors: ≤ 3 % for every leg coordinate, ≤ 5 % for the six pelvis residuals. For contrast the same
 pipeline is run without the 6 Hz low-pass (``unfiltered_*``) and with biodyn's usual 4th-order zero-lag Butterworth
-at 6 Hz in place of OpenSim's filter (``butterworth4_*``): close is not equivalent.
+at 6 Hz in place of OpenSim's filter (``butterworth4_*``): close is not equivalent. A second, independent case —
+the same trial on the 2D ``gait10dof18musc`` model of the same data set (its own OpenSim 4 set-up, IK and ID output,
+0–2.5 s, 151 frames) — is reported under ``gait10dof18musc``.
 """
 from __future__ import annotations
 
@@ -40,17 +42,43 @@ from biodyn.io.opensim_files import read_mot
 from biodyn.results import write_json
 from biodyn.signal import filter_butterworth
 
-__all__ = ["DATASET", "FLOOR_LEGS_PCT", "FLOOR_PELVIS_PCT", "IdSetup", "read_id_setup", "compute_inverse_dynamics",
-           "compare_with_reference", "run"]
+__all__ = ["DATASET", "CASES", "FLOOR_LEGS_PCT", "FLOOR_PELVIS_PCT", "IdSetup", "read_id_setup",
+           "compute_inverse_dynamics", "compare_with_reference", "run"]
 
 DATASET = "opensim_subject01_walk1"
 FLOOR_LEGS_PCT = 3.0
 FLOOR_PELVIS_PCT = 5.0
-_MODEL = "gait2354/OutputReference/subject01_simbody.osim"
-_IK = "gait2354/OutputReference/subject01_walk1_ik.mot"
-_SETUP = "gait2354/subject01_Setup_InverseDynamics.xml"
-_GRF = "experimental/subject01_walk1_grf.mot"
-_REFERENCE = "gait2354/OutputReference/ResultsInverseDynamics/inverse_dynamics.sto"
+
+
+@dataclass(frozen=True)
+class _Case:
+    """Files of one OpenSim ID run, relative to the data set folder."""
+
+    model: str
+    coordinates: str
+    setup: str
+    external_loads: str
+    grf: str
+    reference: str
+
+
+CASES = {
+    "gait2354": _Case(model="gait2354/OutputReference/subject01_simbody.osim",
+                      coordinates="gait2354/OutputReference/subject01_walk1_ik.mot",
+                      setup="gait2354/subject01_Setup_InverseDynamics.xml",
+                      external_loads="gait2354/subject01_walk1_grf.xml",
+                      grf="experimental/subject01_walk1_grf.mot",
+                      reference="gait2354/OutputReference/ResultsInverseDynamics/inverse_dynamics.sto"),
+    # the same trial on the 2D model of the same pipeline (OpenSim 4 set-up, whole 0-2.5 s): a second check
+    "gait10dof18musc": _Case(model="gait10dof18musc/OutputReference/subject01.osim",
+                             coordinates="gait10dof18musc/OutputReference/IK/subject01_walk_IK.mot",
+                             setup="gait10dof18musc/ID/walk_Setup_ID.xml",
+                             external_loads="gait10dof18musc/subject01_walk_grf.xml",
+                             grf="experimental/subject01_walk1_grf.mot",
+                             reference="gait10dof18musc/OutputReference/ID/Results/subject01_walk_ID.sto"),
+}
+"""The ID runs reproduced; ``gait2354`` carries the floors. The set-ups' relative paths point into the original
+pipeline folders, so the ExternalLoads and GRF files are given here (see the data set's PROVENANCE.md)."""
 _LEG_SUFFIXES = ("_r", "_l")
 
 
@@ -109,13 +137,16 @@ def read_id_setup(path, /) -> IdSetup:
                    tuple(text("forces_to_exclude").split()), str(path))
 
 
-def compute_inverse_dynamics(data=None, /, *, cutoff_hz="setup", processing: str = "opensim"):
-    """biodyn's inverse dynamics of the gait2354 example trial.
+def compute_inverse_dynamics(data=None, /, *, case: str = "gait2354", cutoff_hz="setup",
+                             processing: str = "opensim"):
+    """biodyn's inverse dynamics of the example trial on one of the :data:`CASES`.
 
     Parameters
     ----------
     data : path-like, optional
         The ``opensim_subject01_walk1`` folder. Default: ``dataset_path("opensim_subject01_walk1")``.
+    case : {"gait2354", "gait10dof18musc"}, keyword-only
+        Which model, coordinates, set-up and reference (:data:`CASES`).
     cutoff_hz : float, None or "setup", keyword-only
         Coordinate low-pass [Hz]; ``"setup"`` (default) takes the set-up's value (6 Hz); None disables it.
     processing : {"opensim", "butterworth4"}, keyword-only
@@ -135,13 +166,15 @@ def compute_inverse_dynamics(data=None, /, *, cutoff_hz="setup", processing: str
     from biodyn.dynamics.opensim_engine import OpenSimEngine
     from biodyn.dynamics.opensim_id import solve_inverse_dynamics_like_opensim
 
+    if case not in CASES:
+        raise ConfigError(f"case must be one of {', '.join(CASES)}, found {case!r}")
+    files = CASES[case]
     folder = Path(data) if data is not None else dataset_path(DATASET)
-    setup = read_id_setup(folder / _SETUP)
-    engine = OpenSimEngine(folder / _MODEL)
+    setup = read_id_setup(folder / files.setup)
+    engine = OpenSimEngine(folder / files.model)
     rotational = [n for n, r in zip(engine.coordinate_names, engine.rotational) if r]
-    ik = read_mot(folder / _IK, rotational=rotational)  # the model decides which columns are angles -> rad
-    loads = read_external_loads(Path(setup.source).parent / setup.external_loads_file)
-    wrenches = build_external_wrenches(loads, data=folder / _GRF)
+    ik = read_mot(folder / files.coordinates, rotational=rotational)  # the model decides which columns are angles
+    wrenches = build_external_wrenches(read_external_loads(folder / files.external_loads), data=folder / files.grf)
     cut = setup.cutoff_hz if cutoff_hz == "setup" else cutoff_hz
     if processing not in ("opensim", "butterworth4"):
         raise ConfigError(f"processing must be 'opensim' or 'butterworth4', found {processing!r}")
@@ -204,17 +237,21 @@ def run(*, out, data=None, seeds=1, quiet=False):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     folder = Path(data) if data is not None else dataset_path(DATASET)
-    reference = read_mot(folder / _REFERENCE, rotational=())
+    main = CASES["gait2354"]
+    reference = read_mot(folder / main.reference, rotational=())
     time, tau, labels = compute_inverse_dynamics(folder)
     per = compare_with_reference(time, tau, labels, reference)
     _, tau_raw, _ = compute_inverse_dynamics(folder, cutoff_hz=None)
     per_raw = compare_with_reference(time, tau_raw, labels, reference)
     _, tau_bw, _ = compute_inverse_dynamics(folder, processing="butterworth4")
     per_bw = compare_with_reference(time, tau_bw, labels, reference)
+    t2, tau2, labels2 = compute_inverse_dynamics(folder, case="gait10dof18musc")
+    per2 = compare_with_reference(t2, tau2, labels2,
+                                  read_mot(folder / CASES["gait10dof18musc"].reference, rotational=()))
     legs, pelvis = _max_pct(per, "legs"), _max_pct(per, "pelvis")
     results = {
         "reproduction": "opensim-gait2354",
-        "data": {"model": _MODEL, "coordinates": _IK, "grf": _GRF, "setup": _SETUP, "reference": _REFERENCE},
+        "data": {k: getattr(main, k) for k in ("model", "coordinates", "setup", "external_loads", "grf", "reference")},
         "n_frames": int(time.shape[0]),
         "time_range_s": [float(time[0]), float(time[-1])],
         "rms_diff_pct_of_peak": {k: v["rms_diff_pct_of_peak"] for k, v in per.items()},
@@ -227,10 +264,14 @@ def run(*, out, data=None, seeds=1, quiet=False):
                                                 "pelvis": _max_pct(per_raw, "pelvis")},
         "butterworth4_max_rms_diff_pct_of_peak": {"legs": _max_pct(per_bw, "legs"),
                                                   "pelvis": _max_pct(per_bw, "pelvis")},
+        "gait10dof18musc": {"n_frames": int(t2.shape[0]),
+                            "rms_diff_pct_of_peak": {k: v["rms_diff_pct_of_peak"] for k, v in per2.items()},
+                            "max_rms_diff_pct_of_peak": {"legs": _max_pct(per2, "legs"),
+                                                         "pelvis": _max_pct(per2, "pelvis")}},
         "processing": {"coordinates": "OpenSim ID-tool equivalent: odd-reflection pad n/2, quintic-spline "
                                       "resample at min dt, 3rd-order Butterworth fwd+bwd (first 3 samples kept), "
                                       "natural quintic interpolating spline derivatives",
-                       "cutoff_hz": read_id_setup(folder / _SETUP).cutoff_hz,
+                       "cutoff_hz": read_id_setup(folder / main.setup).cutoff_hz,
                        "loads": "natural cubic spline interpolation of force, COP and torque; body forces",
                        "engine": "opensim"},
         "seeds_unused": int(seeds),
