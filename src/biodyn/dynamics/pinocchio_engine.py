@@ -247,19 +247,18 @@ class PinocchioEngine:
 
     def inverse_dynamics(self, q, v, a, /, *, external: Sequence[ExternalWrench] = ()) -> np.ndarray:
         """tau = M(q) a + h(q, v) − Σ J_iᵀ f_ext,i (nv,) [N, N·m] (``pin.rnea``)."""
-        q, v, a = self._q(q), self._v(v), self._v(a, "a")
-        if not external:
-            return pin.rnea(self._model, self._data, q, v, a).copy()
-        fext = self.external_forces(q, external)
-        return pin.rnea(self._model, self._data, q, v, a, fext).copy()
+        return self._call(pin.rnea, q, v, self._v(a, "a"), external).copy()
 
     def forward_dynamics(self, q, v, tau, /, *, external: Sequence[ExternalWrench] = ()) -> np.ndarray:
         """a = M(q)⁻¹ (tau + Σ J_iᵀ f_ext,i − h(q, v)) (nv,) [m/s², rad/s²] (``pin.aba``)."""
-        q, v, tau = self._q(q), self._v(v), self._v(tau, "tau")
+        return self._call(pin.aba, q, v, self._v(tau, "tau"), external).copy()
+
+    def _call(self, fun, q, v, x, external):
+        """``fun(model, data, q, v, x[, fext])`` — the Pinocchio algorithms that take optional external forces."""
+        q, v = self._q(q), self._v(v)
         if not external:
-            return pin.aba(self._model, self._data, q, v, tau).copy()
-        fext = self.external_forces(q, external)
-        return pin.aba(self._model, self._data, q, v, tau, fext).copy()
+            return fun(self._model, self._data, q, v, x)
+        return fun(self._model, self._data, q, v, x, self.external_forces(q, external))
 
     def inverse_mass_matrix(self, q: np.ndarray, /) -> np.ndarray:
         """M(q)⁻¹ (nv, nv), symmetric (``pin.computeMinverse``)."""
@@ -274,12 +273,7 @@ class PinocchioEngine:
         held fixed *in the joint-local frames* (Pinocchio's convention); for ground-fixed loads the exact
         q-derivative also contains the rotation of the load into the moving frame, which this omits.
         """
-        q, v, a = self._q(q), self._v(v), self._v(a, "a")
-        if external:
-            fext = self.external_forces(q, external)
-            dq, dv, M = pin.computeRNEADerivatives(self._model, self._data, q, v, a, fext)
-        else:
-            dq, dv, M = pin.computeRNEADerivatives(self._model, self._data, q, v, a)
+        dq, dv, M = self._call(pin.computeRNEADerivatives, q, v, self._v(a, "a"), external)
         return dq.copy(), dv.copy(), np.triu(M) + np.triu(M, 1).T
 
     def aba_derivatives(self, q, v, tau, /, *, external: Sequence[ExternalWrench] = ()
@@ -288,12 +282,7 @@ class PinocchioEngine:
 
         Same manifold and external-load conventions as :meth:`rnea_derivatives`.
         """
-        q, v, tau = self._q(q), self._v(v), self._v(tau, "tau")
-        if external:
-            fext = self.external_forces(q, external)
-            dq, dv, Mi = pin.computeABADerivatives(self._model, self._data, q, v, tau, fext)
-        else:
-            dq, dv, Mi = pin.computeABADerivatives(self._model, self._data, q, v, tau)
+        dq, dv, Mi = self._call(pin.computeABADerivatives, q, v, self._v(tau, "tau"), external)
         return dq.copy(), dv.copy(), np.triu(Mi) + np.triu(Mi, 1).T
 
     def integrate_jacobian(self, q: np.ndarray, dq: np.ndarray, /) -> np.ndarray:
