@@ -284,5 +284,5 @@ def test_truncated_c3d_names_file_and_byte(shared_data, tmp_path):
     data = shared_data.joinpath(*_GAIT).read_bytes()
     cut = tmp_path / "cut.c3d"
     cut.write_bytes(data[: len(data) // 2])
-    with pytest.raises(InputFileError, match=r"cut\.c3d.*byte"):
+    with pytest.raises(InputFileError, match=r"cut\.c3d \(frame \d+, byte \d+\): data block truncated"):
         _quiet_run(_c3d_setup(tmp_path, cut), tmp_path)

@@ -25,7 +25,7 @@ __all__ = ["BatchResult", "run_batch", "run_trial_safely", "trial_files", "SUMMA
 
 #: Columns of ``summary.csv`` (the JSON rows carry the same keys).
 SUMMARY_COLUMNS = ("trial", "status", "error", "wall_time_s", "n_frames", "duration_s", "methods",
-                   "worst_residual_grade", "max_residual_force_N", "max_residual_moment_Nm",
+                   "residual_grades", "residual_method", "max_residual_force_N", "max_residual_moment_Nm",
                    "tracking_completed", "out_dir")
 
 

@@ -80,8 +80,9 @@ def build_results(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs,
     -------
     results : dict
     summary : dict
-        Scalars: ``n_frames``, ``duration_s``, ``methods``, ``worst_residual_grade``, ``max_residual_force_N``,
-        ``max_residual_moment_Nm``, ``tracking_completed``.
+        Scalars: ``n_frames``, ``duration_s``, ``methods``, ``residual_grades`` (worst checklist grade per method),
+        ``residual_method`` (optimal when it ran), ``max_residual_force_N`` and ``max_residual_moment_Nm`` (peaks of
+        that method), ``tracking_completed``.
     """
     t = prepared.time
     coords = backend.coordinate_names
@@ -109,14 +110,17 @@ def build_results(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs,
         dq = q - align_angles(prepared.truth["q"], q)
         results["inverse_kinematics"]["rms_vs_truth_deg"] = _per(coords, _rms(np.degrees(dq)))
     ok = {m: e for m, e in results["inverse_dynamics"].items() if e["success"]}
-    res_f = [x["value"] for e in ok.values() for x in e["residuals"] if x["quantity"] == "force" and
-             x["statistic"] == "peak"]
-    res_m = [x["value"] for e in ok.values() for x in e["residuals"] if x["quantity"] == "moment" and
-             x["statistic"] == "peak"]
+    best = "optimal" if "optimal" in ok else next(iter(ok), None)
+
+    def peak(quantity):
+        if best is None:
+            return None
+        vals = [x["value"] for x in ok[best]["residuals"] if x["quantity"] == quantity and x["statistic"] == "peak"]
+        return max((v for v in vals if v is not None and np.isfinite(v)), default=None)
+
     summary = {"n_frames": int(t.size), "duration_s": float(t[-1] - t[0]), "methods": " ".join(ok),
-               "worst_residual_grade": max((e["worst_residual_grade"] for e in ok.values()), key=_GRADE_ORDER.get,
-                                           default="n/a"),
-               "max_residual_force_N": max(res_f, default=None), "max_residual_moment_Nm": max(res_m, default=None),
+               "residual_grades": " ".join(f"{m}:{e['worst_residual_grade']}" for m, e in ok.items()),
+               "residual_method": best, "max_residual_force_N": peak("force"), "max_residual_moment_Nm": peak("moment"),
                "tracking_completed": " ".join(f"{d}:{'yes' if e.get('completed') else 'no'}"
                                               for d, e in results["tracking"]["drives"].items())}
     results["summary"] = summary
