@@ -121,6 +121,59 @@ def batch(
         sys.exit(1)
 
 
+@app.command()
+def track(
+    reference: Path = typer.Option(..., "--reference", help="Output directory of `biodyn id` (id_arrays.npz)."),
+    drive: str = typer.Option(..., "--drive", help="open-loop, pd (Table I gains) or ctc (computed torque)."),
+    dt: float = typer.Option(..., "--dt", help="Integration step in seconds (implicit trapezoidal rule)."),
+    gain: Optional[float] = typer.Option(None, "--gain", help="ctc: c_p in 1/s² (default 1e3, c_d = 2√c_p); pd: K_p (default 350)."),
+    out: Path = typer.Option(..., "--out", help="Output directory (results.json, tracking.npz)."),
+    knot_spacing: float = typer.Option(0.05, "--knot-spacing", help="B-spline knot spacing in seconds; 0 = interpolating spline."),
+    consistency: str = typer.Option("bspline", "--reference-kind",
+                                    help="bspline (ID of the B-spline at the steps) or trapezoidal (exact discrete)."),
+    quiet: bool = typer.Option(False, "--quiet"),
+):
+    """Forward-dynamics tracking of a measured motion (Cuadrado et al.): errors against the ID reference."""
+    from biodyn.simulation.command import track_id_reference
+
+    track_id_reference(reference=reference, drive=drive, dt=dt, out=out, gain=gain,
+                       knot_spacing_s=knot_spacing if knot_spacing > 0 else None, consistency=consistency,
+                       quiet=quiet)
+
+
+@app.command("id")
+def inverse_dynamics(
+    model: str = typer.Option(..., "--model", help="An .osim file, or the built-in name 18seg (scaled from --height/--mass)."),
+    grf: Path = typer.Option(..., "--grf", help="Ground reactions: OpenSim .mot (with --external-loads) or .c3d."),
+    method: str = typer.Option("bottom-up", "--method", help="top-down, bottom-up or optimal."),
+    out: Path = typer.Option(..., "--out", help="Output directory (created)."),
+    markers: Optional[Path] = typer.Option(None, "--markers", help="Marker file (.trc/.c3d) -> IK on the model."),
+    coordinates: Optional[Path] = typer.Option(None, "--coordinates", help="Coordinates file (OpenSim IK .mot, or biodyn's kinematics_q.sto)."),
+    external_loads: Optional[Path] = typer.Option(None, "--external-loads", help="OpenSim ExternalLoads XML for the .mot GRF."),
+    engine: str = typer.Option("pinocchio", "--engine", help="pinocchio or opensim."),
+    height: Optional[float] = typer.Option(None, "--height", help="Subject stature [m] (built-in model)."),
+    mass: Optional[float] = typer.Option(None, "--mass", help="Subject mass [kg] (built-in model)."),
+    static: Optional[Path] = typer.Option(None, "--static", help="Static trial to calibrate the marker set (built-in model)."),
+    markerset: str = typer.Option("opensim_gait", "--markerset", help="Built-in marker set (opensim_gait, plug_in_gait) or TOML."),
+    filter_method: str = typer.Option("butterworth", "--filter", help="Coordinate smoothing: butterworth, bspline, ssa, none."),
+    cutoff: float = typer.Option(6.0, "--cutoff", help="Coordinate low-pass cut-off [Hz]."),
+    grf_cutoff: Optional[float] = typer.Option(None, "--grf-cutoff", help="Low-pass of the GRF before resampling [Hz]."),
+    rate: Optional[float] = typer.Option(None, "--rate", help="Output rate [Hz] (default: the kinematics rate)."),
+    t0: Optional[float] = typer.Option(None, "--t0", help="First time [s]."),
+    t1: Optional[float] = typer.Option(None, "--t1", help="Last time [s]."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress output."),
+):
+    """Inverse dynamics of a trial: writes DIR/inverse_dynamics.sto, the kinematics used, id_arrays.npz, results.json."""
+    from biodyn.dynamics.id_pipeline import run_id
+
+    time_range = None if t0 is None and t1 is None else (float("-inf") if t0 is None else t0,
+                                                          float("inf") if t1 is None else t1)
+    run_id(model=model, grf=grf, method=method, out=out, markers=markers, coordinates=coordinates,
+           external_loads=external_loads, engine=engine, height_m=height, mass_kg=mass, static=static,
+           markerset=markerset, filter_method=filter_method, cutoff_hz=cutoff, rate_hz=rate, time_range=time_range,
+           grf_cutoff_hz=grf_cutoff, quiet=quiet)
+
+
 def main(argv: List[str] | None = None) -> None:
     """Entry point; biodyn errors are printed as one clear line (exit code 2), not a traceback."""
     import warnings

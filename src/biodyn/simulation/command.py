@@ -1,0 +1,172 @@
+"""``biodyn track``: forward-dynamics tracking of the motion in a ``biodyn id`` output directory.
+
+Reads ``DIR/id_arrays.npz`` (``time``, ``q``, ``tau``, ``model``, ``engine``) and ``DIR/results.json`` (``info``: the
+built-in model's height and mass, or the ``.osim`` file), rebuilds the engine, fits the B-spline reference to ``q``,
+recomputes the model's ID at every integration instant and simulates one drive with the implicit trapezoidal rule.
+Writes ``OUT/results.json`` (one run record: completion, divergence, maximum errors, wall time, plus the consistency
+of the directory's own ID torques with the B-spline reference) and ``OUT/tracking.npz`` (time series).
+"""
+from __future__ import annotations
+
+import json
+import time as _time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from biodyn.errors import ConfigError, InputFileError
+from biodyn.results import write_json
+
+__all__ = ["IdReference", "read_id_reference", "make_drive", "track_id_reference"]
+
+DRIVES = ("open-loop", "pd", "ctc")
+
+
+@dataclass(frozen=True)
+class IdReference:
+    """The contents of a ``biodyn id`` directory that tracking needs.
+
+    Attributes
+    ----------
+    engine : Engine
+    time : (N,) ndarray [s]
+    q : (N, nq) ndarray
+    tau : (N, nv) ndarray [N, N·m]
+        The directory's ID generalized forces, with the measured ground reactions applied (not used by tracking,
+        which has no contact and recomputes the ID of its B-spline reference).
+    model : str
+    path : Path
+    """
+
+    engine: object
+    time: np.ndarray
+    q: np.ndarray
+    tau: np.ndarray
+    model: str
+    path: Path
+
+
+def read_id_reference(directory, /) -> IdReference:
+    """Read a ``biodyn id`` output directory (see the module docstring)."""
+    d = Path(directory)
+    npz, res = d / "id_arrays.npz", d / "results.json"
+    for p in (npz, res):
+        if not p.exists():
+            raise InputFileError(p, "not found: pass the output directory of `biodyn id` (it holds id_arrays.npz "
+                                    "and results.json)")
+    arrays = np.load(npz, allow_pickle=False)
+    for key in ("time", "q", "tau", "model"):
+        if key not in arrays:
+            raise InputFileError(npz, f"lacks the array {key!r}; found {sorted(arrays.files)}")
+    info = json.loads(res.read_text(encoding="utf-8")).get("info", {})
+    model = str(arrays["model"])
+    if model == "18seg":
+        if "height_m" not in info or "mass_kg" not in info:
+            raise InputFileError(res, "info lacks height_m/mass_kg needed to rebuild the 18-segment model")
+        from biodyn.models.segments18 import build_18seg
+
+        engine = build_18seg(height_m=float(info["height_m"]), mass_kg=float(info["mass_kg"]))
+    elif "file" in info and str(info["file"]).endswith(".osim"):
+        from biodyn.dynamics.opensim_engine import OpenSimEngine
+
+        engine = OpenSimEngine(Path(info["file"]))
+    else:
+        raise InputFileError(res, f"cannot rebuild model {model!r}: expected the built-in '18seg' or info.file = "
+                                  f"an .osim path")
+    t = np.asarray(arrays["time"], dtype=float)
+    q = np.asarray(arrays["q"], dtype=float)
+    if q.shape != (t.size, engine.nq):
+        raise InputFileError(npz, f"q has shape {q.shape}; expected ({t.size}, {engine.nq}) for model {model!r}")
+    return IdReference(engine, t, q, np.asarray(arrays["tau"], dtype=float), model, d)
+
+
+def make_drive(engine, drive: str, /, *, gain: float | None = None):
+    """The drive object for a CLI drive name; ``gain``: c_p for ``ctc`` (default 1e3), K_p for ``pd`` (default 350)."""
+    from biodyn.simulation import ComputedTorqueDrive, OpenLoopDrive, PDDrive, TableIGains, table_i_gains
+    from biodyn.simulation.drives import absolute_coordinate_map
+
+    if drive == "open-loop":
+        return OpenLoopDrive()
+    if drive == "pd":
+        kp, kd = table_i_gains(engine, table=TableIGains(kp_base=350.0 if gain is None else float(gain)))
+        try:
+            absolute_coordinate_map(engine, engine.neutral())
+            coords = "segment"
+        except ConfigError:
+            coords = "joint"
+        return PDDrive(kp, kd, coordinates=coords)
+    if drive == "ctc":
+        return ComputedTorqueDrive(1e3 if gain is None else float(gain))
+    raise ConfigError(f"--drive must be one of {', '.join(DRIVES)}; got {drive!r}")
+
+
+def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | None = None,
+                       knot_spacing_s: float | None = 0.05, consistency: str = "bspline", quiet: bool = False) -> dict:
+    """The ``biodyn track`` command; returns the run record written to ``OUT/results.json``.
+
+    Parameters
+    ----------
+    reference : path
+        A ``biodyn id`` output directory.
+    drive : {"open-loop", "pd", "ctc"}
+    dt : float [s]
+    out : path
+    gain : float, optional
+        c_p [1/s²] for ``ctc`` (c_d = 2√c_p); K_p of Table I for ``pd``.
+    knot_spacing_s : float or None
+        B-spline knot spacing (``None``: interpolating quintic spline).
+    consistency : {"bspline", "trapezoidal"}
+        See :func:`biodyn.simulation.tracking.run_tracking`.
+    """
+    from biodyn.simulation import fit_tracking_reference
+    from biodyn.simulation.tracking import run_tracking
+
+    if not (dt > 0):
+        raise ConfigError(f"--dt must be > 0 s; got {dt}")
+    idr = read_id_reference(reference)
+    eng = idr.engine
+    t0 = _time.perf_counter()
+    ref = fit_tracking_reference(eng, idr.time, idr.q, knot_spacing_s=knot_spacing_s)
+    drv = make_drive(eng, drive, gain=gain)
+    seg_names = set(getattr(eng, "body_names", ()))
+    lower = tuple(s for s in ("thigh_r", "shank_r", "hindfoot_r", "forefoot_r", "thigh_l", "shank_l", "hindfoot_l",
+                              "forefoot_l") if s in seg_names)
+    lumbar = "torso" if "torso" in seg_names else next(iter(getattr(eng, "body_names", ("torso",))))
+    run = run_tracking(eng, ref, drv, dt=dt, consistency=consistency, lumbar_frame=lumbar,
+                       lower_limb_segments=lower or tuple(seg_names))
+    wall = _time.perf_counter() - t0
+    e = run.errors
+    record = {
+        "drive": drive, "dt_s": float(dt), "gain": None if drive == "open-loop" else
+        float(getattr(drv, "cp", 350.0 if gain is None else gain)),
+        "reference": consistency, "reference_directory": str(Path(reference)), "model": idr.model,
+        "completed": bool(run.simulation.completed),
+        "diverged_at_fraction_of_cycle": run.diverged_at_fraction_of_cycle,
+        "diverged_where": run.simulation.diverged_coordinate,
+        "max_position_error_m": e.max_position_error_m, "max_orientation_error_rad": e.max_orientation_error_rad,
+        "max_reaction_force_error_N": e.max_reaction_force_error_N, "max_torque_error_Nm": e.max_torque_error_Nm,
+        "wall_time_s": float(wall), "integration_wall_time_s": float(run.simulation.wall_time_s),
+        "realtime_factor": float((run.simulation.time[-1] - run.simulation.time[0]) / run.simulation.wall_time_s)
+        if run.simulation.wall_time_s > 0 else None,
+        "newton": dict(run.diagnostics),
+        "note": "errors against the model's ID of the B-spline kinematics at the integration instants, without "
+                "ground contact (the 6 root actuators carry the reaction, as in Cuadrado et al.); the directory's "
+                "own torques include the measured ground reactions and are not used",
+    }
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "results.json", record)
+    sim = run.simulation
+    np.savez(out / "tracking.npz", time=sim.time, q=sim.q, v=sim.v, tau=sim.tau, q_ref=run.reference.q[:len(sim.time)],
+             tau_ref=run.reference.tau[:len(sim.time)], position_error=e.position_error,
+             orientation_error=e.orientation_error, segment_names=np.array(e.segment_names),
+             reaction_force_error=e.reaction_force_error, torque_error=e.torque_error,
+             lower_limb_joints=np.array(e.lower_limb_joints))
+    if not quiet:
+        state = "completed" if record["completed"] else (
+            f"stopped at {100 * record['diverged_at_fraction_of_cycle']:.1f} % ({record['diverged_where']})")
+        print(f"biodyn track: {drive} dt={dt:g} s on {idr.model}: {state}; max errors: position "
+              f"{e.max_position_error_m:.3g} m, angle {e.max_orientation_error_rad:.3g} rad, reaction force "
+              f"{e.max_reaction_force_error_N:.3g} N, lower-limb torque {e.max_torque_error_Nm:.3g} N·m -> {out}")
+    return record
