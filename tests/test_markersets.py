@@ -195,3 +195,38 @@ def test_calibration_input_errors(subject01):
         calibrate_markerset(ms, subject01, np.zeros((3, 3)), labels=["R.ASIS", "L.ASIS", "R.Foo"])
     with pytest.raises(ConfigError, match="refers to segments"):
         MarkerSet("x", (replace(ms.markers[0], segment="femur_r"),)).check_segments(SEGMENT_NAMES)
+
+
+def test_plug_in_gait_static_calibration_tracks_the_walk(shared_data):
+    """Vicon lower-body PiG (subject "flatFoot", 74 kg, 1.76 m): calibrate on the static file, then fit frames of
+    the walking file. Vicon's lab is z-up; the model is y-up: (x, y, z)_model = (x, z, −y)_Vicon."""
+    import warnings
+
+    import ezc3d
+
+    R_lab = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
+
+    def load(name):
+        c = ezc3d.c3d(str(shared_data / "c3d_gait_samples/btk_PiG" / name))
+        labels = list(c["parameters"]["POINT"]["LABELS"]["value"])
+        pts = c["data"]["points"][:3].transpose(2, 1, 0) / 1000.0  # mm -> m
+        pts[np.all(pts == 0, axis=2)] = np.nan  # ezc3d: occluded samples are zeros
+        return labels, pts @ R_lab.T
+
+    eng = build_18seg(height_m=1.76, mass_kg=74.0)
+    ms = load_markerset("plug_in_gait")
+    labels, static = load("PiG_Calibration3_FF.c3d")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = calibrate_markerset(ms, eng, static, labels=labels, ignore_unknown=True)
+    assert len(res.residuals_before_m) == 16 and res.rms_before_m < 0.06 and res.rms_after_m < 1e-9
+    labels, walk = load("PiG_Motion3_FF.c3d")
+    sub, cols = res.markerset.match(labels, ignore_unknown=True)
+    q, rms = res.q, []
+    for k in range(0, walk.shape[0], 30):
+        x = walk[k, cols]
+        ok = np.all(np.isfinite(x), axis=1)
+        f = fit_pose_to_markers(eng, sub.subset([n for n, o in zip(sub.names, ok) if o]), x[ok], q0=q)
+        q = f.q
+        rms.append(f.rms_m)
+    assert len(rms) >= 9 and max(rms) < 0.015, rms  # measured 0.7–1.0 cm
