@@ -120,6 +120,9 @@ class TrackingConfig:
     dt_s: float = _f(0.001, "integration step of the implicit trapezoidal rule", "s")
     pd_kp: float = _f(350.0, "PD proportional gain K_p (Cuadrado et al., Table I)", "N·m/rad")
     pd_kd: float = _f(1.0, "PD derivative gain K_d", "N·m·s/rad")
+    pd_coordinates: str = _f("joint", "what the PD gains act on: 'joint' = the model's joint angles, 'segment' = "
+                             "absolute segment orientations (Cuadrado's z); on the standing planar chain the Table I "
+                             "gains hold the joints, not the segments", choices=("joint", "segment"))
     ctc_gain: float = _f(1000.0, "computed-torque gain c_p (c_d = 2√c_p)", "1/s²")
     divergence_threshold_rad: float = _f(0.5, "tracking error at which a run is stopped and declared diverged",
                                          "rad")

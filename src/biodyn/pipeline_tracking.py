@@ -33,7 +33,7 @@ def make_drive(engine, /, *, drive: str, cfg: TrackingConfig):
         The simulation model (its segment masses scale the PD gains, Cuadrado et al. Table I form).
     drive : {"open_loop", "pd", "ctc"}, keyword-only
     cfg : TrackingConfig, keyword-only
-        ``pd_kp``, ``pd_kd`` (base gains in the form of Table I), ``ctc_gain`` (c_p; c_d = 2√c_p).
+        ``pd_kp``, ``pd_kd`` (base gains in the form of Table I), ``pd_coordinates``, ``ctc_gain`` (c_p; c_d = 2√c_p).
     """
     from biodyn.simulation import ComputedTorqueDrive, OpenLoopDrive, PDDrive, TableIGains, table_i_gains
 
@@ -41,7 +41,7 @@ def make_drive(engine, /, *, drive: str, cfg: TrackingConfig):
         return OpenLoopDrive()
     if drive == "pd":
         kp, kd = table_i_gains(engine, table=TableIGains(kp_base=cfg.pd_kp, kd_base=cfg.pd_kd))
-        return PDDrive(kp, kd)
+        return PDDrive(kp, kd, coordinates=cfg.pd_coordinates)
     if drive == "ctc":
         return ComputedTorqueDrive(cfg.ctc_gain)
     raise ConfigError(f"unknown drive {drive!r}; expected one of {', '.join(_DRIVE_NAMES)}")
