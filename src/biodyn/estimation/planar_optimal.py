@@ -303,14 +303,20 @@ def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, 
         dz, dy = _residual_sensitivity(model, theta, theta_dot, np.zeros_like(theta), fidx, chain, d1, d2)
         Sig = _chain_covariance(dz, dy, chain)
     var = np.diagonal(Sig, axis1=1, axis2=2).copy()
-    weights = 1.0 / var
+    with np.errstate(divide="ignore"):
+        weights = 1.0 / var                                    # inf for a zero uncertainty: caught below
 
     if weighting == "diagonal":
         sw = np.sqrt(weights)
-        A = sw[:, :, None] * U
-        b = sw * s
+        with np.errstate(invalid="ignore"):
+            A = sw[:, :, None] * U
+            b = sw * s
     else:
-        L = np.linalg.cholesky(Sig)
+        try:
+            L = np.linalg.cholesky(Sig)
+        except np.linalg.LinAlgError as exc:
+            raise RankDeficientError("the covariance of s is singular at some sample (a row without uncertainty); "
+                                     "use weighting='diagonal' or give every input a positive uncertainty") from exc
         A = np.linalg.solve(L, U)
         b = np.linalg.solve(L, s[..., None])[..., 0]
     if not (np.isfinite(A).all() and np.isfinite(b).all()):

@@ -11,6 +11,14 @@ from biodyn.models.markersets import (
     read_markerset_toml,
     write_markerset_toml,
 )
+from biodyn.models.planar import (
+    FootSegment,
+    PlanarChainModel,
+    build_pinocchio_planar_model,
+    compute_ankle_matrices,
+    compute_ankle_wrench,
+    compute_ground_reaction,
+)
 from biodyn.models.segments18 import (
     Geometry,
     ModelSpec,
@@ -22,6 +30,12 @@ from biodyn.models.segments18 import (
 )
 
 __all__ = [
+    "FootSegment",
+    "PlanarChainModel",
+    "build_pinocchio_planar_model",
+    "compute_ankle_matrices",
+    "compute_ankle_wrench",
+    "compute_ground_reaction",
     "Geometry",
     "ModelSpec",
     "Segment",

@@ -183,10 +183,14 @@ def compute_angles_from_markers(markers, /) -> np.ndarray:
     """Relative angles θ (N, 3) [rad] of Fig. 1 from marker pairs (absolute angles unwrapped in time).
 
     Segment k points from marker k to marker k+1; ``α_k = atan2(-Δx, Δy)`` (the direction ``(-sin α, cos α)``).
+    Angles are continuous in time; at the first sample each θ_j lies in [-π/2, 3π/2).
     """
     d = np.diff(np.asarray(markers, dtype=float), axis=1)        # (N, 3, 2)
     alpha = np.unwrap(np.arctan2(-d[..., 0], d[..., 1]), axis=0)
-    return np.diff(alpha, axis=1, prepend=0.0)
+    theta = np.diff(alpha, axis=1, prepend=0.0)
+    # branch: first sample in [-π/2, 3π/2) (a hanging or raised arm is near π, not -π), continuous in time
+    first = np.mod(theta[0] + np.pi / 2, 2 * np.pi) - np.pi / 2
+    return theta + (first - theta[0])
 
 
 def compute_angle_jacobian(markers, /) -> np.ndarray:
