@@ -87,7 +87,12 @@ class PinocchioEngine:
                 self._body_frame[fr.name] = fid
         self._body_names = tuple(self._body_frame)
         self._frame_ids = {fr.name: i for i, fr in enumerate(model.frames)}
-        self._zero_fext = [pin.Force.Zero() for _ in range(model.njoints)]
+        self._zero_fext = pin.StdVec_Force()
+        for _ in range(model.njoints):
+            self._zero_fext.append(pin.Force.Zero())
+        self._frame_info = {fr.name: (int(fr.parentJoint), fr.placement) for fr in model.frames}
+        self._body_joint = {b: int(model.frames[f].parentJoint) for b, f in self._body_frame.items()}
+        self._identity_placement = [bool(np.array_equal(X.rotation, np.eye(3))) for X in model.jointPlacements]
         self._pool = None
 
     # ------------------------------------------------------------------ description
@@ -133,7 +138,11 @@ class PinocchioEngine:
 
     def body_index(self, name: str, /) -> int:
         """Pinocchio joint index carrying body ``name``."""
-        return int(self._model.frames[self._frame_id(name, bodies_only=True)].parentJoint)
+        try:
+            return self._body_joint[name]
+        except KeyError:
+            self._frame_id(name, bodies_only=True)  # raises the ConfigError naming the body
+            raise
 
     def _frame_id(self, name: str, *, bodies_only: bool = False) -> int:
         table = self._body_frame if bodies_only else self._frame_ids
@@ -208,7 +217,7 @@ class PinocchioEngine:
         return pin.computeGeneralizedGravity(self._model, self._data, self._q(q)).copy()
 
     def external_forces(self, q: np.ndarray, external: Sequence[ExternalWrench], /, *,
-                        kinematics_done: bool = False) -> list:
+                        kinematics_done: bool = False) -> "pin.StdVec_Force":
         """Pinocchio ``fext`` (one ``pin.Force`` per joint, joint-local frames) for ``external`` at ``q``.
 
         Parameters
@@ -217,33 +226,39 @@ class PinocchioEngine:
         external : sequence of ExternalWrench
         kinematics_done : bool
             Set when ``forwardKinematics(q)`` was just run on :attr:`data` (skips it).
+
+        Notes
+        -----
+        All frame changes are Pinocchio SE3 actions (C++): ``(f, m)`` about ``p`` → about the ground origin by
+        ``SE3(I, p)``, then into the joint frame by ``oMiⱼ⁻¹``.
         """
         model, data = self._model, self._data
         if not kinematics_done:
             pin.forwardKinematics(model, data, self._q(q))
-        fext = [pin.Force.Zero() for _ in range(model.njoints)]
+        fext = pin.StdVec_Force(self._zero_fext)
         for w in external:
-            j, f0 = self._wrench_at_origin(w)
-            fext[j] += data.oMi[j].actInv(f0)
+            j = self.body_index(w.applied_to)
+            fext[j] = fext[j] + data.oMi[j].actInv(self._wrench_at_origin(w))
         return fext
 
     def _frame_placement_current(self, name: str) -> "pin.SE3":
         """Placement of frame ``name`` from the joint placements currently in :attr:`data`."""
-        fr = self._model.frames[self._frame_id(name)]
-        return self._data.oMi[fr.parentJoint] * fr.placement
+        try:
+            j, X = self._frame_info[name]
+        except KeyError:
+            self._frame_id(name)  # raises the ConfigError naming the frame
+            raise
+        return self._data.oMi[j] * X
 
-    def _wrench_at_origin(self, w: ExternalWrench) -> tuple[int, "pin.Force"]:
-        """(joint index, spatial force at the ground origin in ground axes) of ``w`` (kinematics in data)."""
-        j = self.body_index(w.applied_to)
-        f = np.asarray(w.force, dtype=float).reshape(3)
-        m = np.asarray(w.moment, dtype=float).reshape(3)
+    def _wrench_at_origin(self, w: ExternalWrench) -> "pin.Force":
+        """Spatial force of ``w`` at the ground origin in ground axes (joint placements in :attr:`data`)."""
+        F = pin.Force(np.asarray(w.force, dtype=float).reshape(3), np.asarray(w.moment, dtype=float).reshape(3))
         p = np.asarray(w.point, dtype=float).reshape(3)
         if w.expressed_in != "ground":
-            R = self._frame_placement_current(w.expressed_in).rotation
-            f, m = R @ f, R @ m
+            F = pin.SE3(self._frame_placement_current(w.expressed_in).rotation, np.zeros(3)).act(F)
         if w.point_expressed_in != "ground":
             p = self._frame_placement_current(w.point_expressed_in).act(p)
-        return j, pin.Force(f, m + np.cross(p, f))
+        return pin.SE3(np.eye(3), p).act(F)
 
     def inverse_dynamics(self, q, v, a, /, *, external: Sequence[ExternalWrench] = ()) -> np.ndarray:
         """tau = M(q) a + h(q, v) − Σ J_iᵀ f_ext,i (nv,) [N, N·m] (``pin.rnea``)."""
@@ -401,7 +416,7 @@ class PinocchioEngine:
             else:
                 t_q, quat = None, Q[:, i:i + 4]
             Rq = _quat_to_matrix(quat)
-            Rp = R[:, par] @ X.rotation  # parent ∘ joint placement
+            Rp = R[:, par] if self._identity_placement[j] else R[:, par] @ X.rotation  # parent ∘ placement
             R[:, j] = Rp @ Rq
             p[:, j] = p[:, par] + R[:, par] @ X.translation
             if t_q is not None:
@@ -460,12 +475,12 @@ class PinocchioEngine:
             if frame_p is not None:
                 Rf, pf = self._frame_batch(Rj, pj, frame_p)
                 P = pf + np.einsum("nij,nj->ni", Rf, P)
-            m_O = Mo + np.cross(P, F)  # moment about the ground origin
+            m_O = Mo + _cross(P, F)  # moment about the ground origin
             j = j_body
             while j > 0:
                 jm = model.joints[j]
                 iv = jm.idx_v
-                m_j = np.einsum("nji,nj->ni", Rj[:, j], m_O - np.cross(pj[:, j], F))  # local, about joint origin
+                m_j = np.einsum("nji,nj->ni", Rj[:, j], m_O - _cross(pj[:, j], F))  # local, about joint origin
                 if jm.nv == 6:
                     out[:, iv:iv + 3] += np.einsum("nji,nj->ni", Rj[:, j], F)
                     out[:, iv + 3:iv + 6] += m_j
@@ -567,12 +582,29 @@ class PinocchioEngine:
 
 def _quat_to_matrix(quat: np.ndarray) -> np.ndarray:
     """(N, 4) quaternions (x, y, z, w), normalised here, → (N, 3, 3) rotation matrices."""
-    x, y, z, w = (quat / np.linalg.norm(quat, axis=1, keepdims=True)).T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
-    ], axis=1)
+    q = quat * (1.0 / np.sqrt(np.einsum("ij,ij->i", quat, quat)))[:, None]
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    xx, yy, zz, xy, xz, yz, wx, wy, wz = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
+    R = np.empty((quat.shape[0], 3, 3))
+    R[:, 0, 0] = 1 - 2 * (yy + zz)
+    R[:, 0, 1] = 2 * (xy - wz)
+    R[:, 0, 2] = 2 * (xz + wy)
+    R[:, 1, 0] = 2 * (xy + wz)
+    R[:, 1, 1] = 1 - 2 * (xx + zz)
+    R[:, 1, 2] = 2 * (yz - wx)
+    R[:, 2, 0] = 2 * (xz - wy)
+    R[:, 2, 1] = 2 * (yz + wx)
+    R[:, 2, 2] = 1 - 2 * (xx + yy)
+    return R
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a × b for (..., 3) arrays (numpy's ``cross`` has a large fixed overhead)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def _skew(p: np.ndarray) -> np.ndarray:
