@@ -26,7 +26,7 @@ from biodyn import TimeSeries
 from biodyn.errors import BiodynError
 from biodyn.io import read_c3d, read_mot, read_trc, write_mot, write_trc
 
-FUZZ_EXAMPLES = {"c3d": 500, "trc": 500, "mot": 500}
+FUZZ_EXAMPLES = {"c3d": 1000, "trc": 1000, "mot": 1000}
 SLOW_EXAMPLES = {"c3d": 4000, "trc": 3000, "mot": 3000}
 _TOKENS = ["", "nan", "NaN", "1e309", "-1e309", "-", "x", "0", "-0", "1e-300", "\t", "  ", "endheader", "time",
            "inDegrees=no", "inDegrees=maybe", "nRows=2", "nColumns=1", "datarows 1", "version=3", "DataType=Vec3",
