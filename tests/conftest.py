@@ -24,3 +24,15 @@ def shared_data():
 @pytest.fixture
 def rng():
     return np.random.default_rng(20021)
+
+
+@pytest.fixture
+def random_planar_model():
+    """Factory ``make(rng, n)`` of a random feet + n-link planar chain (biodyn.models.planar)."""
+    from biodyn.models.planar import FootSegment, PlanarChainModel
+
+    def make(rng, n):
+        return PlanarChainModel(lengths=rng.uniform(0.2, 1.0, n), masses=rng.uniform(2, 40, n),
+                                com_distances=rng.uniform(0.05, 0.6, n), inertias=rng.uniform(0.05, 3.0, n),
+                                foot=FootSegment(height=0.07, ankle_x=0.12, com_x=0.05, mass=2.0), gravity=9.81)
+    return make

@@ -1,7 +1,7 @@
 """Planar chain model: Appendix A of Cahouët et al. (2002) for n = 3, Pinocchio for any n, eq. (1)."""
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from biodyn.errors import ShapeError
@@ -16,12 +16,6 @@ from biodyn.models.planar import (
     compute_plate_from_ankle_wrench,
     pair_indices,
 )
-
-
-def random_model(rng, n):
-    return PlanarChainModel(lengths=rng.uniform(0.2, 1.0, n), masses=rng.uniform(2, 40, n),
-                            com_distances=rng.uniform(0.05, 0.6, n), inertias=rng.uniform(0.05, 3.0, n),
-                            foot=FootSegment(height=0.07, ankle_x=0.12, com_x=0.05, mass=2.0), gravity=9.81)
 
 
 def appendix_a(model, th):
@@ -55,8 +49,8 @@ def appendix_a(model, th):
     return p, r, t, np.array([0.0, (m1 + m2 + m3) * g, fg])
 
 
-def test_appendix_a_every_entry(rng):
-    model = random_model(rng, 3)
+def test_appendix_a_every_entry(rng, random_planar_model):
+    model = random_planar_model(rng, 3)
     th = rng.uniform(-np.pi, np.pi, (20, 3))
     P, R, T, gamma = compute_ankle_matrices(model, th)
     for k in range(th.shape[0]):
@@ -68,11 +62,11 @@ def test_appendix_a_every_entry(rng):
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 6])
-def test_ankle_wrench_equals_pinocchio(rng, n):
+def test_ankle_wrench_equals_pinocchio(rng, n, random_planar_model):
     """φ_1 of eq. (2) = the wrench pin.rnea transmits through the ankle joint (force in lab axes, moment = τ_1)."""
     import pinocchio as pin
 
-    model = random_model(rng, n)
+    model = random_planar_model(rng, n)
     pm = build_pinocchio_planar_model(model)
     data = pm.createData()
     q, v, a = (rng.normal(size=(8, n)) * s for s in (1.5, 2.0, 10.0))
@@ -89,12 +83,12 @@ def test_ankle_wrench_equals_pinocchio(rng, n):
         np.testing.assert_allclose(phi[k, :2], f_com, rtol=0, atol=1e-10)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(n=st.integers(1, 5), seed=st.integers(0, 2**31 - 1))
-def test_quadratic_split_matches_definition(n, seed):
+def test_quadratic_split_matches_definition(random_planar_model, n, seed):
     """R θ̇² + T θ̇θ̇ reproduces the velocity terms for any n (φ_1(θ, θ̇, 0) - γ)."""
     rng = np.random.default_rng(seed)
-    model = random_model(rng, n)
+    model = random_planar_model(rng, n)
     th, td = rng.normal(size=(3, n)), rng.normal(size=(3, n))
     P, R, T, gamma = compute_ankle_matrices(model, th)
     j, k = pair_indices(n)
@@ -107,8 +101,8 @@ def test_quadratic_split_matches_definition(n, seed):
     np.testing.assert_allclose(lin, np.einsum("tij,tj->ti", P, tdd), rtol=1e-12, atol=1e-9)
 
 
-def test_equation_1_foot_offset_and_inverse(rng):
-    model = random_model(rng, 3)
+def test_equation_1_foot_offset_and_inverse(rng, random_planar_model):
+    model = random_planar_model(rng, 3)
     plate = rng.normal(size=(6, 3)) * [30, 700, 50]
     lam = compute_foot_offset(model, plate)
     f, g = model.foot, model.gravity
@@ -119,9 +113,9 @@ def test_equation_1_foot_offset_and_inverse(rng):
     np.testing.assert_allclose(compute_plate_from_ankle_wrench(model, phi1), plate, atol=1e-10)
 
 
-def test_static_equilibrium_of_the_feet_by_moments(rng):
+def test_static_equilibrium_of_the_feet_by_moments(rng, random_planar_model):
     """Eq. (1) equals statics of the feet written with explicit points: ground wrench at O, weight at G_0."""
-    model = random_model(rng, 2)
+    model = random_planar_model(rng, 2)
     f = model.foot
     plate = np.array([12.0, 650.0, 4.0])
     O1 = np.array([f.ankle_x, f.height])
@@ -135,8 +129,8 @@ def test_static_equilibrium_of_the_feet_by_moments(rng):
     np.testing.assert_allclose(phi1, [plate[0], plate[1] + w[1], moment_about_O1], atol=1e-12)
 
 
-def test_shape_errors():
-    model = random_model(np.random.default_rng(1), 3)
+def test_shape_errors(random_planar_model):
+    model = random_planar_model(np.random.default_rng(1), 3)
     with pytest.raises(ShapeError, match=r"\(N, n\) with n = 3"):
         compute_ankle_matrices(model, np.zeros((4, 2)))
     with pytest.raises(ShapeError):
