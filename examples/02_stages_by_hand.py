@@ -11,8 +11,8 @@ import warnings
 from pathlib import Path
 
 from biodyn.config import PipelineConfig, load_config, write_config
+from biodyn.metrics import compute_relative_rms_error
 from biodyn.pipeline import PLATE_ROWS, get_backend, prepare_trial, read_trial
-from biodyn.report.pipeline_report import relative_rms_pct
 from biodyn.synthetic import write_synthetic_trial
 
 
@@ -33,7 +33,8 @@ def main(argv=None):
     q, _ = backend.inverse_kinematics(trial)
     for method in ("top_down", "optimal"):
         r = backend.inverse_dynamics(trial, q, method=method)
-        errs = {row: relative_rms_pct(r.ground_reaction[:, j], trial.plate[:, j]) for j, row in enumerate(PLATE_ROWS)}
+        errs = {row: float(compute_relative_rms_error(r.ground_reaction[:, j], trial.plate[:, j]))
+                for j, row in enumerate(PLATE_ROWS)}
         print(f"{method}: ground-reaction relative RMS error [%]: "
               + ", ".join(f"{k} {v:.4f}" for k, v in errs.items()))
 

@@ -64,6 +64,18 @@ def _trial_name(trial: str, index: int, used: set) -> str:
 def trial_files(markers: str, /) -> dict:
     """The files of one batch trial: the marker file and the force/truth files found beside it.
 
+    Parameters
+    ----------
+    markers : str
+        The trial's marker file (.trc or .c3d).
+
+    Returns
+    -------
+    dict
+        ``{"markers", "forces", "truth"}`` for :meth:`PipelineConfig.replace` (``""`` when absent).
+
+    Notes
+    -----
     For ``DIR/<stem>.trc`` the forces are ``DIR/<stem>.mot`` or ``DIR/<stem>_grf.mot`` (first found), the truth (synthetic
     trials) ``DIR/<stem>_truth.mot``; a ``.c3d`` carries its own plates. The set-up's ``trial.markers``, ``forces``
     and ``truth`` are replaced by these; every other key of the set-up applies to all trials.

@@ -284,6 +284,15 @@ def _check_consistency(cfg: PipelineConfig, source: str) -> None:
 def load_config(path, /) -> PipelineConfig:
     """Read a set-up TOML file (relative paths inside resolve against its directory).
 
+    Parameters
+    ----------
+    path : str or Path
+        The set-up file.
+
+    Returns
+    -------
+    PipelineConfig
+
     Raises
     ------
     ConfigError
@@ -342,7 +351,17 @@ def _toml_value(v: Any) -> str:
 def format_config(cfg: PipelineConfig | None = None, /, *, comments: bool = True) -> str:
     """The set-up as TOML text; with ``comments`` every key is preceded by its description, unit and default.
 
-    ``parse_config(tomllib.loads(format_config(cfg)))`` equals ``cfg`` (apart from ``base_dir``).
+    Parameters
+    ----------
+    cfg : PipelineConfig, optional
+        The set-up; default: the defaults (the template of ``biodyn print-config``).
+    comments : bool, keyword-only
+        Write the self-documenting comments.
+
+    Returns
+    -------
+    str
+        ``parse_config(tomllib.loads(format_config(cfg)))`` equals ``cfg`` (apart from ``base_dir``).
     """
     cfg = PipelineConfig() if cfg is None else cfg
     default = PipelineConfig()
@@ -369,7 +388,15 @@ def format_config(cfg: PipelineConfig | None = None, /, *, comments: bool = True
 
 
 def write_config(cfg: PipelineConfig, path, /, *, comments: bool = True) -> Path:
-    """Write the set-up to a TOML file and return its path."""
+    """Write the set-up to a TOML file and return its path.
+
+    Parameters
+    ----------
+    cfg : PipelineConfig
+    path : str or Path
+    comments : bool, keyword-only
+        Write the self-documenting comments (:func:`format_config`).
+    """
     p = Path(path)
     p.write_text(format_config(cfg, comments=comments), encoding="utf-8")
     return p

@@ -25,7 +25,7 @@ def write_demo_setup(out, /, *, duration_s: float = 3.0, seed: int = 20021, **ch
         Trial length [s].
     seed : int, keyword-only
         Seed of the simulated measurement errors.
-    **changes
+    **changes : dict
         Set-up sections to change, e.g. ``tracking={"enabled": False}`` (see :meth:`PipelineConfig.replace`).
     """
     from biodyn.synthetic import write_synthetic_trial
@@ -44,6 +44,13 @@ def write_demo_setup(out, /, *, duration_s: float = 3.0, seed: int = 20021, **ch
 
 def run_demo(*, out, quiet: bool = False):
     """Generate the synthetic trial, write ``out/setup.toml`` and run the pipeline on it.
+
+    Parameters
+    ----------
+    out : str or Path, keyword-only
+        Output directory: ``trial/``, ``setup.toml``, ``results.json``, ``report.html``.
+    quiet : bool, keyword-only
+        No progress output.
 
     Returns
     -------

@@ -30,7 +30,7 @@ from typing import Any, Protocol, Sequence
 import numpy as np
 
 from biodyn._version import __version__
-from biodyn.config import PipelineConfig, config_to_dict
+from biodyn.config import PipelineConfig
 from biodyn.errors import (BiodynError, ConfigError, DataGapError, InputFileError, MissingChannelError,
                            ResampledWarning, SimulationDivergedError, TimeAxisError, UnitsWarning,
                            UnknownMarkerError)
@@ -39,7 +39,9 @@ from biodyn.timeseries import TimeSeries
 
 __all__ = [
     "PLATE_ROWS",
+    "RawTrial",
     "PreparedTrial",
+    "PipelineState",
     "MethodResult",
     "TrackingRun",
     "PipelineResult",
@@ -166,6 +168,44 @@ class TrackingRun(Result):
     diverged_at_s: float | None = None
 
 
+@dataclass(frozen=True)
+class PipelineState:
+    """Everything the stages produced for one trial — what :func:`write_outputs` turns into files.
+
+    Attributes
+    ----------
+    cfg : PipelineConfig
+    backend : ModelBackend
+    raw : RawTrial
+    prepared : PreparedTrial
+    q : (N, n) ndarray
+        Inverse-kinematics coordinates [rad].
+    ik_diagnostics : dict
+    methods : dict
+        Method name -> :class:`MethodResult`.
+    sigma : dict
+        Method name -> (N, nj) Monte-Carlo standard uncertainty of the moments [N·m].
+    runs : dict
+        Drive name -> :class:`TrackingRun`.
+    notes : list of str
+        Warnings and what the preparation changed.
+    tracking_reference : str
+        What the tracking runs were driven by.
+    """
+
+    cfg: PipelineConfig
+    backend: Any
+    raw: RawTrial
+    prepared: PreparedTrial
+    q: np.ndarray
+    ik_diagnostics: dict
+    methods: dict
+    sigma: dict
+    runs: dict
+    notes: list
+    tracking_reference: str = ""
+
+
 class ModelBackend(Protocol):
     """What the pipeline needs from a model (one implementation per ``model.kind``)."""
 
@@ -259,6 +299,15 @@ def _plate_rows_from_force_plates(plates: Sequence, /, *, source: str, z_up: boo
 
 def read_trial(cfg: PipelineConfig, /) -> RawTrial:
     """Stage 1: read the marker and force files named in ``cfg.trial`` (SI, lab frame).
+
+    Parameters
+    ----------
+    cfg : PipelineConfig
+        ``trial.markers`` (.trc/.c3d), ``trial.forces`` (.mot/.sto/.c3d), ``trial.truth`` (optional .mot).
+
+    Returns
+    -------
+    RawTrial
 
     Units: ``trial.length_unit`` / ``trial.angle_unit`` are passed to the readers as explicit units
     (``"auto"`` lets them use the file's declaration or guess, with a warning saying how to silence it).
@@ -461,6 +510,17 @@ def align_angles(q, reference, /) -> np.ndarray:
     """``q`` moved by whole turns (2π k per column) to lie closest to ``reference`` on average [rad].
 
     Joint angles from markers are defined modulo 2π; comparing them with another source needs the same branch.
+
+    Parameters
+    ----------
+    q : (N, n) ndarray
+        Angles to move [rad].
+    reference : (N, n) ndarray
+        Angles to match [rad].
+
+    Returns
+    -------
+    (N, n) ndarray
     """
     q, reference = np.asarray(q, dtype=float), np.asarray(reference, dtype=float)
     k = np.round(np.mean(reference - q, axis=0) / (2 * np.pi))
@@ -503,6 +563,18 @@ def compute_uncertainty_bands(raw: RawTrial, cfg: PipelineConfig, backend: Model
     independent error uniform on ``[-E/2, E/2]`` (E = the set-up's resolutions; standard uncertainty E/(2√3), the
     ISO-GUM model of Cahouët et al. 2002, eq. 7) and re-runs preparation (filters), IK and inverse dynamics.
     The band is the sample standard deviation over the draws, per frame and joint.
+
+    Parameters
+    ----------
+    raw : RawTrial
+        The measured trial (before filtering).
+    cfg : PipelineConfig
+        Resolutions, filters and ``inverse_dynamics.band_draws`` / ``seed``.
+    backend : ModelBackend
+    methods : sequence of str, keyword-only
+        Methods to propagate through.
+    quiet : bool, keyword-only
+        No progress bar.
 
     Returns
     -------
@@ -635,8 +707,9 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
                     runs[d] = TrackingRun(success=False, message=f"{type(exc).__name__}: {exc}", drive=d)
         _record(notes, caught)
         _check_divergence(runs, cfg, source=raw.source)
-    return write_outputs(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs, out=out, notes=notes,
-                         tracking_reference=reference, quiet=quiet)
+    state = PipelineState(cfg=cfg, backend=backend, raw=raw, prepared=prepared, q=q, ik_diagnostics=ik_diag,
+                          methods=methods, sigma=sigma, runs=runs, notes=notes, tracking_reference=reference)
+    return write_outputs(state, out=out, quiet=quiet)
 
 
 def _check_divergence(runs: dict, cfg: PipelineConfig, /, *, source: str) -> None:
@@ -657,24 +730,36 @@ def _check_divergence(runs: dict, cfg: PipelineConfig, /, *, source: str) -> Non
             "to report divergence without failing")
 
 
-def write_outputs(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs, /, *, out: Path, notes: list,
-                  tracking_reference: str | None, quiet: bool = True) -> PipelineResult:
-    """Stage 5: ``results.json`` (always) and ``report.html`` (when ``report.enabled``)."""
+def write_outputs(state: PipelineState, /, *, out: Path, quiet: bool = True) -> PipelineResult:
+    """Stage 5: ``results.json`` (always) and ``report.html`` (when ``report.enabled``).
+
+    Parameters
+    ----------
+    state : PipelineState
+        What the stages produced.
+    out : Path, keyword-only
+        Output directory (created).
+    quiet : bool, keyword-only
+        No progress output.
+
+    Returns
+    -------
+    PipelineResult
+        ``success`` is False when a method did not run (its entry in results.json says why).
+    """
     from biodyn.progress import status
     from biodyn.report.pipeline_report import build_results, write_pipeline_report
 
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    results, summary = build_results(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs, notes=notes,
-                                     tracking_reference=tracking_reference, version=__version__,
-                                     config=config_to_dict(cfg))
+    results, summary = build_results(state, version=__version__)
     results_path = out / "results.json"
     write_json(results_path, results)
     report_path = None
-    if cfg.report.enabled:
-        report_path = write_pipeline_report(out / "report.html", cfg, backend, raw, prepared, q, methods, sigma, runs,
-                                            results=results)
+    if state.cfg.report.enabled:
+        report_path = write_pipeline_report(out / "report.html", state, results=results)
     status(f"wrote {results_path}" + (f" and {report_path}" if report_path else ""), quiet=quiet)
-    failed = [m for m, r in methods.items() if not r.success]
+    failed = [m for m, r in state.methods.items() if not r.success]
     msg = "all stages ran" if not failed else f"method(s) {', '.join(failed)} did not run (see results.json)"
     return PipelineResult(success=not failed, message=msg, results=results, summary=summary,
                           results_path=results_path, report_path=report_path)

@@ -50,6 +50,17 @@ def make_drive(engine, /, *, drive: str, cfg: TrackingConfig):
 def run_tracking(engine, time, q, /, *, drive: str, cfg: TrackingConfig) -> TrackingRun:
     """Track ``q`` (N, nq) sampled at ``time`` (N,) [s] on ``engine`` with one drive.
 
+    Parameters
+    ----------
+    engine : Engine
+        The simulation model.
+    time : (N,) ndarray [s]
+    q : (N, nq) ndarray
+        Coordinates to track.
+    drive : {"open_loop", "pd", "ctc"}, keyword-only
+    cfg : TrackingConfig, keyword-only
+        Step, gains, divergence threshold.
+
     Returns
     -------
     TrackingRun
@@ -69,7 +80,22 @@ def run_tracking(engine, time, q, /, *, drive: str, cfg: TrackingConfig) -> Trac
 
 
 def track_planar(model, trial: PreparedTrial, q: np.ndarray, /, *, drive: str, cfg: TrackingConfig) -> TrackingRun:
-    """Tracking on the planar chain (:func:`biodyn.models.planar.build_pinocchio_planar_model`, ankle fixed)."""
+    """Tracking on the planar chain (:func:`biodyn.models.planar.build_pinocchio_planar_model`, ankle fixed).
+
+    Parameters
+    ----------
+    model : PlanarChainModel
+    trial : PreparedTrial
+        Supplies the time axis.
+    q : (N, n) ndarray
+        Joint angles to track [rad].
+    drive : {"open_loop", "pd", "ctc"}, keyword-only
+    cfg : TrackingConfig, keyword-only
+
+    Returns
+    -------
+    TrackingRun
+    """
     from biodyn.dynamics.pinocchio_engine import PinocchioEngine
     from biodyn.models.planar import build_pinocchio_planar_model
 

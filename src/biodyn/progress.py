@@ -54,7 +54,14 @@ def progress_bar(iterable: Iterable[T], /, *, description: str, quiet: bool = Fa
 
 
 def status(message: str, /, *, quiet: bool = False) -> None:
-    """Print one line of progress (a finished stage) to stderr unless ``quiet``."""
+    """Print one line of progress (a finished stage) to stderr unless ``quiet``.
+
+    Parameters
+    ----------
+    message : str
+    quiet : bool, keyword-only
+        Print nothing.
+    """
     if quiet:
         return
     from rich.console import Console

@@ -133,6 +133,15 @@ def simulate_arm_swing_trial(*, height_m: float = 1.82, mass_kg: float = 70.0, d
 def write_synthetic_trial(directory, /, *, name: str = "arm_swing", **options) -> dict:
     """Simulate (:func:`simulate_arm_swing_trial` with ``options``) and write the trial files.
 
+    Parameters
+    ----------
+    directory : str or Path
+        Where to write (created).
+    name : str, keyword-only
+        Stem of the file names.
+    **options : dict
+        Keyword arguments of :func:`simulate_arm_swing_trial`.
+
     Returns
     -------
     dict

@@ -94,7 +94,20 @@ def measure_batch_speedup(*, n_trials: int = 8, duration_s: float = 8.0, workdir
 
 
 def run(*, json_path, quiet: bool = False) -> dict:
-    """Entry point of ``biodyn bench batch``: measure, print and write the ratios to ``json_path``."""
+    """Entry point of ``biodyn bench batch``: measure, print and write the ratios to ``json_path``.
+
+    Parameters
+    ----------
+    json_path : str or Path, keyword-only
+        Where to write the figures (JSON).
+    quiet : bool, keyword-only
+        Do not print the summary line.
+
+    Returns
+    -------
+    dict
+        What :func:`measure_batch_speedup` measured.
+    """
     from biodyn.results import write_json
 
     res = measure_batch_speedup()

@@ -45,7 +45,14 @@ OPENSIM_RESIDUAL_THRESHOLDS = (
 
 
 def grade_value(value: float, /, *, threshold: Threshold) -> str:
-    """``"pass"``, ``"marginal"`` or ``"fail"`` for one statistic (NaN → ``"n/a"``)."""
+    """``"pass"``, ``"marginal"`` or ``"fail"`` for one statistic (NaN → ``"n/a"``).
+
+    Parameters
+    ----------
+    value : float
+        Peak or RMS residual [N or N·m].
+    threshold : Threshold, keyword-only
+    """
     if not np.isfinite(value):
         return "n/a"
     if value <= threshold.good:

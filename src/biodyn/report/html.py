@@ -12,7 +12,14 @@ __all__ = ["Section", "figure_to_data_uri", "table_html", "write_report"]
 
 
 def figure_to_data_uri(fig, /, *, dpi: int = 110) -> str:
-    """Render a matplotlib figure to a ``data:image/png;base64,...`` URI (and close it)."""
+    """Render a matplotlib figure to a ``data:image/png;base64,...`` URI (and close it).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    dpi : int, keyword-only
+        Resolution of the PNG.
+    """
     import matplotlib.pyplot as plt
 
     buf = io.BytesIO()
@@ -22,7 +29,17 @@ def figure_to_data_uri(fig, /, *, dpi: int = 110) -> str:
 
 
 def table_html(rows: Sequence[Sequence], /, *, header: Sequence[str] | None = None, fmt: str = "{:.4g}") -> str:
-    """An HTML table; floats formatted with ``fmt``; cells escaped."""
+    """An HTML table; floats formatted with ``fmt``; cells escaped.
+
+    Parameters
+    ----------
+    rows : sequence of sequence
+        Cells, row by row.
+    header : sequence of str, keyword-only
+        Column headings.
+    fmt : str, keyword-only
+        Format of float cells.
+    """
 
     def cell(x):
         if isinstance(x, float):
@@ -73,6 +90,15 @@ def write_report(path, /, *, title: str, sections: Sequence[Section], intro_html
 
     The page carries a small inline script that, on load, marks ``<body data-figures="ok">`` when every figure
     decoded (``"failed"`` otherwise) — a browser-level check that the report renders.
+
+    Parameters
+    ----------
+    path : str or Path
+        The HTML file (parents created).
+    title : str, keyword-only
+    sections : sequence of Section, keyword-only
+    intro_html : str, keyword-only
+        HTML placed under the title.
     """
     parts = [
         "<!DOCTYPE html>",

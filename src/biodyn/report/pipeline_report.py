@@ -12,25 +12,18 @@ import numpy as np
 
 from biodyn.report.checklist import grade_residuals
 
-__all__ = ["build_results", "write_pipeline_report", "relative_rms_pct"]
+__all__ = ["build_results", "write_pipeline_report"]
 
 _GRADE_ORDER = {"n/a": -1, "pass": 0, "marginal": 1, "fail": 2}
 
 
-def relative_rms_pct(s1, s2, /) -> float:
-    """Relative RMS error of eq. (10′) of Cahouët et al. (2002) [%]: RMS(s1 − s2) over the mean peak-to-peak.
+def _relative_rms(a, b):
+    """Eq. (10′) of Cahouët et al. (2002) (:func:`biodyn.metrics.compute_relative_rms_error`) on the finite samples."""
+    from biodyn.metrics import compute_relative_rms_error
 
-    References
-    ----------
-    Cahouët, V., Martin, L., Amarantini, D. (2002). J. Biomech. 35, 1507–1513. doi:10.1016/S0021-9290(02)00176-8
-    """
-    s1, s2 = np.asarray(s1, dtype=float), np.asarray(s2, dtype=float)
-    m = np.isfinite(s1) & np.isfinite(s2)
-    if not m.any():
-        return float("nan")
-    a, b = s1[m], s2[m]
-    ptp = 0.5 * (np.ptp(a) + np.ptp(b))
-    return float(np.sqrt(np.mean((a - b) ** 2)) / ptp * 100.0) if ptp > 0 else float("nan")
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    m = np.isfinite(a) & np.isfinite(b)
+    return float(compute_relative_rms_error(a[m], b[m])) if m.any() else float("nan")
 
 
 def _rms(x, axis=0):
@@ -52,7 +45,7 @@ def _method_entry(name, r, backend, prepared, sigma, truth):
     e["residuals"] = rows
     e["worst_residual_grade"] = max((x["grade"] for x in rows), key=_GRADE_ORDER.get, default="n/a")
     if r.ground_reaction is not None and np.isfinite(r.ground_reaction).any():
-        e["grf_rel_rms_pct"] = {row: relative_rms_pct(r.ground_reaction[:, j], prepared.plate[:, j])
+        e["grf_rel_rms_pct"] = {row: _relative_rms(r.ground_reaction[:, j], prepared.plate[:, j])
                                 for j, row in enumerate(("fx", "fy", "mz")) if row in prepared.available_rows}
     if name in sigma:
         e["mean_sigma_Nm"] = _per(joints, np.mean(sigma[name], axis=0))
@@ -72,9 +65,15 @@ def _tracking_entry(run, names):
             "diagnostics": run.diagnostics}
 
 
-def build_results(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs, /, *, notes, tracking_reference,
-                  version, config) -> tuple[dict, dict]:
+def build_results(state, /, *, version: str) -> tuple[dict, dict]:
     """The results.json document and the one-row batch summary.
+
+    Parameters
+    ----------
+    state : biodyn.pipeline.PipelineState
+        What the stages produced.
+    version : str, keyword-only
+        biodyn version written into the document.
 
     Returns
     -------
@@ -84,21 +83,25 @@ def build_results(cfg, backend, raw, prepared, q, ik_diag, methods, sigma, runs,
         ``residual_method`` (optimal when it ran), ``max_residual_force_N`` and ``max_residual_moment_Nm`` (peaks of
         that method), ``tracking_completed``.
     """
+    from biodyn.config import config_to_dict
+
+    cfg, backend, raw, prepared, q = state.cfg, state.backend, state.raw, state.prepared, state.q
+    methods, sigma, runs = state.methods, state.sigma, state.runs
     t = prepared.time
     coords = backend.coordinate_names
     ik_deg = np.degrees(q)
     results = {
         "biodyn_version": version,
-        "config": {k: v for k, v in config.items()},
+        "config": config_to_dict(cfg),
         "trial": {"source": raw.source or "synthetic", "n_frames": int(t.size), "rate_hz": prepared.fs_hz,
                   "duration_s": float(t[-1] - t[0]), "plate_rows_available": list(prepared.available_rows),
                   "plate_rows_missing": dict(prepared.missing_rows), "truth_available": bool(prepared.truth)},
-        "notes": list(notes),
-        "inverse_kinematics": {"coordinates": list(coords), "unit": "rad", "diagnostics": ik_diag,
+        "notes": list(state.notes),
+        "inverse_kinematics": {"coordinates": list(coords), "unit": "rad", "diagnostics": state.ik_diagnostics,
                                "range_deg": {c: [float(ik_deg[:, j].min()), float(ik_deg[:, j].max())]
                                              for j, c in enumerate(coords)}},
         "inverse_dynamics": {m: _method_entry(m, r, backend, prepared, sigma, prepared.truth) for m, r in methods.items()},
-        "tracking": {"reference": tracking_reference,
+        "tracking": {"reference": state.tracking_reference,
                      "drives": {d: _tracking_entry(run, coords) for d, run in runs.items()}},
         "series": {"time_s": t, "q_rad": q,
                    "moments_Nm": {m: r.moments for m, r in methods.items() if r.success},
@@ -157,15 +160,30 @@ def _dict_table(rows: dict, cols, /, *, first: str) -> str:
     return table_html([[k] + [_fmt(v.get(c)) for c in cols] for k, v in rows.items()], header=[first, *cols])
 
 
-def write_pipeline_report(path, cfg, backend, raw, prepared, q, methods, sigma, runs, /, *, results) -> Path:
+def write_pipeline_report(path, state, /, *, results: dict) -> Path:
     """The self-contained HTML report of one pipeline run (figures embedded as PNG data URIs).
 
     Sections: trial and notes; kinematics; ground reactions measured vs predicted; joint moments by the methods
     with ±2σ bands; residuals graded against OpenSim's checklist; tracking errors per drive.
+
+    Parameters
+    ----------
+    path : str or Path
+        The HTML file to write.
+    state : biodyn.pipeline.PipelineState
+        What the stages produced.
+    results : dict, keyword-only
+        The results.json document of the same run (:func:`build_results`), for the tables.
+
+    Returns
+    -------
+    Path
     """
     from biodyn.report import figures
     from biodyn.report.html import Section, table_html, write_report
 
+    cfg, backend, prepared, q = state.cfg, state.backend, state.prepared, state.q
+    methods, sigma, runs = state.methods, state.sigma, state.runs
     t = prepared.time
     coords, joints = backend.coordinate_names, backend.joint_names
     truth = dict(prepared.truth)
