@@ -45,7 +45,13 @@ __all__ = [
     "LoadedModel",
     "IdRun",
     "load_model",
+    "select_stillest_window",
     "read_ground_reactions",
+    "lab_to_model_rotation",
+    "detect_lab_up",
+    "orient_reactions_upward",
+    "rotate_markers",
+    "rotate_wrenches",
     "resample_wrenches",
     "wrenches_to_plates",
     "run_inverse_dynamics",
@@ -73,7 +79,8 @@ class LoadedModel:
 
 
 def load_model(model: str, /, *, engine: str = "pinocchio", height_m: float | None = None,
-               mass_kg: float | None = None, static=None, markerset: str = "opensim_gait") -> LoadedModel:
+               mass_kg: float | None = None, static=None, markerset: str = "opensim_gait",
+               lab_rotation=None) -> LoadedModel:
     """The engine for ``model``: an ``.osim`` path (OpenSim engine) or ``"18seg"`` (Pinocchio).
 
     Parameters
@@ -87,6 +94,8 @@ def load_model(model: str, /, *, engine: str = "pinocchio", height_m: float | No
         Static trial (TRC/C3D) to calibrate the marker set on the built-in model.
     markerset : str, keyword-only
         Built-in marker set name or TOML path (``opensim_gait``, ``plug_in_gait``).
+    lab_rotation : (3, 3) array_like, keyword-only
+        Lab → model axes (:func:`lab_to_model_rotation`) applied to the static trial.
     """
     if str(model).endswith(".osim"):
         if engine != "opensim":
@@ -116,6 +125,9 @@ def load_model(model: str, /, *, engine: str = "pinocchio", height_m: float | No
         from biodyn.models.calibration import calibrate_markerset
 
         st = _read_markers(static) if not isinstance(static, TimeSeries) else static
+        if lab_rotation is not None:
+            st = rotate_markers(st, lab_rotation)
+        st = select_stillest_window(st)
         cal = calibrate_markerset(ms, eng, st, ignore_unknown=True)
         ms = cal.markerset
         info.update(static=str(static), calibration_rms_before_m=cal.rms_before_m,
@@ -125,21 +137,125 @@ def load_model(model: str, /, *, engine: str = "pinocchio", height_m: float | No
     return LoadedModel(eng, "18seg", "18seg", markerset=ms, info=info)
 
 
+def select_stillest_window(markers: TimeSeries, /, *, duration_s: float = 0.5) -> TimeSeries:
+    """The ``duration_s`` window of a static/calibration trial in which the markers move least.
+
+    Speed = median over the visible markers of the frame-to-frame displacement; the window with the smallest mean
+    speed (frames with fewer than half the markers visible excluded) is returned. Functional-calibration trials
+    (hip circles, ...) then still give a standing pose.
+    """
+    X = markers.values
+    n = X.shape[0]
+    w = max(1, min(n, int(round(duration_s * markers.rate_hz)) if n > 1 else 1))
+    if n <= w:
+        return markers
+    vis = np.isfinite(X).all(axis=2)
+    step = np.linalg.norm(np.diff(X, axis=0), axis=2)
+    with np.errstate(all="ignore"):
+        speed = np.nanmedian(np.where(vis[1:] & vis[:-1], step, np.nan), axis=1)
+    enough = vis.sum(axis=1) >= 0.5 * vis.sum(axis=1).max()
+    speed = np.where(np.isfinite(speed) & enough[1:], speed, np.inf)
+    score = np.convolve(speed, np.ones(w - 1 if w > 1 else 1), mode="valid")
+    i0 = int(np.argmin(score))
+    return TimeSeries(markers.time[i0:i0 + w], X[i0:i0 + w], labels=markers.labels, unit=markers.unit,
+                      frame=markers.frame, meta=markers.meta)
+
+
 def _read_markers(path) -> TimeSeries:
+    """Markers [m] from a .trc or .c3d; points stored exactly at (0, 0, 0) (the C3D convention for an invalid
+    sample in many exporters) are set to NaN."""
     p = Path(path)
     if p.suffix.lower() == ".trc":
         from biodyn.io import read_trc
 
-        return read_trc(p)
-    if p.suffix.lower() == ".c3d":
-        return _read_c3d(p).markers
-    raise InputFileError(p, "markers must be a .trc or .c3d file")
+        mk = read_trc(p)
+    elif p.suffix.lower() == ".c3d":
+        mk = _read_c3d(p).markers
+    else:
+        raise InputFileError(p, "markers must be a .trc or .c3d file")
+    X = mk.values
+    zero = np.all(X == 0.0, axis=2)
+    if zero.any():
+        X = np.where(zero[..., None], np.nan, X)
+        mk = mk.with_values(X)
+    return mk
 
 
 def _read_c3d(path):
     from biodyn.io import c3d as _c3d  # provided by biodyn.io (ezc3d)
 
     return _c3d.read_c3d(path)
+
+
+def lab_to_model_rotation(lab_up, /, *, model_up=(0.0, 1.0, 0.0)) -> np.ndarray:
+    """Rotation (3, 3) taking lab vectors to model axes so that the lab's vertical ``lab_up`` becomes ``model_up``.
+
+    ``lab_up`` is a (3,) vector or an axis name (``"x"``, ``"y"``, ``"z"``, ``"-z"`` ...). The smallest rotation is
+    used (Rodrigues); lab z-up to model y-up is the rotation of −90° about x (x stays x, y becomes −z).
+    """
+    if isinstance(lab_up, str):
+        sign = -1.0 if lab_up.startswith("-") else 1.0
+        axis = lab_up.lstrip("+-")
+        if axis not in ("x", "y", "z"):
+            raise ConfigError(f"lab_up must be x, y, z (optionally signed) or a vector, found {lab_up!r}")
+        lab_up = sign * np.eye(3)["xyz".index(axis)]
+    a = np.asarray(lab_up, float) / np.linalg.norm(lab_up)
+    b = np.asarray(model_up, float) / np.linalg.norm(model_up)
+    from scipy.spatial.transform import Rotation
+
+    rot, _ = Rotation.align_vectors(b[None], a[None])
+    return rot.as_matrix()
+
+
+def detect_lab_up(*, markers: TimeSeries | None = None, wrenches: Sequence[Wrench] = ()) -> np.ndarray:
+    """The lab's vertical as a signed axis (3,).
+
+    From the markers when given: the axis along which the markers of a frame spread most (the body's height),
+    signed so that the markers have positive coordinates (gait labs put the floor at 0). Otherwise from the
+    ground reactions: the direction of their sum.
+    """
+    if markers is not None:
+        X = markers.values
+        with np.errstate(all="ignore"):
+            extent = np.nanmedian(np.nanmax(X, axis=1) - np.nanmin(X, axis=1), axis=0)
+            k = int(np.nanargmax(extent))
+            sign = np.sign(np.nanmedian(X[:, :, k]))
+        return (sign if sign != 0 else 1.0) * np.eye(3)[k]
+    total = sum(np.nansum(w.force, axis=0) for w in wrenches)
+    if not np.any(total):
+        raise ConfigError("cannot detect the vertical from the ground reactions (all zero); pass lab_up=")
+    k = int(np.argmax(np.abs(total)))
+    return np.sign(total[k]) * np.eye(3)[k]
+
+
+def orient_reactions_upward(wrenches: Sequence[Wrench], up, /) -> tuple[tuple[Wrench, ...], bool]:
+    """Negate force and moment when the summed vertical force points down (a file giving the load *on* the plate).
+
+    Returns the wrenches on the subject and whether they were negated (a :class:`~biodyn.errors.BiodynWarning`
+    says so).
+    """
+    import warnings
+
+    from biodyn.errors import BiodynWarning
+
+    up = np.asarray(up, float)
+    total = sum(float(np.nansum(w.force @ up)) for w in wrenches)
+    if total >= 0:
+        return tuple(wrenches), False
+    warnings.warn("the plate forces point down: read as the load on the plates, negated to get the ground reaction "
+                  "on the subject", BiodynWarning, stacklevel=2)
+    return tuple(replace(w, force=-w.force, moment=-w.moment) for w in wrenches), True
+
+
+def rotate_markers(markers: TimeSeries, R, /) -> TimeSeries:
+    """Markers (N, M, 3) rotated into the model axes, ``x' = R x``."""
+    return markers.with_values(markers.values @ np.asarray(R).T)
+
+
+def rotate_wrenches(wrenches: Sequence[Wrench], R, /) -> tuple[Wrench, ...]:
+    """Ground-frame wrenches rotated into the model axes (force, moment and point)."""
+    R = np.asarray(R)
+    return tuple(replace(w, force=w.force @ R.T, moment=w.moment @ R.T, point=w.point @ R.T) for w in wrenches)
 
 
 def read_ground_reactions(path, /, *, external_loads=None) -> tuple[Wrench, ...]:
@@ -178,6 +294,8 @@ def read_ground_reactions(path, /, *, external_loads=None) -> tuple[Wrench, ...]
 def resample_wrenches(wrenches: Sequence[Wrench], time, /, *, cutoff_hz: float | None = None) -> tuple[Wrench, ...]:
     """Wrenches at the kinematic ``time`` (natural cubic splines, as OpenSim's ``ExternalForce``), optionally low-passed.
 
+    A point with NaN samples (a C3D plate's COP where unloaded) is interpolated linearly and stays NaN next to them.
+
     Parameters
     ----------
     wrenches : sequence of Wrench
@@ -199,8 +317,12 @@ def resample_wrenches(wrenches: Sequence[Wrench], time, /, *, cutoff_hz: float |
         if t.min() < w.time[0] - 1e-9 or t.max() > w.time[-1] + 1e-9:
             raise ConfigError(f"kinematics [{t.min():.4f}, {t.max():.4f}] s extend beyond wrench {w.name} "
                               f"[{w.time[0]:.4f}, {w.time[-1]:.4f}] s; restrict --time-range")
-        vals = [fit_natural_spline(w.time, X, degree=3)(t) for X in (F, M, P)]
-        out.append(replace(w, time=t, force=vals[0], moment=vals[1], point=vals[2]))
+        vals = [fit_natural_spline(w.time, X, degree=3)(t) for X in (F, M)]
+        if np.all(np.isfinite(w.point)):
+            pt = fit_natural_spline(w.time, P, degree=3)(t)
+        else:  # C3D plates: COP undefined (NaN) when unloaded -> linear, NaN where a neighbour is NaN
+            pt = np.column_stack([np.interp(t, w.time, w.point[:, i]) for i in range(3)])
+        out.append(replace(w, time=t, force=vals[0], moment=vals[1], point=pt))
     return tuple(out)
 
 
@@ -282,9 +404,9 @@ def _opensim_kinematics(engine, path, *, cutoff_hz, time_range):
     eye = process_coordinates_like_opensim_id(raw.time, np.eye(n), labels=[str(i) for i in range(n)],
                                               rotational=np.zeros(n, bool), in_degrees=False, cutoff_hz=cutoff_hz,
                                               time_range=time_range)
-    sig_q = np.sqrt(eye.q**2 @ np.ones(n))[:, None] * res[None]
-    sig_v = np.sqrt(eye.qd**2 @ np.ones(n))[:, None] * res[None]
-    sig_a = np.sqrt(eye.qdd**2 @ np.ones(n))[:, None] * res[None]
+    # the odd-reflection padding pins the derivatives at the ends: floor the end frames at the median gain
+    gains = [np.sqrt(x**2 @ np.ones(n)) for x in (eye.q, eye.qd, eye.qdd)]
+    sig_q, sig_v, sig_a = (np.maximum(g, np.median(g))[:, None] * res[None] for g in gains)
     filt = {"coordinates": f"OpenSim ID processing (pad, 3rd-order IIR {cutoff_hz} Hz fwd+bwd, quintic natural spline)"
             if cutoff_hz is not None else "none (quintic natural spline)"}
     return pc.time, pc.q, pc.qd, pc.qdd, (sig_q, sig_v, sig_a), filt
@@ -317,8 +439,12 @@ def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, 
                          force_resolution_N=DEFAULT_FORCE_RESOLUTION_N,
                          moment_resolution_Nm=DEFAULT_MOMENT_RESOLUTION_NM, marker_weights=None,
                          prior_weight: float = 1e-4, joint_prior=None, plate_override=None,
-                         propagate_kinematic_uncertainty: bool = True) -> IdRun:
-    """Stages 2–4 of the module docstring on a loaded model; returns an :class:`IdRun` (nothing written)."""
+                         propagate_kinematic_uncertainty: bool = True, lab_up="auto") -> IdRun:
+    """Stages 2–4 of the module docstring on a loaded model; returns an :class:`IdRun` (nothing written).
+
+    ``lab_up``: the lab's vertical (``"auto"``: from the ground reactions, :func:`detect_lab_up`); markers and
+    wrenches of a built-in model are rotated into its axes (y up). OpenSim data are taken in the model's ground.
+    """
     from biodyn.dynamics._multibody import make_terms
     from biodyn.dynamics.inverse3d import assign_plates_to_feet, compute_inverse_dynamics_3d
     from biodyn.estimation.optimal3d import (estimate_optimal_accelerations_3d, plate_wrench_covariance,
@@ -330,6 +456,23 @@ def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, 
         raise ConfigError("give exactly one of --markers FILE or --coordinates FILE")
     eng = lm.engine
     ik = None
+    raw = read_ground_reactions(grf, external_loads=external_loads)
+    R = None
+    negated = False
+    if lm.kind != "osim":
+        if markers is not None and not isinstance(markers, TimeSeries):
+            markers = _read_markers(markers)
+        if isinstance(lab_up, str) and lab_up == "auto":
+            up = detect_lab_up(markers=markers) if markers is not None else detect_lab_up(wrenches=raw)
+        else:
+            up = lab_to_model_rotation(lab_up).T @ np.array([0.0, 1.0, 0.0])
+        raw, negated = orient_reactions_upward(raw, up)
+        R = lab_to_model_rotation(up, model_up=-np.asarray(eng.model.gravity.linear))
+        if np.allclose(R, np.eye(3)):
+            R = None
+        else:
+            raw = rotate_wrenches(raw, R)
+            markers = rotate_markers(markers, R) if markers is not None else None
     if lm.kind == "osim":
         if markers is not None:
             raise ConfigError("an .osim model takes --coordinates (OpenSim IK .mot); markers need the built-in 18seg")
@@ -362,7 +505,6 @@ def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, 
 
         q_labels = configuration_labels(eng.model)
     terms = make_terms(eng, base=base)
-    raw = read_ground_reactions(grf, external_loads=external_loads)
     wr = resample_wrenches(raw, t, cutoff_hz=grf_cutoff_hz)
     filt["grf"] = {"resampling": "natural cubic spline at the kinematic times",
                    "cutoff_hz": grf_cutoff_hz}
@@ -373,7 +515,8 @@ def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, 
         assignment = "automatic from COP and foot positions" + (f", override {plate_override}" if plate_override else "")
     else:
         assignment = "ExternalLoads applied_to"
-    info = dict(lm.info, plate_assignment=assignment, wrenches=[w.name for w in wr])
+    info = dict(lm.info, plate_assignment=assignment, wrenches=[w.name for w in wr],
+                lab_to_model_rotation=None if R is None else np.round(R, 12).tolist(), grf_negated=negated)
     a_meas = a
     opt = None
     if method == "optimal":
@@ -441,13 +584,16 @@ def write_id_outputs(run: IdRun, out, /) -> dict:
         write_sto(out / f"kinematics_{nm}.sto", TimeSeries(run.time, x, labels=run.coordinate_names),
                   in_degrees=False, rotational=(), name=f"biodyn id: {nm}")
     W = run.inverse_dynamics.wrenches
+    n = run.time.size
+
+    def stack(attr):
+        return np.array([getattr(w, attr) for w in W]).reshape(len(W), n, 3)
+
     np.savez(out / "id_arrays.npz", time=run.time, q=run.q, v=run.v, a=run.a, a_measured=run.a_measured, tau=tau,
              coordinate_names=np.array(run.coordinate_names), q_labels=np.array(run.q_labels),
              residual=run.inverse_dynamics.residual_generalized,
              wrench_applied_to=np.array([w.applied_to for w in W]),
-             wrench_force=np.array([w.force for w in W]).reshape(len(W), -1, 3),
-             wrench_moment=np.array([w.moment for w in W]).reshape(len(W), -1, 3),
-             wrench_point=np.array([w.point for w in W]).reshape(len(W), -1, 3),
+             wrench_force=stack("force"), wrench_moment=stack("moment"), wrench_point=stack("point"),
              engine=np.array(run.engine), model=np.array(run.model), method=np.array(run.method))
     res = run.summary()
     if run.optimal is not None:
@@ -468,8 +614,22 @@ def run_id(*, model: str, grf, method: str, out, markers=None, coordinates=None,
            markerset: str = "opensim_gait", filter_method: str = "butterworth", cutoff_hz: float = 6.0,
            rate_hz: float | None = None, time_range=None, grf_cutoff_hz: float | None = None,
            quiet: bool = False) -> dict:
-    """The ``biodyn id`` command: load, compute, write; returns the results dict."""
-    lm = load_model(model, engine=engine, height_m=height_m, mass_kg=mass_kg, static=static, markerset=markerset)
+    """The ``biodyn id`` command: load, compute, write; returns the results dict.
+
+    A built-in model without ``height_m``/``mass_kg`` takes them from the C3D's subject parameters.
+    """
+    R = None
+    if not str(model).endswith(".osim"):
+        if (height_m is None or mass_kg is None) and markers is not None and str(markers).lower().endswith(".c3d"):
+            subj = _read_c3d(markers).subject
+            height_m = subj.height_m if height_m is None and np.isfinite(subj.height_m) else height_m
+            mass_kg = subj.mass_kg if mass_kg is None and np.isfinite(subj.mass_kg) else mass_kg
+        mk = _read_markers(markers) if markers is not None else None
+        up = detect_lab_up(markers=mk) if mk is not None else \
+            detect_lab_up(wrenches=read_ground_reactions(grf, external_loads=external_loads))
+        R = lab_to_model_rotation(up)
+    lm = load_model(model, engine=engine, height_m=height_m, mass_kg=mass_kg, static=static, markerset=markerset,
+                    lab_rotation=R)
     run = run_inverse_dynamics(lm, grf=grf, method=method, markers=markers, coordinates=coordinates,
                                external_loads=external_loads, filter_method=filter_method, cutoff_hz=cutoff_hz,
                                rate_hz=rate_hz, time_range=time_range, grf_cutoff_hz=grf_cutoff_hz)

@@ -358,7 +358,7 @@ def solve_ik(engine, markers: TimeSeries, marker_set, /, *, weights: Mapping | N
                                            prior=prior)
         first = False
         Q[k], errs[k], iters[k] = q, err, it
-        dof = 3 * int(vis.sum()) - nv
+        dof = 3 * int(vis.sum()) + int(np.count_nonzero(prior)) - nv  # prior rows are pseudo-observations
         if J is not None and dof > 0:
             H = J.T @ J
             if np.linalg.matrix_rank(H) == nv:
@@ -501,7 +501,9 @@ def propagate_smoothing_uncertainty(time, sigma, /, *, rate_hz: float | None = N
     ``A_d x``; with independent input errors of standard uncertainty ``σ_j`` per sample,
     ``u(y_k)² = Σ_j A_d[k, j]² σ_j²``. ``A_d`` is obtained by passing the identity (unit impulses) through the
     same chain. SSA and smoothing splines are data-dependent (not linear in ``x``): for them the interpolating
-    spline alone is used, which over-states the uncertainty (conservative weights).
+    spline alone is used, which over-states the uncertainty (conservative weights). The padding of the filters
+    pins the derivatives at the ends of the record (a deterministic, biased value, not a precise one), so the
+    derivative uncertainties are floored at their median over the frames.
 
     Parameters
     ----------
@@ -525,4 +527,8 @@ def propagate_smoothing_uncertainty(time, sigma, /, *, rate_hz: float | None = N
                         ssa_window=ssa_window, ssa_components=ssa_components, ssa_variance=ssa_variance,
                         degree=degree)
     t_out = _output_grid(t, rate_hz, trim)
-    return tuple(np.sqrt(fit.evaluate(t_out, derivative=d) ** 2 @ sig**2) for d in (0, 1, 2))
+    out = []
+    for d in (0, 1, 2):
+        u = np.sqrt(fit.evaluate(t_out, derivative=d) ** 2 @ sig**2)
+        out.append(np.maximum(u, np.median(u, axis=0)) if d else u)
+    return tuple(out)
