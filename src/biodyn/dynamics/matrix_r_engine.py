@@ -86,6 +86,11 @@ class _Layout:
         self.p0 = 0
         self.v0 = 3 * model.n_points
         self.a0 = self.v0 + 6 * nb
+        # fancy indices of the per-body 3 × 3 blocks: rows i of a body quantity, its own angle columns j
+        self.b_ = np.arange(nb)[:, None, None]
+        self.i_ = np.arange(3)[None, :, None]
+        self.cols = (3 + 3 * np.arange(nb))[:, None, None] + np.arange(3)[None, None, :]
+        self.u_rows = self.v0 + 6 * np.arange(nb)[:, None, None] + self.i_
 
 
 def _orientation_matrices(u, v, th):
@@ -138,20 +143,16 @@ def _velocity_transform(lay: _Layout, z: np.ndarray, *, zd: np.ndarray | None = 
     prhs[:, 2] = -np.einsum("bi,bij->bj", d, Vth)
     Dth = np.linalg.solve(D, prhs)  # (nb, 3, 3): ∂d/∂θ_b
     R = np.zeros((model.nq, nz))
-    cols = [slice(3 + 3 * b, 6 + 3 * b) for b in range(nb)]
-    for b in range(nb):
-        R[lay.v0 + 6 * b:lay.v0 + 6 * b + 3, cols[b]] = Uth[b]
-        R[lay.v0 + 6 * b + 3:lay.v0 + 6 * b + 6, cols[b]] = Vth[b]
+    R[lay.u_rows, lay.cols] = Uth
+    R[lay.u_rows + 3, lay.cols] = Vth
     R[lay.a0:, 3:] = np.eye(3 * nb)
     pts = R[:3 * model.n_points].reshape(model.n_points, 3, nz)  # a view
-    full = np.zeros((nb, 3, 3, nz))
-    for b in range(nb):
-        full[b, 0, :, cols[b]] = Dth[b]
-        full[b, 1, :, cols[b]] = Uth[b]
-        full[b, 2, :, cols[b]] = Vth[b]
+    full = np.zeros((3, nb, 3, nz))
+    for k, blk in enumerate((Dth, Uth, Vth)):
+        full[k][lay.b_, lay.i_, lay.cols] = blk
     root = np.zeros((3, nz))
     root[:, 0:3] = np.eye(3)
-    _accumulate_points(lay, root, full[:, 0], full[:, 1], full[:, 2], pts)
+    _accumulate_points(lay, root, full[0], full[1], full[2], pts)
     if zd is None:
         return q, R, None
     qd = R @ zd
@@ -457,6 +458,32 @@ class MatrixREngine:
             out += R[model.point_slice(model.bodies[b].proximal)].T @ f
             out[cols] += E[b].T @ (np.cross(p - ri, f) + m)
         return out
+
+    def body_jacobian(self, q: np.ndarray, body: str, /, *, reference: str = "local_world_aligned") -> np.ndarray:
+        """Jacobian (6, 57) of ``body``'s frame (origin at its proximal point), rows [linear; angular].
+
+        ``"local_world_aligned"``: velocity of the origin and angular velocity in ground axes; ``"local"``: both in
+        the body frame; ``"world"``: Pinocchio's spatial velocity (the velocity of the body point at the ground
+        origin), ground axes. Linear rows: the proximal point's rows of ``R``; angular: ``E(θ_b)`` on the body's
+        own angle columns.
+        """
+        z = _check(q, self.nq, "z")
+        if reference not in ("local_world_aligned", "local", "world"):
+            raise ConfigError(f"reference must be one of ['world', 'local', 'local_world_aligned']; got {reference!r}")
+        b = self._body(body)
+        model = self.natural_model
+        qn, R, _ = _velocity_transform(self._lay, z)
+        ps = model.point_slice(model.bodies[b].proximal)
+        J = np.zeros((6, self.nv))
+        J[:3] = R[ps]
+        J[3:, 3 + 3 * b:6 + 3 * b] = compute_euler_rate_matrix(z[3 + 3 * b:6 + 3 * b])
+        if reference == "local":
+            Rb = compute_euler_rotation(z[3 + 3 * b:6 + 3 * b])
+            J = np.vstack([Rb.T @ J[:3], Rb.T @ J[3:]])
+        elif reference == "world":
+            p = qn[ps]
+            J[:3] -= np.cross(J[3:].T, p).T  # v(O) = v(p) + ω × (O − p) = v(p) − ω × p
+        return J
 
     def _body(self, name: str) -> int:
         try:

@@ -365,21 +365,28 @@ def compute_natural_coordinates(model: NaturalModel, z, /) -> np.ndarray:
     ``Φ(q) = 0`` with ``z`` prescribed on the branch continuous with the standing posture.
     """
     z = _check(z, model.nz, "z")
+    nb, n_pts = model.n_bodies, model.n_points
     q = np.empty(model.nq)
-    theta = z[3:].reshape(-1, 3)
-    R = compute_euler_rotation(theta)
-    q[0:3] = z[0:3]
+    R = compute_euler_rotation(z[3:].reshape(nb, 3))
+    u, v = R[:, :, 0], R[:, :, 2]
+    d = np.einsum("bij,bj->bi", R, np.array([bd.d_local for bd in model.bodies]))
+    q[3 * n_pts:3 * n_pts + 6 * nb] = np.concatenate([u, v], axis=1).reshape(-1)
+    q[3 * n_pts + 6 * nb:] = z[3:]
+    P = q[:3 * n_pts].reshape(n_pts, 3)  # a view
+    P[0] = z[0:3]
     for b, bd in enumerate(model.bodies):
-        Rb = R[b]
-        ri = q[model.point_slice(bd.proximal)]
-        q[model.point_slice(bd.distal)] = ri + Rb @ bd.d_local
-        q[model.vector_slice(bd.u)] = Rb[:, 0]
-        q[model.vector_slice(bd.v)] = Rb[:, 2]
-        X = np.column_stack([Rb @ bd.d_local, Rb[:, 0], Rb[:, 2]])
+        ri = P[bd.proximal]
+        P[bd.distal] = ri + d[b]
         for k, c in bd.extra:
-            q[model.point_slice(k)] = ri + X @ c
-        q[model.angle_slice(b)] = theta[b]
+            P[k] = ri + c[0] * d[b] + c[1] * u[b] + c[2] * v[b]
     return q
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b`` along the last axis (a lighter ``np.cross`` for small arrays)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _body_parts(model: NaturalModel, q: np.ndarray, bd: NaturalBody, b: int):
@@ -401,7 +408,7 @@ def compute_constraints(model: NaturalModel, q, /) -> np.ndarray:
         for k, c in bd.extra:
             phi[r:r + 3] = q[model.point_slice(k)] - ri - (c[0] * d + c[1] * u + c[2] * v)
             r += 3
-        w = np.cross(v, u)
+        w = _cross(v, u)
         a, be, g = th
         phi[r:r + 3] = (w[0] * np.cos(a) + w[1] * np.sin(a), w[2] - np.sin(be), u[2] * np.cos(g) + v[2] * np.sin(g))
     return phi
@@ -419,15 +426,15 @@ def compute_angle_constraint_partials(u, v, theta, /):
     """
     u, v, th = (np.asarray(x, dtype=float) for x in (u, v, theta))
     a, be, g = th[..., 0], th[..., 1], th[..., 2]
-    w = np.cross(v, u)
+    w = _cross(v, u)
     ga = np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=-1)
     gb = np.zeros_like(ga)
     gb[..., 2] = 1.0
     du = np.zeros(u.shape[:-1] + (3, 3))
     dv = np.zeros_like(du)
     # φ = g·w with w = v × u: ∂φ/∂u = g × v (a row), ∂φ/∂v = −g × u
-    du[..., 0, :], dv[..., 0, :] = np.cross(ga, v), -np.cross(ga, u)
-    du[..., 1, :], dv[..., 1, :] = np.cross(gb, v), -np.cross(gb, u)
+    du[..., 0, :], dv[..., 0, :] = _cross(ga, v), -_cross(ga, u)
+    du[..., 1, :], dv[..., 1, :] = _cross(gb, v), -_cross(gb, u)
     du[..., 2, 2], dv[..., 2, 2] = np.cos(g), np.sin(g)
     dth = np.stack([-w[..., 0] * np.sin(a) + w[..., 1] * np.cos(a), -np.cos(be),
                     -u[..., 2] * np.sin(g) + v[..., 2] * np.cos(g)], axis=-1)
@@ -474,9 +481,9 @@ def compute_angle_constraint_bias(u, v, theta, ud, vd, theta_dot, /) -> np.ndarr
     u, v, th, ud, vd, thd = (np.asarray(x, dtype=float) for x in (u, v, theta, ud, vd, theta_dot))
     a, be, g = th[..., 0], th[..., 1], th[..., 2]
     ad, bdot, gd = thd[..., 0], thd[..., 1], thd[..., 2]
-    w = np.cross(v, u)
-    wd = np.cross(vd, u) + np.cross(v, ud)
-    wdd = 2.0 * np.cross(vd, ud)
+    w = _cross(v, u)
+    wd = _cross(vd, u) + _cross(v, ud)
+    wdd = 2.0 * _cross(vd, ud)
     ca, sa, cg, sg = np.cos(a), np.sin(a), np.cos(g), np.sin(g)
     return np.stack([
         wdd[..., 0] * ca + wdd[..., 1] * sa + 2.0 * ad * (-wd[..., 0] * sa + wd[..., 1] * ca)
@@ -535,6 +542,10 @@ def solve_positions(model: NaturalModel, z, /, *, q_guess, tol: float = 1e-13, m
     -----
     Each iteration solves ``Φ_d Δq_d = −Φ(q)`` for the dependent coordinates (``Φ_d`` = the columns of ``Φ_q`` of
     the 171 dependent coordinates, square and regular away from ``cos β = 0``), LU by ``scipy.linalg.solve``.
+    The distance constraint ``d·d = d̄·d̄`` has a mirror solution, ``d`` reflected through the body's ``(u, v)``
+    plane, at ``2 |d̄_y|`` from the right one — 3.5 cm for the forefoot of a 1.82 m subject, whose toe vector is
+    nearly antero-posterior — so ``q_guess`` must be within about ``|d̄_y|`` of the solution (a previous time step
+    is; :func:`compute_natural_coordinates` needs no guess).
 
     Raises
     ------

@@ -1,0 +1,291 @@
+"""``biodyn reproduce matrix-r``: the seed-1 matrix-R formulation against Pinocchio on the same 18-segment model.
+
+Checks (all computed here, nothing hard-coded):
+
+* ``mass_matrix_rel_diff``, ``bias_rel_diff`` — on random states ``(z, ż)``, ``M̄`` and ``Q̄`` of the
+  :class:`~biodyn.dynamics.matrix_r_engine.MatrixREngine` against Pinocchio's through the map ``v = G(z) ż``:
+  ``Gᵀ M_pin G`` and ``−Gᵀ (h_pin + M_pin Ġż)`` (both include gravity). Relative = ``max|Δ| / max|ref|``, maximum
+  over the states.
+* ``constraint_drift_max`` — along a computed-torque tracking of a gait-like motion simulated on the matrix-R
+  engine, ``max_k max(‖Φ(q_k)‖∞, ‖Φ_q q̇_k‖∞, ‖Φ_q q̈_k + Φ̇_q q̇_k‖∞)`` with the dependent coordinates recomputed from
+  ``z_k`` at every step (``q_k`` by the closed-form position analysis, ``q̇ = R ż``, ``q̈ = R z̈ + Ṙż``): the
+  position, velocity and acceleration constraints (units m², m/s, m/s² and 1, 1/s, 1/s²). The Newton–Raphson
+  position analysis warm-started from the previous step is run too, and its distance to the closed form reported.
+* ``ctc_motion_max_diff_rad`` — the same reference (defined in ``z``, mapped to Pinocchio's ``(q, v, a)``) tracked
+  by the computed-torque drive on both engines with the implicit trapezoidal rule from the same initial state: the
+  largest geodesic angle between the two simulations' orientations of any segment at any instant.
+* ``open_loop_motion_max_diff_rad`` — the same with the open-loop drive (each engine replays its own inverse
+  dynamics of the reference, a short run as the open loop is unstable): this one depends on the dynamics, not only
+  on the kinematics. Both are repeated at half the step: the difference falls as dt² (``*_observed_order`` ≈ 2),
+  i.e. it is the integration error of the two coordinate sets, not a model difference.
+* ``cost_ratio_vs_pinocchio`` — wall time per tracking step, matrix-R / Pinocchio
+  (:func:`biodyn.bench.matrix_r.measure_cost_ratio`).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from biodyn.results import write_json
+
+__all__ = [
+    "run",
+    "build_engines",
+    "sample_random_state",
+    "compare_projection",
+    "make_gait_like_reference",
+    "compute_reference_samples",
+    "compare_tracking",
+    "measure_constraint_drift",
+]
+
+HEIGHT_M, MASS_KG = 1.82, 85.0  # seed 1's subject (section II)
+CTC_CP = 400.0  # computed-torque gain [1/s²] (c_d = 2√c_p = 40 1/s)
+
+
+def build_engines(*, height_m: float = HEIGHT_M, mass_kg: float = MASS_KG):
+    """(MatrixREngine, PinocchioEngine) on the same :func:`~biodyn.models.segments18_spec`."""
+    from biodyn.dynamics.matrix_r_engine import MatrixREngine
+    from biodyn.dynamics.pinocchio_engine import PinocchioEngine
+    from biodyn.models.segments18 import build_pinocchio_model, segments18_spec
+
+    spec = segments18_spec(height_m=height_m, mass_kg=mass_kg)
+    return MatrixREngine(spec), PinocchioEngine(build_pinocchio_model(spec), spec=spec)
+
+
+def sample_random_state(rng: np.random.Generator, nz: int = 57, /, *, beta_max: float = 1.2):
+    """A random ``(z, ż)``: lumbar point in ±1 m, ``α, γ`` in ±π, ``β`` in ±``beta_max`` [rad] (off the Euler
+    singularity), lumbar velocity N(0, 1) m/s, angle rates N(0, 3²) rad/s."""
+    z = np.empty(nz)
+    z[0:3] = rng.uniform(-1.0, 1.0, 3)
+    th = rng.uniform(-np.pi, np.pi, (nz - 3) // 3 * 3).reshape(-1, 3)
+    th[:, 1] = rng.uniform(-beta_max, beta_max, th.shape[0])
+    z[3:] = th.reshape(-1)
+    zd = np.r_[rng.normal(size=3), 3.0 * rng.normal(size=nz - 3)]
+    return z, zd
+
+
+def compare_projection(engine, pin_engine, z, zd, /) -> tuple[float, float]:
+    """Relative differences (mass matrix, bias) between the matrix-R projection and Pinocchio mapped by ``G``.
+
+    Returns ``(max|M̄ − Gᵀ M_pin G| / max|Gᵀ M_pin G|, max|Q̄ − Q̄_pin| / max|Q̄_pin|)`` with
+    ``Q̄_pin = −Gᵀ (h_pin(q, G ż) + M_pin Ġż)``.
+    """
+    from biodyn.dynamics.matrix_r_engine import compute_pinocchio_configuration, compute_pinocchio_velocity_map
+
+    model = engine.natural_model
+    Mbar, Qbar, _, _ = engine.project(z, zd)
+    qp = compute_pinocchio_configuration(model, z)
+    G, gdz = compute_pinocchio_velocity_map(model, z, zd)
+    Mp = pin_engine.mass_matrix(qp)
+    hp = pin_engine.bias_forces(qp, G @ zd)
+    Mref = G.T @ Mp @ G
+    Qref = -G.T @ (hp + Mp @ gdz)
+    return (float(np.max(np.abs(Mbar - Mref)) / np.max(np.abs(Mref))),
+            float(np.max(np.abs(Qbar - Qref)) / np.max(np.abs(Qref))))
+
+
+def make_gait_like_reference(nz: int = 57, /, *, seed: int = 0, lumbar_height_m: float = 1.0,
+                             speed_m_s: float = 1.2, cycle_s: float = 1.0):
+    """An analytic motion ``z(t)`` with its derivatives: forward walking speed, vertical bounce, and per-segment
+    sagittal swings (α up to 0.5 rad) with small frontal/axial ones (β, γ up to 0.12 rad), two harmonics of the
+    gait cycle. Returns ``f(t) -> (z, ż, z̈)`` for ``t`` (N,) [s], each (N, nz)."""
+    rng = np.random.default_rng(seed)
+    nb = (nz - 3) // 3
+    amp = np.zeros((2, nz))
+    amp[:, 3::3] = rng.uniform(0.05, 0.5, (2, nb)) * np.array([[1.0], [0.3]])
+    amp[:, 4::3] = rng.uniform(0.01, 0.12, (2, nb))
+    amp[:, 5::3] = rng.uniform(0.01, 0.12, (2, nb))
+    amp[:, 1] = (0.02, 0.005)
+    amp[:, 2] = (0.01, 0.003)
+    phase = rng.uniform(0.0, 2.0 * np.pi, (2, nz))
+    base = np.zeros(nz)
+    base[1] = lumbar_height_m
+    w = 2.0 * np.pi / cycle_s * np.array([1.0, 2.0])[:, None]
+
+    def evaluate(t):
+        t = np.asarray(t, dtype=float)[:, None, None]
+        arg = w * t + phase
+        z = base + np.sum(amp * np.sin(arg), axis=1)
+        zd = np.sum(amp * w * np.cos(arg), axis=1)
+        zdd = -np.sum(amp * w * w * np.sin(arg), axis=1)
+        z[:, 0] += speed_m_s * t[:, 0, 0]
+        zd[:, 0] += speed_m_s
+        return z, zd, zdd
+
+    return evaluate
+
+
+def compute_reference_samples(engine, pin_engine, motion, time, /):
+    """The motion as ``ReferenceSamples`` for both engines: ``z`` and Pinocchio's ``(q, G ż, G z̈ + Ġż)``, each with
+    its own engine's inverse dynamics as ``tau``. Returns ``(ref_matrix_r, ref_pinocchio)``."""
+    from biodyn.dynamics.matrix_r_engine import compute_pinocchio_configuration, compute_pinocchio_velocity_map
+    from biodyn.simulation import ReferenceSamples
+
+    model = engine.natural_model
+    z, zd, zdd = motion(time)
+    tau_z = np.array([engine.inverse_dynamics(z[k], zd[k], zdd[k]) for k in range(len(time))])
+    qp = np.array([compute_pinocchio_configuration(model, zk) for zk in z])
+    vp = np.empty_like(zd)
+    ap = np.empty_like(zd)
+    for k in range(len(time)):
+        G, gdz = compute_pinocchio_velocity_map(model, z[k], zd[k])
+        vp[k], ap[k] = G @ zd[k], G @ zdd[k] + gdz
+    tau_p = pin_engine.inverse_dynamics_batch(qp, vp, ap)
+    return (ReferenceSamples(time=np.asarray(time, float).copy(), q=z, v=zd, a=zdd, tau=tau_z),
+            ReferenceSamples(time=np.asarray(time, float).copy(), q=qp, v=vp, a=ap, tau=tau_p))
+
+
+def _orientation_difference(engine, pin_engine, z_traj, q_traj) -> tuple[float, float]:
+    """(max geodesic angle [rad] between the segment orientations, max lumbar-point distance [m])."""
+    from scipy.spatial.transform import Rotation
+
+    ang, pos = 0.0, 0.0
+    for zk, qk in zip(z_traj, q_traj):
+        Ra = engine.body_rotations(zk)
+        Rb, _ = pin_engine.body_placements(qk)
+        rel = Rotation.from_matrix(np.einsum("bji,bjk->bik", Ra, Rb))
+        ang = max(ang, float(np.max(np.linalg.norm(rel.as_rotvec(), axis=1))))
+        pos = max(pos, float(np.linalg.norm(zk[0:3] - qk[0:3])))
+    return ang, pos
+
+
+def compare_tracking(engine, pin_engine, ref_z, ref_p, drive, /, *, dt: float, method: str = "trapezoidal"):
+    """Simulate both engines on their (mapped) references with ``drive``; returns a dict with the simulations
+    (``sim_matrix_r``, ``sim_pinocchio``), ``motion_max_diff_rad``, ``position_max_diff_m`` and ``steps``."""
+    from biodyn.simulation import simulate
+
+    sim_z = simulate(engine, ref_z, drive, method=method, dt=dt)
+    sim_p = simulate(pin_engine, ref_p, drive, method=method, dt=dt)
+    n = min(len(sim_z.time), len(sim_p.time))
+    ang, pos = _orientation_difference(engine, pin_engine, sim_z.q[:n], sim_p.q[:n])
+    return {"sim_matrix_r": sim_z, "sim_pinocchio": sim_p, "motion_max_diff_rad": ang, "position_max_diff_m": pos,
+            "steps": n - 1}
+
+
+def measure_constraint_drift(engine, z_traj, zd_traj, zdd_traj, /) -> dict:
+    """Constraint residuals along a trajectory with the dependent coordinates recomputed from ``z`` at each step.
+
+    Returns
+    -------
+    dict
+        ``position_max`` = max ‖Φ(q_k)‖∞, ``velocity_max`` = max ‖Φ_q R ż_k‖∞, ``acceleration_max`` =
+        max ‖Φ_q (R z̈_k + Ṙż_k) + Φ̇_q q̇_k‖∞, ``max`` of the three, and ``newton_vs_closed_form_max`` [m or 1]: the
+        largest difference between the Newton–Raphson position analysis (warm-started from the previous step) and
+        the closed form.
+    """
+    from biodyn.dynamics.matrix_r_engine import compute_velocity_transform
+    from biodyn.models.natural_coordinates import (
+        compute_constraint_bias,
+        compute_constraint_jacobian,
+        compute_constraints,
+        solve_positions,
+    )
+
+    model = engine.natural_model
+    pos = vel = acc = newton = 0.0
+    q_prev = None
+    for zk, zdk, zddk in zip(z_traj, zd_traj, zdd_traj):
+        q, R, rdzd = compute_velocity_transform(model, zk, zd=zdk)
+        J = compute_constraint_jacobian(model, q)
+        qd = R @ zdk
+        pos = max(pos, float(np.max(np.abs(compute_constraints(model, q)))))
+        vel = max(vel, float(np.max(np.abs(J @ qd))))
+        acc = max(acc, float(np.max(np.abs(J @ (R @ zddk + rdzd) + compute_constraint_bias(model, q, qd)))))
+        qn = solve_positions(model, zk, q_guess=q if q_prev is None else q_prev)
+        newton = max(newton, float(np.max(np.abs(qn - q))))
+        q_prev = qn
+    return {"position_max": pos, "velocity_max": vel, "acceleration_max": acc, "max": max(pos, vel, acc),
+            "newton_vs_closed_form_max": newton}
+
+
+def _head(ref, n: int):
+    from biodyn.simulation import ReferenceSamples
+
+    return ReferenceSamples(*(getattr(ref, f)[:n] for f in ("time", "q", "v", "a", "tau")))
+
+
+def _order(rows) -> float:
+    """Observed order of the engine-to-engine motion difference: log2(diff(dt) / diff(dt/2)), worst motion."""
+    return float(min(np.log2(r[0]["motion_max_diff_rad"] / r[1]["motion_max_diff_rad"]) for r in rows))
+
+
+def run(*, out, data=None, seeds: int = 20, quiet: bool = False, n_states: int = 100, duration_s: float = 0.5,
+        open_loop_s: float = 0.15, dt: float = 0.005) -> dict:
+    """Run the cross-checks and write ``OUT/results.json``; returns the results.
+
+    Parameters
+    ----------
+    out : path-like
+        Output directory (created).
+    data : ignored
+        No data set is needed (the model and the motions are generated).
+    seeds : int
+        Number of gait-like reference motions (seeds 0 … min(seeds, 3) − 1) tracked by each drive.
+    quiet : bool
+    n_states : int
+        Random states of the projection comparison (≥ 100 for the issue's figure).
+    duration_s, open_loop_s, dt : float [s]
+        Lengths of the computed-torque and open-loop runs (the open loop is unstable: keep it short), and the step;
+        every run is repeated at ``dt / 2`` to show the difference between the engines is integration error.
+    """
+    from biodyn.bench.matrix_r import measure_cost_ratio
+    from biodyn.simulation import ComputedTorqueDrive, OpenLoopDrive
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    engine, pin_engine = build_engines()
+    rng = np.random.default_rng(20140)
+    diffs = np.array([compare_projection(engine, pin_engine, *sample_random_state(rng, engine.nv))
+                      for _ in range(max(1, int(n_states)))])
+    ctc, ol, drift = [], [], []
+    for seed in range(max(1, min(int(seeds), 3))):
+        motion = make_gait_like_reference(engine.nv, seed=seed)
+        row_c, row_o = [], []
+        for h in (dt, dt / 2):
+            ref_z, ref_p = compute_reference_samples(engine, pin_engine, motion,
+                                                     np.arange(int(round(duration_s / h)) + 1) * h)
+            row_c.append(compare_tracking(engine, pin_engine, ref_z, ref_p, ComputedTorqueDrive(cp=CTC_CP), dt=h))
+            n_ol = int(round(open_loop_s / h)) + 1
+            row_o.append(compare_tracking(engine, pin_engine, *(_head(r, n_ol) for r in (ref_z, ref_p)),
+                                          OpenLoopDrive(), dt=h))
+        s = row_c[0]["sim_matrix_r"]
+        drift.append(measure_constraint_drift(engine, s.q, s.v, s.a))
+        ctc.append(row_c)
+        ol.append(row_o)
+    cost = measure_cost_ratio(engine, pin_engine, duration_s=duration_s, dt=dt)
+    results = {
+        "model": {"name": engine.spec.name, "height_m": HEIGHT_M, "mass_kg": MASS_KG, "n_mixed_coordinates":
+                  engine.natural_model.nq, "n_constraints": engine.natural_model.n_constraints,
+                  "n_independent": engine.nv, "euler_sequence": "intrinsic z-x-y (singular at cos(beta) = 0)"},
+        "n_random_states": int(diffs.shape[0]),
+        "mass_matrix_rel_diff": float(diffs[:, 0].max()),
+        "bias_rel_diff": float(diffs[:, 1].max()),
+        "constraint_drift_max": float(max(d["max"] for d in drift)),
+        "constraint_drift": {k: float(max(d[k] for d in drift)) for k in drift[0]},
+        "ctc_motion_max_diff_rad": float(max(c[0]["motion_max_diff_rad"] for c in ctc)),
+        "ctc_position_max_diff_m": float(max(c[0]["position_max_diff_m"] for c in ctc)),
+        "ctc_tracking_error_max_rad": float(max(np.max(np.abs(c[0]["sim_matrix_r"].error[:, 3:])) for c in ctc)),
+        "ctc_motion_max_diff_half_step_rad": float(max(c[1]["motion_max_diff_rad"] for c in ctc)),
+        "ctc_motion_diff_observed_order": _order(ctc),
+        "open_loop_motion_max_diff_rad": float(max(o[0]["motion_max_diff_rad"] for o in ol)),
+        "open_loop_position_max_diff_m": float(max(o[0]["position_max_diff_m"] for o in ol)),
+        "open_loop_motion_max_diff_half_step_rad": float(max(o[1]["motion_max_diff_rad"] for o in ol)),
+        "open_loop_motion_diff_observed_order": _order(ol),
+        "open_loop_completed": bool(all(r["sim_matrix_r"].completed and r["sim_pinocchio"].completed
+                                        for o in ol for r in o)),
+        "tracking": {"method": "trapezoidal", "dt_s": dt, "half_step_dt_s": dt / 2, "duration_s": duration_s,
+                     "open_loop_duration_s": open_loop_s, "ctc_cp": CTC_CP, "n_motions": len(ctc)},
+        "cost_ratio_vs_pinocchio": cost["cost_ratio_vs_pinocchio"],
+        "cost": cost,
+    }
+    write_json(out / "results.json", results)
+    if not quiet:
+        print(f"matrix-R vs Pinocchio ({results['n_random_states']} random states): mass matrix rel diff "
+              f"{results['mass_matrix_rel_diff']:.2e}, bias rel diff {results['bias_rel_diff']:.2e}; constraint "
+              f"drift {results['constraint_drift_max']:.2e}; CTC motion diff {results['ctc_motion_max_diff_rad']:.2e}"
+              f" rad (order {results['ctc_motion_diff_observed_order']:.2f}); open-loop motion diff "
+              f"{results['open_loop_motion_max_diff_rad']:.2e} rad; cost ratio "
+              f"{results['cost_ratio_vs_pinocchio']:.1f}x -> {out / 'results.json'}")
+    return results
