@@ -6,6 +6,7 @@ Pinocchio-specific fast paths are taken only when the engine provides them.
 """
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -50,10 +51,11 @@ class DynamicsOps:
             m = self.pin_model
             d = m.createData()
             self._pin, self._data = pin, d
-            self.fd = lambda q, v, tau: pin.aba(m, d, q, v, tau)
-            self.id = lambda q, v, a: pin.rnea(m, d, q, v, a)
-            self.integrate = lambda q, dq: pin.integrate(m, q, dq)
-            self.difference = lambda q0, q1: pin.difference(m, q0, q1)
+            # partial objects call the bindings without an extra Python frame (this is the per-step hot path)
+            self.fd = partial(pin.aba, m, d)
+            self.id = partial(pin.rnea, m, d)
+            self.integrate = partial(pin.integrate, m)
+            self.difference = partial(pin.difference, m)
         else:
             self._pin = self._data = None
             self.fd = lambda q, v, tau: np.asarray(engine.forward_dynamics(q, v, tau), dtype=float)

@@ -246,22 +246,33 @@ def _reference_on_grid(reference, dt, t_end, sub) -> ReferenceSamples:
     return reference.sample(lo + np.arange(n_steps * sub + 1) * (dt / sub))
 
 
+_CHECK_EVERY = 8  # steps between divergence checks; the first offending step is then located exactly
+
+
+def _first_bad(E, lo, hi, inv_thr):
+    """Index of the first row of E[lo:hi] beyond the threshold (or non-finite), or -1."""
+    bad = ~(np.abs(E[lo:hi]) * inv_thr <= 1.0).all(axis=1)
+    return lo + int(np.argmax(bad)) if bad.any() else -1
+
+
 def _run_semi_implicit(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton):
     integrate = ops.integrate
     Q, V, A, T, E = rec.q, rec.v, rec.a, rec.tau, rec.e
     Q[0], V[0] = q, v
-    for k in range(n_steps):
+    checked = 0
+    for k in range(n_steps + 1):
         a, tau, e = rhs(k, q, v)
         A[k], T[k], E[k] = a, tau, e
-        if not np.max(np.abs(e) * inv_thr) <= 1.0:
-            return k - 1, {"rhs_evals": k + 1}
+        if k - checked >= _CHECK_EVERY or k == n_steps:
+            bad = _first_bad(E, checked, k + 1, inv_thr)
+            if bad >= 0:
+                return bad - 1, {"rhs_evals": k + 1}
+            checked = k + 1
+        if k == n_steps:
+            break
         v = v + h * a
         q = integrate(q, h * v)
         Q[k + 1], V[k + 1] = q, v
-    a, tau, e = rhs(n_steps, q, v)
-    A[n_steps], T[n_steps], E[n_steps] = a, tau, e
-    if not np.max(np.abs(e) * inv_thr) <= 1.0:
-        return n_steps - 1, {"rhs_evals": n_steps + 1}
     return n_steps, {"rhs_evals": n_steps + 1}
 
 
@@ -357,8 +368,10 @@ def _run_trapezoidal(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton):
     hh = 0.5 * h
     if not np.max(np.abs(e) * inv_thr) <= 1.0:
         return -1, {"rhs_evals": evals}
+    checked = 1
     for k in range(n_steps):
         v_pred = v + h * (1.5 * a - 0.5 * a_prev)
+        vtol = tol * (1.0 + float(np.max(np.abs(v))))
         converged = False
         for attempt in range(2):
             if jac.needs_build:
@@ -374,7 +387,7 @@ def _run_trapezoidal(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton):
                 nrm = float(np.max(np.abs(dv)))
                 if not nrm == nrm:  # NaN
                     break
-                if nrm <= tol * (1.0 + float(np.max(np.abs(v1)))):
+                if nrm <= vtol:
                     converged = True
                     break
                 if it >= 1 and nrm > slow * prev and jac.scalar is None:
@@ -393,12 +406,15 @@ def _run_trapezoidal(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton):
         q1 = integrate(q, hh * (v + v1))
         if not converged and not np.all(np.isfinite(v1)):
             E[k + 1] = np.full(ops.nv, np.nan)
-            return k, {"rhs_evals": evals, "newton_max_iter": iters_max, "newton_failures": failures,
+            return _first_bad(E, checked, k + 2, inv_thr) - 1, {"rhs_evals": evals, "newton_max_iter": iters_max, "newton_failures": failures,
                        "jacobian_builds": jac.builds}
         a_prev, a, tau, q, v = a, a1, tau1, q1, v1
         Q[k + 1], V[k + 1], A[k + 1], T[k + 1], E[k + 1] = q, v, a, tau, e1
-        if not np.max(np.abs(e1) * inv_thr) <= 1.0:
-            return k, {"rhs_evals": evals, "newton_max_iter": iters_max, "newton_failures": failures,
-                       "jacobian_builds": jac.builds}
+        if k + 2 - checked >= _CHECK_EVERY or k + 1 == n_steps:
+            bad = _first_bad(E, checked, k + 2, inv_thr)
+            if bad >= 0:
+                return bad - 1, {"rhs_evals": evals, "newton_max_iter": iters_max, "newton_failures": failures,
+                                 "jacobian_builds": jac.builds}
+            checked = k + 2
     return n_steps, {"rhs_evals": evals, "newton_max_iter": iters_max, "newton_failures": failures,
                      "jacobian_builds": jac.builds, "steps": n_steps}

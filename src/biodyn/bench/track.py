@@ -1,0 +1,103 @@
+"""``biodyn bench track``: real-time factors of forward-dynamics tracking on the 18-segment 57-DOF model.
+
+Problem: one measured gait cycle of ``opensim_subject01_walk1`` (right heel strike to right heel strike, 1.235 s),
+reference as in ``biodyn reproduce cuadrado`` (B-spline of the ``biodyn id`` 18-segment IK, model ID at every step),
+dt = 1 ms. Timed (best of ``REPEATS`` runs, wall clock of the integration loop; the reference resampling — B-spline
+evaluation and one ID per step, done once before the loop — is timed separately and reported):
+
+* ``realtime_factor_ctc_trapezoidal`` — computed torque (c_p = 1e3), implicit trapezoidal rule (Newton with the
+  closed-loop scalar Jacobian: no factorization);
+* ``realtime_factor_pd_trapezoidal`` — PD + ID (Table I), implicit trapezoidal rule (ABA-derivative Jacobian, reused);
+* ``realtime_factor_semi_implicit`` — computed torque, semi-implicit Euler;
+* ``realtime_factor_opensim_ctc`` — the same computed-torque tracking through OpenSim's own fixed-step integrator
+  (:mod:`biodyn.bench._opensim_tracking`), and ``speedup_vs_opensim`` = ctc_trapezoidal / opensim.
+
+Real-time factor = simulated time / wall time. All ratios come from one process run.
+"""
+from __future__ import annotations
+
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from biodyn.results import write_json
+
+__all__ = ["REPEATS", "measure", "run"]
+
+REPEATS = 5
+DT = 1e-3
+CP = 1e3
+
+
+def _best(fn, repeats):
+    walls, last = [], None
+    for _ in range(repeats):
+        last = fn()
+        walls.append(last[0])
+    return min(walls), float(np.median(walls)), last
+
+
+def measure(*, data=None, repeats: int = REPEATS, quiet: bool = True) -> dict:
+    """Run the timings; returns the results dict (see the module docstring)."""
+    from biodyn.bench._opensim_tracking import run_opensim_ctc
+    from biodyn.datasets import dataset_path
+    from biodyn.reproduce.cuadrado import DATASET, build_reference
+    from biodyn.simulation import ComputedTorqueDrive, PDDrive, simulate, table_i_gains
+
+    folder = Path(data) if data is not None else dataset_path(DATASET)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as work:
+        engine, cycle, reference, notes = build_reference(folder, workdir=Path(work))
+    n_steps = int(np.floor(cycle.duration_s / DT + 1e-9))
+    times = cycle.start_s + np.arange(n_steps + 1) * DT
+    t0 = time.perf_counter()
+    grid = reference.sample(times)
+    t_ref = time.perf_counter() - t0
+    span = float(times[-1] - times[0])
+    kp, kd = table_i_gains(engine)
+    out = {"benchmark": "track", "model": "segments18 (57 DOF, Pinocchio)", "dt_s": DT, "simulated_s": span,
+           "steps": n_steps, "repeats": repeats, "reference_resampling_s": t_ref,
+           "python": platform.python_version(), "machine": platform.machine()}
+    cases = {
+        "ctc_trapezoidal": (ComputedTorqueDrive(CP), "trapezoidal"),
+        "pd_trapezoidal": (PDDrive(kp, kd), "trapezoidal"),
+        "semi_implicit": (ComputedTorqueDrive(CP), "semi-implicit-euler"),
+    }
+    for name, (drive, method) in cases.items():
+        def one():
+            r = simulate(engine, grid, drive, method=method, dt=DT)
+            return r.wall_time_s, r
+        best, median, (_, r) = _best(one, repeats)
+        out[f"realtime_factor_{name}"] = span / best
+        out[f"{name}"] = {"wall_best_s": best, "wall_median_s": median, "us_per_step": 1e6 * best / n_steps,
+                          "realtime_factor_median": span / median, "completed": bool(r.completed),
+                          "max_abs_coordinate_error": float(np.nanmax(np.abs(r.error))),
+                          "diagnostics": dict(r.diagnostics)}
+        if not quiet:
+            print(f"  {name:<18s} {1e6 * best / n_steps:8.1f} us/step  RTF {span / best:7.2f}")
+    best, median, (_, err, ok) = _best(lambda: run_opensim_ctc(engine.spec, grid, cp=CP, dt=DT), max(1, repeats // 2))
+    out["realtime_factor_opensim_ctc"] = span / best
+    out["opensim_ctc"] = {"wall_best_s": best, "wall_median_s": median, "us_per_step": 1e6 * best / n_steps,
+                          "completed": bool(ok), "max_abs_euler_angle_error_rad": err,
+                          "integrator": "OpenSim Manager ExplicitEuler, fixed step, ZOH actuation"}
+    out["speedup_vs_opensim"] = out["realtime_factor_ctc_trapezoidal"] / out["realtime_factor_opensim_ctc"]
+    out["floors"] = {"realtime_factor_ctc_trapezoidal": {"floor": 10.0,
+                                                         "met": out["realtime_factor_ctc_trapezoidal"] >= 10.0},
+                     "realtime_factor_semi_implicit": {"floor": 30.0,
+                                                       "met": out["realtime_factor_semi_implicit"] >= 30.0}}
+    out["reference_source"] = notes["source"]
+    return out
+
+
+def run(*, json_path, quiet=False):
+    """``biodyn bench track --json FILE``: print and write the ratios."""
+    res = measure(quiet=quiet)
+    write_json(json_path, res)
+    if not quiet:
+        for k in ("realtime_factor_ctc_trapezoidal", "realtime_factor_pd_trapezoidal", "realtime_factor_semi_implicit",
+                  "realtime_factor_opensim_ctc", "speedup_vs_opensim"):
+            print(f"{k:<36s} {res[k]:8.2f}")
+    return res
