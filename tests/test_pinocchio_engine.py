@@ -245,3 +245,33 @@ def test_batch_kinematics_match_pinocchio(eng, rng):
     G = eng.external_generalized_forces_batch(Q, [w])
     _, J = eng.point_jacobians(Q[2], ["forefoot_r"], [pts[1]])
     assert _rel(G[2], J[0].T @ F[2]) < 1e-12
+
+
+def test_model_without_body_frames_names_bodies_after_joints(rng):
+    import pinocchio as pin
+
+    from biodyn.dynamics.pinocchio_engine import PinocchioEngine
+
+    m = pin.Model()
+    j1 = m.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "ankle")
+    m.appendBodyToJoint(j1, pin.Inertia(30.0, np.array([0, 0.5, 0]), np.diag([1.0, 1.0, 2.0])), pin.SE3.Identity())
+    j2 = m.addJoint(j1, pin.JointModelRZ(), pin.SE3(np.eye(3), np.array([0, 0.9, 0])), "hip")
+    m.appendBodyToJoint(j2, pin.Inertia(40.0, np.array([0, 0.3, 0]), np.diag([1.0, 1.0, 1.5])), pin.SE3.Identity())
+    eng = PinocchioEngine(m)
+    assert eng.body_names == ("ankle", "hip") and eng.coordinate_names == ("ankle", "hip")
+    q, v, a = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2)
+    f, r = rng.normal(size=3) * 100, np.array([0.1, 0.4, 0.0])
+    pos, J = eng.point_jacobians(q, ["hip"], [r])
+    tau = eng.inverse_dynamics(q, v, a, external=[ExternalWrench("hip", f, point=pos[0])])
+    assert _rel(tau, eng.inverse_dynamics(q, v, a) - J[0].T @ f) < 1e-12
+    # batches on a model the numpy kinematics does not cover (revolute joints) fall back to per-frame calls
+    N = 4
+    Q, V, A = rng.normal(size=(N, 2)), rng.normal(size=(N, 2)), rng.normal(size=(N, 2))
+    F, P = rng.normal(size=(N, 3)) * 100, rng.normal(size=(N, 3))
+    T = eng.inverse_dynamics_batch(Q, V, A, external=[Wrench(np.arange(N) * 0.1, F, np.zeros((N, 3)), P,
+                                                             applied_to="hip")])
+    for n in range(N):
+        expect = eng.inverse_dynamics(Q[n], V[n], A[n], external=[ExternalWrench("hip", F[n], point=P[n])])
+        assert _rel(T[n], expect) < 1e-12
+    R, p = eng.body_placements_batch(Q)
+    assert np.allclose(p[2, 1], eng.body_placement(Q[2], "hip")[1], atol=1e-14)

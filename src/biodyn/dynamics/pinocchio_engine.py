@@ -81,17 +81,23 @@ class PinocchioEngine:
             jn = model.names[j]
             names += [f"{jn}_{s}" if s else jn for s in _coordinate_suffixes(model.joints[j])]
         self._coordinate_names = tuple(names)
-        self._body_frame: dict[str, int] = {}
-        for fid, fr in enumerate(model.frames):
+        # frames by name: (parent joint, placement in it); a BODY frame wins over a joint frame of the same name
+        self._frames: dict[str, tuple[int, Any]] = {}
+        bodies: dict[str, int] = {}
+        for fr in model.frames:
+            if fr.name not in self._frames or fr.type == pin.FrameType.BODY:
+                self._frames[fr.name] = (int(fr.parentJoint), fr.placement)
             if fr.type == pin.FrameType.BODY:
-                self._body_frame[fr.name] = fid
-        self._body_names = tuple(self._body_frame)
-        self._frame_ids = {fr.name: i for i, fr in enumerate(model.frames)}
+                bodies[fr.name] = int(fr.parentJoint)
+        if not bodies:  # a model without body frames: each joint's body is named after the joint
+            for j in range(1, model.njoints):
+                bodies[model.names[j]] = j
+                self._frames.setdefault(model.names[j], (j, pin.SE3.Identity()))
+        self._body_joint = bodies
+        self._body_names = tuple(bodies)
         self._zero_fext = pin.StdVec_Force()
         for _ in range(model.njoints):
             self._zero_fext.append(pin.Force.Zero())
-        self._frame_info = {fr.name: (int(fr.parentJoint), fr.placement) for fr in model.frames}
-        self._body_joint = {b: int(model.frames[f].parentJoint) for b, f in self._body_frame.items()}
         self._identity_placement = [bool(np.array_equal(X.rotation, np.eye(3))) for X in model.jointPlacements]
         self._pool = None
 
@@ -141,16 +147,16 @@ class PinocchioEngine:
         try:
             return self._body_joint[name]
         except KeyError:
-            self._frame_id(name, bodies_only=True)  # raises the ConfigError naming the body
-            raise
+            raise ConfigError(f"body {name!r} is not in model {self.name!r}; bodies: {list(self._body_names)}"
+                              ) from None
 
-    def _frame_id(self, name: str, *, bodies_only: bool = False) -> int:
-        table = self._body_frame if bodies_only else self._frame_ids
+    def _frame(self, name: str, /) -> tuple[int, Any]:
+        """(parent joint, placement) of frame ``name`` (bodies, joints and operational frames)."""
         try:
-            return table[name]
+            return self._frames[name]
         except KeyError:
-            raise ConfigError(f"{'body' if bodies_only else 'frame'} {name!r} is not in model {self.name!r}; "
-                              f"bodies: {list(self._body_names)}") from None
+            raise ConfigError(f"frame {name!r} is not in model {self.name!r}; bodies: {list(self._body_names)}"
+                              ) from None
 
     # ------------------------------------------------------------------ checks
     def _q(self, q) -> np.ndarray:
@@ -243,11 +249,7 @@ class PinocchioEngine:
 
     def _frame_placement_current(self, name: str) -> "pin.SE3":
         """Placement of frame ``name`` from the joint placements currently in :attr:`data`."""
-        try:
-            j, X = self._frame_info[name]
-        except KeyError:
-            self._frame_id(name)  # raises the ConfigError naming the frame
-            raise
+        j, X = self._frame(name)
         return self._data.oMi[j] * X
 
     def _wrench_at_origin(self, w: ExternalWrench) -> "pin.Force":
@@ -325,7 +327,8 @@ class PinocchioEngine:
             raise ConfigError(f"reference must be one of {list(_REFERENCE)}; got {reference!r}")
         pin.computeJointJacobians(self._model, self._data, self._q(q))
         pin.updateFramePlacements(self._model, self._data)
-        return pin.getFrameJacobian(self._model, self._data, self._frame_id(body), _REFERENCE[reference]).copy()
+        j, X = self._frame(body)
+        return pin.getFrameJacobian(self._model, self._data, j, X, _REFERENCE[reference]).copy()
 
     frame_jacobian = body_jacobian
 
@@ -352,8 +355,7 @@ class PinocchioEngine:
         for k, b in enumerate(bodies):
             X = self._frame_placement_current(b)
             if b not in cache:
-                fr = model.frames[self._frame_id(b)]
-                cache[b] = pin.getJointJacobian(model, data, fr.parentJoint, pin.ReferenceFrame.WORLD)
+                cache[b] = pin.getJointJacobian(model, data, self._frame(b)[0], pin.ReferenceFrame.WORLD)
             Jw = cache[b]  # spatial (WORLD) Jacobian: v(point p) = v_O + ω × p
             p = X.act(points[k])
             pos[k] = p
@@ -440,8 +442,7 @@ class PinocchioEngine:
         Rj, pj = self.joint_placements_batch(Q)
         Rs, ps = [], []
         for b in self._body_names:
-            fr = self._model.frames[self._body_frame[b]]
-            j, X = fr.parentJoint, fr.placement
+            j, X = self._frame(b)
             Rs.append(Rj[:, j] @ X.rotation)
             ps.append(pj[:, j] + Rj[:, j] @ X.translation)
         return np.stack(Rs, axis=1), np.stack(ps, axis=1)
@@ -454,7 +455,7 @@ class PinocchioEngine:
         return p[:, idx] + np.einsum("nmij,mj->nmi", R[:, idx], points)
 
     def _check_body(self, b: str) -> str:
-        self._frame_id(b, bodies_only=True)
+        self.body_index(b)
         return b
 
     def external_generalized_forces_batch(self, Q, external, /) -> np.ndarray:
@@ -464,7 +465,7 @@ class PinocchioEngine:
         N = Q.shape[0]
         loads = self._batch_loads(external, N)
         model = self._model
-        used = [ld[0] for ld in loads] + [model.frames[self._frame_id(f)].parentJoint for ld in loads
+        used = [ld[0] for ld in loads] + [self._frame(f)[0] for ld in loads
                                            for f in ld[1:3] if f is not None]
         Rj, pj = self.joint_placements_batch(Q, joints=used)
         out = np.zeros((N, self.nv))
@@ -490,8 +491,7 @@ class PinocchioEngine:
         return out
 
     def _frame_batch(self, Rj, pj, name: str):
-        fr = self._model.frames[self._frame_id(name)]
-        j, X = fr.parentJoint, fr.placement
+        j, X = self._frame(name)
         return Rj[:, j] @ X.rotation, pj[:, j] + Rj[:, j] @ X.translation
 
     def inverse_dynamics_batch(self, Q, V, A, /, *, external=()) -> np.ndarray:
@@ -521,19 +521,14 @@ class PinocchioEngine:
     def _inverse_dynamics_loop(self, Q, V, A, external) -> np.ndarray:
         N = Q.shape[0]
         series = self._batch_loads(external, N)
+        names = [w.applied_to for w in external]
         out = np.empty((N, self.nv))
         for n in range(N):
-            ws = [ExternalWrench(self._model.frames[self._body_frame_of_joint(j)].name, F[n], Mo[n], P[n],
+            ws = [ExternalWrench(body, F[n], Mo[n], P[n],
                                  expressed_in=fe or "ground", point_expressed_in=fp or "ground")
-                  for j, fe, fp, F, Mo, P in series]
+                  for body, (_, fe, fp, F, Mo, P) in zip(names, series)]
             out[n] = self.inverse_dynamics(Q[n], V[n], A[n], external=ws)
         return out
-
-    def _body_frame_of_joint(self, j: int) -> int:
-        for fid in self._body_frame.values():
-            if self._model.frames[fid].parentJoint == j:
-                return fid
-        raise ConfigError(f"joint {j} carries no body frame")
 
     def _batch_loads(self, external, N: int) -> list:
         loads = []
@@ -551,7 +546,7 @@ class PinocchioEngine:
             pe = None if w.point_expressed_in == "ground" else w.point_expressed_in
             for fr in (fe, pe):
                 if fr is not None:
-                    self._frame_id(fr)
+                    self._frame(fr)
             loads.append((self.body_index(w.applied_to), fe, pe, *arrs))
         return loads
 
