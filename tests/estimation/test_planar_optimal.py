@@ -134,6 +134,12 @@ def test_any_subset_of_force_rows(case):
     assert np.abs(est.theta_ddot[inner] - tdd[inner]).max() < 0.05 * np.abs(tdd).max()
     only_mz = estimate_optimal_accelerations(model, th, plate, fs_hz=FS, e_theta_rad=E_TH, rows=("mz",))
     assert only_mz.weights.shape == (th.shape[0], 4)
+    # TimeSeries inputs: rate from the time axis, plate channels by label
+    from biodyn.timeseries import TimeSeries
+    t = np.arange(th.shape[0]) / FS
+    ts = estimate_optimal_accelerations(model, TimeSeries(t, th), TimeSeries(t, plate[:, :2], labels=("fx", "fy")),
+                                        e_theta_rad=E_TH, rows=("fx", "fy"))
+    np.testing.assert_allclose(ts.theta_ddot, est.theta_ddot, rtol=1e-9, atol=1e-9)
     kin = estimate_optimal_accelerations(model, th, {}, fs_hz=FS, e_theta_rad=E_TH, rows=())
     np.testing.assert_allclose(kin.theta_ddot, kin.theta_ddot_diff, atol=1e-9)
     with pytest.raises(MissingChannelError, match="needs f_x0 and f_y0"):

@@ -48,6 +48,7 @@ from biodyn.models.planar import (
     compute_quadratic_coefficients,
 )
 from biodyn.signal import differentiate_centred, differentiate_centred_second
+from biodyn.timeseries import TimeSeries
 
 __all__ = [
     "FORCE_ROWS",
@@ -210,7 +211,7 @@ def _kappa_jacobians(model, theta, theta_dot):
     return j_th, j_td
 
 
-def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, fs_hz: float,
+def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, fs_hz: float | None = None,
                                    e_theta_rad=None, e_force=(1.0, 3.0, 3.0),
                                    rows=FORCE_ROWS, weighting: str = "diagonal",
                                    chain: MeasurementChain | None = None,
@@ -221,13 +222,14 @@ def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, 
     ----------
     model : PlanarChainModel
         Feet + n links.
-    theta : (N, n) ndarray
+    theta : (N, n) ndarray or TimeSeries
         Joint angles [rad] at Δf_e = ``fs_hz`` (filtered, as in the paper).
-    plate : (N, 3) ndarray or mapping
+    plate : (N, 3) ndarray, mapping or TimeSeries
         Ground reaction on the feet φ_0 = ⟨f_x0 [N], f_y0 [N], M_z0 [N·m about the plate origin]⟩, lab axes
-        (filtered). A mapping ``{"fx": ..., "fy": ...}`` may omit channels not measured.
+        (filtered). A mapping ``{"fx": ..., "fy": ...}`` (or a TimeSeries labelled with these names) may omit
+        channels not measured.
     fs_hz : float, keyword-only
-        Δf_e [Hz].
+        Δf_e [Hz]; taken from ``theta`` when it is a TimeSeries.
     e_theta_rad : float or (n,) array, keyword-only
         E_θ, angular resolution [rad] (paper: 1° = π/180), per joint or common; Δθ = E_θ/(2√3). The θ
         samples are treated as independent inputs, as in the paper. Not used when ``chain`` is given.
@@ -262,6 +264,13 @@ def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, 
         raise ConfigError(f"rows must be distinct names among {FORCE_ROWS}, found {rows}")
     if weighting not in ("diagonal", "full"):
         raise ConfigError(f"weighting must be 'diagonal' or 'full', found {weighting!r}")
+    if isinstance(theta, TimeSeries):
+        fs_hz = theta.rate_hz if fs_hz is None else fs_hz
+        theta = theta.values
+    if isinstance(plate, TimeSeries):
+        plate = {k: plate.get(k) for k in plate.labels} if plate.labels else plate.values
+    if fs_hz is None or not fs_hz > 0:
+        raise ConfigError(f"fs_hz must be the positive sampling rate [Hz] of theta, found {fs_hz!r}")
     theta = np.asarray(theta, dtype=float)
     if theta.ndim != 2 or theta.shape[1] != model.n:
         raise ShapeError(f"theta must have shape (N, {model.n}), found {theta.shape}")
