@@ -112,3 +112,22 @@ def test_smoothing_derivatives_match_manifold_finite_differences(model):
         out = smooth_coordinates(model, ts, method=method, **kw)
         err = max(np.linalg.norm(pin.difference(model, a, b)) for a, b in zip(out.q[5:-5], Q[5:-5]))
         assert err < 0.02, method
+
+
+def test_smoothing_uncertainty_matches_monte_carlo():
+    """ISO-GUM propagation through Butterworth + spline derivatives vs the scatter of the same chain on noise."""
+    from biodyn.kinematics.ik import _fit_chart, propagate_smoothing_uncertainty
+
+    r = np.random.default_rng(11)
+    n, fs = 120, 60.0
+    t = np.arange(n) / fs
+    sigma = np.full((n, 1), 0.01)
+    u0, u1, u2 = propagate_smoothing_uncertainty(t, sigma, method="butterworth", cutoff_hz=6.0)
+    noise = r.normal(scale=0.01, size=(n, 400))
+    fit, _ = _fit_chart(noise, t, method="butterworth", smoothing=0.0, cutoff_hz=6.0, ssa_window=None,
+                        ssa_components=None, ssa_variance=None, degree=5)
+    mid = slice(20, 100)  # away from the ends, where the floor at the median applies
+    for d, u in ((0, u0), (1, u1), (2, u2)):
+        emp = np.std(fit.evaluate(t, derivative=d), axis=1)
+        np.testing.assert_allclose(emp[mid], u[mid, 0], rtol=0.15)
+    assert np.all(u2[:, 0] >= np.median(u2[:, 0]) - 1e-12)

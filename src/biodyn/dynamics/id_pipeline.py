@@ -620,10 +620,14 @@ def run_id(*, model: str, grf, method: str, out, markers=None, coordinates=None,
     """
     R = None
     if not str(model).endswith(".osim"):
+        if model != "18seg":
+            load_model(model, engine=engine)  # raises the error that names the known models
         if (height_m is None or mass_kg is None) and markers is not None and str(markers).lower().endswith(".c3d"):
             subj = _read_c3d(markers).subject
             height_m = subj.height_m if height_m is None and np.isfinite(subj.height_m) else height_m
             mass_kg = subj.mass_kg if mass_kg is None and np.isfinite(subj.mass_kg) else mass_kg
+        if height_m is None or mass_kg is None:
+            load_model(model, engine=engine)  # raises: the built-in model needs height and mass
         mk = _read_markers(markers) if markers is not None else None
         up = detect_lab_up(markers=mk) if mk is not None else \
             detect_lab_up(wrenches=read_ground_reactions(grf, external_loads=external_loads))

@@ -1,0 +1,129 @@
+"""`biodyn id` end to end (OpenSim gait2354 trial, a Vicon C3D trial with plates) and its building blocks."""
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from biodyn.cli import main
+from biodyn.dynamics.id_pipeline import (detect_lab_up, lab_to_model_rotation, orient_reactions_upward,
+                                         read_ground_reactions, select_stillest_window)
+from biodyn.errors import BiodynWarning, ConfigError
+from biodyn.io import read_sto
+from biodyn.timeseries import TimeSeries
+from biodyn.trial import Wrench
+
+WALK = "opensim_subject01_walk1"
+C3D = "c3d_gait_samples/btk_others"
+
+
+def test_lab_rotation_detection_and_plate_sign(rng):
+    R = lab_to_model_rotation("z")
+    np.testing.assert_allclose(R @ [0, 0, 1], [0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    np.testing.assert_allclose(lab_to_model_rotation("y"), np.eye(3), atol=1e-12)
+    with pytest.raises(ConfigError, match="lab_up"):
+        lab_to_model_rotation("w")
+    # a standing body 1.7 m tall along +z, 0.4 m wide: z is up
+    X = np.zeros((5, 30, 3))
+    X[:, :, 2] = np.linspace(0.0, 1.7, 30)
+    X[:, :, 0] = rng.uniform(-0.2, 0.2, size=(5, 30))
+    np.testing.assert_array_equal(detect_lab_up(markers=TimeSeries(np.arange(5) / 100, X)), [0, 0, 1])
+    t = np.arange(4.0)
+    down = Wrench(t, np.tile([0, 0, -700.0], (4, 1)), np.ones((4, 3)), np.zeros((4, 3)), name="p")
+    with pytest.warns(BiodynWarning, match="negated"):
+        (w,), neg = orient_reactions_upward([down], [0, 0, 1])
+    assert neg and np.all(w.force[:, 2] == 700.0) and np.all(w.moment == -1.0)
+
+
+def test_stillest_window_finds_the_quiet_part():
+    t = np.arange(300) / 100.0
+    X = np.zeros((300, 4, 3))
+    X[:150, :, 0] = 0.3 * np.sin(2 * np.pi * t[:150])[:, None]  # moving, then still
+    X[150:, :, 0] = 1.0
+    st = select_stillest_window(TimeSeries(t, X), duration_s=0.5)
+    assert st.time[0] >= 1.5 and st.n_samples == 50
+
+
+def test_grf_columns_found_without_external_loads(shared_data):
+    ws = read_ground_reactions(shared_data / WALK / "experimental" / "subject01_walk1_grf.mot")
+    by = {w.name: w for w in ws}
+    assert set(by) == {"1_ground_force", "ground_force"}
+    table = read_sto(shared_data / WALK / "experimental" / "subject01_walk1_grf.mot", rotational=())
+    np.testing.assert_array_equal(by["ground_force"].force[:, 1], table.get("ground_force_vy"))
+    np.testing.assert_array_equal(by["1_ground_force"].point[:, 0], table.get("1_ground_force_px"))
+    np.testing.assert_array_equal(by["1_ground_force"].moment[:, 2], table.get("1_ground_torque_z"))
+
+
+def test_id_cli_opensim_engine_reproduces_opensim_id(shared_data, tmp_path):
+    """bottom-up through `biodyn id --engine opensim` vs OpenSim's own ID output (same model, IK, GRF, 6 Hz)."""
+    d = shared_data / WALK / "gait2354"
+    out = tmp_path / "os"
+    main(["id", "--model", str(d / "OutputReference" / "subject01_simbody.osim"), "--engine", "opensim",
+          "--coordinates", str(d / "OutputReference" / "subject01_walk1_ik.mot"),
+          "--grf", str(shared_data / WALK / "experimental" / "subject01_walk1_grf.mot"),
+          "--external-loads", str(d / "subject01_walk1_grf.xml"), "--method", "bottom-up", "--out", str(out),
+          "--t0", "0.4", "--t1", "1.6", "--quiet"])
+    ours = read_sto(out / "inverse_dynamics.sto", rotational=())
+    ref = read_sto(d / "OutputReference" / "ResultsInverseDynamics" / "inverse_dynamics.sto", rotational=())
+    assert ours.n_samples == ref.n_samples
+    for col in ("hip_flexion_r_moment", "knee_angle_r_moment", "ankle_angle_l_moment", "pelvis_ty_force"):
+        diff = np.sqrt(np.mean((ours.get(col) - ref.get(col)) ** 2))
+        assert diff < 0.03 * np.abs(ref.get(col)).max(), col
+    res = json.loads((out / "results.json").read_text())
+    assert res["method"] == "bottom-up" and res["engine"] == "opensim"
+    # the residual norms are those of OpenSim's own pelvis residuals
+    f = np.linalg.norm(np.column_stack([ref.get(f"pelvis_t{c}_force") for c in "xyz"]), axis=1)
+    assert res["residual_rms"]["force_N"] == pytest.approx(np.sqrt(np.mean(f**2)), rel=0.03)
+    assert set(res["residual_peak"]) == {"force_N", "moment_Nm"}
+    arr = np.load(out / "id_arrays.npz")
+    assert arr["tau"].shape == (ref.n_samples, 23) and str(arr["engine"]) == "opensim"
+
+
+def test_id_cli_c3d_trial_end_to_end(shared_data, tmp_path):
+    """A Vicon C3D walking trial with three plates through `biodyn id` on the 18-segment model (optimal)."""
+    d = shared_data / C3D
+    out = tmp_path / "c3d"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        main(["id", "--model", "18seg", "--static", str(d / "FunctionalStatic.c3d"), "--markers",
+              str(d / "FunctionalWalk.c3d"), "--grf", str(d / "FunctionalWalk.c3d"), "--markerset", "plug_in_gait",
+              "--method", "optimal", "--out", str(out), "--t0", "5.15", "--t1", "6.65", "--quiet"])
+    res = json.loads((out / "results.json").read_text())
+    assert {"inverse_dynamics.sto", "kinematics_q.sto", "kinematics_a.sto", "id_arrays.npz"} <= set(res["files"])
+    assert res["info"]["height_m"] == 1.68 and res["info"]["mass_kg"] == 60.0  # from the C3D subject
+    assert res["info"]["grf_negated"] is True  # this C3D stores the load on the plates
+    assert res["ik"]["marker_rms_m"] < 0.02
+    arr = np.load(out / "id_arrays.npz")
+    n = arr["time"].size
+    assert arr["q"].shape == (n, 75) and arr["tau"].shape == (n, 57)
+    # recompute bottom-up ID from the stored arrays: its residual is the one the optimal accelerations reduce
+    from biodyn.dynamics.inverse3d import compute_inverse_dynamics_3d
+    from biodyn.models.segments18 import build_18seg
+
+    eng = build_18seg(height_m=1.68, mass_kg=60.0)
+    W = [Wrench(arr["time"], f, m, p, applied_to=str(b)) for b, f, m, p in
+         zip(arr["wrench_applied_to"], arr["wrench_force"], arr["wrench_moment"], arr["wrench_point"])]
+    assert {w.applied_to for w in W} <= {"hindfoot_r", "forefoot_r", "hindfoot_l", "forefoot_l"}
+    opt = compute_inverse_dynamics_3d(eng, arr["q"], arr["v"], arr["a"], wrenches=W)
+    np.testing.assert_allclose(opt.tau, arr["tau"], atol=1e-6)
+    bu = compute_inverse_dynamics_3d(eng, arr["q"], arr["v"], arr["a_measured"], wrenches=W)
+    f_bu, m_bu = bu.residual_norms()
+    assert res["residual_rms"]["force_N"] < 0.5 * np.sqrt(np.mean(f_bu**2))
+    assert res["residual_rms"]["moment_Nm"] < 0.5 * np.sqrt(np.mean(m_bu**2))
+    sto = read_sto(out / "inverse_dynamics.sto", rotational=())
+    assert "knee_r_rz_moment" in sto.labels and "pelvis_tx_force" in sto.labels
+
+
+def test_id_cli_rejects_bad_combinations(tmp_path, shared_data, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["id", "--model", "planar", "--grf", "x.mot", "--markers", "x.trc", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert "planar model" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["id", "--model", "18seg", "--grf", str(shared_data / WALK / "experimental" / "subject01_walk1_grf.mot"),
+              "--markers", "x.trc", "--out", str(tmp_path)])
+    assert "--height" in capsys.readouterr().err
