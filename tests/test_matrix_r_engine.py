@@ -194,6 +194,7 @@ def test_reproduction_writes_the_issue_figures(tmp_path):
     assert res["mass_matrix_rel_diff"] < 1e-8 and res["bias_rel_diff"] < 1e-8
     assert res["constraint_drift_max"] < 1e-10
     assert res["cost_ratio_vs_pinocchio"] > 0
+    assert "<img" in (tmp_path / "report.html").read_text()
 
 
 @pytest.mark.slow

@@ -1,5 +1,7 @@
 """``biodyn reproduce matrix-r``: the seed-1 matrix-R formulation against Pinocchio on the same 18-segment model.
 
+Writes ``OUT/results.json`` and ``OUT/report.html``.
+
 Checks (all computed here, nothing hard-coded):
 
 * ``mass_matrix_rel_diff``, ``bias_rel_diff`` — on random states ``(z, ż)``, ``M̄`` and ``Q̄`` of the
@@ -137,31 +139,33 @@ def compute_reference_samples(engine, pin_engine, motion, time, /):
             ReferenceSamples(time=np.asarray(time, float).copy(), q=qp, v=vp, a=ap, tau=tau_p))
 
 
-def _orientation_difference(engine, pin_engine, z_traj, q_traj) -> tuple[float, float]:
-    """(max geodesic angle [rad] between the segment orientations, max lumbar-point distance [m])."""
+def _orientation_difference(engine, pin_engine, z_traj, q_traj) -> tuple[np.ndarray, np.ndarray]:
+    """Per instant: (max geodesic angle [rad] between the segment orientations, lumbar-point distance [m])."""
     from scipy.spatial.transform import Rotation
 
-    ang, pos = 0.0, 0.0
-    for zk, qk in zip(z_traj, q_traj):
+    ang = np.empty(len(z_traj))
+    pos = np.empty(len(z_traj))
+    for k, (zk, qk) in enumerate(zip(z_traj, q_traj)):
         Ra = engine.body_rotations(zk)
         Rb, _ = pin_engine.body_placements(qk)
         rel = Rotation.from_matrix(np.einsum("bji,bjk->bik", Ra, Rb))
-        ang = max(ang, float(np.max(np.linalg.norm(rel.as_rotvec(), axis=1))))
-        pos = max(pos, float(np.linalg.norm(zk[0:3] - qk[0:3])))
+        ang[k] = np.max(np.linalg.norm(rel.as_rotvec(), axis=1))
+        pos[k] = np.linalg.norm(zk[0:3] - qk[0:3])
     return ang, pos
 
 
 def compare_tracking(engine, pin_engine, ref_z, ref_p, drive, /, *, dt: float, method: str = "trapezoidal"):
     """Simulate both engines on their (mapped) references with ``drive``; returns a dict with the simulations
-    (``sim_matrix_r``, ``sim_pinocchio``), ``motion_max_diff_rad``, ``position_max_diff_m`` and ``steps``."""
+    (``sim_matrix_r``, ``sim_pinocchio``), ``motion_max_diff_rad``, ``position_max_diff_m``, ``steps``, and the
+    per-instant ``motion_diff_rad`` (K,) with its ``time`` (K,)."""
     from biodyn.simulation import simulate
 
     sim_z = simulate(engine, ref_z, drive, method=method, dt=dt)
     sim_p = simulate(pin_engine, ref_p, drive, method=method, dt=dt)
     n = min(len(sim_z.time), len(sim_p.time))
     ang, pos = _orientation_difference(engine, pin_engine, sim_z.q[:n], sim_p.q[:n])
-    return {"sim_matrix_r": sim_z, "sim_pinocchio": sim_p, "motion_max_diff_rad": ang, "position_max_diff_m": pos,
-            "steps": n - 1}
+    return {"sim_matrix_r": sim_z, "sim_pinocchio": sim_p, "motion_max_diff_rad": float(ang.max()),
+            "position_max_diff_m": float(pos.max()), "motion_diff_rad": ang, "time": sim_z.time[:n], "steps": n - 1}
 
 
 def measure_constraint_drift(engine, z_traj, zd_traj, zdd_traj, /) -> dict:
@@ -198,6 +202,32 @@ def measure_constraint_drift(engine, z_traj, zd_traj, zdd_traj, /) -> dict:
         q_prev = qn
     return {"position_max": pos, "velocity_max": vel, "acceleration_max": acc, "max": max(pos, vel, acc),
             "newton_vs_closed_form_max": newton}
+
+
+def _write_report(path, results: dict, ctc, ol) -> None:
+    from matplotlib.figure import Figure
+
+    from biodyn.report.html import Section, table_html, write_report
+
+    rows = [(k, results[k]) for k in ("mass_matrix_rel_diff", "bias_rel_diff", "constraint_drift_max",
+                                      "ctc_motion_max_diff_rad", "ctc_motion_diff_observed_order",
+                                      "open_loop_motion_max_diff_rad", "open_loop_motion_diff_observed_order",
+                                      "cost_ratio_vs_pinocchio")]
+    fig = Figure(figsize=(9, 3.4))
+    for ax, runs, title in zip(fig.subplots(1, 2), (ctc, ol), ("computed torque", "open loop")):
+        for m, row in enumerate(runs):
+            for r, style in zip(row, ("-", "--")):
+                ax.semilogy(r["time"][1:], np.maximum(r["motion_diff_rad"][1:], 1e-16), style, color=f"C{m}",
+                            label=f"motion {m}, dt = {r['sim_matrix_r'].dt_s:g} s")
+        ax.set(title=title, xlabel="time [s]", ylabel="max segment angle difference [rad]")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    write_report(path, title="Matrix-R formulation vs Pinocchio (18-segment model, seed 1)", sections=[
+        Section("Agreement and cost", table_html(rows, header=("figure", "value"), fmt="{:.3g}")),
+        Section("Tracking: matrix-R vs Pinocchio", "Largest angle between the two engines' orientations of any "
+                "segment; dashed: half the step (the difference falls as dt²).", [fig],
+                ["Same reference mapped between the coordinate sets, implicit trapezoidal rule."]),
+    ])
 
 
 def _head(ref, n: int):
@@ -281,6 +311,7 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False, n_states: int =
         "cost": cost,
     }
     write_json(out / "results.json", results)
+    _write_report(out / "report.html", results, ctc, ol)
     if not quiet:
         print(f"matrix-R vs Pinocchio ({results['n_random_states']} random states): mass matrix rel diff "
               f"{results['mass_matrix_rel_diff']:.2e}, bias rel diff {results['bias_rel_diff']:.2e}; constraint "
