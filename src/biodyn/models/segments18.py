@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from biodyn.anthropometry.deleva import REFERENCE_STATURE_M, scale_deleva_segments
+from biodyn.anthropometry.deleva import scale_deleva_segments
 from biodyn.anthropometry.vaughan import LowerLimbMeasurements, estimate_lower_limb_segments
 from biodyn.errors import ConfigError
 
