@@ -1,4 +1,14 @@
-"""biodyn.anthropometry — body-segment parameters from height and mass (Winter/Dempster tables)."""
+"""biodyn.anthropometry — body-segment parameters from height and mass (Winter/Dempster and de Leva tables) and
+from leg measurements (Vaughan et al.'s regressions)."""
+from biodyn.anthropometry.deleva import (
+    DELEVA_FEMALE,
+    DELEVA_MALE,
+    DeLevaSegment,
+    ScaledSegment,
+    deleva_table,
+    scale_deleva_segments,
+)
+from biodyn.anthropometry.vaughan import LowerLimbMeasurements, LowerLimbSegment, estimate_lower_limb_segments
 from biodyn.anthropometry.winter import (
     DEMPSTER_WINTER,
     WINTER_HEIGHT_FRACTIONS,
@@ -15,4 +25,13 @@ __all__ = [
     "build_cahouet_model",
     "combine_segments",
     "compute_segment_parameters",
+    "DELEVA_FEMALE",
+    "DELEVA_MALE",
+    "DeLevaSegment",
+    "ScaledSegment",
+    "deleva_table",
+    "scale_deleva_segments",
+    "LowerLimbMeasurements",
+    "LowerLimbSegment",
+    "estimate_lower_limb_segments",
 ]
