@@ -175,8 +175,22 @@ def write_cahouet_report(out, res: dict, signals: dict, /) -> Path:
     intro = (f"<p>{seed['citation']}. Simulated re-run with known truth; primary weighting <b>{primary}</b> "
              "(eq. 8 with the paper's E_θ = 1°). Settings: <code>"
              + ", ".join(f"{k}={v}" for k, v in res["config"].items()) + "</code></p>")
+    notes = (
+        "<p>Reading the comparison: the simulation has only the resolution errors of the paper's sensors (1 mm "
+        "markers, 1/3/3 N, N, N·m plate) and a model identical to the truth; the paper's real data also had "
+        "soft-tissue artefacts and anthropometric model errors. Our differentiated accelerations are therefore "
+        "much closer to the plate than the paper's (its 38.8/4.5/9.2 % become about 1–2 %), and the absolute "
+        "differences between methods are smaller. The optimal ground reactions, the vanishing top residual and "
+        "the ordering of the methods reproduce the paper's findings.</p>"
+        "<p>Weightings: <b>paper_1deg</b> is eq. (8) with the paper's E_θ = 1°; <b>resolution_markers</b> uses E_θ "
+        "per joint implied by the 1 mm markers (" + ", ".join(f"{k} {v:.2f}°" for k, v in
+                                                         res.get("e_theta_from_markers_deg", {}).items())
+        + "); <b>chain_diagonal</b>/<b>chain_full</b> propagate the raw marker and plate errors through the filters "
+        "and the angle computation (correlations kept) and use the diagonal or the full inverse covariance. The "
+        "chain weights know that the filtered angles are far more precise than E_θ suggests, so they fit the plate "
+        "less tightly (f_y0 about 0.12–0.16 %, above the paper's 0.05 %) while their moments are as good.</p>")
     sections = [
-        Section("Paper vs re-run", paper_tab),
+        Section("Paper vs re-run", paper_tab + notes),
         Section("Errors against the known truth (RMS) and optimal GRF fit, every weighting", truth_tab),
         Section("Floors", floor_html),
         Section("Figures", "", [uris["fig2_accelerations.png"], uris["fig3_ground_reactions.png"],

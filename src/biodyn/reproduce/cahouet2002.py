@@ -21,6 +21,11 @@ The experiment (§2.3 of the paper, simulated):
   angles from the filtered markers, centred differences (θ̇ over ±Δt, δ over ±2Δt), weights of eq. (8) with
   E_θ = 1° (the paper's value), E_fx, E_fy, E_Mz (primary); other weightings in :data:`WEIGHTINGS`.
 
+With the arms hanging vertically (``shoulder_start_deg=0``) the f_y0 row of P is nearly singular (all
+``sin α_k ≈ 0``) and the paper's weights, which treat the filtered angles as ±0.5° uncertain, turn plate noise
+into shoulder accelerations: the optimal shoulder moment is then worse than PID's. The whole-chain weights
+(``chain_*``) do not have this problem. ``results.json`` reports this case under ``sensitivity_arms_hanging``.
+
 Metrics are computed over the samples ``trim:-trim`` (edge effects of filters and one-sided differences
 excluded; ``trim`` = 10 samples = 0.1 s of quiet stance each end).
 
