@@ -194,6 +194,23 @@ def compute_velocity_transform(model: NaturalModel, z, /, *, zd=None):
         ``q̇ = R ż`` (eq. 2), ``Φ_q R = 0``.
     rdzd : (228,) ndarray or None
         ``Ṙż``: ``q̈`` of the acceleration analysis with ``z̈ = 0`` (eq. 3).
+
+    Notes
+    -----
+    The rows of ``Φ_q q̇ = 0`` of one body (``d = r_j − r_i``, angles ``θ``, angle constraints ``φ_θ``) solved in
+    tree order, the lumbar velocity and the angle rates being prescribed::
+
+        [ 2uᵀ       0       ]            [ 0                    ]
+        [ 0         2vᵀ     ] [u̇]        [ 0                    ]
+        [ vᵀ        uᵀ      ] [v̇]  =  −  [ 0                    ]        (6 × 6)
+        [ ∂φ_θ/∂u   ∂φ_θ/∂v ]            [ diag(∂φ_θ/∂θ) θ̇      ]
+
+        [2dᵀ; uᵀ; vᵀ] ḋ = −[0; dᵀu̇; dᵀv̇]                                  (3 × 3)
+        ṙ_j = ṙ_i + ḋ,   ṙ_k = ṙ_i + c₁ ḋ + c₂ u̇ + c₃ v̇   (extra points)
+
+    ``R`` solves them for the 57 unit ``ż`` at once (each body's ``u̇, v̇, ḋ`` depend on its own angle rates only).
+    The acceleration analysis uses the same matrices with the right-hand sides
+    ``−[2u̇·u̇, 2v̇·v̇, 2u̇·v̇, φ̈_θ(q̈ = 0)]`` and ``−[2ḋ·ḋ, 2ḋ·u̇ + dᵀü, 2ḋ·v̇ + dᵀv̈]``.
     """
     z = _check(z, model.nz, "z")
     zd = None if zd is None else _check(zd, model.nz, "zd")
@@ -398,7 +415,25 @@ class MatrixREngine:
 
     # ------------------------------------------------------------------ projection
     def project(self, q: np.ndarray, v: np.ndarray, /) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(M̄ (57, 57), Q̄ (57,) [gravity included], R (228, 57), mixed q (228,))`` at ``(z, ż)`` (eqs. 4–5)."""
+        """The projected equations at ``(z, ż)`` (seed 1, eqs. 4–5).
+
+        Returns
+        -------
+        Mbar : (57, 57) ndarray
+            ``Rᵀ M R`` [kg, kg·m, kg·m²].
+        Qbar : (57,) ndarray
+            ``Rᵀ (Q_g − M Ṙż)`` [N, N·m], gravity included.
+        R : (228, 57) ndarray
+        q : (228,) ndarray
+            Mixed coordinates.
+
+        Notes
+        -----
+        ``M`` is block-diagonal per body (``W_b ⊗ 𝟙₃`` on its 12 coordinates ``(r_i, r_j, u, v)``), so with
+        ``R_b`` the body's 12 rows of ``R``: ``M̄ = Σ_b R_bᵀ (W_b ⊗ 𝟙₃) R_b`` and ``Q̄ = Σ_b R_bᵀ (Q_g,b −
+        (W_b ⊗ 𝟙₃)(Ṙż)_b)``, one (216 × 57)ᵀ(216 × 57) product. The arrays are the engine's cache of the last
+        state: copy them before modifying.
+        """
         z, zd = _check(q, self.nq, "z"), _check(v, self.nv, "zd")
         key = z.tobytes() + zd.tobytes()
         if key == self._cache_key:
