@@ -41,7 +41,7 @@ import warnings
 
 import numpy as np
 
-from biodyn.errors import InputFileError, ResampledWarning, UnitsWarning
+from biodyn.errors import BiodynWarning, InputFileError, ResampledWarning, UnitsWarning
 from biodyn.io._c3d_check import check_c3d_structure
 from biodyn.io._files import read_bytes
 from biodyn.io.units import length_scale, resolve_length_unit
@@ -174,9 +174,6 @@ def _read_plates(P: _Params, analogs: np.ndarray, a_units, a_time, length_unit: 
     n_used = int(P.first("FORCE_PLATFORM", "USED", 0))
     if n_used <= 0:
         return ()
-    if analogs.shape[1] == 0 or analogs.shape[0] == 0:
-        raise InputFileError(path, f"FORCE_PLATFORM:USED={n_used} but the file has no analog samples",
-                             position="FORCE_PLATFORM:USED")
     types = P.numbers("FORCE_PLATFORM", "TYPE", shape=(n_used,)).astype(int)
     ls = length_scale(length_unit)
     corners_all = P.numbers("FORCE_PLATFORM", "CORNERS", shape=(3, 4, n_used))
@@ -378,8 +375,9 @@ def read_c3d(path, /, *, units: str | None = None, cop_threshold_n: float = DEFA
         with np.errstate(divide="ignore", invalid="ignore"):  # NaN samples and Fz = 0 give NaN COP, by design
             plates = _read_plates(P, values, a_units, a_time, length_unit, cop_threshold_n, path)
     elif P.first("FORCE_PLATFORM", "USED", 0) > 0:
-        raise InputFileError(path, "FORCE_PLATFORM:USED > 0 but the file has no analog data",
-                             position="FORCE_PLATFORM:USED")
+        warnings.warn(f"{path}: FORCE_PLATFORM:USED={P.first('FORCE_PLATFORM', 'USED', 0):g} but the file has no analog "
+                      "data (ANALOG:USED = 0): no force plates read; the markers are usable", BiodynWarning,
+                      stacklevel=2)
     return Trial(markers=markers, analogs=analogs, force_plates=plates, events=_events(P), subject=_subject(P),
                  source=str(path))
 

@@ -153,15 +153,20 @@ def resolve_length_unit(positions, /, *, declared: str | None, explicit: str | N
     Warns
     -----
     UnitsWarning
-        When the file declares nothing (unit guessed) or declares a unit the magnitudes contradict.
+        When the file declares nothing or an unknown unit (unit guessed), or a unit the magnitudes contradict.
     """
     if explicit is not None:
         length_scale(explicit, source="the units argument")
         return _normalise_length_unit(explicit)
     guess = detect_length_unit(positions)
+    if declared and declared.strip() and _normalise_length_unit(declared) not in LENGTH_SCALE:
+        fallback = guess or "m"
+        warnings.warn(f"{source}: declares the unknown length unit {declared.strip()!r}; using {fallback!r} guessed from "
+                      f"the marker magnitudes. Pass units={fallback!r} (or the right unit) to silence this warning.",
+                      UnitsWarning, stacklevel=3)
+        return fallback
     if declared and declared.strip():
         unit = _normalise_length_unit(declared)
-        length_scale(unit, source=source)
         if guess is not None and unit in ("m", "mm") and guess != unit:
             warnings.warn(
                 f"{source}: declares length unit {declared.strip()!r} but the marker magnitudes look like {guess!r} "
