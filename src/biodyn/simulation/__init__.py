@@ -6,6 +6,7 @@ from biodyn.simulation.drives import (
     OpenLoopDrive,
     PDDrive,
     TableIGains,
+    absolute_coordinate_map,
     coordinate_segments,
     table_i_gains,
 )
@@ -17,7 +18,13 @@ from biodyn.simulation.integrators import (
     closed_loop_jacobian_from_derivatives,
     simulate,
 )
-from biodyn.simulation.reference import ReferenceSamples, TrackingReference, fit_tracking_reference
+from biodyn.simulation.reference import (
+    ReferenceSamples,
+    TrackingReference,
+    fit_tracking_reference,
+    make_trapezoidal_consistent,
+)
+from biodyn.simulation.tracking import TrackingErrors, TrackingRun, compute_tracking_errors, run_tracking
 
 __all__ = [
     "METHODS",
@@ -29,10 +36,16 @@ __all__ = [
     "ReferenceSamples",
     "SimulationResult",
     "TableIGains",
+    "TrackingErrors",
     "TrackingReference",
+    "TrackingRun",
+    "absolute_coordinate_map",
     "closed_loop_jacobian_from_derivatives",
+    "compute_tracking_errors",
     "coordinate_segments",
     "fit_tracking_reference",
+    "make_trapezoidal_consistent",
+    "run_tracking",
     "simulate",
     "table_i_gains",
 ]

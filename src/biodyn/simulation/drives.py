@@ -67,9 +67,9 @@ class PDDrive:
 
     Notes
     -----
-    A tree model's joint coordinates are relative: a gain on the neck joint must then hold the whole head–neck
-    subtree against gravity, which Table I's ``0.009 K_p m_neck`` does not, so the ``"joint"`` variant drifts in the
-    neck. With ``"segment"`` each gain only holds its own segment, as in the paper.
+    For a tree model the two differ: a joint coordinate rotates the whole distal subtree, an absolute coordinate
+    only its segment (the others keep their orientation and translate). Table I was tuned for the paper's
+    absolute coordinates, hence the default.
     """
 
     kp: np.ndarray

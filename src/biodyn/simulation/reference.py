@@ -61,8 +61,8 @@ class TrackingReference:
         v = J(δ) δ̇,      a = J(δ) δ̈ + (dJ/dt) δ̇,   dJ/dt ≈ [J(δ + s δ̇) - J(δ - s δ̇)] / (2 s)
 
     ``J`` is ``pinocchio.dIntegrate`` when the engine wraps a Pinocchio model. For other engines ``J(δ) x`` is the
-    central difference of ``difference(q(t), integrate(q_base, δ ± s x))``. Both are accurate to ~1e-10 relative, far
-    below the tracking errors of interest.
+    central difference of ``difference(q(t), integrate(q_base, δ ± s x))`` (s = 1e-4, so that the nested difference
+    of ``dJ/dt`` stays ~1e-8 relative). Both are far below the tracking errors of interest.
     """
 
     def __init__(self, engine, q_base: np.ndarray, spline, t_span: tuple[float, float], /):
@@ -72,7 +72,7 @@ class TrackingReference:
         self.spline = spline
         self.t_span = (float(t_span[0]), float(t_span[1]))
 
-    def _jac_times(self, delta, x, s=1e-6):
+    def _jac_times(self, delta, x, s=1e-4):
         """J(δ) x for one δ (nv,) and one x (nv,)."""
         ops = self._ops
         if ops.pin_model is not None:
@@ -101,7 +101,7 @@ class TrackingReference:
         v = np.empty((t.size, nv))
         a = np.empty((t.size, nv))
         tau = np.empty((t.size, nv))
-        s = 1e-6
+        s = 1e-6 if ops.pin_model is not None else 1e-4  # nested central differences need the larger step
         for i in range(t.size):
             q[i] = ops.integrate(self.q_base, d0[i])
             v[i] = self._jac_times(d0[i], d1[i])

@@ -1,0 +1,94 @@
+"""``biodyn track`` on a ``biodyn id``-style directory, and ``biodyn reproduce cuadrado`` on the shared data (slow)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from biodyn.cli import main
+from biodyn.models.segments18 import build_18seg, standing_configuration
+
+
+def write_id_directory(path, *, height=1.75, mass=70.0, seconds=0.6, rate=100.0):
+    """A minimal ``biodyn id`` output: a swaying stance of the 18-segment model (id_arrays.npz + results.json)."""
+    eng = build_18seg(height_m=height, mass_kg=mass)
+    t = np.arange(int(seconds * rate) + 1) / rate
+    q0 = standing_configuration(eng.spec)
+    dq = np.zeros((t.size, eng.nv))
+    dq[:, 0] = 0.02 * np.sin(2 * np.pi * 1.2 * t)
+    hip = eng.model.joints[eng.model.getJointId("hip_r")].idx_v
+    dq[:, hip + 2] = 0.3 * np.sin(2 * np.pi * 1.0 * t)
+    q = np.array([pin.integrate(eng.model, q0, d) for d in dq])
+    path.mkdir(parents=True, exist_ok=True)
+    np.savez(path / "id_arrays.npz", time=t, q=q, tau=np.zeros((t.size, eng.nv)), model=np.array("18seg"),
+             engine=np.array("pinocchio"))
+    (path / "results.json").write_text(json.dumps({"info": {"height_m": height, "mass_kg": mass}}))
+    return path
+
+
+@pytest.mark.parametrize("drive, gain", [("ctc", "400"), ("pd", None), ("open-loop", None)])
+def test_track_command_writes_a_run_record(tmp_path, drive, gain):
+    ref = write_id_directory(tmp_path / "id")
+    out = tmp_path / f"track_{drive}"
+    args = ["track", "--reference", str(ref), "--drive", drive, "--dt", "0.005", "--out", str(out), "--quiet"]
+    main(args + (["--gain", gain] if gain else []))
+    rec = json.loads((out / "results.json").read_text())
+    assert rec["drive"] == drive and rec["dt_s"] == 0.005
+    for k in ("max_position_error_m", "max_orientation_error_rad", "max_reaction_force_error_N", "max_torque_error_Nm",
+              "wall_time_s", "completed", "diverged_at_fraction_of_cycle"):
+        assert k in rec
+    arrays = np.load(out / "tracking.npz")
+    assert arrays["q"].shape[1] == 75 and arrays["tau"].shape[1] == 57
+    if drive == "ctc":
+        assert rec["completed"] and rec["gain"] == 400.0 and rec["max_position_error_m"] < 1e-3
+        # the torque error is FDA − IDA actuation of the lower-limb joints: recompute it from the saved series
+        eng = build_18seg(height_m=1.75, mass_kg=70.0)
+        dtau = arrays["tau"] - arrays["tau_ref"]
+        idx = [eng.model.joints[eng.model.getJointId(str(j))].idx_v for j in arrays["lower_limb_joints"]]
+        assert len(idx) == 8
+        assert max(np.linalg.norm(dtau[:, i:i + 3], axis=1).max() for i in idx) == pytest.approx(
+            rec["max_torque_error_Nm"], rel=1e-12)
+        assert np.linalg.norm(dtau[:, :3], axis=1).max() == pytest.approx(rec["max_reaction_force_error_N"],
+                                                                           rel=1e-12)
+    if drive == "open-loop":
+        assert rec["max_torque_error_Nm"] == 0.0 and rec["max_reaction_force_error_N"] == 0.0
+
+
+def test_track_command_reports_a_missing_directory(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["track", "--reference", str(tmp_path / "nope"), "--drive", "ctc", "--dt", "0.001",
+              "--out", str(tmp_path / "o")])
+    assert exc.value.code == 2
+    assert "id_arrays.npz" in capsys.readouterr().err
+
+
+def test_track_command_rejects_an_unknown_drive(tmp_path, capsys):
+    ref = write_id_directory(tmp_path / "id", seconds=0.2)
+    with pytest.raises(SystemExit) as exc:
+        main(["track", "--reference", str(ref), "--drive", "magic", "--dt", "0.001", "--out", str(tmp_path / "o")])
+    assert exc.value.code == 2
+    assert "open-loop, pd, ctc" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_reproduce_cuadrado_on_subject01_walk1(shared_data, tmp_path):
+    """The seed's experiment (Cuadrado et al.): the floors that the measured runs meet, as regression guards."""
+    main(["reproduce", "cuadrado", "--data", str(shared_data / "opensim_subject01_walk1"), "--out", str(tmp_path),
+          "--quiet"])
+    res = json.loads((tmp_path / "results.json").read_text())
+    runs = res["runs"]
+    assert {(r["reference"], r["drive"], r["dt_s"]) for r in runs} >= {
+        (k, d, dt) for k in ("bspline", "trapezoidal") for d in ("open-loop", "pd", "ctc") for dt in (0.01, 0.001)}
+    fl = res["floors"]["bspline"]
+    assert fl["ctc_10ms_completes"]["met"]
+    assert all(v["met"] for v in fl["ctc_1ms_cp1e3"].values() if isinstance(v, dict))
+    assert fl["ctc_position_error_falls_1e-1_to_1e3"]["met"]
+    assert fl["pd_1ms"]["completed"]
+    # the seed's open-loop finding: with the B-spline reference the ID actuation alone drifts away
+    ol = [r for r in runs if r["reference"] == "bspline" and r["drive"] == "open-loop"]
+    assert all(not r["completed"] and 0 < r["diverged_at_fraction_of_cycle"] < 1.13 for r in ol)
+    ft = res["floors"]["trapezoidal"]
+    assert all(v["met"] for v in ft["pd_1ms"].values() if isinstance(v, dict))
+    assert (tmp_path / "report.html").stat().st_size > 100_000
