@@ -270,3 +270,26 @@ def test_corrupt_parameter_offset_and_not_a_c3d(tmp_path, shared_data):
     text.write_text("time\tx\n" * 100)
     with pytest.raises(InputFileError, match=r"text\.c3d \(byte \d\): .*not a C3D file"):
         read_c3d(text)
+
+
+def test_unknown_point_unit_is_guessed_and_plates_without_analogs_warn(tmp_path, shared_data):
+    from biodyn.errors import BiodynWarning
+
+    src = shared_data / OSIM / "walking5.c3d"
+    ref = read_c3d(src)
+    odd = _rewrite(src, tmp_path / "odd.c3d", lambda c: c["parameters"]["POINT"]["UNITS"].__setitem__("value",
+                                                                                                     ["mete"]))
+    with pytest.warns(UnitsWarning, match=r"unknown length unit 'mete'; using 'mm' guessed.*Pass units='mm'"):
+        guessed = read_c3d(odd)
+    np.testing.assert_allclose(guessed.markers.values, ref.markers.values, rtol=1e-6, equal_nan=True)
+
+    def drop_analogs(c):
+        c["data"]["analogs"] = np.zeros((1, 0, 0))
+        for name, value in (("USED", np.array([0])), ("RATE", np.array([0.0])), ("LABELS", [])):
+            c["parameters"]["ANALOG"][name]["value"] = value
+
+    bare = _rewrite(src, tmp_path / "bare.c3d", drop_analogs)
+    with pytest.warns(BiodynWarning, match=r"FORCE_PLATFORM:USED=2 but the file has no analog data.*markers are usable"):
+        trial = read_c3d(bare)
+    assert trial.force_plates == () and trial.analogs is None
+    np.testing.assert_allclose(trial.markers.values, ref.markers.values, rtol=1e-6, equal_nan=True)
