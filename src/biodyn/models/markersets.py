@@ -171,6 +171,13 @@ class MarkerSet:
             The known labels' markers, in file order.
         columns : (K,) ndarray of int
             Their indices in ``labels``.
+
+        Examples
+        --------
+        >>> ms = load_markerset("plug_in_gait")
+        >>> sub, cols = ms.match(["RASI", "LKneeAngles", "LASI"], ignore_unknown=True)
+        >>> sub.names, cols.tolist()
+        (('RASI', 'LASI'), [0, 2])
         """
         skip = set(ignore)
         unknown = [lb for lb in labels if lb not in self and lb not in skip]
