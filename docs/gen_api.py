@@ -17,6 +17,7 @@ MODULES = (
     "biodyn.config",
     "biodyn.pipeline",
     "biodyn.pipeline_planar",
+    "biodyn.pipeline_gait18",
     "biodyn.pipeline_tracking",
     "biodyn.batch",
     "biodyn.progress",

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import tempfile
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -218,3 +219,30 @@ def test_results_json_is_strict_json(demo_runs):
     data = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
     assert data["biodyn_version"] and math.isfinite(data["trial"]["duration_s"])
     assert Path(data["config"]["trial"]["markers"]).as_posix() == "trial/arm_swing.trc"
+
+
+# ------------------------------------------------------------------------------------------------ 3D back end
+@pytest.mark.data
+def test_gait18_pipeline_on_opensim_subject01(shared_data, tmp_path):
+    """The 18-segment back end on a measured walking trial: every method and drive runs; the optimal accelerations
+    bring the pelvis residuals within OpenSim's checklist while top-down and bottom-up (same kinematics, the
+    inconsistency moved to the pelvis) share one residual."""
+    d = shared_data / "opensim_subject01_walk1" / "experimental"
+    cfg = PipelineConfig(base_dir=str(tmp_path)).replace(
+        trial={"markers": str(d / "subject01_walk1.trc"), "forces": str(d / "subject01_walk1_grf.mot"),
+               "time_start_s": 0.6, "time_end_s": 1.4},
+        subject={"mass_kg": 72.6, "height_m": 1.8}, model={"kind": "gait18", "static": str(d / "subject01_static.trc")},
+        tracking={"drives": ["ctc"]}, report={"enabled": False})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = run_pipeline(cfg, out=tmp_path / "out", quiet=True)
+    idr = res.results["inverse_dynamics"]
+    assert all(e["success"] for e in idr.values())
+    assert idr["optimal"]["worst_residual_grade"] == "pass"
+    td = {(x["component"], x["statistic"]): x["value"] for x in idr["top_down"]["residuals"]}
+    bu = {(x["component"], x["statistic"]): x["value"] for x in idr["bottom_up"]["residuals"]}
+    assert td.keys() == bu.keys() and len(td) == 12
+    np.testing.assert_allclose(list(td.values()), list(bu.values()), rtol=1e-6)
+    ctc = res.results["tracking"]["drives"]["ctc"]
+    assert ctc["completed"] and ctc["diagnostics"]["max_abs_error_rotation_rad"] < 1e-3
+    assert res.results["inverse_kinematics"]["diagnostics"]["marker_rms_m"] < 0.03

@@ -77,11 +77,15 @@ class SubjectConfig:
 class ModelConfig:
     """Which multibody model the trial is analysed with."""
 
-    kind: str = _f("planar", "model: 'planar' = the sagittal n-link model of Cahouët et al. (2002) with the feet on "
-                   "one plate (feet, legs, head-arms-trunk, arms; joints ankle, hip, shoulder)", choices=("planar",))
+    kind: str = _f("planar", "model: 'planar' = the sagittal chain of Cahouët et al. (2002) with the feet at rest on "
+                   "the plate (feet, legs, head-arms-trunk, arms; joints ankle, hip, shoulder); 'gait18' = the 3D "
+                   "18-segment 57-DOF gait model (the engine of `biodyn id`)", choices=("planar", "gait18"))
     marker_names: list = _f(["ankle", "hip", "shoulder", "wrist"],
                             "names of the joint-centre markers in the file, from the ankle upward (ankle, hip, shoulder, "
                             "wrist for the planar model)")
+    static: str = _f("", "gait18: static trial (.trc/.c3d) to calibrate the marker set on the model; empty = the marker "
+                     "set scaled from the height")
+    markerset: str = _f("opensim_gait", "gait18: built-in marker set ('opensim_gait', 'plug_in_gait') or a TOML file")
 
 
 @dataclass(frozen=True)
@@ -120,9 +124,9 @@ class TrackingConfig:
     dt_s: float = _f(0.001, "integration step of the implicit trapezoidal rule", "s")
     pd_kp: float = _f(350.0, "PD proportional gain K_p (Cuadrado et al., Table I)", "N·m/rad")
     pd_kd: float = _f(1.0, "PD derivative gain K_d", "N·m·s/rad")
-    pd_coordinates: str = _f("joint", "what the PD gains act on: 'joint' = the model's joint angles, 'segment' = "
-                             "absolute segment orientations (Cuadrado's z); on the standing planar chain the Table I "
-                             "gains hold the joints, not the segments", choices=("joint", "segment"))
+    pd_coordinates: str = _f("auto", "what the PD gains act on: 'joint' = the model's joint coordinates, 'segment' = "
+                             "absolute segment orientations (Cuadrado's z); 'auto' = joint for the standing planar "
+                             "chain, segment for gait18", choices=("auto", "joint", "segment"))
     ctc_gain: float = _f(1000.0, "computed-torque gain c_p (c_d = 2√c_p)", "1/s²")
     divergence_threshold_rad: float = _f(0.5, "tracking error at which a run is stopped and declared diverged",
                                          "rad")

@@ -58,7 +58,7 @@ __all__ = [
 #: The planar ground-reaction rows of Cahouët et al. (2002): φ0 = (f_x0 [N], f_y0 [N], M_z0 [N·m]) at the lab origin.
 PLATE_ROWS = ("fx", "fy", "mz")
 _ROW_UNITS = {"fx": "N", "fy": "N", "mz": "N·m"}
-_BACKENDS = {"planar": "biodyn.pipeline_planar"}
+_BACKENDS = {"planar": "biodyn.pipeline_planar", "gait18": "biodyn.pipeline_gait18"}
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,8 @@ class RawTrial:
         Plate row -> what is missing in the file for it (``{"mz": "ground_torque_z"}``).
     source : str
         File names, for messages and the report.
+    files : dict
+        ``{"markers": path, "forces": path}`` as resolved from the set-up.
     truth : dict
         Known true values for a synthetic trial (``q`` (N, n) [rad], ``moments`` (N, n) [N·m]); empty otherwise.
     """
@@ -85,6 +87,7 @@ class RawTrial:
     missing_rows: dict = field(default_factory=dict)
     source: str = ""
     truth: dict = field(default_factory=dict)
+    files: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -367,7 +370,8 @@ def read_trial(cfg: PipelineConfig, /) -> RawTrial:
     source = path.name + (f" + {Path(t.forces).name}" if t.forces else "")
     angle = None if t.angle_unit == "auto" else t.angle_unit
     truth = _read_truth(cfg.resolve(t.truth), angle_unit=angle) if t.truth else {}
-    return RawTrial(markers=markers, plate=plates, missing_rows=missing, source=source, truth=truth)
+    files = {"markers": str(path), "forces": str(cfg.resolve(t.forces)) if t.forces else str(path)}
+    return RawTrial(markers=markers, plate=plates, missing_rows=missing, source=source, truth=truth, files=files)
 
 
 def _read_truth(path: Path, /, *, angle_unit: str | None) -> dict:
@@ -674,8 +678,12 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
     backend = get_backend(cfg)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        raw = read_trial(cfg)
-        prepared = prepare_trial(raw, cfg, marker_names=backend.marker_names)
+        if hasattr(backend, "prepare_trial"):  # a back end with its own reading and preparation (3D models)
+            raw = backend.read_trial(cfg)
+            prepared = backend.prepare_trial(raw, cfg)
+        else:
+            raw = read_trial(cfg)
+            prepared = prepare_trial(raw, cfg, marker_names=backend.marker_names)
     _record(notes, caught)
     for n in prepared.notes:
         if not any(n in x for x in notes):
@@ -694,7 +702,11 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
                 warnings.warn(f"inverse dynamics, method {m!r} did not run: {exc}", stacklevel=2)
     _record(notes, caught)
     ok = [m for m, r in methods.items() if r.success]
-    sigma = compute_uncertainty_bands(raw, cfg, backend, methods=ok, quiet=quiet) if ok else {}
+    bands = ok and getattr(backend, "supports_bands", True)
+    sigma = compute_uncertainty_bands(raw, cfg, backend, methods=ok, quiet=quiet) if bands else {}
+    if ok and not bands and cfg.inverse_dynamics.band_draws:
+        notes.append(f"uncertainty bands are not computed for model.kind = {cfg.model.kind!r} (inverse_dynamics."
+                     "band_draws is ignored)")
     runs: dict = {}
     reference = "inverse dynamics of the simulation model along a quintic B-spline of the IK coordinates"
     if cfg.tracking.enabled:

@@ -70,6 +70,14 @@ class PlanarBackend:
         self.coordinate_names = self.joint_names
         self.marker_names = tuple(cfg.model.marker_names)
 
+    #: Ground-reaction rows compared with the plate, their units, and the residual components.
+    plate_labels = PLATE_ROWS
+    plate_units = ("N", "N", "N·m")
+    residual_force_labels = ("Fx", "Fy")
+    residual_moment_labels = ("Mz",)
+    kinematics_caption = "Joint angles (θ of Cahouët et al. 2002, Fig. 1) from the filtered joint-centre markers."
+    ground_reaction_caption = "Ground reaction φ0 = (fx, fy, Mz about the lab origin)"
+
     def model_for(self, trial: PreparedTrial, /):
         """The chain with the feet where the trial's ankle marker stands (d_0, l_0 = mean ankle position)."""
         ankle = np.mean(trial.markers.values[:, 0, :2], axis=0)

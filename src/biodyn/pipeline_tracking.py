@@ -24,7 +24,7 @@ __all__ = ["make_drive", "track_planar", "run_tracking"]
 _DRIVE_NAMES = {"open_loop": "open-loop", "pd": "pd", "ctc": "ctc"}
 
 
-def make_drive(engine, /, *, drive: str, cfg: TrackingConfig):
+def make_drive(engine, /, *, drive: str, cfg: TrackingConfig, default_pd: str = "joint"):
     """The :mod:`biodyn.simulation` drive object for a set-up drive name.
 
     Parameters
@@ -34,6 +34,8 @@ def make_drive(engine, /, *, drive: str, cfg: TrackingConfig):
     drive : {"open_loop", "pd", "ctc"}, keyword-only
     cfg : TrackingConfig, keyword-only
         ``pd_kp``, ``pd_kd`` (base gains in the form of Table I), ``pd_coordinates``, ``ctc_gain`` (c_p; c_d = 2√c_p).
+    default_pd : {"joint", "segment"}, keyword-only
+        What ``pd_coordinates = "auto"`` means for this model.
     """
     from biodyn.simulation import ComputedTorqueDrive, OpenLoopDrive, PDDrive, TableIGains, table_i_gains
 
@@ -41,13 +43,14 @@ def make_drive(engine, /, *, drive: str, cfg: TrackingConfig):
         return OpenLoopDrive()
     if drive == "pd":
         kp, kd = table_i_gains(engine, table=TableIGains(kp_base=cfg.pd_kp, kd_base=cfg.pd_kd))
-        return PDDrive(kp, kd, coordinates=cfg.pd_coordinates)
+        coords = default_pd if cfg.pd_coordinates == "auto" else cfg.pd_coordinates
+        return PDDrive(kp, kd, coordinates=coords)
     if drive == "ctc":
         return ComputedTorqueDrive(cfg.ctc_gain)
     raise ConfigError(f"unknown drive {drive!r}; expected one of {', '.join(_DRIVE_NAMES)}")
 
 
-def run_tracking(engine, time, q, /, *, drive: str, cfg: TrackingConfig) -> TrackingRun:
+def run_tracking(engine, time, q, /, *, drive: str, cfg: TrackingConfig, default_pd: str = "joint") -> TrackingRun:
     """Track ``q`` (N, nq) sampled at ``time`` (N,) [s] on ``engine`` with one drive.
 
     Parameters
@@ -60,6 +63,8 @@ def run_tracking(engine, time, q, /, *, drive: str, cfg: TrackingConfig) -> Trac
     drive : {"open_loop", "pd", "ctc"}, keyword-only
     cfg : TrackingConfig, keyword-only
         Step, gains, divergence threshold.
+    default_pd : {"joint", "segment"}, keyword-only
+        What ``tracking.pd_coordinates = "auto"`` means for this model.
 
     Returns
     -------
@@ -70,7 +75,8 @@ def run_tracking(engine, time, q, /, *, drive: str, cfg: TrackingConfig) -> Trac
     from biodyn.simulation import DivergenceCriterion, fit_tracking_reference, simulate
 
     ref = fit_tracking_reference(engine, np.asarray(time, dtype=float), np.asarray(q, dtype=float))
-    res = simulate(engine, ref, make_drive(engine, drive=drive, cfg=cfg), method="trapezoidal", dt=cfg.dt_s,
+    res = simulate(engine, ref, make_drive(engine, drive=drive, cfg=cfg, default_pd=default_pd), method="trapezoidal",
+                   dt=cfg.dt_s,
                    divergence=DivergenceCriterion(rotation_rad=cfg.divergence_threshold_rad))
     # the simulation's error is difference(q, q_ref) = q_ref − q; report simulated − reference
     return TrackingRun(success=True, message=res.message, drive=drive, time=res.time, error=-res.error,

@@ -41,12 +41,13 @@ def _method_entry(name, r, backend, prepared, sigma, truth):
     e = {"success": True, "message": r.message, "diagnostics": r.diagnostics,
          "peak_moment_Nm": _per(joints, np.nanmax(np.abs(r.moments), axis=0)),
          "rms_moment_Nm": _per(joints, _rms(r.moments))}
-    rows = grade_residuals(r.residual_force, r.residual_moment, force_labels=("Fx", "Fy"), moment_labels=("Mz",))
+    rows = grade_residuals(r.residual_force, r.residual_moment, force_labels=backend.residual_force_labels,
+                           moment_labels=backend.residual_moment_labels)
     e["residuals"] = rows
     e["worst_residual_grade"] = max((x["grade"] for x in rows), key=_GRADE_ORDER.get, default="n/a")
     if r.ground_reaction is not None and np.isfinite(r.ground_reaction).any():
         e["grf_rel_rms_pct"] = {row: _relative_rms(r.ground_reaction[:, j], prepared.plate[:, j])
-                                for j, row in enumerate(("fx", "fy", "mz")) if row in prepared.available_rows}
+                                for j, row in enumerate(backend.plate_labels) if row in prepared.available_rows}
     if name in sigma:
         e["mean_sigma_Nm"] = _per(joints, np.mean(sigma[name], axis=0))
     if truth.get("moments") is not None:
@@ -202,7 +203,7 @@ def write_pipeline_report(path, state, /, *, results: dict) -> Path:
         intro += "<h3>Notes</h3><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in results["notes"]) + "</ul>"
     sections = []
     ik = results["inverse_kinematics"]
-    body = "<p>Joint angles from the filtered joint-centre markers.</p>"
+    body = f"<p>{html.escape(getattr(backend, 'kinematics_caption', 'Joint angles from the filtered markers.'))}</p>"
     if "rms_vs_truth_deg" in ik:
         body += "<p>RMS error vs the known truth [deg]: " + ", ".join(
             f"{k} {v:.3g}" for k, v in ik["rms_vs_truth_deg"].items()) + "</p>"
@@ -212,14 +213,16 @@ def write_pipeline_report(path, state, /, *, results: dict) -> Path:
     pred = {m: r.ground_reaction for m, r in ok.items()
             if r.ground_reaction is not None and np.isfinite(r.ground_reaction).any()}
     grf_rows = {m: e.get("grf_rel_rms_pct", {}) for m, e in results["inverse_dynamics"].items() if e["success"]}
-    body = ("<p>Ground reaction φ0 (about the lab origin) measured by the plate and predicted from the kinematics "
-            "by each method; relative RMS error [%] of eq. (10′) of Cahouët et al. (2002):</p>"
-            + _dict_table({m: v for m, v in grf_rows.items() if v}, ("fx", "fy", "mz"), first="method"))
+    body = (f"<p>{html.escape(getattr(backend, 'ground_reaction_caption', 'Ground reaction'))} measured by the "
+            "plate(s) and predicted from the kinematics by each method; relative RMS error [%] of eq. (10′) of Cahouët "
+            "et al. (2002):</p>"
+            + _dict_table({m: v for m, v in grf_rows.items() if v}, backend.plate_labels, first="method"))
     sections.append(Section("Ground reactions: measured vs predicted", body,
-                            [figures.plot_ground_reactions(t, prepared.plate, pred, labels=("fx", "fy", "mz"),
-                                                           units=("N", "N", "N·m"))],
+                            [figures.plot_ground_reactions(t, prepared.plate, pred, labels=backend.plate_labels,
+                                                           units=backend.plate_units)],
                             ["Measured (black) and predicted ground reactions"]))
-    body = "<p>Net joint moments; shaded: ±2σ from Monte-Carlo re-runs with the measurement uncertainties.</p>"
+    body = ("<p>Net joint moments" + ("; shaded: ±2σ from Monte-Carlo re-runs with the measurement uncertainties"
+                                      if sigma else " (no uncertainty bands for this model: see the notes)") + ".</p>")
     stats = {m: {**e["rms_moment_Nm"], **{f"σ̄ {k}": v for k, v in e.get("mean_sigma_Nm", {}).items()}}
              for m, e in results["inverse_dynamics"].items() if e["success"]}
     if stats:
@@ -231,7 +234,8 @@ def write_pipeline_report(path, state, /, *, results: dict) -> Path:
         body += "<p>RMS error vs the known truth [N·m]:</p>" + _dict_table(vs, joints, first="method")
     figs = [figures.plot_joint_moments(t, {m: r.moments for m, r in ok.items()}, labels=joints, sigma=sigma,
                                        truth=truth.get("moments"))] if ok else []
-    sections.append(Section("Joint moments by method", body, figs, ["Joint moments (±2σ bands)"]))
+    sections.append(Section("Joint moments by method", body, figs,
+                            ["Joint moments (±2σ bands)" if sigma else "Joint moments"]))
     body = ("<p>Residual force and moment — the wrench no joint supplies (predicted − measured ground reaction; for "
             "bottom-up the top-segment residual) — graded against OpenSim's simulation checklist (residual "
             "reduction items: peak force ≤ 10–25 N, RMS force ≤ 5–15 N, peak moment ≤ 75 N·m, RMS moment ≤ 50 N·m; "
@@ -239,7 +243,9 @@ def write_pipeline_report(path, state, /, *, results: dict) -> Path:
             "doi:10.1115/1.4029304). Pass: at or below the lower bound; marginal: within the range; fail: above.</p>"
             + _residual_table(results))
     res = {m: np.column_stack([r.residual_force, r.residual_moment]) for m, r in ok.items()}
-    figs = [figures.plot_residuals(t, res, labels=("Fx", "Fy", "Mz"), units=("N", "N", "N·m"))] if res else []
+    rlabels = backend.residual_force_labels + backend.residual_moment_labels
+    runits = ("N",) * len(backend.residual_force_labels) + ("N·m",) * len(backend.residual_moment_labels)
+    figs = [figures.plot_residuals(t, res, labels=rlabels, units=runits)] if res else []
     sections.append(Section("Residuals (OpenSim checklist)", body, figs, ["Residual force and moment per method"]))
     trk = results["tracking"]
     if trk["drives"]:

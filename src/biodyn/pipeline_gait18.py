@@ -1,0 +1,162 @@
+"""Pipeline back end of the 3D 18-segment, 57-DOF gait model (``model.kind = "gait18"``).
+
+The stages call the 3D modules (:mod:`biodyn.dynamics.id_pipeline`, the engine of ``biodyn id``):
+
+* the model — :func:`~biodyn.dynamics.id_pipeline.load_model` (``18seg``, scaled from the subject's height and mass,
+  marker set calibrated on ``model.static`` when given);
+* inverse kinematics and inverse dynamics — :func:`~biodyn.dynamics.id_pipeline.run_inverse_dynamics` with
+  ``top-down``, ``bottom-up`` and ``optimal`` (global IK on the markers, coordinate smoothing at
+  ``filter.marker_cutoff_hz``, plates resampled at the kinematic instants after a ``filter.force_cutoff_hz`` low-pass,
+  plates assigned to the feet);
+* tracking — :mod:`biodyn.pipeline_tracking` on the same Pinocchio engine.
+
+Residuals are the pelvis (root) residual wrench in ground about the pelvis origin, as OpenSim's residual actuators:
+for bottom-up and optimal the base rows of the inverse dynamics with the plates applied; for top-down (no plate
+used) the wrench the kinematics need minus the measured one. The report shows the sagittal (``rz``) components of
+hips, knees and ankles; results.json has those, and the residuals and tracking of the whole model.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from biodyn.config import PipelineConfig
+from biodyn.pipeline import MethodResult, PreparedTrial, RawTrial, TrackingRun
+
+__all__ = ["Gait18Backend", "build_backend", "DISPLAY_COORDINATES"]
+
+#: Coordinates shown in the report (flexion/extension about the segment z axes).
+DISPLAY_COORDINATES = ("hip_r_rz", "knee_r_rz", "ankle_r_rz", "hip_l_rz", "knee_l_rz", "ankle_l_rz")
+_METHOD = {"top_down": "top-down", "bottom_up": "bottom-up", "optimal": "optimal"}
+
+
+class Gait18Backend:
+    """The 18-segment model's stages for :func:`biodyn.pipeline.run_pipeline` (see the module docstring).
+
+    Parameters
+    ----------
+    cfg : PipelineConfig
+    """
+
+    plate_labels = ("Fx", "Fy", "Fz")
+    plate_units = ("N", "N", "N")
+    residual_force_labels = ("Fx", "Fy", "Fz")
+    residual_moment_labels = ("Mx", "My", "Mz")
+    kinematics_caption = ("Flexion/extension (rz tangent components from the neutral pose) of hips, knees and ankles "
+                          "from the global inverse kinematics of the 18-segment model.")
+    ground_reaction_caption = "Total ground-reaction force (sum of the plates, ground frame)"
+    #: Monte-Carlo bands would repeat the 3D IK per draw; the optimal method's GUM covariance is reported instead.
+    supports_bands = False
+
+    def __init__(self, cfg: PipelineConfig, /):
+        from biodyn.dynamics.id_pipeline import load_model
+
+        self.cfg = cfg
+        static = cfg.resolve(cfg.model.static) if cfg.model.static else None
+        self.loaded = load_model("18seg", height_m=cfg.subject.height_m, mass_kg=cfg.subject.mass_kg, static=static,
+                                 markerset=cfg.model.markerset)
+        self.engine = self.loaded.engine
+        self.coordinate_names = DISPLAY_COORDINATES
+        self.joint_names = DISPLAY_COORDINATES
+        self.marker_names = ()
+        self._runs: dict = {}
+
+    # ---------------------------------------------------------------- stages 1-2
+    def read_trial(self, cfg: PipelineConfig, /) -> RawTrial:
+        """Markers (TRC/C3D) as read by the 3D pipeline; the plates are read with the inverse dynamics."""
+        from biodyn.dynamics.id_pipeline import _read_markers
+        from biodyn.errors import ConfigError
+
+        if not cfg.trial.markers:
+            raise ConfigError("trial.markers is empty: name the marker file (.trc or .c3d)")
+        path = cfg.resolve(cfg.trial.markers)
+        forces = cfg.resolve(cfg.trial.forces) if cfg.trial.forces else path
+        return RawTrial(markers=_read_markers(path), plate=None, source=path.name
+                        + (f" + {forces.name}" if forces != path else ""), files={"markers": str(path),
+                                                                                   "forces": str(forces)})
+
+    def _run(self, raw: RawTrial, method: str):
+        from biodyn.dynamics.id_pipeline import run_inverse_dynamics
+
+        if method not in self._runs:
+            cfg = self.cfg
+            t0, t1 = cfg.trial.time_start_s, cfg.trial.time_end_s
+            window = None if not (np.isfinite(t0) or np.isfinite(t1)) else (t0, t1)
+            idc = cfg.inverse_dynamics
+            self._runs[method] = run_inverse_dynamics(
+                self.loaded, grf=raw.files["forces"], method=_METHOD[method], markers=raw.markers,
+                cutoff_hz=cfg.filter.marker_cutoff_hz, time_range=window, grf_cutoff_hz=cfg.filter.force_cutoff_hz,
+                force_resolution_N=(idc.force_resolution_n[0], idc.force_resolution_n[1], idc.force_resolution_n[0]),
+                moment_resolution_Nm=idc.moment_resolution_nm)
+        return self._runs[method]
+
+    def prepare_trial(self, raw: RawTrial, cfg: PipelineConfig, /) -> PreparedTrial:
+        """IK, smoothing and plate resampling of the 3D pipeline (with its top-down run); plate = total force."""
+        run = self._run(raw, "top_down")
+        self._raw = raw
+        t = run.time
+        plate = sum(np.asarray(w.force, dtype=float) for w in run.wrenches) if run.wrenches else np.zeros((t.size, 3))
+        notes = [f"plates assigned to the feet: {run.info.get('plate_assignment', '')}",
+                 f"coordinates: {run.filters.get('coordinates')}"]
+        if run.info.get("lab_to_model_rotation") is not None:
+            notes.append("lab axes rotated into the model's (y up)")
+        return PreparedTrial(time=t, markers=raw.markers, plate=plate, available_rows=self.plate_labels,
+                             missing_rows={}, fs_hz=float((t.size - 1) / (t[-1] - t[0])), notes=notes, truth={})
+
+    # ---------------------------------------------------------------- stage 3
+    def _display_index(self):
+        names = list(self.engine.coordinate_names)
+        return [names.index(c) for c in DISPLAY_COORDINATES]
+
+    def inverse_kinematics(self, trial: PreparedTrial, /, *, quiet: bool = True) -> tuple[np.ndarray, dict]:
+        """Display angles (N, 6) [rad] — the ``rz`` tangent components from the neutral pose — and IK diagnostics."""
+        from biodyn.progress import progress_bar
+
+        run = self._run(self._raw, "top_down")
+        q0 = self.engine.neutral()
+        idx = self._display_index()
+        disp = np.array([self.engine.difference(q0, qk)[idx]
+                         for qk in progress_bar(run.q, description="inverse kinematics (angles)", quiet=quiet)])
+        ik = run.ik
+        diag = {"marker_rms_m": float(ik.rms_m) if ik is not None else None,
+                "marker_max_m": float(ik.max_m) if ik is not None else None,
+                "marker_rms_per_marker_m": dict(zip(ik.marker_names, np.asarray(ik.marker_rms_m).tolist()))
+                if ik is not None else {},
+                "n_coordinates": int(self.engine.nv), "filters": run.filters}
+        return disp, diag
+
+    def inverse_dynamics(self, trial: PreparedTrial, q: np.ndarray, /, *, method: str) -> MethodResult:
+        """Generalized forces of the display coordinates and the pelvis residual wrench (ground, pelvis origin)."""
+        run = self._run(self._raw, method)
+        idr = run.inverse_dynamics
+        measured_f = trial.plate
+        origin = run.q[:, :3]  # Pinocchio free flyer: pelvis origin in ground
+        measured_m = sum(np.asarray(w.moment) + np.cross(np.asarray(w.point) - origin, np.asarray(w.force))
+                         for w in run.wrenches) if run.wrenches else np.zeros_like(measured_f)
+        rf, rm = np.asarray(idr.residual_force_ground), np.asarray(idr.residual_moment_ground)
+        if method == "top_down":  # no plate applied: the residual is the external wrench the motion needs
+            predicted = rf
+            rf, rm = rf - measured_f, rm - measured_m
+        else:
+            predicted = measured_f + rf
+        return MethodResult(success=True, message=run.message, diagnostics={"n_frames": int(run.time.size)},
+                            moments=np.asarray(idr.tau)[:, self._display_index()], ground_reaction=predicted,
+                            residual_force=rf, residual_moment=rm, accelerations=np.asarray(run.a))
+
+    # ---------------------------------------------------------------- stage 4
+    def track(self, trial: PreparedTrial, q: np.ndarray, /, *, drive: str) -> TrackingRun:
+        """Tracking of the IK configurations on the 18-segment engine; errors of the display coordinates."""
+        from dataclasses import replace
+
+        from biodyn.pipeline_tracking import run_tracking
+
+        run = self._run(self._raw, "top_down")
+        res = run_tracking(self.engine, run.time, run.q, drive=drive, cfg=self.cfg.tracking, default_pd="segment")
+        err = res.error
+        full = {"max_abs_error_translation_m": float(np.max(np.abs(err[:, :3]))) if err.size else None,
+                "max_abs_error_rotation_rad": float(np.max(np.abs(err[:, 3:]))) if err.size else None}
+        return replace(res, error=err[:, self._display_index()], diagnostics={**res.diagnostics, **full})
+
+
+def build_backend(cfg: PipelineConfig, /) -> Gait18Backend:
+    """The 18-segment back end for ``cfg`` (called by :func:`biodyn.pipeline.get_backend`)."""
+    return Gait18Backend(cfg)
