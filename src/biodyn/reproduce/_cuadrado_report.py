@@ -44,48 +44,44 @@ def _fig_open_loop(engine, run, title):
     return fig
 
 
-def _fig_position(run, title):
+def _fig_three_panels(run, title, top, top_label, per_side, side_label):
+    """Top panel: the lumbar quantity's 3 components; then one panel per leg (left, right)."""
     import matplotlib.pyplot as plt
 
-    e = run.errors
     pct = 100 * run.fraction_of_cycle
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
     for i, lab in enumerate(("x (forward)", "y (up)", "z (right)")):
-        axes[0].plot(pct, e.position_error[:, i], label=lab)
-    axes[0].set_ylabel("lumbar point [m]")
+        axes[0].plot(pct, top[:, i], label=lab)
+    axes[0].set_ylabel(top_label)
     axes[0].legend(fontsize=8, ncol=3)
     for ax, side in zip(axes[1:], ("l", "r")):
-        for seg in _LEGS:
-            name = f"{seg}_{side}"
-            ax.plot(pct, e.orientation_error[:, e.segment_names.index(name)], label=name)
-        ax.set_ylabel(f"{'left' if side == 'l' else 'right'} leg angle [rad]")
+        for name, series in per_side(side):
+            ax.plot(pct, series, label=name)
+        ax.set_ylabel(f"{'left' if side == 'l' else 'right'} leg {side_label}")
         ax.legend(fontsize=8, ncol=4)
     axes[-1].set_xlabel("% gait cycle")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def _fig_position(run, title):
+    e = run.errors
+
+    def legs(side):
+        return [(f"{s}_{side}", e.orientation_error[:, e.segment_names.index(f"{s}_{side}")]) for s in _LEGS]
+
+    return _fig_three_panels(run, title, e.position_error, "lumbar point [m]", legs, "angle [rad]")
 
 
 def _fig_force(run, title):
-    import matplotlib.pyplot as plt
-
     e = run.errors
-    pct = 100 * run.fraction_of_cycle
-    fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
-    for i, lab in enumerate(("x", "y", "z")):
-        axes[0].plot(pct, e.reaction_force_error[:, i], label=f"force {lab} (pelvis frame)")
-    axes[0].set_ylabel("lumbar reaction [N]")
-    axes[0].legend(fontsize=8, ncol=3)
-    for ax, side in zip(axes[1:], ("l", "r")):
-        for k, j in enumerate(e.lower_limb_joints):
-            if j.endswith(f"_{side}"):
-                ax.plot(pct, e.torque_error[:, k], label=j)
-        ax.set_ylabel(f"{'left' if side == 'l' else 'right'} leg |Δtorque| [N·m]")
-        ax.legend(fontsize=8, ncol=4)
-    axes[-1].set_xlabel("% gait cycle")
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+
+    def legs(side):
+        return [(j, e.torque_error[:, k]) for k, j in enumerate(e.lower_limb_joints) if j.endswith(f"_{side}")]
+
+    return _fig_three_panels(run, title, e.reaction_force_error, "lumbar reaction [N] (pelvis frame)", legs,
+                             "|Δtorque| [N·m]")
 
 
 def _fig_sweep(records):

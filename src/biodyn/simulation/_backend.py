@@ -83,17 +83,18 @@ class DynamicsOps:
             da_dq, da_dv, minv = self._pin.computeABADerivatives(self.pin_model, self._data, q, v, tau)
             minv = np.triu(minv) + np.triu(minv, 1).T  # Pinocchio fills the upper triangle only
             return np.array(da_dq), np.array(da_dv), minv
-        return self._aba_derivatives_fd(q, v, tau)
+        return self._central_jacobians(self.fd, q, v, tau)
 
-    def _aba_derivatives_fd(self, q, v, tau, eps: float = 1e-6):
+    def _central_jacobians(self, fn, q, v, x, eps: float = 1e-6):
+        """Central differences of ``fn(q, v, x)`` along ``q ⊕ δq``, ``v``, ``x``: three (nv, nv) matrices."""
         nv = self.nv
         out = [np.empty((nv, nv)) for _ in range(3)]
         for j in range(nv):
             e = np.zeros(nv)
             e[j] = eps
-            out[0][:, j] = (self.fd(self.integrate(q, e), v, tau) - self.fd(self.integrate(q, -e), v, tau)) / (2 * eps)
-            out[1][:, j] = (self.fd(q, v + e, tau) - self.fd(q, v - e, tau)) / (2 * eps)
-            out[2][:, j] = (self.fd(q, v, tau + e) - self.fd(q, v, tau - e)) / (2 * eps)
+            out[0][:, j] = (fn(self.integrate(q, e), v, x) - fn(self.integrate(q, -e), v, x)) / (2 * eps)
+            out[1][:, j] = (fn(q, v + e, x) - fn(q, v - e, x)) / (2 * eps)
+            out[2][:, j] = (fn(q, v, x + e) - fn(q, v, x - e)) / (2 * eps)
         return tuple(out)
 
     def rnea_derivatives(self, q, v, a, /):
@@ -105,12 +106,4 @@ class DynamicsOps:
             dq, dv, da = self._pin.computeRNEADerivatives(self.pin_model, self._data, q, v, a)
             da = np.triu(da) + np.triu(da, 1).T
             return np.array(dq), np.array(dv), da
-        nv, eps = self.nv, 1e-6
-        out = [np.empty((nv, nv)) for _ in range(3)]
-        for j in range(nv):
-            e = np.zeros(nv)
-            e[j] = eps
-            out[0][:, j] = (self.id(self.integrate(q, e), v, a) - self.id(self.integrate(q, -e), v, a)) / (2 * eps)
-            out[1][:, j] = (self.id(q, v + e, a) - self.id(q, v - e, a)) / (2 * eps)
-            out[2][:, j] = (self.id(q, v, a + e) - self.id(q, v, a - e)) / (2 * eps)
-        return tuple(out)
+        return self._central_jacobians(self.id, q, v, a)
