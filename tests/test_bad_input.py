@@ -18,6 +18,16 @@ def _run(cfg, tmp_path):
     return run_pipeline(cfg, out=tmp_path / "out", quiet=True)
 
 
+def _stages_before_id(cfg):
+    """The back end, the prepared trial and the IK angles: the inputs of an inverse-dynamics method."""
+    backend = get_backend(cfg)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prep = prepare_trial(read_trial(cfg), cfg, marker_names=backend.marker_names)
+    q, _ = backend.inverse_kinematics(prep)
+    return backend, prep, q
+
+
 def _quiet_run(cfg, tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -57,11 +67,7 @@ def test_missing_moment_channel_optimal_runs_on_the_rows_it_has_others_say_what_
     mz = [r["grade"] for r in idr["top_down"]["residuals"] if r["component"] == "Mz"]
     assert mz == ["n/a", "n/a"]
     # the same error is raised by the stage itself
-    backend = get_backend(cfg)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        prep = prepare_trial(read_trial(cfg), cfg, marker_names=backend.marker_names)
-    q, _ = backend.inverse_kinematics(prep)
+    backend, prep, q = _stages_before_id(cfg)
     with pytest.raises(MissingChannelError, match=r"bottom-up .* needs all plate rows fx, fy, mz; missing mz"):
         backend.inverse_dynamics(prep, q, method="bottom_up")
 
@@ -222,11 +228,7 @@ def test_rank_deficient_least_squares_is_reported_and_other_methods_run(tmp_path
     assert "e_theta_rad must be > 0" in opt["error"]
     assert res.results["inverse_dynamics"]["top_down"]["success"]
     assert not res.success and "optimal" in res.message
-    backend = get_backend(cfg)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        prep = prepare_trial(read_trial(cfg), cfg, marker_names=backend.marker_names)
-    q, _ = backend.inverse_kinematics(prep)
+    backend, prep, q = _stages_before_id(cfg)
     with pytest.raises(RankDeficientError, match=r"e_theta_rad must be > 0 \(weights are 1/Δs²\)"):
         backend.inverse_dynamics(prep, q, method="optimal")
 
