@@ -259,3 +259,13 @@ def test_simm_datarows_mismatch_warns_not_fails(tmp_path):
     with pytest.warns(BiodynWarning, match=r"datarows=9 but the file has 2 complete data rows"):
         ts = read_mot(p)
     np.testing.assert_array_equal(ts.values[:, 0], [1.0, 2.0])
+
+
+def test_utf16_text_file_with_bom_reads_like_utf8(tmp_path, shared_data):
+    src = shared_data / WALK / "experimental" / "subject01_walk1_grf.mot"
+    p = tmp_path / "utf16.mot"
+    p.write_bytes(src.read_text().encode("utf-16"))
+    np.testing.assert_array_equal(read_mot(p).values, read_mot(src).values)
+    p.write_bytes(b"version=1\x00\x01endheader\n")
+    with pytest.raises(InputFileError, match=r"utf16\.mot \(byte 9, line 1\): contains a NUL byte"):
+        read_mot(p)

@@ -30,6 +30,8 @@ def read_text_lines(path, /) -> tuple[list[str], bool]:
         False for a non-empty file whose last line was cut (a hint of truncation).
     """
     raw = read_bytes(path)
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):  # UTF-16 with a byte-order mark (some Windows exporters)
+        raw = raw.decode("utf-16", errors="replace").encode("utf-8")
     if b"\x00" in raw:
         i = raw.index(b"\x00")
         line = raw.count(b"\n", 0, i) + 1
