@@ -48,6 +48,11 @@ def test_long_marker_gap_is_an_error_naming_marker_frames_and_the_limit(tmp_path
     cfg = write_trial(tmp_path, markers=lambda m: with_nan(m, "shoulder", slice(40, 71)), trial={"max_gap_frames": 10})
     with pytest.raises(DataGapError, match=r"trial\.trc.*fill limit of 10 frames: shoulder: frames 40–70 \(31 frames"):
         _run(cfg, tmp_path)
+    # results.json is written even when the run stops: scripts read the error from it
+    import json
+
+    doc = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert doc["success"] is False and doc["error_type"] == "DataGapError" and "shoulder: frames 40–70" in doc["error"]
 
 
 # ------------------------------------------------------------------------------------------------ plate channels

@@ -72,3 +72,15 @@ def test_batch_cli_exit_code_and_summary(trials):
     assert r.returncode == 1, r.stderr
     rows = json.loads((out / "summary.json").read_text())["trials"]
     assert [x["status"] for x in rows] == ["ok", "failed"]
+
+
+def test_batch_on_an_existing_scheduler_address(trials):
+    """``--scheduler ADDRESS`` submits the same tasks to a cluster that outlives the batch."""
+    from distributed import Client, LocalCluster
+
+    root, setup, good, _ = trials
+    with LocalCluster(n_workers=1, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+        res = run_batch(setup, [str(good[1])], out=root / "sched_out", scheduler=cluster.scheduler_address, quiet=True)
+        assert res.success and res.rows[0]["status"] == "ok"
+        with Client(cluster.scheduler_address) as c:  # the cluster is still there after the batch
+            assert c.submit(lambda x: x + 1, 1).result() == 2

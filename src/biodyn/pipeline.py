@@ -667,13 +667,26 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
     Raises
     ------
     BiodynError
-        Bad input found by reading or preparation (see :func:`read_trial`, :func:`prepare_trial`). A method that
-        cannot run on this trial (e.g. bottom-up without a moment channel, a rank-deficient least-squares system)
-        does not stop the pipeline: its entry in results.json says ``success: false`` with the error.
+        Bad input found by reading or preparation (see :func:`read_trial`, :func:`prepare_trial`); results.json is
+        still written, with ``success: false``, ``error_type`` and ``error``. A method that cannot run on this trial
+        (e.g. bottom-up without a moment channel, a rank-deficient least-squares system) does not stop the pipeline:
+        its entry in results.json says ``success: false`` with the error.
     """
-    from biodyn.progress import progress_bar, status
+    from biodyn.config import config_to_dict
 
     out = Path(out)
+    try:
+        return _run_stages(cfg, out=out, quiet=quiet)
+    except BiodynError as exc:
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / "results.json", {"success": False, "error_type": type(exc).__name__, "error": str(exc),
+                                          "biodyn_version": __version__, "config": config_to_dict(cfg)})
+        raise
+
+
+def _run_stages(cfg: PipelineConfig, /, *, out: Path, quiet: bool) -> PipelineResult:
+    from biodyn.progress import progress_bar, status
+
     notes: list = []
     backend = get_backend(cfg)
     with warnings.catch_warnings(record=True) as caught:

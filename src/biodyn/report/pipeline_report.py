@@ -92,6 +92,7 @@ def build_results(state, /, *, version: str) -> tuple[dict, dict]:
     coords = backend.coordinate_names
     ik_deg = np.degrees(q)
     results = {
+        "success": all(r.success for r in methods.values()),
         "biodyn_version": version,
         "config": config_to_dict(cfg),
         "trial": {"source": raw.source or "synthetic", "n_frames": int(t.size), "rate_hz": prepared.fs_hz,
