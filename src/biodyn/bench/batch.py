@@ -1,6 +1,6 @@
 """``biodyn bench batch --json FILE``: speed-up of a Dask batch with 2 workers over 1 worker.
 
-Both runs happen in this process, on the same trials, one after the other: eight synthetic arm-swing trials
+All runs happen in this process, on the same trials, interleaved (1 worker, 2 workers, repeated): eight synthetic arm-swing trials
 (:mod:`biodyn.synthetic`, different noise seeds, 8 s each) through the full pipeline (IK, three inverse-dynamics
 methods with Monte-Carlo bands, three tracking drives at 1 ms, results.json and report.html) — CPU-bound work of a
 few seconds per trial, so scheduling overhead is small. Each cluster (``processes=True, threads_per_worker=1``) is
@@ -50,7 +50,7 @@ def _time_batch(setup: Path, trials: list, out: Path, workers: int) -> float:
     return wall
 
 
-def measure_batch_speedup(*, n_trials: int = 8, duration_s: float = 8.0, workdir=None) -> dict:
+def measure_batch_speedup(*, n_trials: int = 8, duration_s: float = 8.0, repeats: int = 2, workdir=None) -> dict:
     """Time the same batch on a 1-worker and a 2-worker local cluster.
 
     Parameters
@@ -59,6 +59,9 @@ def measure_batch_speedup(*, n_trials: int = 8, duration_s: float = 8.0, workdir
         Number of trials (>= 8 for the issue's figure).
     duration_s : float, keyword-only
         Length of each synthetic trial [s] (sets the work per trial).
+    repeats : int, keyword-only
+        Timings per worker count, interleaved (1, 2, 1, 2 ...); the fastest of each is kept, which filters out
+        bursts of load from other processes on the machine.
     workdir : str or Path, keyword-only
         Where to write the trials and outputs (default: a temporary directory).
 
@@ -81,11 +84,15 @@ def measure_batch_speedup(*, n_trials: int = 8, duration_s: float = 8.0, workdir
             trials.append(str(root / f"t{k}" / "trial" / "arm_swing.trc"))
         # each trial named arm_swing.trc: run_batch makes the names unique (arm_swing, arm_swing_2, ...)
         load_before = os.getloadavg()[0]
-        t1 = _time_batch(setup, trials, root / "out1", 1)
-        t2 = _time_batch(setup, trials, root / "out2", 2)
+        times: dict = {1: [], 2: []}
+        for _ in range(max(1, repeats)):
+            for w in (1, 2):
+                times[w].append(_time_batch(setup, trials, root / f"out{w}", w))
+        t1, t2 = min(times[1]), min(times[2])
         load_after = os.getloadavg()[0]
         rows = json.loads((root / "out2" / "summary.json").read_text())["trials"]
     return {"speedup_2_workers": t1 / t2, "wall_1_worker_s": t1, "wall_2_workers_s": t2, "n_trials": n_trials,
+            "all_walls_s": {"1": times[1], "2": times[2]},
             "trial_duration_s": duration_s, "mean_trial_s": sum(r["wall_time_s"] for r in rows) / len(rows),
             "floor": FLOOR, "meets_floor": t1 / t2 >= FLOOR, "cpu_count": os.cpu_count(),
             # other processes on the machine compete with the workers: the 1-minute load average is recorded so a
