@@ -710,7 +710,7 @@ def _run_stages(cfg: PipelineConfig, /, *, out: Path, quiet: bool) -> PipelineRe
         for m in progress_bar(cfg.inverse_dynamics.methods, description="inverse dynamics", quiet=quiet):
             try:
                 methods[m] = backend.inverse_dynamics(prepared, q, method=m)
-            except (MissingChannelError, DataGapError, BiodynError) as exc:
+            except BiodynError as exc:  # a method that cannot run on this trial: reported, the others go on
                 methods[m] = _failed(exc)
                 warnings.warn(f"inverse dynamics, method {m!r} did not run: {exc}", stacklevel=2)
     _record(notes, caught)
