@@ -178,7 +178,15 @@ def write_cuadrado_report(path, results, runs, cycle, engine, /):
         sections.append(Section(label, "", figs, caps))
     sections.append(Section("Computed-torque gain sweep", "", [_fig_sweep(records)],
                             ["Maximum errors vs c_p for both steps and both references."]))
-    sections.append(Section("Floors of the issue", _floors_html(results["floors"])))
+    ns = results["pd_neck_stability"]
+    neck = (f"<p>PD with Table I gains: the neck gain 0.009·K_p·m_neck = {ns['kp_neck_Nm_per_rad']:.2f} N·m/rad is "
+            f"{'above' if ns['stable'] else 'below'} the gravitational negative stiffness of the neck's absolute angle "
+            f"(head of {ns['head_mass_kg']:.2f} kg carried {ns['neck_length_m'] * 100:.1f} cm above the neck joint): "
+            f"{ns['gravity_negative_stiffness_Nm_per_rad']:.2f} N·m/rad, so with the B-spline reference the neck's "
+            f"small integration errors {'decay' if ns['stable'] else 'grow slowly'} and dominate the PD orientation "
+            f"errors; the next largest are the feet's (weakly damped PD modes excited by the rule's O(h²) "
+            f"defect).</p>")
+    sections.append(Section("Floors of the issue", neck + _floors_html(results["floors"])))
     sections.append(Section("All runs", _table(records)))
     src = results["reference_source"]
     intro = (f"<p>Trial subject01_walk1 ({subj['mass_kg']} kg, {subj['height_m']} m), gait cycle "

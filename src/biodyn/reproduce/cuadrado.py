@@ -185,6 +185,23 @@ def check_floors(records, /) -> dict:
     return out
 
 
+def neck_stability(engine, /) -> dict:
+    """Table I's neck gain against the gravitational negative stiffness of the neck's absolute angle.
+
+    Rotating the neck with the head's absolute orientation fixed lifts the head sideways: the moment of gravity is
+    ``(m_neck c_neck + m_head L_neck) g`` per radian near upright. When it exceeds ``0.009 K_p m_neck`` the PD alone
+    cannot hold the neck and its small errors grow (slowly: the ID actuation carries the load).
+    """
+    spec = engine.spec
+    neck, head = spec.segment("neck"), spec.segment("head")
+    g = float(np.linalg.norm(spec.gravity))
+    length = float(np.linalg.norm(head.joint_offset))
+    negative = (neck.mass * float(np.linalg.norm(neck.com)) + head.mass * length) * g
+    return {"kp_neck_Nm_per_rad": 0.009 * 350.0 * neck.mass, "gravity_negative_stiffness_Nm_per_rad": negative,
+            "neck_mass_kg": neck.mass, "head_mass_kg": head.mass, "neck_length_m": length,
+            "stable": bool(0.009 * 350.0 * neck.mass > negative)}
+
+
 def run(*, out, data=None, seeds=1, quiet=False):
     """``biodyn reproduce cuadrado``: write ``OUT/results.json`` and ``OUT/report.html``; return the results.
 
@@ -213,6 +230,7 @@ def run(*, out, data=None, seeds=1, quiet=False):
                     "medio-lateral 6K_p/K_d, vertical 8K_p/8K_d; segment torques 0.009 K_p/0.003 K_d; times the "
                     "segment mass (lumbar forces: whole-body mass); applied to absolute segment orientations",
         "divergence_threshold": {"translation_m": 0.1, "rotation_rad": 0.5},
+        "pd_neck_stability": neck_stability(engine),
         "runs": records,
         "floors": floors,
         "total_wall_time_s": float(_time.perf_counter() - t0),
