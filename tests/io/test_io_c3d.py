@@ -10,7 +10,7 @@ import ezc3d
 import numpy as np
 import pytest
 
-from biodyn.errors import InputFileError, ResampledWarning, UnitsWarning
+from biodyn.errors import BiodynWarning, InputFileError, ResampledWarning, UnitsWarning
 from biodyn.io import read_c3d, read_mot, read_trc, resample_force_plate
 
 GAIT = "c3d_gait_samples"
@@ -161,11 +161,15 @@ def _rewrite(src, dst, edit):
     return dst
 
 
+def _with_point_units(src, dst, unit: str):
+    """``src`` rewritten by ezc3d with POINT:UNITS = ``unit`` (the values untouched)."""
+    return _rewrite(src, dst, lambda c: c["parameters"]["POINT"]["UNITS"].__setitem__("value", [unit]))
+
+
 def test_point_units_declared_missing_or_contradicted(tmp_path, shared_data):
     src = shared_data / OSIM / "walking5.c3d"
     ref = read_c3d(src)
-    wrong = _rewrite(src, tmp_path / "wrong.c3d", lambda c: c["parameters"]["POINT"]["UNITS"].__setitem__("value",
-                                                                                                           ["m"]))
+    wrong = _with_point_units(src, tmp_path / "wrong.c3d", "m")
     with pytest.warns(UnitsWarning, match=r"declares length unit 'm'.*look like 'mm'.*units='mm'"):
         as_declared = read_c3d(wrong)
     np.testing.assert_allclose(as_declared.markers.values, ref.markers.values * 1e3, rtol=1e-6, equal_nan=True)
@@ -273,12 +277,9 @@ def test_corrupt_parameter_offset_and_not_a_c3d(tmp_path, shared_data):
 
 
 def test_unknown_point_unit_is_guessed_and_plates_without_analogs_warn(tmp_path, shared_data):
-    from biodyn.errors import BiodynWarning
-
     src = shared_data / OSIM / "walking5.c3d"
     ref = read_c3d(src)
-    odd = _rewrite(src, tmp_path / "odd.c3d", lambda c: c["parameters"]["POINT"]["UNITS"].__setitem__("value",
-                                                                                                     ["mete"]))
+    odd = _with_point_units(src, tmp_path / "odd.c3d", "mete")
     with pytest.warns(UnitsWarning, match=r"unknown length unit 'mete'; using 'mm' guessed.*Pass units='mm'"):
         guessed = read_c3d(odd)
     np.testing.assert_allclose(guessed.markers.values, ref.markers.values, rtol=1e-6, equal_nan=True)
