@@ -220,3 +220,22 @@ def test_pd_drive_uses_the_derivative_jacobian_and_reuses_it():
     assert reuse.completed and fresh.completed
     assert reuse.diagnostics["jacobian_builds"] < fresh.diagnostics["jacobian_builds"] / 5
     np.testing.assert_allclose(reuse.q, fresh.q, atol=1e-9)
+
+
+def test_feedback_drives_on_a_protocol_only_engine_match_the_fast_path():
+    """CTC and joint-space PD (FD Jacobians of the protocol for Newton) give the Pinocchio trajectories."""
+    eng = free_flyer_chain(2)
+    q0 = pin.neutral(eng.model)
+    n = 41
+    t = np.arange(n) * 0.005
+    rng = np.random.default_rng(8)
+    z = np.zeros((n, eng.nv))
+    g = np.tile(eng.inverse_dynamics(q0, np.zeros(eng.nv), np.zeros(eng.nv)), (n, 1))
+    ref = ReferenceSamples(t, np.tile(q0, (n, 1)), z, z.copy(), g)
+    v0 = rng.normal(size=eng.nv) * 0.2
+    for drive in (ComputedTorqueDrive(300.0), PDDrive(np.full(eng.nv, 40.0), np.full(eng.nv, 4.0), coordinates="joint")):
+        fast = simulate(eng, ref, drive, dt=0.005, v0=v0)
+        slow = simulate(OpaqueEngine(eng), ref, drive, dt=0.005, v0=v0)
+        assert fast.completed and slow.completed
+        np.testing.assert_allclose(slow.q, fast.q, atol=1e-8)
+        np.testing.assert_allclose(slow.tau, fast.tau, atol=1e-6)
