@@ -135,8 +135,12 @@ class PinocchioTerms:
         ``A_O,ang = Ag,ang + c × Ag,lin``) and ``J₀`` the base's world Jacobian (the free-flyer block of ``J``).
         """
         A = Ag.copy()
-        A[:, 3:, :] += np.cross(c[:, None, :], Ag[:, :3, :].transpose(0, 2, 1)).transpose(0, 2, 1)
-        return np.einsum("nij,nik->njk", J[:, :, :6], A)
+        L = Ag[:, :3, :]
+        cx, cy, cz = (c[:, i, None] for i in range(3))
+        A[:, 3, :] += cy * L[:, 2] - cz * L[:, 1]
+        A[:, 4, :] += cz * L[:, 0] - cx * L[:, 2]
+        A[:, 5, :] += cx * L[:, 1] - cy * L[:, 0]
+        return np.matmul(J[:, :, :6].transpose(0, 2, 1), A)
 
     def rnea(self, q, v, a, /) -> np.ndarray:
         """``M a + h`` (N, nv), no external forces (one ``pin.rnea`` per frame)."""
@@ -150,7 +154,7 @@ class PinocchioTerms:
         """``Σ Jᵢᵀ fᵢ`` (N, nv) for ``loads`` = [(joint id, f_O (N, 6))]: world Jacobian columns of the support path."""
         out = np.zeros((J.shape[0], self.nv))
         for j, fO in loads:
-            out += np.einsum("nik,ni->nk", J, fO) * self.support_mask[j]
+            out += np.matmul(fO[:, None, :], J)[:, 0] * self.support_mask[j]
         return out
 
     @staticmethod
@@ -166,12 +170,8 @@ class PinocchioTerms:
 
     def joint_world_moments(self, J, tau, /) -> np.ndarray:
         """Moment part of each joint's generalized force in ground, (N, njoints-1, 3): ``Σ (oS_j)_ang τ_j``."""
-        m = self.model
-        out = np.zeros((tau.shape[0], m.njoints - 1, 3))
-        for j in range(1, m.njoints):
-            cols = self.joint_cols[j]
-            out[:, j - 1] = np.einsum("nik,nk->ni", J[:, 3:, cols], tau[:, cols])
-        return out
+        starts = np.array([self.joint_cols[j][0] for j in range(1, self.model.njoints)])
+        return np.add.reduceat(J[:, 3:, :] * tau[:, None, :], starts, axis=2).transpose(0, 2, 1)
 
     def absolute_torques(self, J, tau, /) -> np.ndarray:
         """Seed-1 absolute segment torques (N, njoints-1, 3) in ground: own joint moment minus children's.
@@ -268,14 +268,27 @@ class EngineTerms:
         return out
 
 
+_CACHE: dict = {}
+
+
 def make_terms(engine, /, *, base: Sequence[int] | None = None):
-    """Pick the back end: :class:`PinocchioTerms` for a Pinocchio model/engine, else :class:`EngineTerms`."""
+    """Pick the back end: :class:`PinocchioTerms` for a Pinocchio model/engine, else :class:`EngineTerms`.
+
+    Pinocchio back ends are cached per model object (their workspace is reused; not thread-safe, like engines).
+    """
     model = _pin_model_of(engine)
     if model is not None:
+        hit = _CACHE.get(id(model))
+        if hit is not None and hit[0] is model and hit[1] is engine:
+            return hit[2]
         names = tuple(getattr(engine, "coordinate_names", ()) or _pin_coordinate_names(model))
         bodies = tuple(getattr(engine, "body_names", ()) or
                        tuple(f.name for f in model.frames if f.type == _pin().FrameType.BODY))
-        return PinocchioTerms(model, names, bodies)
+        terms = PinocchioTerms(model, names, bodies)
+        if len(_CACHE) > 16:
+            _CACHE.clear()
+        _CACHE[id(model)] = (model, engine, terms)
+        return terms
     if base is None:
         base = getattr(engine, "base_velocity_indices", None)
     if base is None:

@@ -229,19 +229,19 @@ def solve_optimal_accelerations(B, r, a_measured, sigma_a, base_covariance, /):
     n, _, nv = B.shape
     D = np.asarray(sigma_a, float) ** 2
     if np.all(np.isfinite(D)):
-        S = base_covariance + np.einsum("nij,nj,nkj->nik", B, D, B)
+        BD = B * D[:, None, :]
+        S = base_covariance + np.matmul(BD, B.transpose(0, 2, 1))
         try:
-            L = np.linalg.cholesky(S)
+            np.linalg.cholesky(S)  # S is symmetric positive semi-definite; definite <=> solvable
+            mu = np.linalg.solve(S, r[..., None])
         except np.linalg.LinAlgError:
             bad = _first_bad_frame(S)
             raise RankDeficientError(
                 f"the 6×6 system Σ_b + B D Bᵀ is singular at frame {bad}: the base equations cannot be weighed "
                 "(zero plate/kinematic covariance and fewer than 6 independent uncertain accelerations); give "
                 "non-zero sigma_a or a positive base covariance") from None
-        y = np.linalg.solve(L, r[..., None])
-        mu = np.linalg.solve(np.swapaxes(L, 1, 2), y)[..., 0]
-        a_opt = a_measured - D * np.einsum("nij,ni->nj", B, mu)
-        return a_opt, np.einsum("nij,nj->ni", base_covariance, mu)
+        a_opt = a_measured - np.matmul(mu.transpose(0, 2, 1), BD)[:, 0]
+        return a_opt, np.matmul(base_covariance, mu)[..., 0]
     # dense path: some accelerations unweighted
     Wa = np.where(np.isfinite(D), 1.0 / np.where(D > 0, D, 1.0), 0.0)
     if np.any(D == 0):
