@@ -117,9 +117,9 @@ def build_reference(folder: Path, /, *, workdir: Path, knot_spacing_s: float = K
     return engine, cycle, reference, notes
 
 
-def _run_record(run, *, drive, dt, gain, reference_kind, wall):
+def _run_record(run, *, drive, dt, gain, reference_kind, wall, method="trapezoidal"):
     e = run.errors
-    rec = {"drive": drive, "dt_s": dt, "gain": gain, "reference": reference_kind,
+    rec = {"drive": drive, "dt_s": dt, "gain": gain, "reference": reference_kind, "method": method,
            "completed": bool(run.simulation.completed),
            "diverged_at_fraction_of_cycle": run.diverged_at_fraction_of_cycle,
            "diverged_where": run.simulation.diverged_coordinate,
@@ -141,18 +141,23 @@ def run_experiment(engine, cycle, reference, /, *, quiet: bool = True, reference
     plan = []
     for ref_kind in references:
         for dt in STEPS:
-            plan.append((ref_kind, "open-loop", dt, None, OpenLoopDrive()))
-            plan.append((ref_kind, "pd", dt, 350.0, PDDrive(kp, kd)))
-            plan += [(ref_kind, "ctc", dt, cp, ComputedTorqueDrive(cp)) for cp in CTC_GAINS]
+            plan.append((ref_kind, "open-loop", dt, None, OpenLoopDrive(), "trapezoidal"))
+            plan.append((ref_kind, "pd", dt, 350.0, PDDrive(kp, kd), "trapezoidal"))
+            plan += [(ref_kind, "ctc", dt, cp, ComputedTorqueDrive(cp), "trapezoidal") for cp in CTC_GAINS]
+    # the explicit integrators, for comparison (B-spline reference; the trapezoid-consistent one is rule-specific)
+    plan += [("bspline", "ctc", dt, 1e3, ComputedTorqueDrive(1e3), m) for m in ("semi-implicit-euler", "rk4")
+             for dt in STEPS]
     t_end = cycle.start_s + max(cycle.left_toe_off_s - cycle.start_s, 1.0 * cycle.duration_s)
     records, runs = [], {}
-    for ref_kind, name, dt, gain, drive in progress_bar(plan, description="tracking runs", quiet=quiet):
+    for ref_kind, name, dt, gain, drive, method in progress_bar(plan, description="tracking runs", quiet=quiet):
         t0 = _time.perf_counter()
-        r = run_tracking(engine, reference, drive, dt=dt, t_start=cycle.start_s, t_end=t_end,
+        r = run_tracking(engine, reference, drive, dt=dt, method=method, t_start=cycle.start_s, t_end=t_end,
                          cycle=(cycle.start_s, cycle.end_s), consistency=ref_kind)
         wall = _time.perf_counter() - t0
-        records.append(_run_record(r, drive=name, dt=dt, gain=gain, reference_kind=ref_kind, wall=wall))
-        runs[(ref_kind, name, dt, gain)] = r
+        records.append(_run_record(r, drive=name, dt=dt, gain=gain, reference_kind=ref_kind, wall=wall,
+                                   method=method))
+        if method == "trapezoidal":
+            runs[(ref_kind, name, dt, gain)] = r
     return records, runs
 
 
@@ -163,6 +168,7 @@ def _find(records, **kw):
 def check_floors(records, /) -> dict:
     """The issue's floors, per reference kind: met (True/False) with the measured values."""
     out = {}
+    records = [r for r in records if r["method"] == "trapezoidal"]
     for ref_kind in sorted({r["reference"] for r in records}):
         pd1 = _find(records, reference=ref_kind, drive="pd", dt_s=0.001)[0]
         ctc1 = _find(records, reference=ref_kind, drive="ctc", dt_s=0.001, gain=1e3)[0]
@@ -243,11 +249,12 @@ def run(*, out, data=None, seeds=1, quiet=False):
 
 
 def _print_table(records):
-    print(f"{'reference':<12}{'drive':<10}{'dt':>7}{'gain':>9}  {'done':<5}{'div@':>6}  "
+    print(f"{'reference':<12}{'method':<20}{'drive':<10}{'dt':>7}{'gain':>9}  {'done':<5}{'div@':>6}  "
           f"{'pos [m]':>9}{'ori [rad]':>10}{'F [N]':>9}{'T [Nm]':>9}{'wall [s]':>9}")
     for r in records:
         div = "" if r["diverged_at_fraction_of_cycle"] is None else f"{100 * r['diverged_at_fraction_of_cycle']:.0f}%"
         gain = "" if r["gain"] is None else f"{r['gain']:g}"
-        print(f"{r['reference']:<12}{r['drive']:<10}{r['dt_s']:>7g}{gain:>9}  {str(r['completed']):<5}{div:>6}  "
+        print(f"{r['reference']:<12}{r['method']:<20}{r['drive']:<10}{r['dt_s']:>7g}{gain:>9}  "
+              f"{str(r['completed']):<5}{div:>6}  "
               f"{r['max_position_error_m']:9.2e}{r['max_orientation_error_rad']:10.2e}"
               f"{r['max_reaction_force_error_N']:9.2e}{r['max_torque_error_Nm']:9.2e}{r['wall_time_s']:9.3f}")
