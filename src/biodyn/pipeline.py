@@ -210,11 +210,33 @@ class PipelineState:
 
 
 class ModelBackend(Protocol):
-    """What the pipeline needs from a model (one implementation per ``model.kind``)."""
+    """What the pipeline needs from a model (one implementation per ``model.kind``).
+
+    Attributes
+    ----------
+    coordinate_names, joint_names : tuple of str
+        Columns of the IK angles and of the joint moments shown in the report.
+    marker_names : tuple of str
+        Markers the model needs, in its order (checked by :func:`prepare_trial`).
+    plate_labels, plate_units : tuple of str
+        Ground-reaction components compared with the plate (``PreparedTrial.plate`` columns).
+    residual_force_labels, residual_moment_labels : tuple of str
+        Components of ``MethodResult.residual_force`` / ``residual_moment``.
+
+    Notes
+    -----
+    Optional: ``read_trial(cfg)`` and ``prepare_trial(raw, cfg)`` replace stages 1–2 (a 3D model reads and
+    smooths with its own IK), ``supports_bands = False`` skips the Monte-Carlo bands, ``kinematics_caption`` and
+    ``ground_reaction_caption`` word the report.
+    """
 
     coordinate_names: tuple
     joint_names: tuple
     marker_names: tuple
+    plate_labels: tuple
+    plate_units: tuple
+    residual_force_labels: tuple
+    residual_moment_labels: tuple
 
     def inverse_kinematics(self, trial: PreparedTrial, /, *, quiet: bool = True) -> tuple[np.ndarray, dict]:
         """Coordinates (N, n) [rad] and diagnostics (marker RMS error ...)."""
