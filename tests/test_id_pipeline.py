@@ -120,10 +120,33 @@ def test_id_cli_c3d_trial_end_to_end(shared_data, tmp_path):
 
 def test_id_cli_rejects_bad_combinations(tmp_path, shared_data, capsys):
     with pytest.raises(SystemExit) as exc:
-        main(["id", "--model", "planar", "--grf", "x.mot", "--markers", "x.trc", "--out", str(tmp_path)])
+        main(["id", "--model", "spider", "--grf", "x.mot", "--markers", "x.trc", "--out", str(tmp_path)])
     assert exc.value.code == 2
-    assert "planar model" in capsys.readouterr().err
+    assert "unknown model 'spider'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["id", "--model", "18seg", "--grf", str(shared_data / WALK / "experimental" / "subject01_walk1_grf.mot"),
               "--markers", "x.trc", "--out", str(tmp_path)])
     assert "--height" in capsys.readouterr().err
+
+
+def test_id_cli_planar_model_on_a_synthetic_trial(tmp_path):
+    """`biodyn id --model planar` (Cahouët's chain): optimal beats top-down and bottom-up against the known truth."""
+    from biodyn.synthetic import write_synthetic_trial
+
+    paths = write_synthetic_trial(tmp_path / "trial", duration_s=2.0)
+    truth = read_sto(paths["truth"], rotational=())
+    err = {}
+    for method in ("top-down", "bottom-up", "optimal"):
+        out = tmp_path / method
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            main(["id", "--model", "planar", "--height", "1.82", "--mass", "70", "--markers", str(paths["markers"]),
+                  "--grf", str(paths["forces"]), "--method", method, "--out", str(out), "--quiet"])
+        sto = read_sto(out / "inverse_dynamics.sto", rotational=())
+        assert sto.labels == ("ankle_moment", "hip_moment", "shoulder_moment")
+        err[method] = max(np.sqrt(np.mean((np.interp(sto.time, truth.time, truth.get(c)) - sto.get(c)) ** 2))
+                          for c in sto.labels)
+        err[method + "_res"] = json.loads((out / "results.json").read_text())["residual_rms"]
+    assert err["optimal"] < err["bottom-up"] < err["top-down"]
+    for k in ("force_N", "moment_Nm"):
+        assert err["optimal_res"][k] < 0.1 * err["bottom-up_res"][k]

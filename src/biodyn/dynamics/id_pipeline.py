@@ -57,6 +57,7 @@ __all__ = [
     "run_inverse_dynamics",
     "write_id_outputs",
     "run_id",
+    "run_planar_id",
     "DEFAULT_FORCE_RESOLUTION_N",
     "DEFAULT_MOMENT_RESOLUTION_NM",
 ]
@@ -105,12 +106,8 @@ def load_model(model: str, /, *, engine: str = "pinocchio", height_m: float | No
         if not Path(model).exists():
             raise InputFileError(model, "model file not found")
         return LoadedModel(OpenSimEngine(Path(model)), "osim", Path(model).stem, info={"file": str(model)})
-    if model == "planar":
-        raise ConfigError("the planar model is the 2D chain of Cahouët et al. (feet fixed on one plate): run it with "
-                          "`biodyn run setup.toml` (model.kind = \"planar\"); `biodyn id` needs a floating-base 3D "
-                          "model: --model 18seg or an .osim file")
     if model != "18seg":
-        raise ConfigError(f"unknown model {model!r}: give an .osim file or the built-in name '18seg'")
+        raise ConfigError(f"unknown model {model!r}: give an .osim file or a built-in name ('18seg', 'planar')")
     if engine != "pinocchio":
         raise ConfigError("the built-in 18seg model runs on --engine pinocchio")
     if height_m is None or mass_kg is None:
@@ -618,6 +615,9 @@ def run_id(*, model: str, grf, method: str, out, markers=None, coordinates=None,
 
     A built-in model without ``height_m``/``mass_kg`` takes them from the C3D's subject parameters.
     """
+    if model == "planar":
+        return run_planar_id(grf=grf, method=method, out=out, markers=markers, height_m=height_m, mass_kg=mass_kg,
+                             time_range=time_range, quiet=quiet)
     R = None
     if not str(model).endswith(".osim"):
         if model != "18seg":
@@ -644,3 +644,63 @@ def run_id(*, model: str, grf, method: str, out, markers=None, coordinates=None,
               f"  pelvis residual RMS {r['force_N']:.1f} N, {r['moment_Nm']:.1f} N·m; "
               f"peak {p['force_N']:.1f} N, {p['moment_Nm']:.1f} N·m")
     return res
+
+
+def run_planar_id(*, grf, method: str, out, markers, height_m=None, mass_kg=None, time_range=None,
+                  quiet: bool = False) -> dict:
+    """``biodyn id --model planar``: the sagittal chain of Cahouët et al. (2002), feet at rest on one plate.
+
+    Delegates to the planar back end of the pipeline (:mod:`biodyn.pipeline_planar`: joint angles from the ankle,
+    hip, shoulder and wrist markers, 6 Hz / 9 Hz filters, centred differences, top-down / bottom-up / optimal) and
+    writes the same files as the 3D command: ``inverse_dynamics.sto`` (``<joint>_moment``), ``kinematics_*.sto``,
+    ``id_arrays.npz`` (``q`` = joint angles (N, n) [rad]) and ``results.json`` (residual norms: the planar residual
+    force (fx, fy) [N] and moment (Mz) [N·m] of the method, Cahouët's "residual at the top-most segment").
+    """
+    from biodyn.config import InverseDynamicsConfig, PipelineConfig, SubjectConfig, TrialConfig
+    from biodyn.io import write_sto
+    from biodyn.pipeline import prepare_trial, read_trial
+    from biodyn.pipeline_planar import build_backend
+
+    if markers is None:
+        raise ConfigError("--model planar takes --markers (ankle, hip, shoulder, wrist joint-centre markers)")
+    if height_m is None or mass_kg is None:
+        raise ConfigError("the built-in planar model is scaled from the subject: give --height (m) and --mass (kg)")
+    if method not in _METHODS:
+        raise ConfigError(f"--method must be one of {', '.join(_METHODS)}, found {method!r}")
+    t0, t1 = time_range if time_range is not None else (-np.inf, np.inf)
+    cfg = PipelineConfig(trial=TrialConfig(markers=str(markers), forces=str(grf), time_start_s=float(t0),
+                                           time_end_s=float(t1)),
+                         subject=SubjectConfig(mass_kg=float(mass_kg), height_m=float(height_m)),
+                         inverse_dynamics=InverseDynamicsConfig(methods=[method.replace("-", "_")], band_draws=0))
+    backend = build_backend(cfg)
+    prep = prepare_trial(read_trial(cfg), cfg, marker_names=backend.marker_names)
+    q, _ = backend.inverse_kinematics(prep)
+    v, a_meas = backend._derivatives(prep, q)
+    mr = backend.inverse_dynamics(prep, q, method=method.replace("-", "_"))
+    outp = Path(out)
+    outp.mkdir(parents=True, exist_ok=True)
+    names = tuple(backend.coordinate_names)
+    a = mr.accelerations if mr.accelerations is not None else a_meas
+    write_sto(outp / "inverse_dynamics.sto", TimeSeries(prep.time, mr.moments, labels=tuple(f"{n}_moment" for n in names)),
+              in_degrees=False, rotational=(), name="Inverse Dynamics Generalized Forces")
+    for nm, x in (("q", q), ("v", v), ("a", a)):
+        write_sto(outp / f"kinematics_{nm}.sto", TimeSeries(prep.time, x, labels=names), in_degrees=False,
+                  rotational=(), name=f"biodyn id: {nm}")
+    np.savez(outp / "id_arrays.npz", time=prep.time, q=q, v=v, a=a, a_measured=a_meas, tau=mr.moments,
+             coordinate_names=np.array(names), q_labels=np.array(names),
+             residual=np.column_stack([mr.residual_force, mr.residual_moment]), engine=np.array("planar"),
+             model=np.array("planar"), method=np.array(method))
+    fn = np.linalg.norm(np.nan_to_num(mr.residual_force), axis=1)
+    mn = np.abs(np.nan_to_num(mr.residual_moment[:, 0]))
+    res = {"method": method, "engine": "planar", "model": "planar", "n_frames": int(prep.time.size),
+           "time_range_s": [float(prep.time[0]), float(prep.time[-1])],
+           "filters": {"markers_cutoff_hz": cfg.filter.marker_cutoff_hz, "forces_cutoff_hz": cfg.filter.force_cutoff_hz,
+                       "differentiation": "centred differences (accelerations ±2Δt, Cahouët eq. 4)"},
+           "residual_rms": {"force_N": float(np.sqrt(np.mean(fn**2))), "moment_Nm": float(np.sqrt(np.mean(mn**2)))},
+           "residual_peak": {"force_N": float(fn.max()), "moment_Nm": float(mn.max())},
+           "info": {"height_m": float(height_m), "mass_kg": float(mass_kg), "diagnostics": mr.diagnostics}}
+    res["files"] = sorted(p.name for p in outp.iterdir() if p.name != "results.json") + ["results.json"]
+    write_json(outp / "results.json", res)
+    if not quiet:
+        print(f"biodyn id: {method} on the planar model, {prep.time.size} frames -> {out}")
+    return json.loads((outp / "results.json").read_text())
