@@ -143,6 +143,37 @@ def _floors_html(floors):
     return "".join(parts)
 
 
+def _outcome(r):
+    if r["completed"]:
+        return (f"completes; {r['max_position_error_m']:.1e} m, {r['max_orientation_error_rad']:.1e} rad, "
+                f"{r['max_reaction_force_error_N']:.1e} N, {r['max_torque_error_Nm']:.1e} N·m")
+    return f"stops at {100 * r['diverged_at_fraction_of_cycle']:.0f} % of the cycle ({r['diverged_where']})"
+
+
+def _comparison_html(records):
+    """The seed's statements beside the measured runs (B-spline reference, trapezoidal rule)."""
+    from biodyn.report.html import table_html
+
+    def get(drive, dt, gain=None):
+        for r in records:
+            if (r["reference"], r["method"], r["drive"], r["dt_s"]) == ("bspline", "trapezoidal", drive, dt) and (
+                    gain is None or r["gain"] == gain):
+                return r
+        return None
+
+    rows = [
+        ["open loop, 10 ms", "completely unstable", _outcome(get("open-loop", 0.01))],
+        ["open loop, 1 ms", "reproduces the motion until 90 % of the cycle, then drifts away",
+         _outcome(get("open-loop", 0.001))],
+        ["PD + ID, 10 ms", "completely unstable", _outcome(get("pd", 0.01))],
+        ["PD + ID, 1 ms", "entire motion; ~1e-7 m, ~1e-5 rad, ~1e-2 N, ~1e-4 N·m", _outcome(get("pd", 0.001))],
+        ["CTC c_p = 1e3, 10 ms", "completes; accurate positions, relevant force/torque errors",
+         _outcome(get("ctc", 0.01, 1e3))],
+        ["CTC c_p = 1e3, 1 ms", "~1e-6 m, ~1e-4 rad, ~1 N, ~1e-1 N·m", _outcome(get("ctc", 0.001, 1e3))],
+    ]
+    return table_html(rows, header=["run", "Cuadrado et al. (seed, Sec. IV)", "this reproduction (B-spline reference)"])
+
+
 def write_cuadrado_report(path, results, runs, cycle, engine, /):
     """Write the self-contained report (figures embedded) to ``path``."""
     import html
@@ -187,6 +218,7 @@ def write_cuadrado_report(path, results, runs, cycle, engine, /):
             f"small integration errors {'decay' if ns['stable'] else 'grow slowly'} and dominate the PD orientation "
             f"errors; the next largest are the feet's (weakly damped PD modes excited by the rule's O(h²) "
             f"defect).</p>")
+    sections.insert(0, Section("The seed's findings beside ours", _comparison_html(records)))
     sections.append(Section("Floors of the issue", neck + _floors_html(results["floors"])))
     sections.append(Section("All runs", _table(records)))
     src = results["reference_source"]
