@@ -48,6 +48,15 @@ def test_stillest_window_finds_the_quiet_part():
     assert st.time[0] >= 1.5 and st.n_samples == 50
 
 
+def test_stature_from_the_static_trial(shared_data):
+    from biodyn.dynamics.id_pipeline import estimate_height_from_static
+
+    h = estimate_height_from_static(shared_data / WALK / "experimental" / "subject01_static.trc")
+    assert h == pytest.approx(1.8034, abs=0.02)  # subject01_Setup_Scale.xml: 1803.4 mm
+    with pytest.raises(ConfigError, match="pass --height"):  # lower-body markers only
+        estimate_height_from_static(shared_data / C3D / "FunctionalStatic.c3d")
+
+
 def test_grf_columns_found_without_external_loads(shared_data):
     ws = read_ground_reactions(shared_data / WALK / "experimental" / "subject01_walk1_grf.mot")
     by = {w.name: w for w in ws}

@@ -151,7 +151,7 @@ def inverse_dynamics(
     coordinates: Optional[Path] = typer.Option(None, "--coordinates", help="Coordinates file (OpenSim IK .mot, or biodyn's kinematics_q.sto)."),
     external_loads: Optional[Path] = typer.Option(None, "--external-loads", help="OpenSim ExternalLoads XML for the .mot GRF."),
     engine: str = typer.Option("pinocchio", "--engine", help="pinocchio or opensim."),
-    height: Optional[float] = typer.Option(None, "--height", help="Subject stature [m] (built-in model)."),
+    height: Optional[float] = typer.Option(None, "--height", help="Subject stature [m] (built-in model; default: C3D subject or the --static trial)."),
     mass: Optional[float] = typer.Option(None, "--mass", help="Subject mass [kg] (built-in model)."),
     static: Optional[Path] = typer.Option(None, "--static", help="Static trial to calibrate the marker set (built-in model)."),
     markerset: str = typer.Option("opensim_gait", "--markerset", help="Built-in marker set (opensim_gait, plug_in_gait) or TOML."),

@@ -46,6 +46,7 @@ __all__ = [
     "IdRun",
     "load_model",
     "select_stillest_window",
+    "estimate_height_from_static",
     "read_ground_reactions",
     "lab_to_model_rotation",
     "detect_lab_up",
@@ -156,6 +157,29 @@ def select_stillest_window(markers: TimeSeries, /, *, duration_s: float = 0.5) -
     i0 = int(np.argmin(score))
     return TimeSeries(markers.time[i0:i0 + w], X[i0:i0 + w], labels=markers.labels, unit=markers.unit,
                       frame=markers.frame, meta=markers.meta)
+
+
+def estimate_height_from_static(static, /) -> float:
+    """Stature [m] from a static trial: the highest marker above the floor in the stillest 0.5 s.
+
+    Height = highest mean marker position along the detected vertical (:func:`detect_lab_up`) above the floor —
+    the lab's zero when the lowest marker is within 10 cm above it, else the lowest marker. A head-top marker sits
+    ~1 cm above the vertex, so the estimate is good to ~1–2 cm when the set has head and foot markers. Raises :class:`~biodyn.errors.ConfigError` (pass
+    ``--height``) when the result is not a plausible adult stature (1.0–2.3 m), e.g. without head markers.
+    """
+    st = _read_markers(static) if not isinstance(static, TimeSeries) else static
+    up = detect_lab_up(markers=st)
+    st = select_stillest_window(st)
+    h = np.nanmean(st.values @ up, axis=0)  # (M,) mean height of each marker
+    h = h[np.isfinite(h)]
+    if h.size < 3:
+        raise ConfigError("cannot estimate the stature from the static trial (fewer than 3 visible markers)")
+    floor = 0.0 if 0.0 <= h.min() < 0.1 else float(h.min())
+    height = float(h.max() - floor)
+    if not 1.0 <= height <= 2.3:
+        raise ConfigError(f"the static trial's markers span {height:.2f} m vertically, not a plausible stature; "
+                          "pass --height (m)")
+    return height
 
 
 def _read_markers(path) -> TimeSeries:
@@ -613,7 +637,8 @@ def run_id(*, model: str, grf, method: str, out, markers=None, coordinates=None,
            quiet: bool = False) -> dict:
     """The ``biodyn id`` command: load, compute, write; returns the results dict.
 
-    A built-in model without ``height_m``/``mass_kg`` takes them from the C3D's subject parameters.
+    A built-in model without ``height_m``/``mass_kg`` takes them from the C3D's subject parameters; without
+    ``height_m`` but with a static trial, the stature is estimated from it (:func:`estimate_height_from_static`).
     """
     if model == "planar":
         return run_planar_id(grf=grf, method=method, out=out, markers=markers, height_m=height_m, mass_kg=mass_kg,
@@ -626,6 +651,8 @@ def run_id(*, model: str, grf, method: str, out, markers=None, coordinates=None,
             subj = _read_c3d(markers).subject
             height_m = subj.height_m if height_m is None and np.isfinite(subj.height_m) else height_m
             mass_kg = subj.mass_kg if mass_kg is None and np.isfinite(subj.mass_kg) else mass_kg
+        if height_m is None and static is not None:
+            height_m = estimate_height_from_static(static)
         if height_m is None or mass_kg is None:
             load_model(model, engine=engine)  # raises: the built-in model needs height and mass
         mk = _read_markers(markers) if markers is not None else None
