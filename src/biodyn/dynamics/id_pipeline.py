@@ -165,18 +165,22 @@ def estimate_height_from_static(static, /) -> float:
     Height = highest mean marker position along the detected vertical (:func:`detect_lab_up`) above the floor —
     the lab's zero when the lowest marker is within 10 cm above it, else the lowest marker. A head-top marker sits
     ~1 cm above the vertex, so the estimate is good to ~1–2 cm when the set has head and foot markers. Raises :class:`~biodyn.errors.ConfigError` (pass
-    ``--height``) when the result is not a plausible adult stature (1.0–2.3 m), e.g. without head markers.
+    ``--height``) when the result is not a plausible adult stature (1.3–2.3 m), e.g. without head markers.
     """
     st = _read_markers(static) if not isinstance(static, TimeSeries) else static
     up = detect_lab_up(markers=st)
     st = select_stillest_window(st)
-    h = np.nanmean(st.values @ up, axis=0)  # (M,) mean height of each marker
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # never-visible markers: all-NaN columns
+        h = np.nanmean(st.values @ up, axis=0)  # (M,) mean height of each marker
     h = h[np.isfinite(h)]
     if h.size < 3:
         raise ConfigError("cannot estimate the stature from the static trial (fewer than 3 visible markers)")
     floor = 0.0 if 0.0 <= h.min() < 0.1 else float(h.min())
     height = float(h.max() - floor)
-    if not 1.0 <= height <= 2.3:
+    if not 1.3 <= height <= 2.3:
         raise ConfigError(f"the static trial's markers span {height:.2f} m vertically, not a plausible stature; "
                           "pass --height (m)")
     return height
