@@ -63,9 +63,37 @@ def test_the_6hz_lowpass_is_what_makes_the_two_agree(results):
     assert approx["pelvis"] > 100 * filtered["pelvis"] and approx["legs"] > 100 * filtered["legs"]
 
 
-def test_coordinate_processing_equals_opensim_storage_and_gcvsplines(shared_data):
-    """Our numpy/scipy rebuild vs OpenSim's own primitives (Storage.pad, lowpassIIR, GCVSplineSet) on the IK file."""
-    osim = pytest.importorskip("opensim")
+_OPENSIM_REFERENCE = r"""
+import sys, numpy as np, opensim as osim
+ik_path, times_path, out = sys.argv[1], sys.argv[2], sys.argv[3]
+t_eval = np.load(times_path)
+st = osim.Storage(ik_path)
+st.pad(st.getSize() // 2)
+st.lowpassIIR(6.0)
+times = np.array([st.getStateVector(i).getTime() for i in range(st.getSize())])
+gcv = osim.GCVSplineSet(5, st)
+labels = [gcv.get(i).getName() for i in range(gcv.getSize())]
+ref = np.zeros((3, len(t_eval), len(labels)))
+for k, lab in enumerate(labels):
+    g = gcv.get(lab)
+    for j, t in enumerate(t_eval):
+        x = osim.Vector(1, float(t))
+        ref[0, j, k] = g.calcValue(x)
+        ref[1, j, k] = g.calcDerivative(osim.StdVectorInt([0]), x)
+        ref[2, j, k] = g.calcDerivative(osim.StdVectorInt([0, 0]), x)
+np.savez(out, times=times, ref=ref, labels=np.array(labels))
+"""
+
+
+def test_coordinate_processing_equals_opensim_storage_and_gcvsplines(shared_data, tmp_path):
+    """Our numpy/scipy rebuild vs OpenSim's own primitives (Storage.pad, lowpassIIR, GCVSplineSet) on the IK file.
+
+    OpenSim runs in a fresh interpreter: once ezc3d (another SWIG module) is loaded in this process, SWIG's shared
+    type table makes ``Function.calcDerivative`` reject OpenSim's ``StdVectorInt``.
+    """
+    import subprocess
+    import sys
+
     from biodyn.io.opensim_files import read_mot
 
     ik_path = shared_data / DATA / "gait2354/OutputReference/subject01_walk1_ik.mot"
@@ -73,19 +101,17 @@ def test_coordinate_processing_equals_opensim_storage_and_gcvsplines(shared_data
     rot = np.array([lab not in ("pelvis_tx", "pelvis_ty", "pelvis_tz") for lab in ik.labels])
     pc = process_coordinates_like_opensim_id(ik.time, ik.values, labels=ik.labels, rotational=rot, in_degrees=True,
                                              cutoff_hz=6.0, time_range=(0.4, 1.6))
-    st = osim.Storage(str(ik_path))
-    st.pad(st.getSize() // 2)
-    st.lowpassIIR(6.0)
-    times = np.array([st.getStateVector(i).getTime() for i in range(st.getSize())])
-    np.testing.assert_allclose(pc.time, times[36:36 + 73], rtol=0, atol=1e-12)
-    gcv = osim.GCVSplineSet(5, st)
+    np.save(tmp_path / "t.npy", pc.time)
+    subprocess.run([sys.executable, "-c", _OPENSIM_REFERENCE, str(ik_path), str(tmp_path / "t.npy"),
+                    str(tmp_path / "ref.npz")], check=True, cwd=tmp_path)
+    got = np.load(tmp_path / "ref.npz")
+    np.testing.assert_allclose(pc.time, got["times"][36:36 + 73], rtol=0, atol=1e-12)
+    labels = list(got["labels"])
     for k, lab in enumerate(ik.labels):
-        g = gcv.get(lab)
         scale = np.pi / 180 if rot[k] else 1.0
         for order, ours in ((0, pc.q), (1, pc.qd), (2, pc.qdd)):
-            ref = np.array([g.calcValue(osim.Vector(1, t)) if order == 0 else
-                            g.calcDerivative(osim.StdVectorInt([0] * order), osim.Vector(1, t)) for t in pc.time])
-            err = np.max(np.abs(ours[:, k] - scale * ref)) / max(np.max(np.abs(scale * ref)), 1e-6)
+            ref = scale * got["ref"][order, :, labels.index(lab)]
+            err = np.max(np.abs(ours[:, k] - ref)) / max(np.max(np.abs(ref)), 1e-6)
             assert err < 1e-9, (lab, order, err)
 
 
