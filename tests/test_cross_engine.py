@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pin = pytest.importorskip("pinocchio")
-pytest.importorskip("opensim")
+import pinocchio as pin
+import opensim  # noqa: F401  (a hard dependency: never skipped)
 
 from scipy.spatial.transform import Rotation  # noqa: E402
 

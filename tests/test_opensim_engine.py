@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-osim = pytest.importorskip("opensim")
+import opensim as osim
 
 from biodyn.dynamics.engine import Engine, ExternalWrench  # noqa: E402
 from biodyn.dynamics.opensim_engine import OpenSimEngine, load_opensim_model  # noqa: E402
