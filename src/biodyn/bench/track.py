@@ -2,8 +2,9 @@
 
 Problem: one measured gait cycle of ``opensim_subject01_walk1`` (right heel strike to right heel strike, 1.235 s),
 reference as in ``biodyn reproduce cuadrado`` (B-spline of the ``biodyn id`` 18-segment IK, model ID at every step),
-dt = 1 ms. Timed (best of ``REPEATS`` runs, wall clock of the integration loop; the reference resampling — B-spline
-evaluation and one ID per step, done once before the loop — is timed separately and reported):
+dt = 1 ms. Timed (best of ``REPEATS`` runs, wall clock of the integration loop — the machine may be shared, so the
+process CPU time is reported beside it; the reference resampling — B-spline evaluation and one ID per step, done
+once before the loop — is timed separately and reported):
 
 * ``realtime_factor_ctc_trapezoidal`` — computed torque (c_p = 1e3), implicit trapezoidal rule (Newton with the
   closed-loop scalar Jacobian: no factorization);
@@ -26,17 +27,20 @@ from biodyn.results import write_json
 
 __all__ = ["REPEATS", "measure", "run"]
 
-REPEATS = 5
+REPEATS = 9
 DT = 1e-3
 CP = 1e3
 
 
 def _best(fn, repeats):
-    walls, last = [], None
+    """(best wall, median wall, best process CPU time, last result) over ``repeats`` calls of ``fn``."""
+    walls, cpus, last = [], [], None
     for _ in range(repeats):
+        c0 = time.process_time()
         last = fn()
+        cpus.append(time.process_time() - c0)
         walls.append(last[0])
-    return min(walls), float(np.median(walls)), last
+    return min(walls), float(np.median(walls)), min(cpus), last
 
 
 def measure(*, data=None, repeats: int = REPEATS, quiet: bool = True) -> dict:
@@ -70,17 +74,20 @@ def measure(*, data=None, repeats: int = REPEATS, quiet: bool = True) -> dict:
         def one():
             r = simulate(engine, grid, drive, method=method, dt=DT)
             return r.wall_time_s, r
-        best, median, (_, r) = _best(one, repeats)
+        best, median, cpu, (_, r) = _best(one, repeats)
         out[f"realtime_factor_{name}"] = span / best
         out[f"{name}"] = {"wall_best_s": best, "wall_median_s": median, "us_per_step": 1e6 * best / n_steps,
+                          "cpu_best_s": cpu,
                           "realtime_factor_median": span / median, "completed": bool(r.completed),
                           "max_abs_coordinate_error": float(np.nanmax(np.abs(r.error))),
                           "diagnostics": dict(r.diagnostics)}
         if not quiet:
             print(f"  {name:<18s} {1e6 * best / n_steps:8.1f} us/step  RTF {span / best:7.2f}")
-    best, median, (_, err, ok) = _best(lambda: run_opensim_ctc(engine.spec, grid, cp=CP, dt=DT), max(1, repeats // 2))
+    best, median, cpu, (_, err, ok) = _best(lambda: run_opensim_ctc(engine.spec, grid, cp=CP, dt=DT),
+                                            max(1, repeats // 2))
     out["realtime_factor_opensim_ctc"] = span / best
     out["opensim_ctc"] = {"wall_best_s": best, "wall_median_s": median, "us_per_step": 1e6 * best / n_steps,
+                          "cpu_best_s_including_model_build": cpu,
                           "completed": bool(ok), "max_abs_euler_angle_error_rad": err,
                           "integrator": "OpenSim Manager ExplicitEuler, fixed step, ZOH actuation"}
     out["speedup_vs_opensim"] = out["realtime_factor_ctc_trapezoidal"] / out["realtime_factor_opensim_ctc"]

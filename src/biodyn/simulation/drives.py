@@ -140,12 +140,12 @@ class ComputedTorqueDrive:
     def make_rhs(self, ops, ref, /):
         """``rhs(k, q, v) -> (a, tau, e)``."""
         fd, idyn, diff = ops.fd, ops.id, ops.difference
-        Q, V, A = ref.q, ref.v, ref.a
         cp, cd = float(self.cp), float(self.cd)
+        Q, AV = ref.q, ref.a + cd * ref.v  # a_cmd = (a_ref + c_d v_ref) − c_d v + c_p e
 
         def rhs(k, q, v):
             e = diff(q, Q[k])
-            tau = idyn(q, v, A[k] + cd * (V[k] - v) + cp * e)
+            tau = idyn(q, v, AV[k] - cd * v + cp * e)
             return fd(q, v, tau), tau, e
 
         gq, gv = np.full(ops.nv, cp), np.full(ops.nv, cd)

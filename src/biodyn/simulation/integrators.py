@@ -333,11 +333,6 @@ class _NewtonJacobian:
             cp, cd = float(gq[0]), float(gv[0])
             self.scalar = 1.0 / (1.0 + 0.5 * h * cd + 0.25 * h * h * cp)
 
-    def solve(self, r):
-        if self.scalar is not None:
-            return self.scalar * r
-        return self.inv @ r
-
     def refresh(self, k, q, v, tau):
         if self.scalar is not None:
             return
@@ -360,61 +355,65 @@ def _run_trapezoidal(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton):
     integrate = ops.integrate
     Q, V, A, T, E = rec.q, rec.v, rec.a, rec.tau, rec.e
     jac = _NewtonJacobian(ops, drive, rhs, h, newton)
+    stats = {"rhs_evals": 1, "newton_max_iter": 0, "newton_failures": 0, "jacobian_builds": 0}
+
+    def stop(k_last):
+        stats["jacobian_builds"] = jac.builds
+        return k_last, stats
+
     a, tau, e = rhs(0, q, v)
     Q[0], V[0], A[0], T[0], E[0] = q, v, a, tau, e
+    if not (np.abs(e) * inv_thr).max() <= 1.0:
+        return stop(-1)
     a_prev = a
-    evals, iters_max, failures = 1, 0, 0
-    tol, max_iter, slow = newton.tol, newton.max_iter, newton.slow_ratio
-    hh = 0.5 * h
-    if not np.max(np.abs(e) * inv_thr) <= 1.0:
-        return -1, {"rhs_evals": evals}
-    checked = 1
+    tol, max_iter, slow, hh = newton.tol, newton.max_iter, newton.slow_ratio, 0.5 * h
+    checked, evals, iters_max, failures = 1, 1, 0, 0
     for k in range(n_steps):
+        base = v + hh * a  # R(v1) = v1 − v − h/2 (a + a1) = v1 − base − h/2 a1
         v_pred = v + h * (1.5 * a - 0.5 * a_prev)
-        vtol = tol * (1.0 + float(np.max(np.abs(v))))
+        vtol = tol * (1.0 + np.abs(v).max())
         converged = False
-        for attempt in range(2):
+        for _attempt in range(2):
             if jac.needs_build:
                 jac.refresh(k + 1, integrate(q, hh * (v + v_pred)), v_pred, tau)
-            v1 = v_pred
-            prev = np.inf
+            scalar, v1, prev = jac.scalar, v_pred, np.inf
             for it in range(max_iter):
                 q1 = integrate(q, hh * (v + v1))
                 a1, tau1, e1 = rhs(k + 1, q1, v1)
-                evals += 1
-                dv = jac.solve(v1 - v - hh * (a + a1))
+                r = v1 - base - hh * a1
+                dv = r * scalar if scalar is not None else jac.inv @ r
                 v1 = v1 - dv
-                nrm = float(np.max(np.abs(dv)))
+                nrm = np.abs(dv).max()
                 if not nrm == nrm:  # NaN
                     break
                 if nrm <= vtol:
                     converged = True
                     break
-                if it >= 1 and nrm > slow * prev and jac.scalar is None:
+                if it >= 1 and nrm > slow * prev and scalar is None:
                     jac.refresh(k + 1, q1, v1, tau1)
                 prev = nrm
+            evals += it + 1
             iters_max = max(iters_max, it + 1)
             if converged:
-                if it + 1 > 3 and jac.scalar is None:
+                if it + 1 > 3 and scalar is None:
                     jac.age = newton.max_age  # slow: rebuild before the next step
                 break
             failures += 1
-            if jac.scalar is not None:
+            if scalar is not None:
                 break
             jac.inv = None
         jac.age += 1
+        stats.update(rhs_evals=evals, newton_max_iter=iters_max, newton_failures=failures)
         q1 = integrate(q, hh * (v + v1))
         if not converged and not np.all(np.isfinite(v1)):
-            E[k + 1] = np.full(ops.nv, np.nan)
-            return _first_bad(E, checked, k + 2, inv_thr) - 1, {"rhs_evals": evals, "newton_max_iter": iters_max, "newton_failures": failures,
-                       "jacobian_builds": jac.builds}
+            E[k + 1] = np.nan
+            return stop(_first_bad(E, checked, k + 2, inv_thr) - 1)
         a_prev, a, tau, q, v = a, a1, tau1, q1, v1
         Q[k + 1], V[k + 1], A[k + 1], T[k + 1], E[k + 1] = q, v, a, tau, e1
         if k + 2 - checked >= _CHECK_EVERY or k + 1 == n_steps:
             bad = _first_bad(E, checked, k + 2, inv_thr)
             if bad >= 0:
-                return bad - 1, {"rhs_evals": evals, "newton_max_iter": iters_max, "newton_failures": failures,
-                                 "jacobian_builds": jac.builds}
+                return stop(bad - 1)
             checked = k + 2
-    return n_steps, {"rhs_evals": evals, "newton_max_iter": iters_max, "newton_failures": failures,
-                     "jacobian_builds": jac.builds, "steps": n_steps}
+    stats["steps"] = n_steps
+    return stop(n_steps)
