@@ -63,3 +63,18 @@ def test_readme_keeps_exactly_the_two_set_up_commands_and_lists_the_cli():
     for cmd in app.registered_commands:
         name = cmd.name or cmd.callback.__name__.replace("_", "-")
         assert f"biodyn {name}" in text, f"README does not mention `biodyn {name}`"
+
+
+def test_readme_set_up_snippets_are_valid_set_ups():
+    """Every ```toml block of the README parses into a set-up (keys and values as the tutorial shows them)."""
+    import tomllib
+
+    from biodyn.config import parse_config
+
+    blocks = re.findall(r"```toml\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    assert len(blocks) >= 2
+    kinds = set()
+    for text in blocks:
+        cfg = parse_config(tomllib.loads(text), source="README")
+        kinds.add(cfg.model.kind)
+    assert kinds == {"planar", "gait18"}

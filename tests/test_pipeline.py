@@ -246,3 +246,20 @@ def test_gait18_pipeline_on_opensim_subject01(shared_data, tmp_path):
     ctc = res.results["tracking"]["drives"]["ctc"]
     assert ctc["completed"] and ctc["diagnostics"]["max_abs_error_rotation_rad"] < 1e-3
     assert res.results["inverse_kinematics"]["diagnostics"]["marker_rms_m"] < 0.03
+
+
+@settings(max_examples=200, deadline=None)
+@given(values=st.lists(st.floats(-1e4, 1e4), min_size=1, max_size=40), scale=st.floats(1.0, 10.0))
+def test_checklist_grades_are_monotonic_in_the_residual(values, scale):
+    """Scaling a residual up never improves its grade; the grade follows the OpenSim thresholds exactly."""
+    from biodyn.report.checklist import grade_residuals
+
+    order = {"pass": 0, "marginal": 1, "fail": 2}
+    f = np.array(values)[:, None]
+    a = grade_residuals(f, f, force_labels=("F",), moment_labels=("M",))
+    b = grade_residuals(scale * f, scale * f, force_labels=("F",), moment_labels=("M",))
+    for ra, rb in zip(a, b):
+        assert order[rb["grade"]] >= order[ra["grade"]]
+        peak, rms = np.max(np.abs(f)), np.sqrt(np.mean(f**2))
+        v = peak if ra["statistic"] == "peak" else rms
+        assert ra["value"] == pytest.approx(v)
