@@ -145,7 +145,7 @@ def track(
 def inverse_dynamics(
     model: str = typer.Option(..., "--model", help="An .osim file, or the built-in name 18seg (scaled from --height/--mass)."),
     grf: Path = typer.Option(..., "--grf", help="Ground reactions: OpenSim .mot (with --external-loads) or .c3d."),
-    method: str = typer.Option("bottom-up", "--method", help="top-down, bottom-up or optimal."),
+    method: str = typer.Option("bottom-up", "--method", help="top-down, bottom-up, optimal, or corrected (seed 1's double-support correction)."),
     out: Path = typer.Option(..., "--out", help="Output directory (created)."),
     markers: Optional[Path] = typer.Option(None, "--markers", help="Marker file (.trc/.c3d) -> IK on the model."),
     coordinates: Optional[Path] = typer.Option(None, "--coordinates", help="Coordinates file (OpenSim IK .mot, or biodyn's kinematics_q.sto)."),

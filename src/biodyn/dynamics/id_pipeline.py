@@ -9,7 +9,8 @@ Stages (each a function, so scripts can run any prefix):
 3. kinematics — from markers (IK, :func:`biodyn.kinematics.ik.solve_ik`, then
    :func:`~biodyn.kinematics.ik.smooth_coordinates`) or from a coordinates file (OpenSim: the ID tool's own
    processing, :func:`~biodyn.signal.opensim_processing.process_coordinates_like_opensim_id`).
-4. the method — :func:`~biodyn.dynamics.inverse3d.compute_inverse_dynamics_3d` (``top-down``, ``bottom-up``) or
+4. the method — :func:`~biodyn.dynamics.inverse3d.compute_inverse_dynamics_3d` (``top-down``, ``bottom-up``,
+   ``corrected`` = seed 1's double-support correction then bottom-up; Pinocchio models) or
    :func:`~biodyn.estimation.optimal3d.estimate_optimal_accelerations_3d` (``optimal``, ISO-GUM weights).
 5. :func:`write_id_outputs` — in ``DIR``:
 
@@ -66,7 +67,7 @@ __all__ = [
 #: Plate resolutions of Cahouët et al. (2002) §2.3.1 (AMTI): 1 N horizontal, 3 N vertical, 3 N·m.
 DEFAULT_FORCE_RESOLUTION_N = (1.0, 3.0, 1.0)
 DEFAULT_MOMENT_RESOLUTION_NM = 3.0
-_METHODS = ("top-down", "bottom-up", "optimal")
+_METHODS = ("top-down", "bottom-up", "optimal", "corrected")
 
 
 @dataclass(frozen=True)
@@ -566,7 +567,7 @@ def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, 
                                      f"{moment_resolution_Nm} N·m", "coordinates": "IK residual covariance"
                            if ik is not None else "1° resolution", "kinematic_propagation": kinematic}
     else:
-        idr = compute_inverse_dynamics_3d(eng, q, v, a, wrenches=wr if method == "bottom-up" else (),
+        idr = compute_inverse_dynamics_3d(eng, q, v, a, wrenches=wr if method != "top-down" else (),
                                           method=method, time=t, terms=terms)
     names = tuple(terms.coordinate_names)
     return IdRun(success=True, message=f"{method} ID over {t.size} frames", method=method,

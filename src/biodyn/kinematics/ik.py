@@ -52,22 +52,13 @@ def _pin():
 
 
 def _model_of(engine):
-    pin = _pin()
-    if isinstance(engine, pin.Model):
-        return engine
-    m = getattr(engine, "model", None)
-    if isinstance(m, pin.Model):
-        return m
-    raise ConfigError("inverse kinematics needs a Pinocchio model (PinocchioEngine or pinocchio.Model); "
-                      f"found {type(engine).__name__}")
+    from biodyn.dynamics._multibody import _pin_model_of
 
-
-def _frame_id(model, name: str) -> int:
-    """Frame id of ``name``, the BODY frame when a joint frame has the same name."""
-    pin = _pin()
-    if model.existFrame(name, pin.FrameType.BODY):
-        return int(model.getFrameId(name, pin.FrameType.BODY))
-    return int(model.getFrameId(name))
+    m = _pin_model_of(engine)
+    if m is None:
+        raise ConfigError("inverse kinematics needs a Pinocchio model (PinocchioEngine or pinocchio.Model); "
+                          f"found {type(engine).__name__}")
+    return m
 
 
 def marker_table(marker_set, /) -> dict:
@@ -151,13 +142,15 @@ class _MarkerKinematics:
     """Marker positions and point Jacobians for one model (workspace owned here)."""
 
     def __init__(self, model, table: dict, names):
+        from biodyn.dynamics._multibody import frame_id
+
         pin = _pin()
         self.pin, self.model, self.data = pin, model, model.createData()
         joints, local = [], []
         for nm in names:
             body, p = table[nm]
             if model.existFrame(body):
-                fr = model.frames[_frame_id(model, body)]
+                fr = model.frames[frame_id(model, body)]
                 j, pl = int(fr.parentJoint), fr.placement
             elif model.existJointName(body):
                 j, pl = int(model.getJointId(body)), pin.SE3.Identity()

@@ -69,6 +69,8 @@ def compute_gait_18seg(data=None, /):
     bu = compute_inverse_dynamics_3d(lm.engine, run.q, run.v, run.a_measured, wrenches=run.wrenches,
                                      method="bottom-up", time=run.time)
     td = compute_inverse_dynamics_3d(lm.engine, run.q, run.v, run.a_measured, method="top-down", time=run.time)
+    corr = compute_inverse_dynamics_3d(lm.engine, run.q, run.v, run.a_measured, wrenches=run.wrenches,
+                                       method="corrected", time=run.time)
     ik = run.ik
     tracked = [i for i, n in enumerate(ik.marker_names) if n in task]
     e_tr = ik.marker_errors[:, tracked]
@@ -105,7 +107,7 @@ def compute_gait_18seg(data=None, /):
         "ik_marker_rms_all_markers_m": float(np.sqrt(np.nanmean(ik.marker_errors[in_win] ** 2))),
         "ik_marker_max_all_markers_m": float(np.nanmax(ik.marker_errors[in_win])),
         "ik_marker_rms_whole_trial_m": float(np.sqrt(np.nanmean(e_tr**2))),
-        "residual_rms": {"id": res_id, "optimal": res_opt, "top_down": rms_of(td)},
+        "residual_rms": {"id": res_id, "optimal": res_opt, "top_down": rms_of(td), "corrected_seed1": rms_of(corr)},
         "residual_ratio_optimal_over_id": ratio,
         "moment_rms_diff_vs_opensim_Nm": {k: v for k, v in diffs.items() if not k.endswith("_id")},
         "moment_rms_diff_vs_opensim_bottom_up_Nm": {k[:-3]: v for k, v in diffs.items() if k.endswith("_id")},
