@@ -66,4 +66,4 @@ def status(message: str, /, *, quiet: bool = False) -> None:
         return
     from rich.console import Console
 
-    Console(stderr=True, highlight=False).print(message)
+    Console(stderr=True, highlight=False, soft_wrap=True).print(message)
