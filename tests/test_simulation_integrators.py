@@ -233,7 +233,8 @@ def test_feedback_drives_on_a_protocol_only_engine_match_the_fast_path():
     g = np.tile(eng.inverse_dynamics(q0, np.zeros(eng.nv), np.zeros(eng.nv)), (n, 1))
     ref = ReferenceSamples(t, np.tile(q0, (n, 1)), z, z.copy(), g)
     v0 = rng.normal(size=eng.nv) * 0.2
-    for drive in (ComputedTorqueDrive(300.0), PDDrive(np.full(eng.nv, 40.0), np.full(eng.nv, 4.0), coordinates="joint")):
+    pd = PDDrive(np.full(eng.nv, 40.0), np.full(eng.nv, 4.0), coordinates="joint")
+    for drive in (ComputedTorqueDrive(300.0), pd):
         fast = simulate(eng, ref, drive, dt=0.005, v0=v0)
         slow = simulate(OpaqueEngine(eng), ref, drive, dt=0.005, v0=v0)
         assert fast.completed and slow.completed

@@ -159,7 +159,8 @@ def opensim_ik_on_18seg(engine, data, /, *, t0: float, t1: float, workdir=None):
     default = placements()
     m = engine.model
     spec = engine.spec
-    hip_mid = 0.5 * (np.asarray(spec.segment("thigh_r").joint_offset) + np.asarray(spec.segment("thigh_l").joint_offset))
+    hip_mid = 0.5 * (np.asarray(spec.segment("thigh_r").joint_offset)
+                     + np.asarray(spec.segment("thigh_l").joint_offset))
     labels = list(ik.labels)
     q_all = np.empty((len(ik.time), engine.nq))
     for k in range(len(ik.time)):

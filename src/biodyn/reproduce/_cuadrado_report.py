@@ -115,10 +115,12 @@ def _table(records):
     for r in records:
         div = "—" if r["diverged_at_fraction_of_cycle"] is None else (
             f"{100 * r['diverged_at_fraction_of_cycle']:.1f} % ({r['diverged_where']})")
-        rows.append([r["reference"], r["method"], r["drive"], f"{r['dt_s'] * 1e3:g} ms", "" if r["gain"] is None else f"{r['gain']:g}",
+        gain = "" if r["gain"] is None else f"{r['gain']:g}"
+        rows.append([r["reference"], r["method"], r["drive"], f"{r['dt_s'] * 1e3:g} ms", gain,
                      "yes" if r["completed"] else "no", div, r["max_position_error_m"], r["max_orientation_error_rad"],
                      r["max_reaction_force_error_N"], r["max_torque_error_Nm"], r["wall_time_s"]])
-    return table_html(rows, header=["reference", "integrator", "drive", "dt", "gain", "completed", "diverged at (where)",
+    return table_html(rows, header=["reference", "integrator", "drive", "dt", "gain", "completed",
+                                    "diverged at (where)",
                                     "max pos. err [m]", "max angle err [rad]", "max force err [N]",
                                     "max torque err [N·m]", "wall [s]"], fmt="{:.3g}")
 

@@ -36,7 +36,8 @@ from biodyn.datasets import dataset_path
 from biodyn.errors import DataNotFoundError
 from biodyn.results import write_json
 
-__all__ = ["DATASET", "CTC_GAINS", "FLOORS", "KNOT_SPACING_S", "build_reference", "run_experiment", "run"]
+__all__ = ["DATASET", "CTC_GAINS", "FLOORS", "KNOT_SPACING_S", "build_reference", "run_experiment", "check_floors",
+           "neck_stability", "run"]
 
 DATASET = "opensim_subject01_walk1"
 CTC_GAINS = (1e-1, 1.0, 1e1, 1e2, 1e3, 1e4, 1e5)

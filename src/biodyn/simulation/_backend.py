@@ -1,8 +1,8 @@
 """Fast dynamics calls for the integrators: the engine's methods, or Pinocchio directly when the engine wraps a
 ``pinocchio.Model`` (no external wrenches are needed in a tracking simulation, so the bare ``aba``/``rnea`` are used).
 
-The integrators only ever call :class:`DynamicsOps`; any object of the :class:`biodyn.dynamics.engine.Engine` protocol works,
-Pinocchio-specific fast paths are taken only when the engine provides them.
+The integrators only ever call :class:`DynamicsOps`; any object of the :class:`biodyn.dynamics.engine.Engine`
+protocol works, Pinocchio-specific fast paths are taken only when the engine provides them.
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ __all__ = ["DynamicsOps", "find_pinocchio_model"]
 
 
 def find_pinocchio_model(engine: Any, /):
-    """The ``pinocchio.Model`` wrapped by ``engine``, or ``None`` (checked by type name: pinocchio is not imported here)."""
+    """The ``pinocchio.Model`` wrapped by ``engine``, or ``None`` (checked by type name: no pinocchio import)."""
     for attr in ("model", "pin_model", "_model"):
         m = getattr(engine, attr, None)
         if m is not None and type(m).__name__ == "Model" and type(m).__module__.startswith("pinocchio"):
