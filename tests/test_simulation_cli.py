@@ -39,6 +39,7 @@ def test_track_command_writes_a_run_record(tmp_path, drive, gain):
     for k in ("max_position_error_m", "max_orientation_error_rad", "max_reaction_force_error_N", "max_torque_error_Nm",
               "wall_time_s", "completed", "diverged_at_fraction_of_cycle"):
         assert k in rec
+    assert (out / "report.html").stat().st_size > 50_000  # three embedded figures
     arrays = np.load(out / "tracking.npz")
     assert arrays["q"].shape[1] == 75 and arrays["tau"].shape[1] == 57
     if drive == "ctc":

@@ -1,88 +1,9 @@
 """HTML report of the Cuadrado et al. reproduction: figures equivalent to the seed's Figs. 4–8 and the run table."""
 from __future__ import annotations
 
-import numpy as np
+from biodyn.simulation.figures import plot_actuation_errors, plot_position_errors, plot_sagittal_angles
 
 __all__ = ["write_cuadrado_report"]
-
-_LEGS = ("thigh", "shank", "hindfoot", "forefoot")
-_SAGITTAL = (("hip", "thigh"), ("knee", "shank"), ("ankle", "hindfoot"))
-
-
-def _sagittal_angles(engine, q, segment):
-    """Flexion (rotation-vector component about the lateral z axis) of the joint carrying ``segment`` [deg]."""
-    from scipy.spatial.transform import Rotation
-
-    m = engine.model
-    j = m.frames[m.getFrameId(segment)].parentJoint
-    iq = m.joints[j].idx_q
-    return np.degrees(Rotation.from_quat(q[:, iq:iq + 4]).as_rotvec()[:, 2])
-
-
-def _fig_open_loop(engine, run, title):
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), sharex=True)
-    pct_sim = 100 * run.fraction_of_cycle
-    c0 = run.fraction_of_cycle[0]
-    pct_ref = 100 * (c0 + (run.reference.time - run.reference.time[0]) /
-                     ((run.simulation.time[-1] - run.simulation.time[0]) / max(run.fraction_of_cycle[-1] - c0, 1e-12)
-                      if len(run.simulation.time) > 1 else 1.0))
-    for row, side in enumerate(("r", "l")):
-        for col, (joint, seg) in enumerate(_SAGITTAL):
-            ax = axes[row, col]
-            ax.plot(pct_ref, _sagittal_angles(engine, run.reference.q, f"{seg}_{side}"), "k--", lw=1.2, label="IDA")
-            ax.plot(pct_sim, _sagittal_angles(engine, run.simulation.q, f"{seg}_{side}"), "C3", lw=1.2, label="FDA")
-            ax.set_title(f"{joint} {'right' if side == 'r' else 'left'}", fontsize=9)
-            if row == 1:
-                ax.set_xlabel("% gait cycle")
-            if col == 0:
-                ax.set_ylabel("flexion [deg]")
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
-
-
-def _fig_three_panels(run, title, top, top_label, per_side, side_label):
-    """Top panel: the lumbar quantity's 3 components; then one panel per leg (left, right)."""
-    import matplotlib.pyplot as plt
-
-    pct = 100 * run.fraction_of_cycle
-    fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
-    for i, lab in enumerate(("x (forward)", "y (up)", "z (right)")):
-        axes[0].plot(pct, top[:, i], label=lab)
-    axes[0].set_ylabel(top_label)
-    axes[0].legend(fontsize=8, ncol=3)
-    for ax, side in zip(axes[1:], ("l", "r")):
-        for name, series in per_side(side):
-            ax.plot(pct, series, label=name)
-        ax.set_ylabel(f"{'left' if side == 'l' else 'right'} leg {side_label}")
-        ax.legend(fontsize=8, ncol=4)
-    axes[-1].set_xlabel("% gait cycle")
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return fig
-
-
-def _fig_position(run, title):
-    e = run.errors
-
-    def legs(side):
-        return [(f"{s}_{side}", e.orientation_error[:, e.segment_names.index(f"{s}_{side}")]) for s in _LEGS]
-
-    return _fig_three_panels(run, title, e.position_error, "lumbar point [m]", legs, "angle [rad]")
-
-
-def _fig_force(run, title):
-    e = run.errors
-
-    def legs(side):
-        return [(j, e.torque_error[:, k]) for k, j in enumerate(e.lower_limb_joints) if j.endswith(f"_{side}")]
-
-    return _fig_three_panels(run, title, e.reaction_force_error, "lumbar reaction [N] (pelvis frame)", legs,
-                             "|Δtorque| [N·m]")
-
 
 def _fig_sweep(records):
     import matplotlib.pyplot as plt
@@ -194,7 +115,7 @@ def write_cuadrado_report(path, results, runs, cycle, engine, /):
             where = ("completed" if r.simulation.completed else
                      f"stopped at {100 * r.diverged_at_fraction_of_cycle:.0f} % of the cycle "
                      f"({r.simulation.diverged_coordinate})")
-            figs.append(_fig_open_loop(eng, r, f"Open loop (ID actuation), dt = 1 ms, reference = {ref_kind}: {where}"))
+            figs.append(plot_sagittal_angles(eng, r, f"Open loop (ID actuation), dt = 1 ms, reference = {ref_kind}: {where}"))
             caps.append(f"Fig. 4 equivalent ({ref_kind}): sagittal hip, knee and ankle angles, FDA vs IDA.")
     sections.append(Section("Method a — ID actuation as input (Fig. 4)", "<p>Open-loop runs stop when a coordinate's "
                             "tracking error exceeds 0.1 m / 0.5 rad; the table gives when and where.</p>", figs, caps))
@@ -205,9 +126,9 @@ def write_cuadrado_report(path, results, runs, cycle, engine, /):
             r = engine_runs.get((ref_kind, drive, 0.001, gain))
             if r is None:
                 continue
-            figs.append(_fig_position(r, f"{drive}, dt = 1 ms, reference = {ref_kind}: FDA − IDA, position level"))
+            figs.append(plot_position_errors(r, f"{drive}, dt = 1 ms, reference = {ref_kind}: FDA − IDA, position level"))
             caps.append(f"Fig. {fign[0]} equivalent ({ref_kind}): lumbar-point error and leg segment angle errors.")
-            figs.append(_fig_force(r, f"{drive}, dt = 1 ms, reference = {ref_kind}: FDA − IDA, force/torque level"))
+            figs.append(plot_actuation_errors(r, f"{drive}, dt = 1 ms, reference = {ref_kind}: FDA − IDA, force/torque level"))
             caps.append(f"Fig. {fign[1]} equivalent ({ref_kind}): lumbar reaction force and lower-limb torque errors.")
         sections.append(Section(label, "", figs, caps))
     sections.append(Section("Computed-torque gain sweep", "", [_fig_sweep(records)],

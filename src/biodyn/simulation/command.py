@@ -3,8 +3,8 @@
 Reads ``DIR/id_arrays.npz`` (``time``, ``q``, ``tau``, ``model``, ``engine``) and ``DIR/results.json`` (``info``: the
 built-in model's height and mass, or the ``.osim`` file), rebuilds the engine, fits the B-spline reference to ``q``,
 recomputes the model's ID at every integration instant and simulates one drive with the implicit trapezoidal rule.
-Writes ``OUT/results.json`` (one run record: completion, divergence, maximum errors, wall time, plus the consistency
-of the directory's own ID torques with the B-spline reference) and ``OUT/tracking.npz`` (time series).
+Writes ``OUT/results.json`` (one run record: completion, divergence, maximum errors, wall time), ``OUT/tracking.npz``
+(time series) and, for the 18-segment model, ``OUT/report.html`` (figures in the form of Cuadrado et al. Figs. 4–8).
 """
 from __future__ import annotations
 
@@ -163,6 +163,8 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
              orientation_error=e.orientation_error, segment_names=np.array(e.segment_names),
              reaction_force_error=e.reaction_force_error, torque_error=e.torque_error,
              lower_limb_joints=np.array(e.lower_limb_joints))
+    if {"thigh_r", "thigh_l", "torso"} <= seg_names and len(sim.time) > 1:
+        _write_track_report(out / "report.html", eng, run, record)
     if not quiet:
         state = "completed" if record["completed"] else (
             f"stopped at {100 * record['diverged_at_fraction_of_cycle']:.1f} % ({record['diverged_where']})")
@@ -170,3 +172,22 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
               f"{e.max_position_error_m:.3g} m, angle {e.max_orientation_error_rad:.3g} rad, reaction force "
               f"{e.max_reaction_force_error_N:.3g} N, lower-limb torque {e.max_torque_error_Nm:.3g} N·m -> {out}")
     return record
+
+
+def _write_track_report(path, engine, run, record, /):
+    from biodyn.report.html import Section, table_html, write_report
+    from biodyn.simulation.figures import plot_actuation_errors, plot_position_errors, plot_sagittal_angles
+
+    keys = ("drive", "dt_s", "gain", "completed", "diverged_at_fraction_of_cycle", "diverged_where",
+            "max_position_error_m", "max_orientation_error_rad", "max_reaction_force_error_N", "max_torque_error_Nm",
+            "wall_time_s", "realtime_factor")
+    summary = table_html([[k, "—" if record[k] is None else record[k]] for k in keys], header=["quantity", "value"])
+    name = f"{record['drive']}, dt = {record['dt_s'] * 1e3:g} ms"
+    figs = [plot_sagittal_angles(engine, run, f"{name}: sagittal angles, FDA vs IDA"),
+            plot_position_errors(run, f"{name}: FDA − IDA, position level"),
+            plot_actuation_errors(run, f"{name}: FDA − IDA, force/torque level")]
+    write_report(path, title=f"biodyn track — {name}", sections=[
+        Section("Run", summary + f"<p>{record['note']}</p>"),
+        Section("Figures", "", figs, ["Sagittal hip, knee, ankle angles (seed Fig. 4 form).",
+                                      "Lumbar point and leg segment orientation errors (Figs. 5/7 form).",
+                                      "Lumbar reaction force and lower-limb torque errors (Figs. 6/8 form)."])])
