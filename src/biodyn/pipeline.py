@@ -225,7 +225,7 @@ class ModelBackend(Protocol):
 
     Notes
     -----
-    Optional: ``read_trial(cfg)`` and ``prepare_trial(raw, cfg)`` replace stages 1–2 (a 3D model reads and
+    Optional: ``read_trial(cfg)`` and ``prepare_trial(raw, cfg, quiet=...)`` replace stages 1–2 (a 3D model reads and
     smooths with its own IK), ``supports_bands = False`` skips the Monte-Carlo bands, ``kinematics_caption`` and
     ``ground_reaction_caption`` word the report.
     """
@@ -715,7 +715,7 @@ def _run_stages(cfg: PipelineConfig, /, *, out: Path, quiet: bool) -> PipelineRe
         warnings.simplefilter("always")
         if hasattr(backend, "prepare_trial"):  # a back end with its own reading and preparation (3D models)
             raw = backend.read_trial(cfg)
-            prepared = backend.prepare_trial(raw, cfg)
+            prepared = backend.prepare_trial(raw, cfg, quiet=quiet)
         else:
             raw = read_trial(cfg)
             prepared = prepare_trial(raw, cfg, marker_names=backend.marker_names)

@@ -89,9 +89,17 @@ class Gait18Backend:
                 moment_resolution_Nm=idc.moment_resolution_nm)
         return self._runs[method]
 
-    def prepare_trial(self, raw: RawTrial, cfg: PipelineConfig, /) -> PreparedTrial:
+    def prepare_trial(self, raw: RawTrial, cfg: PipelineConfig, /, *, quiet: bool = True) -> PreparedTrial:
         """IK, smoothing and plate resampling of the 3D pipeline (with its top-down run); plate = total force."""
+        import time
+
+        from biodyn.progress import status
+
+        status(f"inverse kinematics on the 18-segment model: {raw.markers.n_samples} marker frames ...", quiet=quiet)
+        t_start = time.perf_counter()
         run = self._run(raw, "top_down")
+        status(f"inverse kinematics and top-down inverse dynamics done in {time.perf_counter() - t_start:.1f} s",
+               quiet=quiet)
         self._raw = raw
         t = run.time
         plate = sum(np.asarray(w.force, dtype=float) for w in run.wrenches) if run.wrenches else np.zeros((t.size, 3))
