@@ -2,8 +2,9 @@
 
 Problem: one measured gait cycle of ``opensim_subject01_walk1`` (right heel strike to right heel strike, 1.235 s),
 reference as in ``biodyn reproduce cuadrado`` (B-spline of the ``biodyn id`` 18-segment IK, model ID at every step),
-dt = 1 ms. Timed (best of ``REPEATS`` runs, wall clock of the integration loop — the machine may be shared, so the
-process CPU time is reported beside it; the reference resampling — B-spline evaluation and one ID per step, done
+dt = 1 ms. Timed (best of ``REPEATS`` runs, wall clock of the integration loop; the machine may be shared, so the
+process CPU time of the whole ``simulate`` call — loop plus set-up, e.g. the PD drive's per-step ``Z`` maps — is
+reported beside it as ``cpu_best_s``; the reference resampling — B-spline evaluation and one ID per step, done
 once before the loop — is timed separately and reported):
 
 * ``realtime_factor_ctc_trapezoidal`` — computed torque (c_p = 1e3), implicit trapezoidal rule (Newton with the
