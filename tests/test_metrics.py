@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from biodyn.errors import ShapeError
+from biodyn.errors import DataGapError, ShapeError
 from biodyn.metrics import compute_relative_rms_error, compute_rms_error
 
 T = np.linspace(0.0, 2 * np.pi, 20001)[:-1]  # whole periods, uniform samples
@@ -36,3 +36,8 @@ def test_columns_and_symmetry(rng):
 def test_shape_mismatch():
     with pytest.raises(ShapeError):
         compute_rms_error(np.zeros(3), np.zeros(4))
+
+    x = np.zeros((5, 2))
+    x[3, 1] = np.nan
+    with pytest.raises(DataGapError, match=r"s2 is not finite at sample 3 \(1 samples\); compare only the finite"):
+        compute_relative_rms_error(np.zeros((5, 2)), x)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from biodyn.errors import ShapeError
+from biodyn.errors import DataGapError, ShapeError
 
 __all__ = ["compute_rms_error", "compute_relative_rms_error"]
 
@@ -18,6 +18,12 @@ def _pair(s1, s2):
     b = np.asarray(s2, dtype=float)
     if a.shape != b.shape or a.ndim == 0 or a.shape[0] < 1:
         raise ShapeError(f"signals must have the same shape (N, ...), found {a.shape} and {b.shape}")
+    for name, x in (("s1", a), ("s2", b)):
+        bad = ~np.isfinite(x)
+        if bad.any():
+            raise DataGapError(f"{name} is not finite at sample {int(np.argwhere(bad)[0][0])} "
+                               f"({int(bad.reshape(bad.shape[0], -1).any(axis=1).sum())} samples); compare only the "
+                               "finite samples, e.g. m = np.isfinite(s1).all(1) & np.isfinite(s2).all(1)")
     return a, b
 
 
@@ -33,6 +39,13 @@ def compute_rms_error(s1, s2, /) -> np.ndarray:
     -------
     (...) ndarray or float
         Same unit as the signals.
+
+    Raises
+    ------
+    ShapeError
+        Different shapes, or no samples.
+    DataGapError
+        NaN or infinite samples.
     """
     a, b = _pair(s1, s2)
     return np.sqrt(np.mean((a - b) ** 2, axis=0))

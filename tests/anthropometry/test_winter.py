@@ -72,5 +72,11 @@ def test_merged_arm_close_to_dempster_total_arm():
 def test_errors():
     with pytest.raises(ConfigError, match="unknown Dempster segment"):
         compute_segment_parameters("Tail", 1.0, 70.0)
-    with pytest.raises(ConfigError):
+    with pytest.raises(ConfigError, match=r"height_m must be a stature in metres.*found -1\.0"):
         build_cahouet_model(-1.0, 70.0)
+    with pytest.raises(ConfigError, match=r"found 182\.0 \(a height in cm\? divide by 100\)"):
+        build_cahouet_model(182.0, 70.0)
+    with pytest.raises(ConfigError, match=r"mass_kg must be a body mass in kg.*found nan"):
+        build_cahouet_model(1.82, float("nan"))
+    with pytest.raises(ConfigError, match=r"segment 'Foot': length_m \[m\] and body_mass_kg \[kg\] must be finite"):
+        compute_segment_parameters("Foot", -0.2, 70.0)

@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from biodyn.errors import MissingChannelError, RankDeficientError
+from biodyn.errors import DataGapError, MissingChannelError, RankDeficientError, ShapeError, UnitsError
 from biodyn.estimation.gum import (
     compute_operator_bands,
     compute_operator_matrix,
@@ -209,3 +209,17 @@ def test_chain_covariance_equals_finite_difference_jacobian(case, weighting):
         A = np.linalg.solve(Lc, est.U[10])
         b = np.linalg.solve(Lc, est.s[10])
         np.testing.assert_allclose(est.theta_ddot[10], np.linalg.lstsq(A, b, rcond=None)[0], rtol=1e-9)
+
+
+def test_bad_input_is_named(case):
+    model, th, _, plate = case
+    with pytest.raises(UnitsError, match=r"theta must be in radians.*looks like degrees; convert with np\.deg2rad"):
+        estimate_optimal_accelerations(model, np.rad2deg(th), plate, fs_hz=FS, e_theta_rad=E_TH)
+    with pytest.raises(ShapeError, match=r"e_force must be the 3 resolutions.*found 2 value"):
+        estimate_optimal_accelerations(model, th, plate, fs_hz=FS, e_theta_rad=E_TH, e_force=(1.0, 3.0))
+    gap = th.copy()
+    gap[7, 2] = np.nan
+    with pytest.raises(DataGapError, match="theta is not finite at sample"):
+        estimate_optimal_accelerations(model, gap, plate, fs_hz=FS, e_theta_rad=E_TH)
+    with pytest.raises(ShapeError, match=r"plate must have shape \(40, 3\).*found \(30, 3\)"):
+        estimate_optimal_accelerations(model, th, plate[:30], fs_hz=FS, e_theta_rad=E_TH)

@@ -4,7 +4,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from biodyn.errors import ShapeError
+from biodyn.errors import DataGapError, ShapeError
 from biodyn.models.planar import (
     build_pinocchio_planar_model,
     FootSegment,
@@ -136,3 +136,22 @@ def test_shape_errors(random_planar_model):
     with pytest.raises(ShapeError):
         PlanarChainModel(lengths=[1, 1], masses=[1], com_distances=[0.5, 0.5], inertias=[1, 1],
                          foot=FootSegment(0.1, 0.1, 0.1, 1.0))
+
+
+def test_bad_input_names_what_and_where(random_planar_model):
+    model = random_planar_model(np.random.default_rng(2), 3)
+    th = np.zeros((4, 3))
+    bad = th.copy()
+    bad[2, 1] = np.nan
+    with pytest.raises(DataGapError, match=r"theta_dot is not finite at sample 2, column 1.*fill_gaps"):
+        compute_ankle_wrench(model, th, bad, th)
+    with pytest.raises(ShapeError, match=r"theta_dot must have the 4 samples of theta, found shape \(5, 3\)"):
+        compute_ankle_wrench(model, th, np.zeros((5, 3)), th)
+    with pytest.raises(ShapeError, match=r"theta must be a numeric array.*could not convert"):
+        compute_ankle_matrices(model, "abc")
+    with pytest.raises(ShapeError, match=r"plate must have shape \(3,\) or \(N, 3\).*found \(4, 2\)"):
+        compute_foot_offset(model, np.zeros((4, 2)))
+    with pytest.raises(ShapeError, match=r"phi1 must have shape .*found \(4, 4\)"):
+        compute_plate_from_ankle_wrench(model, np.zeros((4, 4)))
+    with pytest.raises(DataGapError, match="plate is not finite at sample 0"):
+        compute_ankle_wrench_from_plate(model, [np.inf, 0.0, 0.0])

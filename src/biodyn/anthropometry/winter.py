@@ -29,6 +29,7 @@ Cahouët, V., Martin, L., Amarantini, D. (2002). J. Biomech. 35, 1507–1513. do
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -114,6 +115,9 @@ def compute_segment_parameters(name: str, length_m: float, body_mass_kg: float, 
     """
     if name not in DEMPSTER_WINTER:
         raise ConfigError(f"unknown Dempster segment {name!r}; known: {', '.join(DEMPSTER_WINTER)}")
+    if not (math.isfinite(length_m) and length_m > 0 and math.isfinite(body_mass_kg) and body_mass_kg > 0):
+        raise ConfigError(f"segment {name!r}: length_m [m] and body_mass_kg [kg] must be finite and > 0, found "
+                          f"{length_m!r} m, {body_mass_kg!r} kg")
     mf, cp, rg = DEMPSTER_WINTER[name]
     m = mf * body_mass_kg
     c = (1.0 - cp if reverse else cp) * length_m
@@ -187,8 +191,11 @@ def build_cahouet_model(height_m: float, mass_kg: float, /, *, plate_to_ankle_m:
     between the lateral malleolus and the 2nd metatarsal head, and we take that head half a foot length
     (0.076 H) in front of the ankle — a modelling choice (Fig. 4.1 gives no ankle–metatarsal distance).
     """
-    if not (height_m > 0 and mass_kg > 0):
-        raise ConfigError(f"height and mass must be positive, found {height_m!r} m, {mass_kg!r} kg")
+    if not (math.isfinite(height_m) and 0.5 < height_m < 2.6):
+        raise ConfigError(f"build_cahouet_model: height_m must be a stature in metres in (0.5, 2.6), found "
+                          f"{height_m!r} (a height in cm? divide by 100)")
+    if not (math.isfinite(mass_kg) and 5.0 < mass_kg < 400.0):
+        raise ConfigError(f"build_cahouet_model: mass_kg must be a body mass in kg in (5, 400), found {mass_kg!r}")
     H, M, f = height_m, mass_kg, WINTER_HEIGHT_FRACTIONS
     leg = compute_segment_parameters("Leg", f["leg"] * H, M, reverse=True)
     thigh = compute_segment_parameters("Thigh", f["thigh"] * H, M, reverse=True)

@@ -33,7 +33,7 @@ from typing import Mapping
 
 import numpy as np
 
-from biodyn.errors import ConfigError, MissingChannelError, RankDeficientError, ShapeError
+from biodyn.errors import ConfigError, MissingChannelError, RankDeficientError, ShapeError, UnitsError
 from biodyn.estimation.gum import (
     compute_operator_bands,
     differentiate_complex_step,
@@ -258,6 +258,10 @@ def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, 
         If W^{1/2} U loses rank at some sample (e.g. zero uncertainty gives infinite weights).
     MissingChannelError
         If a requested row needs a plate channel that is absent.
+    UnitsError
+        If ``theta`` looks like degrees (|θ| > 4π).
+    DataGapError
+        If ``theta`` has NaN or infinite samples.
     """
     rows = tuple(rows)
     if any(r not in FORCE_ROWS for r in rows) or len(set(rows)) != len(rows):
@@ -275,8 +279,14 @@ def estimate_optimal_accelerations(model: PlanarChainModel, theta, plate, /, *, 
     if theta.ndim != 2 or theta.shape[1] != model.n:
         raise ShapeError(f"theta must have shape (N, {model.n}), found {theta.shape}")
     N, n = theta.shape
+    if np.nanmax(np.abs(theta), initial=0.0) > 4 * np.pi:
+        raise UnitsError(f"theta must be in radians, but |theta| reaches {np.nanmax(np.abs(theta)):.1f} (> 4π): "
+                         "it looks like degrees; convert with np.deg2rad")
     plate = _plate_array(plate, N, rows)
     if chain is None:
+        if np.size(e_force) != 3:
+            raise ShapeError(f"e_force must be the 3 resolutions (E_fx [N], E_fy [N], E_Mz [N·m]), found "
+                             f"{np.size(e_force)} value(s): {e_force!r}")
         if e_theta_rad is None or not (np.asarray(e_theta_rad) > 0).all():
             raise RankDeficientError(f"e_theta_rad must be > 0 (weights are 1/Δs²), found {e_theta_rad!r}; "
                                      "give the angular resolution E_θ [rad] or a MeasurementChain")

@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from biodyn.errors import ConfigError, ShapeError
+from biodyn.errors import ConfigError, DataGapError, ShapeError
 
 __all__ = [
     "FootSegment",
@@ -204,15 +204,46 @@ def pair_indices(n: int, /) -> tuple[np.ndarray, np.ndarray]:
     return j, k
 
 
-def _as_2d(theta, model: PlanarChainModel, name: str = "theta"):
-    a = np.asarray(theta)
-    if not np.iscomplexobj(a):
-        a = a.astype(float)
+def _as_2d(theta, model: PlanarChainModel, name: str = "theta", n_samples: int | None = None):
+    """``theta`` as a finite float (or complex, for complex-step derivatives) (N, n) array, and whether it was (n,)."""
+    try:
+        a = np.asarray(theta)
+        if not np.iscomplexobj(a):
+            a = a.astype(float)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{name} must be a numeric array of shape (n,) or (N, n) with n = {model.n} [rad, rad/s or "
+                         f"rad/s²]; could not convert it: {exc}") from None
     single = a.ndim == 1
     a2 = a[None, :] if single else a
     if a2.ndim != 2 or a2.shape[1] != model.n:
         raise ShapeError(f"{name} must have shape (n,) or (N, n) with n = {model.n}, found {a.shape}")
+    if n_samples is not None and a2.shape[0] != n_samples:
+        raise ShapeError(f"{name} must have the {n_samples} samples of theta, found shape {a.shape}")
+    _check_finite(a2, name)
     return a2, single
+
+
+def _check_finite(a, name: str):
+    bad = ~np.isfinite(a)
+    if bad.any():
+        row, col = (int(i) for i in np.argwhere(bad)[0])
+        raise DataGapError(f"{name} is not finite at sample {row}, column {col} ({bad.any(axis=-1).sum()} samples "
+                           f"affected); fill or trim the gaps first (biodyn.signal.fill_gaps)")
+
+
+def _as_wrench(w, name: str) -> np.ndarray:
+    """A planar wrench ⟨f_x, f_y, M_z⟩ as a finite float array of shape (3,) or (N, 3)."""
+    try:
+        a = np.asarray(w)
+        if not np.iscomplexobj(a):
+            a = a.astype(float)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{name} must be a numeric array of shape (3,) or (N, 3) = (f_x, f_y, M_z); could not "
+                         f"convert it: {exc}") from None
+    if a.ndim not in (1, 2) or a.shape[-1] != 3:
+        raise ShapeError(f"{name} must have shape (3,) or (N, 3) = (f_x [N], f_y [N], M_z [N·m]), found {a.shape}")
+    _check_finite(a.reshape(-1, 3), name)
+    return a
 
 
 def _out(x, single):
@@ -355,8 +386,8 @@ def compute_ankle_wrench(model: PlanarChainModel, theta, theta_dot, theta_ddot, 
         ⟨f_x1 [N], f_y1 [N], M_z1 [N·m] about O_1⟩.
     """
     th, single = _as_2d(theta, model)
-    td, _ = _as_2d(theta_dot, model, "theta_dot")
-    tdd, _ = _as_2d(theta_ddot, model, "theta_ddot")
+    td, _ = _as_2d(theta_dot, model, "theta_dot", th.shape[0])
+    tdd, _ = _as_2d(theta_ddot, model, "theta_ddot", th.shape[0])
     P, _, _, gamma = compute_ankle_matrices(model, th)
     C = compute_quadratic_coefficients(model, th)
     phi = np.einsum("tij,tj->ti", P, tdd) + np.einsum("tijk,tj,tk->ti", C, td, td) + gamma
@@ -376,8 +407,8 @@ def compute_foot_offset(model: PlanarChainModel, plate, /) -> np.ndarray:
     (N, 3) or (3,) ndarray
     """
     f = model.foot
-    p = np.asarray(plate)
-    lam = np.zeros(p.shape, dtype=np.result_type(p, float))
+    p = _as_wrench(plate, "plate")
+    lam = np.zeros(p.shape, dtype=p.dtype)
     w0 = f.mass * model.gravity
     lam[..., 1] = -w0
     lam[..., 2] = f.height * p[..., 0] - f.ankle_x * p[..., 1] - f.com_x * w0
@@ -386,13 +417,13 @@ def compute_foot_offset(model: PlanarChainModel, plate, /) -> np.ndarray:
 
 def compute_ankle_wrench_from_plate(model: PlanarChainModel, plate, /) -> np.ndarray:
     """φ_1 = φ_0 + λ_0 (eq. 1), wrench on segment 1 at O_1 from the plate data, shape of ``plate``."""
-    p = np.asarray(plate)
+    p = _as_wrench(plate, "plate")
     return p + compute_foot_offset(model, p)
 
 
 def compute_plate_from_ankle_wrench(model: PlanarChainModel, phi1, /) -> np.ndarray:
     """Invert eq. (1): the ground reaction φ_0 [N, N, N·m about O] that gives the ankle wrench ``phi1``."""
-    p1 = np.asarray(phi1, dtype=float)
+    p1 = _as_wrench(phi1, "phi1")
     f = model.foot
     w0 = f.mass * model.gravity
     out = np.empty_like(p1)
@@ -405,8 +436,8 @@ def compute_plate_from_ankle_wrench(model: PlanarChainModel, phi1, /) -> np.ndar
 def compute_segment_kinematics(model: PlanarChainModel, theta, theta_dot, theta_ddot, /) -> PlanarKinematics:
     """Joint and centre-of-mass positions and accelerations relative to O_1 (lab axes), shapes (N, ...)."""
     th, _ = _as_2d(theta, model)
-    td, _ = _as_2d(theta_dot, model, "theta_dot")
-    tdd, _ = _as_2d(theta_ddot, model, "theta_ddot")
+    td, _ = _as_2d(theta_dot, model, "theta_dot", th.shape[0])
+    tdd, _ = _as_2d(theta_ddot, model, "theta_ddot", th.shape[0])
     a, ad, add = (compute_absolute_angles(x) for x in (th, td, tdd))
     e = np.stack([-np.sin(a), np.cos(a)], axis=-1)          # along the segment
     nrm = np.stack([-np.cos(a), -np.sin(a)], axis=-1)       # de/dα

@@ -82,7 +82,7 @@ def plot_joint_moments_cahouet(time, pid, bottom_up, optimal, residual, /, *, tr
         ax.set_title(f"({'abc'[j]}) {_JOINTS[j]}", fontsize=9)
         ax.set_ylabel("M_z [N·m]")
     axes[3].plot(time, residual, color="tab:red", lw=1.0, label="bottom-up residual")
-    axes[3].set_title("(d) bottom-up residual moment (top segment, about O_3)", fontsize=9)
+    axes[3].set_title("(d) bottom-up residual moment at O_3 (top)", fontsize=9)
     axes[3].set_ylabel("[N·m]")
     return _decorate(fig, axes, "Fig. 4 equivalent: net joint moments")
 
