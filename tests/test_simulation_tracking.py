@@ -127,3 +127,34 @@ def test_tracking_errors_of_known_offsets(engine):
     for name in ("shank_r", "hindfoot_r", "forefoot_r"):  # the whole distal chain is rotated by 0.05 rad
         assert ori[e.segment_names.index(name)] == pytest.approx(0.05, abs=1e-12)
     assert ori[e.segment_names.index("thigh_r")] == pytest.approx(0.0, abs=1e-12)
+
+
+class BodiesOnlyEngine:
+    """The 18-segment engine seen through the protocol plus body Jacobians/placements, without its Pinocchio model."""
+
+    def __init__(self, inner):
+        self._inner = inner
+        self.name, self.nq, self.nv = "bodies-only", inner.nq, inner.nv
+        segs, _ = coordinate_segments(inner)
+        self.coordinate_bodies = segs
+        for f in ("coordinate_names", "body_names", "neutral", "integrate", "difference", "inverse_dynamics",
+                  "forward_dynamics", "body_jacobian", "body_placement"):
+            setattr(self, f, getattr(inner, f))
+
+
+def test_segment_pd_and_tracking_errors_without_a_pinocchio_model(engine, rng):
+    other = BodiesOnlyEngine(engine)
+    q = engine.random_configuration(rng)
+    np.testing.assert_allclose(absolute_coordinate_map(other, q), absolute_coordinate_map(engine, q), atol=1e-12)
+    kp, kd = table_i_gains(engine)
+    with pytest.raises(ConfigError, match="segment_mass"):
+        table_i_gains(other)
+    h, n = 0.005, 21
+    ref = standing_reference(engine, n, h)
+    q0 = engine.integrate(ref.q[0], rng.normal(size=engine.nv) * 1e-3)
+    fast = simulate(engine, ref, PDDrive(kp, kd), dt=h, q0=q0)
+    slow = simulate(other, ref, PDDrive(kp, kd), dt=h, q0=q0)
+    np.testing.assert_allclose(slow.q, fast.q, atol=1e-9)
+    e_fast, e_slow = compute_tracking_errors(engine, fast, ref), compute_tracking_errors(other, slow, ref)
+    assert e_slow.max_orientation_error_rad == pytest.approx(e_fast.max_orientation_error_rad, rel=1e-6)
+    assert e_slow.max_position_error_m == pytest.approx(e_fast.max_position_error_m, rel=1e-6)

@@ -73,16 +73,17 @@ class DynamicsOps:
 
         Notes
         -----
-        Order of preference: the engine's own ``aba_derivatives``; ``pinocchio.computeABADerivatives``; central
-        finite differences on the manifold (``integrate``), step 1e-6, for engines that provide neither.
+        Order of preference: ``pinocchio.computeABADerivatives`` on the wrapped model (private ``Data``); the
+        engine's own ``aba_derivatives``; central finite differences on the manifold (``integrate``), step 1e-6,
+        for engines that provide neither.
         """
+        if self._pin is not None:
+            da_dq, da_dv, minv = self._pin.computeABADerivatives(self.pin_model, self._data, q, v, tau)
+            minv = np.triu(minv) + np.triu(minv, 1).T  # symmetric: fill from the upper triangle
+            return np.array(da_dq), np.array(da_dv), minv
         if hasattr(self.engine, "aba_derivatives"):
             da_dq, da_dv, minv = self.engine.aba_derivatives(q, v, tau)
             return np.asarray(da_dq), np.asarray(da_dv), np.asarray(minv)
-        if self._pin is not None:
-            da_dq, da_dv, minv = self._pin.computeABADerivatives(self.pin_model, self._data, q, v, tau)
-            minv = np.triu(minv) + np.triu(minv, 1).T  # Pinocchio fills the upper triangle only
-            return np.array(da_dq), np.array(da_dv), minv
         return self._central_jacobians(self.fd, q, v, tau)
 
     def _central_jacobians(self, fn, q, v, x, eps: float = 1e-6):
@@ -100,10 +101,14 @@ class DynamicsOps:
     def rnea_derivatives(self, q, v, a, /):
         """Partial derivatives of ``tau = ID(q, v, a)``: (dtau_dq, dtau_dv, M), each (nv, nv).
 
-        Pinocchio's ``computeRNEADerivatives`` when available, else central finite differences on the manifold.
+        Pinocchio's ``computeRNEADerivatives`` when available, else the engine's ``rnea_derivatives``, else central
+        finite differences on the manifold.
         """
         if self._pin is not None:
             dq, dv, da = self._pin.computeRNEADerivatives(self.pin_model, self._data, q, v, a)
             da = np.triu(da) + np.triu(da, 1).T
             return np.array(dq), np.array(dv), da
+        if hasattr(self.engine, "rnea_derivatives"):
+            dq, dv, da = self.engine.rnea_derivatives(q, v, a)
+            return np.asarray(dq), np.asarray(dv), np.asarray(da)
         return self._central_jacobians(self.id, q, v, a)

@@ -165,8 +165,9 @@ def coordinate_segments(engine, /) -> tuple[tuple[str, ...], np.ndarray]:
 
     Notes
     -----
-    Without a Pinocchio model the engine's ``coordinate_names`` are used: the segment is the name up to its last
-    ``_``, and a coordinate is translational when its suffix is ``tx``/``ty``/``tz`` or ``x``/``y``/``z``.
+    Without a Pinocchio model: the engine's ``coordinate_bodies`` (nv body names) when it has that attribute, else
+    the ``coordinate_names`` up to their last ``_``; a coordinate is translational when its name ends in
+    ``tx``/``ty``/``tz`` or ``x``/``y``/``z``.
     """
     from biodyn.simulation._backend import find_pinocchio_model
 
@@ -190,7 +191,8 @@ def coordinate_segments(engine, /) -> tuple[tuple[str, ...], np.ndarray]:
                 trans[jm.idx_v:jm.idx_v + jm.nv] = True
         return tuple(segs), trans
     names = tuple(engine.coordinate_names)
-    segs = tuple(n.rsplit("_", 1)[0] if "_" in n else n for n in names)
+    bodies = getattr(engine, "coordinate_bodies", None)
+    segs = tuple(bodies) if bodies is not None else tuple(n.rsplit("_", 1)[0] if "_" in n else n for n in names)
     suffix = [n.rsplit("_", 1)[-1].lower() for n in names]
     trans = np.array([s in ("tx", "ty", "tz", "x", "y", "z") for s in suffix])
     return segs, trans
