@@ -114,59 +114,104 @@ class PinocchioTerms:
         raise ModelError(f"no body {body!r} in model {m.name!r}; known bodies: {', '.join(self.body_names)}")
 
     # ------------------------------------------------------------ kinematics
+    #: Frames per Pinocchio call: the batch model holds this many independent copies of the model.
+    batch = 10
+
+    def _batch_model(self):
+        """``batch`` disjoint copies of the model in one ``pin.Model`` (built once): one call = ``batch`` frames.
+
+        The copies do not interact, so ``rnea`` of the batch model is the per-frame ``rnea`` of each copy, and its
+        world Jacobian and centroidal map hold each copy's columns (the map about the batch's COM, shifted back
+        to the world origin per column, is each copy's own momentum matrix about the origin).
+        """
+        if getattr(self, "_bm", None) is None:
+            pin, m = self._pin, self.model
+            bm = pin.Model()
+            bm.name = f"{m.name}_x{self.batch}"
+            bm.gravity = m.gravity
+            for c in range(self.batch):
+                ids = {0: 0}
+                for j in range(1, m.njoints):
+                    ids[j] = bm.addJoint(ids[m.parents[j]], m.joints[j], m.jointPlacements[j], f"c{c}_{m.names[j]}")
+                    bm.appendBodyToJoint(ids[j], m.inertias[j], pin.SE3.Identity())
+            self._bm, self._bd = bm, bm.createData()
+        return self._bm, self._bd
+
+    def _chunks(self, n):
+        b = self.batch
+        return [(i, min(i + b, n)) for i in range(0, n, b)]
+
+    def _stack(self, x, i0, i1):
+        """Frames i0:i1 of ``x`` as one batch vector (the last chunk padded with its last frame)."""
+        blk = x[i0:i1]
+        if i1 - i0 < self.batch:
+            blk = np.concatenate([blk, np.repeat(blk[-1:], self.batch - (i1 - i0), axis=0)])
+        return np.ascontiguousarray(blk).reshape(-1)
+
     def centroidal(self, q, /):
-        """World joint Jacobian columns, centroidal map and COM per frame: ``J (N,6,nv)``, ``Ag (N,6,nv)``, ``c (N,3)``."""
-        pin, m, d = self._pin, self.model, self.data
-        n = q.shape[0]
-        J = np.empty((n, 6, self.nv))
-        Ag = np.empty((n, 6, self.nv))
-        c = np.empty((n, 3))
-        for k in range(n):
-            Ag[k] = pin.computeCentroidalMap(m, d, q[k])
-            J[k] = d.J
-            c[k] = d.com[0]
-        return J, Ag, c
+        """World joint Jacobian columns ``J`` (N, 6, nv) and momentum matrix about the world origin ``A_O`` (N, 6, nv).
+
+        ``A_O,lin = Ag,lin``, ``A_O,ang = Ag,ang + c × Ag,lin`` from Pinocchio's centroidal map ``Ag`` about the COM
+        ``c`` (of the batch model, see :meth:`_batch_model`).
+        """
+        pin = self._pin
+        bm, bd = self._batch_model()
+        n, nv, b = q.shape[0], self.nv, self.batch
+        chunks = self._chunks(n)
+        Ag = np.empty((len(chunks), 6, b * nv))
+        Jb = np.empty((len(chunks), 6, b * nv))
+        c = np.empty((len(chunks), 3, 1))
+        for i, (i0, i1) in enumerate(chunks):
+            Ag[i] = pin.computeCentroidalMap(bm, bd, self._stack(q, i0, i1))
+            Jb[i] = bd.J
+            c[i, :, 0] = bd.com[0]
+        L = Ag[:, :3]
+        Ag[:, 3] += c[:, 1] * L[:, 2] - c[:, 2] * L[:, 1]
+        Ag[:, 4] += c[:, 2] * L[:, 0] - c[:, 0] * L[:, 2]
+        Ag[:, 5] += c[:, 0] * L[:, 1] - c[:, 1] * L[:, 0]
+
+        def frames(x):
+            return x.reshape(len(chunks), 6, b, nv).transpose(0, 2, 1, 3).reshape(-1, 6, nv)[:n]
+
+        return frames(Jb), frames(Ag)
 
     @staticmethod
-    def base_matrix(J, Ag, c, /) -> np.ndarray:
-        """Base rows of the joint-space inertia ``B = M[:6, :]`` (N, 6, nv) from the centroidal map.
+    def base_matrix(J, A, /) -> np.ndarray:
+        """Base rows of the joint-space inertia ``B = M[:6, :] = J₀ᵀ A_O`` (N, 6, nv).
 
-        ``B = J₀ᵀ A_O`` where ``A_O`` is the momentum matrix about the world origin (``A_O,lin = Ag,lin``,
-        ``A_O,ang = Ag,ang + c × Ag,lin``) and ``J₀`` the base's world Jacobian (the free-flyer block of ``J``).
+        ``A_O`` is the momentum matrix about the world origin (:meth:`centroidal`), ``J₀`` the base's world
+        Jacobian (the free-flyer block of ``J``): the base rows of ``M a`` are the base components of the rate of
+        change of the whole body's momentum.
         """
-        A = Ag.copy()
-        L = Ag[:, :3, :]
-        cx, cy, cz = (c[:, i, None] for i in range(3))
-        A[:, 3, :] += cy * L[:, 2] - cz * L[:, 1]
-        A[:, 4, :] += cz * L[:, 0] - cx * L[:, 2]
-        A[:, 5, :] += cx * L[:, 1] - cy * L[:, 0]
         return np.matmul(J[:, :, :6].transpose(0, 2, 1), A)
 
     def rnea(self, q, v, a, /) -> np.ndarray:
-        """``M a + h`` (N, nv), no external forces (one ``pin.rnea`` per frame)."""
-        pin, m, d = self._pin, self.model, self.data
+        """``M a + h`` (N, nv), no external forces (``pin.rnea`` on the batch model, ``batch`` frames per call)."""
+        pin = self._pin
+        bm, bd = self._batch_model()
         out = np.empty((q.shape[0], self.nv))
-        for k in range(q.shape[0]):
-            out[k] = pin.rnea(m, d, q[k], v[k], a[k])
+        for i0, i1 in self._chunks(q.shape[0]):
+            tau = pin.rnea(bm, bd, self._stack(q, i0, i1), self._stack(v, i0, i1), self._stack(a, i0, i1))
+            out[i0:i1] = tau.reshape(self.batch, self.nv)[: i1 - i0]
         return out
 
     def external_generalized(self, J, loads, /) -> np.ndarray:
         """``Σ Jᵢᵀ fᵢ`` (N, nv) for ``loads`` = [(joint id, f_O (N, 6))]: world Jacobian columns of the support path."""
-        out = np.zeros((J.shape[0], self.nv))
-        for j, fO in loads:
-            out += np.matmul(fO[:, None, :], J)[:, 0] * self.support_mask[j]
-        return out
+        if not loads:
+            return np.zeros((J.shape[0], self.nv))
+        f = np.stack([fO for _, fO in loads], axis=1)  # (N, L, 6)
+        mask = self.support_mask[[j for j, _ in loads]]  # (L, nv)
+        return np.einsum("nlk,lk->nk", np.matmul(f, J), mask)
 
     @staticmethod
     def base_to_ground(J, tau_base, /) -> np.ndarray:
         """World spatial force at the origin ``f_O`` (N, 6) whose base generalized force is ``tau_base`` (N, 6)."""
         return np.linalg.solve(J[:, :, :6].transpose(0, 2, 1), tau_base[..., None])[..., 0]
 
-    def base_pose(self, q, /):
-        """Base rotation (N, 3, 3) and origin (N, 3) in ground, from the free-flyer configuration."""
-        from scipy.spatial.transform import Rotation
-
-        return Rotation.from_quat(q[:, 3:7]).as_matrix(), q[:, :3].copy()
+    @staticmethod
+    def base_rotation(J, /):
+        """Base rotation (N, 3, 3) pelvis → ground: the angular block of the free-flyer's world Jacobian."""
+        return J[:, 3:, 3:6]
 
     def joint_world_moments(self, J, tau, /) -> np.ndarray:
         """Moment part of each joint's generalized force in ground, (N, njoints-1, 3): ``Σ (oS_j)_ang τ_j``."""

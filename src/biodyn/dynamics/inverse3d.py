@@ -242,9 +242,9 @@ def _package(terms, q, J, tau, *, time, method, wrenches, diagnostics=None) -> I
     base = terms.base
     res = tau[:, base]
     if isinstance(terms, PinocchioTerms):
-        R, _ = terms.base_pose(q)
-        fg = np.einsum("nij,nj->ni", R, res[:, :3])
-        mg = np.einsum("nij,nj->ni", R, res[:, 3:])
+        R = terms.base_rotation(J)
+        fg = np.matmul(R, res[:, :3, None])[..., 0]
+        mg = np.matmul(R, res[:, 3:, None])[..., 0]
         jm = {terms.joint_names[j - 1]: tau[:, cols] for j, cols in terms.joint_cols.items()}
         abs_t = terms.absolute_torques(J, tau)
         seg = {terms.joint_names[i]: abs_t[:, i] for i in range(abs_t.shape[1])}

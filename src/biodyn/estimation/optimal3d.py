@@ -313,8 +313,8 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
     loads = wrenches_at_origin(terms, q, wrenches)
     pin_path = isinstance(terms, PinocchioTerms)
     if pin_path:
-        J, Ag, c = terms.centroidal(q)
-        B = terms.base_matrix(J, Ag, c)
+        J, A_O = terms.centroidal(q)
+        B = terms.base_matrix(J, A_O)
     else:
         J = None
         B = terms.base_matrix_direct(q)
