@@ -40,12 +40,7 @@ def test_base_rows_from_centroidal_map_equal_crba(model, motion):
         M = np.triu(M) + np.triu(M, 1).T
         np.testing.assert_allclose(B[k], M[:6], atol=1e-11)
         np.testing.assert_allclose(J[k], pin.computeJointJacobians(model, d, q[k]), atol=1e-12)
-    # the batch model (several frames per Pinocchio call) gives each frame's own rnea, padding included
-    v, a = motion[2], motion[3]
-    tau = terms.rnea(q, v, a)
-    for k in range(q.shape[0]):
-        np.testing.assert_allclose(tau[k], pin.rnea(model, d, q[k], v[k], a[k]), atol=1e-10)
-    assert q.shape[0] % terms.batch != 0
+
 
 
 def test_external_generalized_forces_equal_pinocchio_fext(model, motion, rng):

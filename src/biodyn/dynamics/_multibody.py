@@ -114,66 +114,28 @@ class PinocchioTerms:
         raise ModelError(f"no body {body!r} in model {m.name!r}; known bodies: {', '.join(self.body_names)}")
 
     # ------------------------------------------------------------ kinematics
-    #: Frames per Pinocchio call: the batch model holds this many independent copies of the model.
-    batch = 10
-
-    def _batch_model(self):
-        """``batch`` disjoint copies of the model in one ``pin.Model`` (built once): one call = ``batch`` frames.
-
-        The copies do not interact, so ``rnea`` of the batch model is the per-frame ``rnea`` of each copy, and its
-        world Jacobian and centroidal map hold each copy's columns (the map about the batch's COM, shifted back
-        to the world origin per column, is each copy's own momentum matrix about the origin).
-        """
-        if getattr(self, "_bm", None) is None:
-            pin, m = self._pin, self.model
-            bm = pin.Model()
-            bm.name = f"{m.name}_x{self.batch}"
-            bm.gravity = m.gravity
-            for c in range(self.batch):
-                ids = {0: 0}
-                for j in range(1, m.njoints):
-                    ids[j] = bm.addJoint(ids[m.parents[j]], m.joints[j], m.jointPlacements[j], f"c{c}_{m.names[j]}")
-                    bm.appendBodyToJoint(ids[j], m.inertias[j], pin.SE3.Identity())
-            self._bm, self._bd = bm, bm.createData()
-        return self._bm, self._bd
-
-    def _chunks(self, n):
-        b = self.batch
-        return [(i, min(i + b, n)) for i in range(0, n, b)]
-
-    def _stack(self, x, i0, i1):
-        """Frames i0:i1 of ``x`` as one batch vector (the last chunk padded with its last frame)."""
-        blk = x[i0:i1]
-        if i1 - i0 < self.batch:
-            blk = np.concatenate([blk, np.repeat(blk[-1:], self.batch - (i1 - i0), axis=0)])
-        return np.ascontiguousarray(blk).reshape(-1)
-
     def centroidal(self, q, /):
         """World joint Jacobian columns ``J`` (N, 6, nv) and momentum matrix about the world origin ``A_O`` (N, 6, nv).
 
-        ``A_O,lin = Ag,lin``, ``A_O,ang = Ag,ang + c × Ag,lin`` from Pinocchio's centroidal map ``Ag`` about the COM
-        ``c`` (of the batch model, see :meth:`_batch_model`).
+        One ``pin.computeCentroidalMap`` per frame; ``A_O,lin = Ag,lin``, ``A_O,ang = Ag,ang + c × Ag,lin`` with
+        Pinocchio's centroidal map ``Ag`` about the COM ``c``. (A model holding several frames as disjoint copies
+        would save Python calls but Pinocchio's ``Data`` grows super-linearly with the joint count — 11 GB for ten
+        copies of the 18-segment model — so frames are looped.)
         """
-        pin = self._pin
-        bm, bd = self._batch_model()
-        n, nv, b = q.shape[0], self.nv, self.batch
-        chunks = self._chunks(n)
-        Ag = np.empty((len(chunks), 6, b * nv))
-        Jb = np.empty((len(chunks), 6, b * nv))
-        c = np.empty((len(chunks), 3, 1))
-        for i, (i0, i1) in enumerate(chunks):
-            Ag[i] = pin.computeCentroidalMap(bm, bd, self._stack(q, i0, i1))
-            Jb[i] = bd.J
-            c[i, :, 0] = bd.com[0]
-        L = Ag[:, :3]
-        Ag[:, 3] += c[:, 1] * L[:, 2] - c[:, 2] * L[:, 1]
-        Ag[:, 4] += c[:, 2] * L[:, 0] - c[:, 0] * L[:, 2]
-        Ag[:, 5] += c[:, 0] * L[:, 1] - c[:, 1] * L[:, 0]
-
-        def frames(x):
-            return x.reshape(len(chunks), 6, b, nv).transpose(0, 2, 1, 3).reshape(-1, 6, nv)[:n]
-
-        return frames(Jb), frames(Ag)
+        pin, m, d = self._pin, self.model, self.data
+        n = q.shape[0]
+        J = np.empty((n, 6, self.nv))
+        A = np.empty((n, 6, self.nv))
+        c = np.empty((n, 3, 1))
+        for k in range(n):
+            A[k] = pin.computeCentroidalMap(m, d, q[k])
+            J[k] = d.J
+            c[k, :, 0] = d.com[0]
+        L = A[:, :3]
+        A[:, 3] += c[:, 1] * L[:, 2] - c[:, 2] * L[:, 1]
+        A[:, 4] += c[:, 2] * L[:, 0] - c[:, 0] * L[:, 2]
+        A[:, 5] += c[:, 0] * L[:, 1] - c[:, 1] * L[:, 0]
+        return J, A
 
     @staticmethod
     def base_matrix(J, A, /) -> np.ndarray:
@@ -186,13 +148,11 @@ class PinocchioTerms:
         return np.matmul(J[:, :, :6].transpose(0, 2, 1), A)
 
     def rnea(self, q, v, a, /) -> np.ndarray:
-        """``M a + h`` (N, nv), no external forces (``pin.rnea`` on the batch model, ``batch`` frames per call)."""
-        pin = self._pin
-        bm, bd = self._batch_model()
+        """``M a + h`` (N, nv), no external forces (one ``pin.rnea`` per frame)."""
+        pin, m, d = self._pin, self.model, self.data
         out = np.empty((q.shape[0], self.nv))
-        for i0, i1 in self._chunks(q.shape[0]):
-            tau = pin.rnea(bm, bd, self._stack(q, i0, i1), self._stack(v, i0, i1), self._stack(a, i0, i1))
-            out[i0:i1] = tau.reshape(self.batch, self.nv)[: i1 - i0]
+        for k in range(q.shape[0]):
+            out[k] = pin.rnea(m, d, q[k], v[k], a[k])
         return out
 
     def external_generalized(self, J, loads, /) -> np.ndarray:
