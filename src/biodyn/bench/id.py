@@ -14,6 +14,13 @@ What is timed (same frames, same process, best of interleaved repeats):
 
 Frames: N configurations of a smooth synthetic gait-like motion about the standing pose (random smooth joint
 excursions of ~0.3 rad, pelvis translating at 1.2 m/s), velocities and accelerations from the same path.
+
+Why the floors are hard: per frame the method needs the six base rows of ``M`` (one ``computeCentroidalMap``,
+≈ 0.75 rnea), the bottom-up residual with the measured accelerations (one rnea) and the final bottom-up ID with the
+optimal accelerations (one rnea) — about 2.7 bare-rnea costs of C++ work before any Python, so
+``ratio_vs_pin_rnea_loop`` ≤ 2 is out of reach for any implementation built on per-frame Pinocchio calls in one
+thread; and with OpenSim's solver at ~11 rnea per frame, ``speedup_vs_opensim`` ≥ 10 would need ≈ 1.1 rnea per
+frame. The figures are reported as measured.
 """
 from __future__ import annotations
 

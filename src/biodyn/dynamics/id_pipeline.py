@@ -83,7 +83,7 @@ class LoadedModel:
 
 def load_model(model: str, /, *, engine: str = "pinocchio", height_m: float | None = None,
                mass_kg: float | None = None, static=None, markerset: str = "opensim_gait",
-               lab_rotation=None) -> LoadedModel:
+               lab_rotation="auto") -> LoadedModel:
     """The engine for ``model``: an ``.osim`` path (OpenSim engine) or ``"18seg"`` (Pinocchio).
 
     Parameters
@@ -97,8 +97,9 @@ def load_model(model: str, /, *, engine: str = "pinocchio", height_m: float | No
         Static trial (TRC/C3D) to calibrate the marker set on the built-in model.
     markerset : str, keyword-only
         Built-in marker set name or TOML path (``opensim_gait``, ``plug_in_gait``).
-    lab_rotation : (3, 3) array_like, keyword-only
-        Lab → model axes (:func:`lab_to_model_rotation`) applied to the static trial.
+    lab_rotation : (3, 3) array_like, "auto" or None, keyword-only
+        Lab → model axes (:func:`lab_to_model_rotation`) applied to the static trial; ``"auto"`` (default): from
+        the static's own markers (:func:`detect_lab_up`); None: none.
     """
     if str(model).endswith(".osim"):
         if engine != "opensim":
@@ -124,7 +125,10 @@ def load_model(model: str, /, *, engine: str = "pinocchio", height_m: float | No
         from biodyn.models.calibration import calibrate_markerset
 
         st = _read_markers(static) if not isinstance(static, TimeSeries) else static
-        if lab_rotation is not None:
+        if isinstance(lab_rotation, str) and lab_rotation == "auto":
+            lab_rotation = lab_to_model_rotation(detect_lab_up(markers=st),
+                                                 model_up=-np.asarray(eng.model.gravity.linear))
+        if lab_rotation is not None and not np.allclose(lab_rotation, np.eye(3)):
             st = rotate_markers(st, lab_rotation)
         st = select_stillest_window(st)
         cal = calibrate_markerset(ms, eng, st, ignore_unknown=True)
