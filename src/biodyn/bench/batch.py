@@ -91,8 +91,13 @@ def measure_batch_speedup(*, n_trials: int = 8, duration_s: float = 8.0, repeats
         t1, t2 = min(times[1]), min(times[2])
         load_after = os.getloadavg()[0]
         rows = json.loads((root / "out2" / "summary.json").read_text())["trials"]
+        rows1 = json.loads((root / "out1" / "summary.json").read_text())["trials"]
+    # busy fraction of the workers in the last run of each: Σ trial wall time / (workers × batch wall time); near 1
+    # means the scheduler adds nothing and a speed-up below 2 comes from the CPUs being shared with other processes
+    busy1 = sum(r["wall_time_s"] for r in rows1) / times[1][-1]
+    busy2 = sum(r["wall_time_s"] for r in rows) / (2 * times[2][-1])
     return {"speedup_2_workers": t1 / t2, "wall_1_worker_s": t1, "wall_2_workers_s": t2, "n_trials": n_trials,
-            "all_walls_s": {"1": times[1], "2": times[2]},
+            "all_walls_s": {"1": times[1], "2": times[2]}, "worker_busy_fraction": {"1": busy1, "2": busy2},
             "trial_duration_s": duration_s, "mean_trial_s": sum(r["wall_time_s"] for r in rows) / len(rows),
             "floor": FLOOR, "meets_floor": t1 / t2 >= FLOOR, "cpu_count": os.cpu_count(),
             # other processes on the machine compete with the workers: the 1-minute load average is recorded so a
@@ -123,6 +128,7 @@ def run(*, json_path, quiet: bool = False) -> dict:
         print(f"batch of {res['n_trials']} trials: 1 worker {res['wall_1_worker_s']:.2f} s, 2 workers "
               f"{res['wall_2_workers_s']:.2f} s -> speedup_2_workers = {res['speedup_2_workers']:.3f} "
               f"(floor {FLOOR}; {'met' if res['meets_floor'] else 'NOT met'}); mean trial {res['mean_trial_s']:.2f} s; "
+              f"workers busy {res['worker_busy_fraction']['1']:.2f} / {res['worker_busy_fraction']['2']:.2f}; "
               f"load average {res['load_average_1min_before']:.2f} -> {res['load_average_1min_after']:.2f} on "
               f"{res['cpu_count']} CPUs")
     return res
