@@ -143,3 +143,39 @@ def test_optimal_reduces_error_against_truth_monte_carlo(model, rng):
     assert err_out < err_in
     with pytest.raises(ConfigError, match="base_covariance"):
         estimate_optimal_accelerations_3d(model, q, v, a_noisy, wrenches=[w], sigma_a=1.0)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis.extra.numpy import arrays  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(nv=st.integers(6, 30), seed=st.integers(0, 2**31 - 1), scale=st.floats(1e-3, 1e3))
+def test_woodbury_equals_normal_equations_property(nv, seed, scale):
+    """For any B, Σ_b ≻ 0, σ_a > 0: the Woodbury solution solves (BᵀΣ⁻¹B + D⁻¹) a = BᵀΣ⁻¹s + D⁻¹ã."""
+    r = np.random.default_rng(seed)
+    B = r.normal(size=(1, 6, nv)) * scale
+    a_m = r.normal(size=(1, nv))
+    s_b = r.normal(size=(1, 6)) * scale
+    L = r.normal(size=(6, 6))
+    cov = (L @ L.T + 0.5 * np.eye(6))[None]
+    sig = r.uniform(0.1, 10.0, size=(1, nv))
+    a_opt, _ = solve_optimal_accelerations(B, np.einsum("nij,nj->ni", B, a_m) - s_b, a_m, sig, cov)
+    Wb = np.linalg.inv(cov[0])
+    N = B[0].T @ Wb @ B[0] + np.diag(1 / sig[0] ** 2)
+    rhs = B[0].T @ Wb @ s_b[0] + a_m[0] / sig[0] ** 2
+    np.testing.assert_allclose(N @ a_opt[0], rhs, rtol=1e-7, atol=1e-7 * np.abs(rhs).max())
+
+
+@settings(max_examples=40, deadline=None)
+@given(f=arrays(float, (3, 5, 6), elements=st.floats(-1e3, 1e3)), req=arrays(float, (5, 6), elements=st.floats(-1e3, 1e3)))
+def test_double_support_correction_property(f, req):
+    """Seed 1's correction always meets the kinematic resultant where a plate is loaded, sharing ∝ |component|."""
+    from biodyn.dynamics.inverse3d import correct_double_support
+
+    loads = [(i, f[i]) for i in range(3)]
+    out = correct_double_support(req, loads)
+    total = sum(x for _, x in out)
+    loaded = np.any(f != 0, axis=2).any(axis=0)
+    np.testing.assert_allclose(total[loaded], req[loaded], atol=1e-6)
+    np.testing.assert_array_equal(total[~loaded], f.sum(axis=0)[~loaded])
