@@ -100,6 +100,7 @@ class PinocchioTerms:
         g = np.asarray(m.gravity.linear, float)
         self.up = -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
         self.joint_names = tuple(m.names[j] for j in range(1, m.njoints))
+        self.total_mass = float(sum(m.inertias[j].mass for j in range(1, m.njoints)))
         self.parents = {j: int(m.parents[j]) for j in range(1, m.njoints)}
 
     # ------------------------------------------------------------------ names
@@ -118,7 +119,8 @@ class PinocchioTerms:
         """World joint Jacobian columns ``J`` (N, 6, nv) and momentum matrix about the world origin ``A_O`` (N, 6, nv).
 
         One ``pin.computeCentroidalMap`` per frame; ``A_O,lin = Ag,lin``, ``A_O,ang = Ag,ang + c × Ag,lin`` with
-        Pinocchio's centroidal map ``Ag`` about the COM ``c``. (A model holding several frames as disjoint copies
+        Pinocchio's centroidal map ``Ag`` about the COM ``c``; ``c`` is read off the free-flyer columns
+        (``Ag,lin[:, 3:6] = −m [c − p₀]× R₀``), which is cheaper than fetching ``data.com``. (A model holding several frames as disjoint copies
         would save Python calls but Pinocchio's ``Data`` grows super-linearly with the joint count — 11 GB for ten
         copies of the 18-segment model — so frames are looped.)
         """
@@ -126,16 +128,27 @@ class PinocchioTerms:
         n = q.shape[0]
         J = np.empty((n, 6, self.nv))
         A = np.empty((n, 6, self.nv))
-        c = np.empty((n, 3, 1))
         for k in range(n):
             A[k] = pin.computeCentroidalMap(m, d, q[k])
             J[k] = d.J
-            c[k, :, 0] = d.com[0]
+        # COM from the free-flyer columns: Ag_lin[:, 3:6] = -m [c - p0]x R0 (R0 = angular block of J0, p0 = q[:3])
+        R0 = J[:, 3:, 3:6]
+        S = -np.matmul(A[:, :3, 3:6], R0.transpose(0, 2, 1)) / self.total_mass
+        c = (q[:, :3] + 0.5 * np.stack([S[:, 2, 1] - S[:, 1, 2], S[:, 0, 2] - S[:, 2, 0], S[:, 1, 0] - S[:, 0, 1]],
+                                       axis=1))[:, :, None]
         L = A[:, :3]
         A[:, 3] += c[:, 1] * L[:, 2] - c[:, 2] * L[:, 1]
         A[:, 4] += c[:, 2] * L[:, 0] - c[:, 0] * L[:, 2]
         A[:, 5] += c[:, 0] * L[:, 1] - c[:, 1] * L[:, 0]
         return J, A
+
+    def jacobians(self, q, /) -> np.ndarray:
+        """World joint Jacobian columns ``J`` (N, 6, nv) only (``pin.computeJointJacobians``, cheaper)."""
+        pin, m, d = self._pin, self.model, self.data
+        J = np.empty((q.shape[0], 6, self.nv))
+        for k in range(q.shape[0]):
+            J[k] = pin.computeJointJacobians(m, d, q[k])
+        return J
 
     @staticmethod
     def base_matrix(J, A, /) -> np.ndarray:

@@ -217,7 +217,7 @@ def compute_inverse_dynamics_3d(engine, q, v, a, /, *, wrenches: Sequence[Wrench
     time = np.arange(n, dtype=float) if time is None else np.asarray(time, float)
     loads = wrenches_at_origin(terms, q, wrenches) if method != "top-down" else []
     pin_path = isinstance(terms, PinocchioTerms)
-    J = terms.centroidal(q)[0] if pin_path else None
+    J = terms.jacobians(q) if pin_path else None
     tau0 = terms.rnea(q, v, a)
     applied = tuple(wrenches) if method != "top-down" else ()
     if method == "corrected" and loads:
