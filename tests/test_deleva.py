@@ -105,6 +105,8 @@ def test_bad_input_is_rejected():
         deleva_table("m")
     with pytest.raises(ConfigError, match="height_m and mass_kg must be positive"):
         scale_deleva_segments(height_m=-1.0, mass_kg=70.0)
+    with pytest.raises(ConfigError, match=r"a stature in metres, found 180\.0 \(a height in cm or mm"):
+        scale_deleva_segments(height_m=180.0, mass_kg=70.0)
     with pytest.raises(ConfigError, match="has no mean length"):
         scale_deleva_segments(height_m=1.8, mass_kg=70.0, names=("trunk_2",))
     with pytest.raises(ConfigError, match="in metres"):

@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from biodyn.errors import ConfigError, InputFileError, UnknownMarkerError
+from biodyn.errors import ConfigError, InputFileError, ShapeError, UnitsError, UnknownMarkerError
 from biodyn.models import build_18seg
 from biodyn.models.calibration import calibrate_markerset, fit_pose_to_markers
 from biodyn.models.markersets import (
@@ -193,6 +193,15 @@ def test_calibration_input_errors(subject01):
         calibrate_markerset(ms, subject01, np.zeros((3, 3)))
     with pytest.raises(UnknownMarkerError, match="R.Foo"):
         calibrate_markerset(ms, subject01, np.zeros((3, 3)), labels=["R.ASIS", "L.ASIS", "R.Foo"])
+    with pytest.raises(UnitsError, match=r"look like millimetres.*pass metres"):
+        fit_pose_to_markers(subject01, ms, 1e3 * subject01.point_positions(subject01.neutral(), list(ms.segments),
+                                                                            ms.positions))
+    with pytest.raises(ConfigError, match=r"NaN/Inf for marker\(s\) \['L.ASIS'\]"):
+        fit_pose_to_markers(subject01, ms, np.where(np.arange(len(ms))[:, None] == 1, np.nan, 0.0) + np.zeros((1, 3)))
+    with pytest.raises(ConfigError, match=r"height_m must be a stature in metres.*found 180\.0"):
+        ms.for_height(180.0)
+    with pytest.raises(ShapeError, match=r"positions must be finite with shape \(M, 3\)=\(49, 3\)"):
+        ms.with_positions(np.zeros((3, 3)))
     with pytest.raises(ConfigError, match="refers to segments"):
         MarkerSet("x", (replace(ms.markers[0], segment="femur_r"),)).check_segments(SEGMENT_NAMES)
 

@@ -16,7 +16,7 @@ from biodyn.dynamics.matrix_r_engine import (
     compute_velocity_transform,
     compute_velocity_transform_dense,
 )
-from biodyn.errors import ConfigError, ShapeError
+from biodyn.errors import ConfigError, DataGapError, ShapeError
 from biodyn.models.natural_coordinates import compute_constraint_jacobian, compute_natural_coordinates
 from biodyn.reproduce.matrix_r import (
     build_engines,
@@ -181,6 +181,13 @@ def test_bad_input():
     with pytest.raises(ConfigError, match="not in model"):
         ENG.inverse_dynamics(ENG.neutral(), np.zeros(57), np.zeros(57),
                              external=[ExternalWrench("foot", force=np.ones(3))])
+    zd = np.zeros(57)
+    zd[3] = np.nan
+    with pytest.raises(DataGapError, match=r"zd has NaN/Inf at index \[3\]"):
+        ENG.inverse_dynamics(ENG.neutral(), zd, np.zeros(57))
+    with pytest.raises(ShapeError, match=r"ExternalWrench on 'pelvis': moment must be 3 numbers"):
+        ENG.inverse_dynamics(ENG.neutral(), np.zeros(57), np.zeros(57),
+                             external=[ExternalWrench("pelvis", force=np.ones(3), moment=np.ones(2))])
 
 
 def test_reproduction_writes_the_issue_figures(tmp_path):

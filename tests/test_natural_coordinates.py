@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from biodyn.errors import ModelError, ShapeError
+from biodyn.errors import DataGapError, ModelError, ShapeError
 from biodyn.models import ModelSpec, segments18_spec
 from biodyn.models.natural_coordinates import (
     build_natural_model,
@@ -176,6 +176,8 @@ def test_angle_constraints_become_singular_at_cos_beta_zero():
 def test_bad_input():
     with pytest.raises(ShapeError, match=r"\(57,\)"):
         compute_natural_coordinates(MODEL, np.zeros(56))
+    with pytest.raises(DataGapError, match=r"z has NaN/Inf at index \[5\]"):
+        compute_natural_coordinates(MODEL, np.r_[np.zeros(5), np.nan, np.zeros(51)])
     fore = SPEC.segment("forefoot_r")
     flat = replace(fore, distal_point=(fore.distal_point[0], 0.0, 0.0))  # toe in the plane of u and v
     spec = ModelSpec(SPEC.name, tuple(flat if s.name == "forefoot_r" else s for s in SPEC.segments), SPEC.height_m,

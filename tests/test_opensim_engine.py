@@ -8,7 +8,7 @@ import opensim as osim
 
 from biodyn.dynamics.engine import Engine, ExternalWrench  # noqa: E402
 from biodyn.dynamics.opensim_engine import OpenSimEngine, load_opensim_model  # noqa: E402
-from biodyn.errors import ModelError, ShapeError  # noqa: E402
+from biodyn.errors import DataGapError, ModelError, ShapeError  # noqa: E402
 
 GAIT2354 = "opensim_subject01_walk1/gait2354/OutputReference/subject01_simbody.osim"
 
@@ -122,6 +122,9 @@ def test_bad_input_is_named(gait, shared_data):
     with pytest.raises(ModelError, match="not a body"):
         gait.inverse_dynamics(np.zeros(23), np.zeros(23), np.zeros(23),
                               external=[ExternalWrench("shoe", force=np.ones(3))])
+    with pytest.raises(DataGapError, match=r"ExternalWrench on 'calcn_r': force is not finite"):
+        gait.inverse_dynamics(np.zeros(23), np.zeros(23), np.zeros(23),
+                              external=[ExternalWrench("calcn_r", force=np.array([0.0, np.nan, 1.0]))])
 
 
 # --------------------------------------------------------------------------------- ball / free joints

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from biodyn.dynamics.engine import Engine, ExternalWrench
-from biodyn.errors import ConfigError, ShapeError
+from biodyn.errors import ConfigError, DataGapError, ShapeError
 from biodyn.models import build_18seg, standing_configuration
 from biodyn.trial import Wrench
 
@@ -222,6 +222,23 @@ def test_bad_input_names_the_problem(eng):
                              external=[ExternalWrench("femur_r", np.ones(3))])
     with pytest.raises(ShapeError, match=r"Q must have shape \(N, 75\)"):
         eng.inverse_dynamics_batch(np.zeros((3, 57)), np.zeros((3, 57)), np.zeros((3, 57)))
+    v = np.zeros(57)
+    v[[4, 9]] = np.nan
+    with pytest.raises(DataGapError, match=r"v has NaN/Inf at index \[4, 9\].*fill_gaps"):
+        eng.inverse_dynamics(eng.neutral(), v, np.zeros(57))
+    with pytest.raises(DataGapError, match=r"tau has NaN/Inf at index \[0\]"):
+        eng.forward_dynamics(eng.neutral(), np.zeros(57), np.r_[np.inf, np.zeros(56)])
+    with pytest.raises(ShapeError, match=r"ExternalWrench on 'pelvis': force must be 3 numbers"):
+        eng.inverse_dynamics(eng.neutral(), np.zeros(57), np.zeros(57), external=[ExternalWrench("pelvis", np.ones(2))])
+    with pytest.raises(DataGapError, match=r"ExternalWrench on 'pelvis': point is not finite"):
+        eng.inverse_dynamics(eng.neutral(), np.zeros(57), np.zeros(57),
+                             external=[ExternalWrench("pelvis", np.ones(3), point=np.full(3, np.nan))])
+    with pytest.raises(ShapeError, match=r"points must have shape \(M, 3\) with M = len\(bodies\) = 2"):
+        eng.point_positions(eng.neutral(), ["pelvis", "torso"], [np.zeros(3)])
+    with pytest.raises(ShapeError, match=r"q must be a numeric array"):
+        eng.mass_matrix("abc")
+    with pytest.raises(ShapeError, match=r"gravity must be 3 finite numbers"):
+        eng.with_gravity([0.0, -9.81])
 
 
 def test_optional_capabilities(eng):

@@ -5,7 +5,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from biodyn.errors import UnitsError, UnitsWarning
@@ -22,8 +22,7 @@ def test_length_detection_metres_vs_millimetres(seed, n, nm, centre, spread):
     direction = rng.normal(size=3)
     x = centre * direction / np.linalg.norm(direction) + spread * rng.uniform(-0.5, 0.5, (n, nm, 3))
     med = np.median(np.linalg.norm(x.reshape(-1, 3), axis=1))
-    if not 0.011 < med < 9.9:  # outside the documented range the two units are not distinguishable
-        return
+    assume(0.011 < med < 9.9)  # outside the documented range the two units are not distinguishable
     assert detect_length_unit(x) == "m"
     assert detect_length_unit(x * 1000.0) == "mm"
     x[rng.random((n, nm)) < 0.3] = np.nan

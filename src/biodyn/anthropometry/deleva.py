@@ -209,6 +209,9 @@ def scale_deleva_segments(*, height_m: float, mass_kg: float, sex: str = "male",
     """
     if not (height_m > 0 and mass_kg > 0 and math.isfinite(height_m) and math.isfinite(mass_kg)):
         raise ConfigError(f"height_m and mass_kg must be positive and finite; got {height_m!r}, {mass_kg!r}")
+    if height_m >= 4.0:
+        raise ConfigError(f"height_m must be a stature in metres, found {height_m!r} (a height in cm or mm? divide "
+                          "by 100 or 1000)")
     table = deleva_table(sex)
     if names is None:
         names = tuple(k for k, r in table.items() if math.isfinite(r.length_m))

@@ -19,7 +19,7 @@ from typing import Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-__all__ = ["ExternalWrench", "Engine", "DifferentiableEngine", "KinematicsEngine"]
+__all__ = ["ExternalWrench", "Engine", "DifferentiableEngine", "KinematicsEngine", "wrench_vectors"]
 
 
 @dataclass(frozen=True)
@@ -45,6 +45,33 @@ class ExternalWrench:
     point: np.ndarray = field(default_factory=lambda: np.zeros(3))
     expressed_in: str = "ground"
     point_expressed_in: str = "ground"
+
+
+def wrench_vectors(w: ExternalWrench, /) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(force, moment, point)`` of ``w`` as finite float (3,) arrays, in their own frames.
+
+    Raises
+    ------
+    ShapeError
+        A vector is not 3 numbers.
+    DataGapError
+        A vector has NaN or infinite entries.
+    """
+    from biodyn.errors import DataGapError, ShapeError
+
+    out = []
+    for what in ("force", "moment", "point"):
+        try:
+            x = np.asarray(getattr(w, what), dtype=float).reshape(3)
+        except (TypeError, ValueError):
+            raise ShapeError(f"ExternalWrench on {w.applied_to!r}: {what} must be 3 numbers (x, y, z) "
+                             f"[{ {'force': 'N', 'moment': 'N·m', 'point': 'm'}[what] }], found "
+                             f"{getattr(w, what)!r}") from None
+        if not np.isfinite(x).all():
+            raise DataGapError(f"ExternalWrench on {w.applied_to!r}: {what} is not finite ({x}); pass a zero wrench "
+                               "(or leave it out) for frames without a measured load")
+        out.append(x)
+    return out[0], out[1], out[2]
 
 
 @runtime_checkable

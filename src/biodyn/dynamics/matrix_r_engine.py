@@ -30,8 +30,9 @@ from typing import Sequence
 import numpy as np
 import scipy.linalg
 
-from biodyn.dynamics.engine import ExternalWrench
+from biodyn.dynamics.engine import ExternalWrench, wrench_vectors
 from biodyn.errors import ConfigError, ShapeError
+from biodyn.models.natural_coordinates import _check as _check_vector
 from biodyn.models.natural_coordinates import (
     NaturalModel,
     build_natural_model,
@@ -58,12 +59,10 @@ __all__ = [
 
 
 def _check(x, n: int, what: str) -> np.ndarray:
-    x = np.asarray(x, dtype=float)
-    if x.shape != (n,):
-        hint = " (a Pinocchio configuration? map it with compute_independent_coordinates)" if x.shape == (75,) else ""
-        raise ShapeError(f"{what} must have shape ({n},) (independent coordinates: lumbar point + 18 × 3 angles); "
-                         f"got {x.shape}{hint}")
-    return x
+    hint = " (independent coordinates: lumbar point + 18 × 3 angles)"
+    if np.shape(x) == (75,):
+        hint += " (a Pinocchio configuration? map it with compute_independent_coordinates)"
+    return _check_vector(x, n, what, hint)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -479,9 +478,7 @@ class MatrixREngine:
         E = compute_euler_rate_matrix(z[3:].reshape(-1, 3))
         for w in external:
             b = self._body(w.applied_to)
-            f = np.asarray(w.force, float).reshape(3)
-            m = np.asarray(w.moment, float).reshape(3)
-            p = np.asarray(w.point, float).reshape(3)
+            f, m, p = wrench_vectors(w)
             if w.expressed_in != "ground":
                 Rf = Rb[self._body(w.expressed_in)]
                 f, m = Rf @ f, Rf @ m

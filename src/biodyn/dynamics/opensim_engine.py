@@ -50,7 +50,7 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from biodyn.dynamics.engine import ExternalWrench
+from biodyn.dynamics.engine import ExternalWrench, wrench_vectors
 from biodyn.errors import InputFileError, ModelError, ShapeError
 
 __all__ = ["OpenSimEngine", "load_opensim_model"]
@@ -425,9 +425,8 @@ class OpenSimEngine:
             Re, _ = pose(w.expressed_in)
             Rp, op = pose(w.point_expressed_in)
             _, ob = pose(w.applied_to)
-            f = Re @ np.asarray(w.force, dtype=float)
-            m = Re @ np.asarray(w.moment, dtype=float)
-            p = op + Rp @ np.asarray(w.point, dtype=float)
+            f, m, p = wrench_vectors(w)
+            f, m, p = Re @ f, Re @ m, op + Rp @ p
             sv = np.concatenate([m + np.cross(p - ob, f), f])
             acc[w.applied_to] = acc.get(w.applied_to, 0.0) + sv
         F = osim.VectorOfSpatialVec(self._nmobod, self._zero_sv)

@@ -19,13 +19,14 @@ The engine is not thread-safe: use :meth:`PinocchioEngine.copy` per thread.
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from biodyn.dynamics.engine import ExternalWrench
-from biodyn.errors import ConfigError, ShapeError
+from biodyn.dynamics.engine import ExternalWrench, wrench_vectors
+from biodyn.errors import ConfigError, DataGapError, ShapeError
 
 __all__ = ["PinocchioEngine"]
 
@@ -138,8 +139,11 @@ class PinocchioEngine:
 
     def with_gravity(self, gravity, /) -> "PinocchioEngine":
         """A new engine on a copy of the model with ``gravity`` (3,) [m/s²] (e.g. a rotated lab frame)."""
+        g = _as_float(gravity, "gravity", "(3,) [m/s²]")
+        if g.shape != (3,) or not np.isfinite(g).all():
+            raise ShapeError(f"gravity must be 3 finite numbers (3,) [m/s²] in ground axes; got {gravity!r}")
         m = self._model.copy()
-        m.gravity = pin.Motion(np.asarray(gravity, dtype=float).reshape(3), np.zeros(3))
+        m.gravity = pin.Motion(g, np.zeros(3))
         return PinocchioEngine(m, name=self.name, spec=self.spec)
 
     def body_index(self, name: str, /) -> int:
@@ -160,17 +164,25 @@ class PinocchioEngine:
 
     # ------------------------------------------------------------------ checks
     def _q(self, q) -> np.ndarray:
-        q = np.asarray(q, dtype=float)
+        q = _as_float(q, "q", f"(nq,)=({self.nq},)")
         if q.shape != (self.nq,):
             hint = " (did you pass v?)" if q.shape == (self.nv,) else ""
             raise ShapeError(f"q must have shape (nq,)=({self.nq},) for model {self.name!r}; got {q.shape}{hint}")
         return q
 
     def _v(self, v, what: str = "v") -> np.ndarray:
-        v = np.asarray(v, dtype=float)
+        v = _as_float(v, what, f"(nv,)=({self.nv},)")
         if v.shape != (self.nv,):
             raise ShapeError(f"{what} must have shape (nv,)=({self.nv},) for model {self.name!r}; got {v.shape}")
         return v
+
+    @staticmethod
+    def _points(bodies, points) -> np.ndarray:
+        p = _as_float(points, "points", "(M, 3) [m]")
+        if p.size != 3 * len(bodies):
+            raise ShapeError(f"points must have shape (M, 3) with M = len(bodies) = {len(bodies)} (one body-frame "
+                             f"point [m] per body); got {p.shape}")
+        return p.reshape(len(bodies), 3)
 
     # ------------------------------------------------------------------ configuration space
     def neutral(self) -> np.ndarray:
@@ -254,8 +266,8 @@ class PinocchioEngine:
 
     def _wrench_at_origin(self, w: ExternalWrench) -> "pin.Force":
         """Spatial force of ``w`` at the ground origin in ground axes (joint placements in :attr:`data`)."""
-        F = pin.Force(np.asarray(w.force, dtype=float).reshape(3), np.asarray(w.moment, dtype=float).reshape(3))
-        p = np.asarray(w.point, dtype=float).reshape(3)
+        f, m, p = wrench_vectors(w)
+        F = pin.Force(f, m)
         if w.expressed_in != "ground":
             F = pin.SE3(self._frame_placement_current(w.expressed_in).rotation, np.zeros(3)).act(F)
         if w.point_expressed_in != "ground":
@@ -274,8 +286,13 @@ class PinocchioEngine:
         """``fun(model, data, q, v, x[, fext])`` — the Pinocchio algorithms that take optional external forces."""
         q, v = self._q(q), self._v(v)
         if not external:
-            return fun(self._model, self._data, q, v, x)
-        return fun(self._model, self._data, q, v, x, self.external_forces(q, external))
+            out = fun(self._model, self._data, q, v, x)
+        else:
+            out = fun(self._model, self._data, q, v, x, self.external_forces(q, external))
+        if isinstance(out, np.ndarray) and not math.isfinite(out @ out):
+            # one dot product per call: the inputs are only searched when the output is not finite
+            _raise_non_finite(self.name, q=q, v=v, **{"a" if fun is pin.rnea else "tau": x})
+        return out
 
     def inverse_mass_matrix(self, q: np.ndarray, /) -> np.ndarray:
         """M(q)⁻¹ (nv, nv), symmetric (``pin.computeMinverse``)."""
@@ -334,7 +351,7 @@ class PinocchioEngine:
 
     def point_positions(self, q: np.ndarray, bodies: Sequence[str], points, /) -> np.ndarray:
         """Ground positions (M, 3) [m] of body-fixed points ``points`` (M, 3) [m, body frames] on ``bodies``."""
-        points = np.asarray(points, dtype=float).reshape(len(bodies), 3)
+        points = self._points(bodies, points)
         pin.forwardKinematics(self._model, self._data, self._q(q))
         out = np.empty_like(points)
         for k, b in enumerate(bodies):
@@ -346,7 +363,7 @@ class PinocchioEngine:
 
         ``ṗ_k = J_k v``, with ``J_k = J_lin(o_b) − [R_b r_k]× J_ang`` from one ``computeJointJacobians``.
         """
-        points = np.asarray(points, dtype=float).reshape(len(bodies), 3)
+        points = self._points(bodies, points)
         model, data = self._model, self._data
         pin.computeJointJacobians(model, data, self._q(q))
         pos = np.empty_like(points)
@@ -449,7 +466,7 @@ class PinocchioEngine:
 
     def point_positions_batch(self, Q, bodies: Sequence[str], points, /) -> np.ndarray:
         """Ground positions (N, M, 3) [m] over N frames of body-fixed points (M, 3) on ``bodies``."""
-        points = np.asarray(points, dtype=float).reshape(len(bodies), 3)
+        points = self._points(bodies, points)
         R, p = self.body_placements_batch(Q)
         idx = [self._body_names.index(self._check_body(b)) for b in bodies]
         return p[:, idx] + np.einsum("nmij,mj->nmi", R[:, idx], points)
@@ -573,6 +590,22 @@ class PinocchioEngine:
         if Q.ndim != 2 or Q.shape[1] != self.nq:
             raise ShapeError(f"Q must have shape (N, nq)=(N, {self.nq}); got {Q.shape}")
         return np.array([self.mass_matrix(q) for q in Q])
+
+
+def _as_float(x, what: str, shape: str) -> np.ndarray:
+    try:
+        return np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{what} must be a numeric array of shape {shape}; could not convert it: {exc}") from None
+
+
+def _raise_non_finite(model_name: str, **arrays) -> None:
+    """Name the first input with NaN/Inf entries (raise DataGapError); return if all are finite."""
+    for what, x in arrays.items():
+        bad = np.flatnonzero(~np.isfinite(x))
+        if bad.size:
+            raise DataGapError(f"{what} has NaN/Inf at index {bad[:5].tolist()} (model {model_name!r}); fill or trim "
+                               "the gaps before the dynamics (biodyn.signal.fill_gaps)")
 
 
 def _quat_to_matrix(quat: np.ndarray) -> np.ndarray:

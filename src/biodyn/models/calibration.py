@@ -23,7 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from biodyn.errors import BiodynWarning, ConfigError, ShapeError
+from biodyn.errors import BiodynWarning, ConfigError, ShapeError, UnitsError
+from biodyn.io.units import detect_length_unit
 from biodyn.models.markersets import MarkerSet
 
 __all__ = ["PoseFit", "CalibrationResult", "fit_pose_to_markers", "calibrate_markerset"]
@@ -134,7 +135,12 @@ def fit_pose_to_markers(engine, markerset: MarkerSet, positions, /, *, q0=None, 
         raise ShapeError(f"positions must have shape (M, 3)=({len(markerset)}, 3) for marker set "
                          f"{markerset.name!r}; got {meas.shape}")
     if not np.all(np.isfinite(meas)):
-        raise ConfigError("positions contain NaN/Inf: drop those markers (MarkerSet.subset) before fitting")
+        bad = [markerset.names[i] for i in np.flatnonzero(~np.isfinite(meas).all(axis=1))]
+        raise ConfigError(f"positions contain NaN/Inf for marker(s) {bad[:8]}: drop those markers "
+                          "(MarkerSet.subset) before fitting")
+    if detect_length_unit(meas[None]) == "mm":
+        raise UnitsError(f"positions of marker set {markerset.name!r} look like millimetres (median distance "
+                         f"{np.median(np.linalg.norm(meas, axis=1)):.0f} from the origin); pass metres (× 1e-3)")
     markerset.check_segments(engine.body_names)
     bodies, local = list(markerset.segments), markerset.positions
     sw = np.sqrt(np.repeat(markerset.weights, 3))

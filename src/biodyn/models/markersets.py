@@ -37,7 +37,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from biodyn.errors import ConfigError, InputFileError, UnknownMarkerError
+from biodyn.errors import ConfigError, InputFileError, ShapeError, UnknownMarkerError
 
 __all__ = [
     "Marker",
@@ -196,6 +196,9 @@ class MarkerSet:
 
     def for_height(self, height_m: float, /) -> "MarkerSet":
         """Positions scaled to a subject of ``height_m`` (from ``reference_height_m``); ``reference_height_m=None``."""
+        if not (math.isfinite(height_m) and 0.5 < height_m < 2.6):
+            raise ConfigError(f"marker set {self.name!r}: height_m must be a stature in metres in (0.5, 2.6), found "
+                              f"{height_m!r} (a height in cm? divide by 100)")
         if self.reference_height_m is None:
             return self
         return replace(self.scaled(height_m / self.reference_height_m), reference_height_m=None)
@@ -203,7 +206,10 @@ class MarkerSet:
     def with_positions(self, positions, /, *, names: Sequence[str] | None = None) -> "MarkerSet":
         """A copy with new positions (M, 3) [m] for ``names`` (default all markers)."""
         names = list(self.names if names is None else names)
-        positions = np.asarray(positions, dtype=float).reshape(len(names), 3)
+        positions = np.asarray(positions, dtype=float)
+        if positions.shape != (len(names), 3) or not np.isfinite(positions).all():
+            raise ShapeError(f"marker set {self.name!r}: positions must be finite with shape (M, 3)=({len(names)}, 3) "
+                             f"[m, segment frames], one row per name; got shape {positions.shape}")
         new = dict(zip(names, positions))
         unknown = [n for n in names if n not in self]
         if unknown:

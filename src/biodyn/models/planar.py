@@ -206,13 +206,7 @@ def pair_indices(n: int, /) -> tuple[np.ndarray, np.ndarray]:
 
 def _as_2d(theta, model: PlanarChainModel, name: str = "theta", n_samples: int | None = None):
     """``theta`` as a finite float (or complex, for complex-step derivatives) (N, n) array, and whether it was (n,)."""
-    try:
-        a = np.asarray(theta)
-        if not np.iscomplexobj(a):
-            a = a.astype(float)
-    except (TypeError, ValueError) as exc:
-        raise ShapeError(f"{name} must be a numeric array of shape (n,) or (N, n) with n = {model.n} [rad, rad/s or "
-                         f"rad/s²]; could not convert it: {exc}") from None
+    a = _as_numeric(theta, name, f"(n,) or (N, n) with n = {model.n} [rad, rad/s or rad/s²]")
     single = a.ndim == 1
     a2 = a[None, :] if single else a
     if a2.ndim != 2 or a2.shape[1] != model.n:
@@ -221,6 +215,15 @@ def _as_2d(theta, model: PlanarChainModel, name: str = "theta", n_samples: int |
         raise ShapeError(f"{name} must have the {n_samples} samples of theta, found shape {a.shape}")
     _check_finite(a2, name)
     return a2, single
+
+
+def _as_numeric(x, name: str, shape: str) -> np.ndarray:
+    """``x`` as a float array (complex kept, for complex-step derivatives), or a ShapeError naming ``name``."""
+    try:
+        a = np.asarray(x)
+        return a if np.iscomplexobj(a) else a.astype(float)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{name} must be a numeric array of shape {shape}; could not convert it: {exc}") from None
 
 
 def _check_finite(a, name: str):
@@ -233,13 +236,7 @@ def _check_finite(a, name: str):
 
 def _as_wrench(w, name: str) -> np.ndarray:
     """A planar wrench ⟨f_x, f_y, M_z⟩ as a finite float array of shape (3,) or (N, 3)."""
-    try:
-        a = np.asarray(w)
-        if not np.iscomplexobj(a):
-            a = a.astype(float)
-    except (TypeError, ValueError) as exc:
-        raise ShapeError(f"{name} must be a numeric array of shape (3,) or (N, 3) = (f_x, f_y, M_z); could not "
-                         f"convert it: {exc}") from None
+    a = _as_numeric(w, name, "(3,) or (N, 3) = (f_x, f_y, M_z)")
     if a.ndim not in (1, 2) or a.shape[-1] != 3:
         raise ShapeError(f"{name} must have shape (3,) or (N, 3) = (f_x [N], f_y [N], M_z [N·m]), found {a.shape}")
     _check_finite(a.reshape(-1, 3), name)
