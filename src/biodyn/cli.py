@@ -157,6 +157,7 @@ def inverse_dynamics(
     markerset: str = typer.Option("opensim_gait", "--markerset", help="Built-in marker set (opensim_gait, plug_in_gait) or TOML."),
     filter_method: str = typer.Option("butterworth", "--filter", help="Coordinate smoothing: butterworth, bspline, ssa, none."),
     cutoff: float = typer.Option(6.0, "--cutoff", help="Coordinate low-pass cut-off [Hz]."),
+    smoothing: float = typer.Option(0.0, "--smoothing", help="--filter bspline: noise std of the coordinates [rad or m] (0 = interpolating spline)."),
     grf_cutoff: Optional[float] = typer.Option(None, "--grf-cutoff", help="Low-pass of the GRF before resampling [Hz]."),
     rate: Optional[float] = typer.Option(None, "--rate", help="Output rate [Hz] (default: the kinematics rate)."),
     t0: Optional[float] = typer.Option(None, "--t0", help="First time [s]."),
@@ -171,7 +172,7 @@ def inverse_dynamics(
     run_id(model=model, grf=grf, method=method, out=out, markers=markers, coordinates=coordinates,
            external_loads=external_loads, engine=engine, height_m=height, mass_kg=mass, static=static,
            markerset=markerset, filter_method=filter_method, cutoff_hz=cutoff, rate_hz=rate, time_range=time_range,
-           grf_cutoff_hz=grf_cutoff, quiet=quiet)
+           grf_cutoff_hz=grf_cutoff, smoothing=smoothing, quiet=quiet)
 
 
 def main(argv: List[str] | None = None) -> None:

@@ -443,7 +443,7 @@ def _opensim_kinematics(engine, path, *, cutoff_hz, time_range):
 
 
 def _marker_kinematics(lm: LoadedModel, markers, *, filter_method, cutoff_hz, rate_hz, time_range, weights,
-                       prior_weight, joint_prior):
+                       prior_weight, joint_prior, smoothing=0.0):
     from biodyn.kinematics.ik import propagate_smoothing_uncertainty, smooth_coordinates, solve_ik
 
     mk = _read_markers(markers) if not isinstance(markers, TimeSeries) else markers
@@ -454,7 +454,7 @@ def _marker_kinematics(lm: LoadedModel, markers, *, filter_method, cutoff_hz, ra
     known = [n for n in ms.names if n in mk.labels]
     sub = ms.subset(known)
     ik = solve_ik(lm.engine, mk, sub, weights=weights, prior_weight=prior_weight, joint_prior=joint_prior)
-    kw = dict(method=filter_method, cutoff_hz=cutoff_hz, rate_hz=rate_hz)
+    kw = dict(method=filter_method, cutoff_hz=cutoff_hz, rate_hz=rate_hz, smoothing=smoothing)
     kin = smooth_coordinates(lm.engine, ik.coordinates, **kw)
     sig = propagate_smoothing_uncertainty(ik.coordinates.time, ik.sigma_q, **kw)
     sel = np.ones(kin.time.size, bool) if time_range is None else \
@@ -469,11 +469,15 @@ def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, 
                          force_resolution_N=DEFAULT_FORCE_RESOLUTION_N,
                          moment_resolution_Nm=DEFAULT_MOMENT_RESOLUTION_NM, marker_weights=None,
                          prior_weight: float = 1e-4, joint_prior=None, plate_override=None,
-                         propagate_kinematic_uncertainty: bool = True, lab_up="auto") -> IdRun:
+                         propagate_kinematic_uncertainty: bool = True, lab_up="auto",
+                         smoothing: float = 0.0) -> IdRun:
     """Stages 2–4 of the module docstring on a loaded model; returns an :class:`IdRun` (nothing written).
 
-    ``lab_up``: the lab's vertical (``"auto"``: from the ground reactions, :func:`detect_lab_up`); markers and
-    wrenches of a built-in model are rotated into its axes (y up). OpenSim data are taken in the model's ground.
+    ``lab_up``: the lab's vertical (``"auto"``: from the markers, else the ground reactions, :func:`detect_lab_up`);
+    markers and wrenches of a built-in model are rotated into its axes (y up). OpenSim data are taken in the
+    model's ground. ``filter_method``: ``butterworth`` (``cutoff_hz``), ``bspline`` (smoothing spline with the
+    noise standard deviation ``smoothing`` [rad or m] of the chart coordinates; 0 = interpolation), ``ssa``
+    (seed 1) or ``none``.
     """
     from biodyn.dynamics._multibody import make_terms
     from biodyn.dynamics.inverse3d import assign_plates_to_feet, compute_inverse_dynamics_3d
@@ -517,7 +521,8 @@ def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, 
             from biodyn.kinematics.ik import configuration_labels as _labels
 
             cq = read_sto(coordinates, rotational=()).select(_labels(eng.model))
-            kin = smooth_coordinates(eng, cq, method=filter_method, cutoff_hz=cutoff_hz, rate_hz=rate_hz)
+            kin = smooth_coordinates(eng, cq, method=filter_method, cutoff_hz=cutoff_hz, rate_hz=rate_hz,
+                                     smoothing=smoothing)
             t, q, v, a = kin.time, kin.q, kin.v, kin.a
             sig0 = np.full((cq.n_samples, eng.nv), np.deg2rad(1.0) / (2 * np.sqrt(3)))
             sig = propagate_smoothing_uncertainty(cq.time, sig0, method=filter_method, cutoff_hz=cutoff_hz,
@@ -529,7 +534,8 @@ def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, 
         else:
             t, q, v, a, sig, filt, ik = _marker_kinematics(
                 lm, markers, filter_method=filter_method, cutoff_hz=cutoff_hz, rate_hz=rate_hz,
-                time_range=time_range, weights=marker_weights, prior_weight=prior_weight, joint_prior=joint_prior)
+                time_range=time_range, weights=marker_weights, prior_weight=prior_weight, joint_prior=joint_prior,
+                smoothing=smoothing)
         base = None
         from biodyn.kinematics.ik import configuration_labels
 
@@ -643,7 +649,7 @@ def run_id(*, model: str, grf, method: str, out, markers=None, coordinates=None,
            engine: str = "pinocchio", height_m: float | None = None, mass_kg: float | None = None, static=None,
            markerset: str = "opensim_gait", filter_method: str = "butterworth", cutoff_hz: float = 6.0,
            rate_hz: float | None = None, time_range=None, grf_cutoff_hz: float | None = None,
-           quiet: bool = False) -> dict:
+           smoothing: float = 0.0, quiet: bool = False) -> dict:
     """The ``biodyn id`` command: load, compute, write; returns the results dict.
 
     A built-in model without ``height_m``/``mass_kg`` takes them from the C3D's subject parameters; without
@@ -672,7 +678,8 @@ def run_id(*, model: str, grf, method: str, out, markers=None, coordinates=None,
                     lab_rotation=R)
     run = run_inverse_dynamics(lm, grf=grf, method=method, markers=markers, coordinates=coordinates,
                                external_loads=external_loads, filter_method=filter_method, cutoff_hz=cutoff_hz,
-                               rate_hz=rate_hz, time_range=time_range, grf_cutoff_hz=grf_cutoff_hz)
+                               rate_hz=rate_hz, time_range=time_range, grf_cutoff_hz=grf_cutoff_hz,
+                               smoothing=smoothing)
     res = write_id_outputs(run, out)
     if not quiet:
         r, p = res["residual_rms"], res["residual_peak"]
