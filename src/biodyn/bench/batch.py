@@ -127,7 +127,8 @@ def run(*, json_path, quiet: bool = False) -> dict:
     if not quiet:
         print(f"batch of {res['n_trials']} trials: 1 worker {res['wall_1_worker_s']:.2f} s, 2 workers "
               f"{res['wall_2_workers_s']:.2f} s -> speedup_2_workers = {res['speedup_2_workers']:.3f} "
-              f"(floor {FLOOR}; {'met' if res['meets_floor'] else 'NOT met'}); mean trial {res['mean_trial_s']:.2f} s; "
+              f"(floor {FLOOR}; {'met' if res['meets_floor'] else 'NOT met'}); mean trial of the last 2-worker run "
+              f"{res['mean_trial_s']:.2f} s; "
               f"workers busy {res['worker_busy_fraction']['1']:.2f} / {res['worker_busy_fraction']['2']:.2f}; "
               f"load average {res['load_average_1min_before']:.2f} -> {res['load_average_1min_after']:.2f} on "
               f"{res['cpu_count']} CPUs")
