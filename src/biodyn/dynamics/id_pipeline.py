@@ -23,6 +23,8 @@ Stages (each a function, so scripts can run any prefix):
    * ``id_arrays.npz`` — for the forward-dynamics helpers: ``time`` (N,) [s], ``q`` (N, nq), ``v`` (N, nv),
      ``a`` (N, nv) (the accelerations the moments were computed with), ``a_measured`` (N, nv), ``tau`` (N, nv)
      [N, N·m], ``coordinate_names`` (nv,), ``q_labels`` (nq,), ``residual`` (N, 6) (base generalized forces),
+     ``residual_force_ground`` / ``residual_moment_ground`` (N, 3) (the residual as a wrench in ground, moment
+     about the pelvis origin; NaN for engines without a free-flyer),
      ``wrench_applied_to`` (W,), ``wrench_force`` / ``wrench_moment`` / ``wrench_point`` (W, N, 3) in ground
      (moment about the point), and the strings ``engine``, ``model``, ``method``. ``q``/``v`` follow the engine's
      convention (Pinocchio: free-flyer position + quaternion xyzw, velocity in the pelvis frame; OpenSim:
@@ -605,6 +607,10 @@ def _engine_plate_covariance(terms, q, wrenches, sF, sM):
     return cov
 
 
+def _or_nan(x, n):
+    return np.full((n, 3), np.nan) if x is None else x
+
+
 def write_id_outputs(run: IdRun, out, /) -> dict:
     """Write the files of the module docstring into ``out``; returns the results dict (as in results.json)."""
     from biodyn.io import write_sto
@@ -628,6 +634,8 @@ def write_id_outputs(run: IdRun, out, /) -> dict:
     np.savez(out / "id_arrays.npz", time=run.time, q=run.q, v=run.v, a=run.a, a_measured=run.a_measured, tau=tau,
              coordinate_names=np.array(run.coordinate_names), q_labels=np.array(run.q_labels),
              residual=run.inverse_dynamics.residual_generalized,
+             residual_force_ground=_or_nan(run.inverse_dynamics.residual_force_ground, n),
+             residual_moment_ground=_or_nan(run.inverse_dynamics.residual_moment_ground, n),
              wrench_applied_to=np.array([w.applied_to for w in W]),
              wrench_force=stack("force"), wrench_moment=stack("moment"), wrench_point=stack("point"),
              engine=np.array(run.engine), model=np.array(run.model), method=np.array(run.method))
