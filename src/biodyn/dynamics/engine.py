@@ -14,6 +14,7 @@ Conventions
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol, Sequence, runtime_checkable
 
@@ -57,16 +58,26 @@ def wrench_vectors(w: ExternalWrench, /) -> tuple[np.ndarray, np.ndarray, np.nda
     DataGapError
         A vector has NaN or infinite entries.
     """
+    try:  # one array for the three vectors: this runs once per wrench and frame
+        x = np.array((w.force, w.moment, w.point), dtype=float)
+    except (TypeError, ValueError):
+        x = None
+    if x is None or x.shape != (3, 3) or not math.isfinite(x.sum()):
+        return _check_wrench_vectors(w)
+    return x[0], x[1], x[2]
+
+
+def _check_wrench_vectors(w: ExternalWrench) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The vectors one by one (any shape with 3 entries), or the error naming the bad one."""
     from biodyn.errors import DataGapError, ShapeError
 
     out = []
-    for what in ("force", "moment", "point"):
+    for what, unit in (("force", "N"), ("moment", "N·m"), ("point", "m")):
         try:
             x = np.asarray(getattr(w, what), dtype=float).reshape(3)
         except (TypeError, ValueError):
-            raise ShapeError(f"ExternalWrench on {w.applied_to!r}: {what} must be 3 numbers (x, y, z) "
-                             f"[{ {'force': 'N', 'moment': 'N·m', 'point': 'm'}[what] }], found "
-                             f"{getattr(w, what)!r}") from None
+            raise ShapeError(f"ExternalWrench on {w.applied_to!r}: {what} must be 3 numbers (x, y, z) [{unit}], "
+                             f"found {getattr(w, what)!r}") from None
         if not np.isfinite(x).all():
             raise DataGapError(f"ExternalWrench on {w.applied_to!r}: {what} is not finite ({x}); pass a zero wrench "
                                "(or leave it out) for frames without a measured load")
