@@ -444,6 +444,12 @@ def _opensim_kinematics(engine, path, *, cutoff_hz, time_range):
     return pc.time, pc.q, pc.qd, pc.qdd, (sig_q, sig_v, sig_a), filt
 
 
+def _in_window(t, time_range):
+    """Samples within ``time_range`` widened by half a sample (sample times printed to ms are not exact)."""
+    half = 0.5 * float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    return (t >= time_range[0] - half) & (t <= time_range[1] + half)
+
+
 def _marker_kinematics(lm: LoadedModel, markers, *, filter_method, cutoff_hz, rate_hz, time_range, weights,
                        prior_weight, joint_prior, smoothing=0.0):
     from biodyn.kinematics.ik import propagate_smoothing_uncertainty, smooth_coordinates, solve_ik
@@ -459,8 +465,7 @@ def _marker_kinematics(lm: LoadedModel, markers, *, filter_method, cutoff_hz, ra
     kw = dict(method=filter_method, cutoff_hz=cutoff_hz, rate_hz=rate_hz, smoothing=smoothing)
     kin = smooth_coordinates(lm.engine, ik.coordinates, **kw)
     sig = propagate_smoothing_uncertainty(ik.coordinates.time, ik.sigma_q, **kw)
-    sel = np.ones(kin.time.size, bool) if time_range is None else \
-        (kin.time >= time_range[0] - 1e-9) & (kin.time <= time_range[1] + 1e-9)
+    sel = np.ones(kin.time.size, bool) if time_range is None else _in_window(kin.time, time_range)
     filt = {"coordinates": kin.settings}
     return (kin.time[sel], kin.q[sel], kin.v[sel], kin.a[sel], tuple(s[sel] for s in sig), filt, ik)
 
@@ -531,7 +536,7 @@ def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, 
                                                   rate_hz=rate_hz)
             filt = {"coordinates": kin.settings}
             if time_range is not None:
-                sel = (t >= time_range[0] - 1e-9) & (t <= time_range[1] + 1e-9)
+                sel = _in_window(t, time_range)
                 t, q, v, a, sig = t[sel], q[sel], v[sel], a[sel], tuple(s[sel] for s in sig)
         else:
             t, q, v, a, sig, filt, ik = _marker_kinematics(
