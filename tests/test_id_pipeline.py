@@ -31,7 +31,14 @@ def test_lab_rotation_detection_and_plate_sign(rng):
     X = np.zeros((5, 30, 3))
     X[:, :, 2] = np.linspace(0.0, 1.7, 30)
     X[:, :, 0] = rng.uniform(-0.2, 0.2, size=(5, 30))
-    np.testing.assert_array_equal(detect_lab_up(markers=TimeSeries(np.arange(5) / 100, X)), [0, 0, 1])
+    mk = TimeSeries(np.arange(5) / 100, X)
+    np.testing.assert_array_equal(detect_lab_up(markers=mk), [0, 0, 1])
+    # with plates the axis comes from the reaction (even if it points down: load on the plate), the sign from markers
+    t5 = np.arange(5) / 100
+    plate = Wrench(t5, np.tile([30.0, 60.0, -700.0], (5, 1)), np.zeros((5, 3)), np.zeros((5, 3)))
+    X2 = X.copy()
+    X2[:, :, 0] = rng.uniform(-1.5, 1.5, size=(5, 30))  # a long stride along x spreads more than the height
+    np.testing.assert_array_equal(detect_lab_up(markers=TimeSeries(t5, X2), wrenches=[plate]), [0, 0, 1])
     t = np.arange(4.0)
     down = Wrench(t, np.tile([0, 0, -700.0], (4, 1)), np.ones((4, 3)), np.zeros((4, 3)), name="p")
     with pytest.warns(BiodynWarning, match="negated"):

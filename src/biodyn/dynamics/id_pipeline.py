@@ -242,22 +242,22 @@ def lab_to_model_rotation(lab_up, /, *, model_up=(0.0, 1.0, 0.0)) -> np.ndarray:
 def detect_lab_up(*, markers: TimeSeries | None = None, wrenches: Sequence[Wrench] = ()) -> np.ndarray:
     """The lab's vertical as a signed axis (3,).
 
-    From the markers when given: the axis along which the markers of a frame spread most (the body's height),
-    signed so that the markers have positive coordinates (gait labs put the floor at 0). Otherwise from the
-    ground reactions: the direction of their sum.
+    The axis: that of the largest component of the summed ground reactions when there are any (the weight is
+    carried vertically; horizontal forces are a fraction of it), else the axis along which the markers of a frame
+    spread most (the body's height). The sign: the markers' coordinates along it are positive (gait labs put the
+    floor at 0); without markers, the direction of the summed force.
     """
-    if markers is not None:
-        X = markers.values
-        with np.errstate(all="ignore"):
-            extent = np.nanmedian(np.nanmax(X, axis=1) - np.nanmin(X, axis=1), axis=0)
-            k = int(np.nanargmax(extent))
-            sign = np.sign(np.nanmedian(X[:, :, k]))
-        return (sign if sign != 0 else 1.0) * np.eye(3)[k]
-    total = sum(np.nansum(w.force, axis=0) for w in wrenches)
-    if not np.any(total):
-        raise ConfigError("cannot detect the vertical from the ground reactions (all zero); pass lab_up=")
-    k = int(np.argmax(np.abs(total)))
-    return np.sign(total[k]) * np.eye(3)[k]
+    total = sum(np.nansum(np.asarray(w.force, float), axis=0) for w in wrenches) if wrenches else np.zeros(3)
+    with np.errstate(all="ignore"):
+        if np.any(total):
+            k = int(np.argmax(np.abs(total)))
+        elif markers is not None:
+            X = markers.values
+            k = int(np.nanargmax(np.nanmedian(np.nanmax(X, axis=1) - np.nanmin(X, axis=1), axis=0)))
+        else:
+            raise ConfigError("cannot detect the vertical (no markers, no ground reaction): pass lab_up=")
+        sign = np.sign(np.nanmedian(markers.values[:, :, k])) if markers is not None else np.sign(total[k])
+    return (sign if sign != 0 else 1.0) * np.eye(3)[k]
 
 
 def orient_reactions_upward(wrenches: Sequence[Wrench], up, /) -> tuple[tuple[Wrench, ...], bool]:
@@ -504,7 +504,7 @@ def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, 
         if markers is not None and not isinstance(markers, TimeSeries):
             markers = _read_markers(markers)
         if isinstance(lab_up, str) and lab_up == "auto":
-            up = detect_lab_up(markers=markers) if markers is not None else detect_lab_up(wrenches=raw)
+            up = detect_lab_up(markers=markers, wrenches=raw)
         else:
             up = lab_to_model_rotation(lab_up).T @ np.array([0.0, 1.0, 0.0])
         raw, negated = orient_reactions_upward(raw, up)
@@ -684,9 +684,8 @@ def run_id(*, model: str, grf, method: str, out, markers=None, coordinates=None,
         if height_m is None or mass_kg is None:
             load_model(model, engine=engine)  # raises: the built-in model needs height and mass
         mk = _read_markers(markers) if markers is not None else None
-        up = detect_lab_up(markers=mk) if mk is not None else \
-            detect_lab_up(wrenches=read_ground_reactions(grf, external_loads=external_loads))
-        R = lab_to_model_rotation(up)
+        R = lab_to_model_rotation(detect_lab_up(markers=mk, wrenches=read_ground_reactions(
+            grf, external_loads=external_loads)))
     lm = load_model(model, engine=engine, height_m=height_m, mass_kg=mass_kg, static=static, markerset=markerset,
                     lab_rotation=R)
     run = run_inverse_dynamics(lm, grf=grf, method=method, markers=markers, coordinates=coordinates,
