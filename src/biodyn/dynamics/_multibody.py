@@ -3,9 +3,10 @@
 Two back ends behind one small interface:
 
 * :class:`PinocchioTerms` — a Pinocchio model whose first joint is a free-flyer (the base, e.g. the pelvis). Per
-  frame it makes only three Pinocchio calls at most (``computeCentroidalMap``, ``rnea`` without external forces, and
-  ``rnea`` again when accelerations change); everything else (base rows of ``M``, external generalized forces
-  ``Jᵀf``, frame changes) is batched numpy over the frames.
+  frame, bottom-up/top-down ID makes two Pinocchio calls (``computeJointJacobians``, ``rnea`` without external
+  forces) and the optimal accelerations three (``computeCentroidalMap``, ``rnea`` with the measured and with the
+  optimal accelerations); everything else (base rows of ``M``, external generalized forces ``Jᵀf``, frame
+  changes, absolute torques) is batched numpy over the frames.
 * :class:`EngineTerms` — any :class:`~biodyn.dynamics.engine.Engine` (e.g. OpenSim), through the protocol only
   (``mass_matrix``, ``inverse_dynamics`` with external wrenches), frame by frame.
 
