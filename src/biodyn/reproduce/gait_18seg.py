@@ -1,7 +1,7 @@
 """``biodyn reproduce gait-18seg``: the OpenSim example walk on biodyn's 18-segment, 57-DOF model, from markers.
 
 Data: ``opensim_subject01_walk1`` (41 markers at 60 Hz, two force channels at 600 Hz, static trial; subject
-72.6 kg, 1.8034 m from ``subject01_Setup_Scale.xml``).
+mass and height read from ``gait2354/subject01_Setup_Scale.xml``: 72.6 kg, 1.8034 m).
 
 Chain:
 
@@ -36,10 +36,9 @@ import numpy as np
 from biodyn.datasets import dataset_path
 from biodyn.results import write_json
 
-__all__ = ["run", "compute_gait_18seg", "read_ik_task_weights", "FLOORS"]
+__all__ = ["run", "compute_gait_18seg", "read_ik_task_weights", "read_subject", "FLOORS"]
 
 DATASET = "opensim_subject01_walk1"
-HEIGHT_M, MASS_KG = 1.8034, 72.6
 TIME_RANGE = (0.4, 1.6)
 FLOORS = {"ik_marker_rms_m": 0.02, "ik_marker_max_m": 0.04, "optimal_over_id_residual": 0.10}
 _FLEXION = {"hip_flexion": "hip", "knee_angle": "knee", "ankle_angle": "ankle"}
@@ -52,6 +51,12 @@ def read_ik_task_weights(path, /) -> dict:
             if (t.findtext("apply") or "").strip().lower() == "true"}
 
 
+def read_subject(path, /) -> tuple[float, float]:
+    """(height [m], mass [kg]) from an OpenSim Scale setup (``<height>`` is in mm)."""
+    root = ET.parse(path).getroot()
+    return float(root.find(".//height").text) / 1000.0, float(root.find(".//mass").text)
+
+
 def compute_gait_18seg(data=None, /):
     """Run the chain of the module docstring; returns (results dict, IdRun, OpenSim reference TimeSeries)."""
     from biodyn.dynamics.id_pipeline import load_model, run_inverse_dynamics
@@ -60,7 +65,8 @@ def compute_gait_18seg(data=None, /):
 
     folder = Path(data) if data is not None else dataset_path(DATASET)
     exp = folder / "experimental"
-    lm = load_model("18seg", height_m=HEIGHT_M, mass_kg=MASS_KG, static=exp / "subject01_static.trc")
+    height_m, mass_kg = read_subject(folder / "gait2354" / "subject01_Setup_Scale.xml")
+    lm = load_model("18seg", height_m=height_m, mass_kg=mass_kg, static=exp / "subject01_static.trc")
     task = read_ik_task_weights(folder / "gait2354" / "subject01_Setup_IK.xml")
     weights = {n: task.get(n, 0.1) for n in lm.markerset.names}
     run = run_inverse_dynamics(lm, grf=exp / "subject01_walk1_grf.mot", method="optimal",
