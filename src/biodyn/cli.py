@@ -143,7 +143,7 @@ def track(
 
 @app.command("id")
 def inverse_dynamics(
-    model: str = typer.Option(..., "--model", help="An .osim file, or the built-in name 18seg (scaled from --height/--mass)."),
+    model: str = typer.Option(..., "--model", help="An .osim file, or a built-in name: 18seg (scaled from --height/--mass), planar."),
     grf: Path = typer.Option(..., "--grf", help="Ground reactions: OpenSim .mot (with --external-loads) or .c3d."),
     method: str = typer.Option("bottom-up", "--method", help="top-down, bottom-up, optimal, or corrected (seed 1's double-support correction)."),
     out: Path = typer.Option(..., "--out", help="Output directory (created)."),
@@ -151,13 +151,13 @@ def inverse_dynamics(
     coordinates: Optional[Path] = typer.Option(None, "--coordinates", help="Coordinates file (OpenSim IK .mot, or biodyn's kinematics_q.sto)."),
     external_loads: Optional[Path] = typer.Option(None, "--external-loads", help="OpenSim ExternalLoads XML for the .mot GRF."),
     engine: str = typer.Option("pinocchio", "--engine", help="pinocchio or opensim."),
-    height: Optional[float] = typer.Option(None, "--height", help="Subject stature [m] (built-in model; default: C3D subject or the --static trial)."),
-    mass: Optional[float] = typer.Option(None, "--mass", help="Subject mass [kg] (built-in model)."),
+    height: Optional[float] = typer.Option(None, "--height", help="Subject stature in m (built-in model; default: C3D subject or the --static trial)."),
+    mass: Optional[float] = typer.Option(None, "--mass", help="Subject mass in kg (built-in model; default: the C3D subject)."),
     static: Optional[Path] = typer.Option(None, "--static", help="Static trial to calibrate the marker set (built-in model)."),
     markerset: str = typer.Option("opensim_gait", "--markerset", help="Built-in marker set (opensim_gait, plug_in_gait) or TOML."),
     filter_method: str = typer.Option("butterworth", "--filter", help="Coordinate smoothing: butterworth, bspline, ssa, none."),
     cutoff: float = typer.Option(6.0, "--cutoff", help="Coordinate low-pass cut-off [Hz]."),
-    smoothing: float = typer.Option(0.0, "--smoothing", help="--filter bspline: noise std of the coordinates [rad or m] (0 = interpolating spline)."),
+    smoothing: float = typer.Option(0.0, "--smoothing", help="--filter bspline: noise std of the coordinates, rad or m (0 = interpolating spline)."),
     grf_cutoff: Optional[float] = typer.Option(None, "--grf-cutoff", help="Low-pass of the GRF before resampling [Hz]."),
     rate: Optional[float] = typer.Option(None, "--rate", help="Output rate [Hz] (default: the kinematics rate)."),
     t0: Optional[float] = typer.Option(None, "--t0", help="First time [s]."),
