@@ -65,6 +65,16 @@ def test_static_leg_matches_statics():
         np.testing.assert_allclose(forces[:, col], np.tile(-grf[0] - weight * g, (n, 1)), rtol=1e-10)
 
 
+def test_bad_input_is_named():
+    from biodyn.errors import ConfigError, MissingChannelError
+
+    pts = {k: np.zeros((10, 2)) for k in ("hip", "knee", "ankle")}
+    with pytest.raises(MissingChannelError, match=r"needs the joint positions hip, knee, ankle, toe.*missing toe"):
+        isb.compute_isb_moments(pts, np.zeros((10, 2)), cop_x=np.zeros(10), fs_hz=200.0)
+    with pytest.raises(ConfigError, match="exactly one of cop_x"):
+        isb.compute_isb_moments(pts, np.zeros((10, 2)), fs_hz=200.0)
+
+
 def test_noisy_trials_are_seeded(isb_data):
     a = isb.process_noisy_trial(isb_data, seed=3)
     b = isb.process_noisy_trial(isb_data, seed=3)

@@ -116,6 +116,8 @@ def test_external_wrench_does_the_virtual_power_it_should(gait, twin, rng):
 def test_bad_input_is_named(gait, shared_data):
     with pytest.raises(ShapeError, match="q must have shape"):
         gait.mass_matrix(np.zeros(5))
+    with pytest.raises(DataGapError, match=r"v has NaN/Inf at index \[2\] for OpenSimEngine"):
+        gait.inverse_dynamics(np.zeros(23), np.r_[0.0, 0.0, np.nan, np.zeros(20)], np.zeros(23))
     with pytest.raises(ModelError, match="unknown body 'foot'"):
         gait.inverse_dynamics(np.zeros(23), np.zeros(23), np.zeros(23),
                               external=[ExternalWrench("calcn_r", force=np.ones(3), expressed_in="foot")])

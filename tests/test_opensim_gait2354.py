@@ -154,10 +154,24 @@ def test_natural_quintic_spline_interpolates_and_has_vanishing_end_derivatives()
         assert abs(s(t[-1], order)) < 1e-6 * np.abs(s(t, order)).max()
 
 
+def test_processing_names_gaps_and_short_inputs():
+    from biodyn.errors import ConfigError, DataGapError
+
+    x = np.zeros((30, 2))
+    x[4, 1] = np.nan
+    with pytest.raises(DataGapError, match=r"cannot filter: channel 1 is NaN at frame 4"):
+        filter_lowpass_iir_opensim(x, cutoff_hz=6.0, fs_hz=60.0)
+    with pytest.raises(ConfigError, match=r"degree 5 needs at least 6 samples \(GCVSPL: N >= 2m\), found 3"):
+        fit_natural_spline(np.arange(3.0), np.zeros(3), degree=5)
+    with pytest.raises(DataGapError, match=r"cannot process the coordinates like OpenSim: knee is NaN at frame 4"):
+        process_coordinates_like_opensim_id(np.arange(30) / 60, x, labels=("hip", "knee"), rotational=[True, True],
+                                            in_degrees=False, cutoff_hz=6.0)
+
+
 def test_like_opensim_id_refuses_what_it_cannot_do(shared_data):
     from biodyn.dynamics.opensim_engine import OpenSimEngine
     from biodyn.dynamics.opensim_id import solve_inverse_dynamics_like_opensim
-    from biodyn.errors import MissingChannelError, ModelError
+    from biodyn.errors import ConfigError, MissingChannelError, ModelError
     from biodyn.models.osim_build import build_opensim_model
     from biodyn.models.segments18 import segments18_spec
     from biodyn.timeseries import TimeSeries
@@ -169,6 +183,8 @@ def test_like_opensim_id_refuses_what_it_cannot_do(shared_data):
         solve_inverse_dynamics_like_opensim(ball, TimeSeries(t, np.zeros((20, 57)), labels=ball.coordinate_names))
     gait = OpenSimEngine(shared_data / DATA / "gait2354/OutputReference/subject01_simbody.osim")
     assert gait.speeds_are_coordinate_rates
+    with pytest.raises(ConfigError, match=r"coordinates must be a TimeSeries.*found ndarray"):
+        solve_inverse_dynamics_like_opensim(gait, np.zeros((20, 23)))
     with pytest.raises(MissingChannelError, match="lumbar_rotation"):
         solve_inverse_dynamics_like_opensim(gait, TimeSeries(t, np.zeros((20, 22)), labels=gait.coordinate_names[:22]))
 

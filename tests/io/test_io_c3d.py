@@ -10,7 +10,7 @@ import ezc3d
 import numpy as np
 import pytest
 
-from biodyn.errors import BiodynWarning, InputFileError, ResampledWarning, UnitsWarning
+from biodyn.errors import BiodynWarning, InputFileError, ResampledWarning, TimeAxisError, UnitsWarning
 from biodyn.io import read_c3d, read_mot, read_trc, resample_force_plate
 
 GAIT = "c3d_gait_samples"
@@ -234,6 +234,9 @@ def test_resample_force_plate_to_marker_rate_is_reported(shared_data):
     # marker frame i coincides with analog sample 8 i: interpolation returns the samples themselves
     np.testing.assert_allclose(low.force, fp.force[::8][:trial.markers.n_samples], rtol=0, atol=1e-9)
     np.testing.assert_allclose(low.cop, fp.cop[::8][:trial.markers.n_samples], rtol=0, atol=1e-12, equal_nan=True)
+    with pytest.raises(TimeAxisError, match=r"time spans 4.*5 s but force plate FP1 covers 0.*4\.9955 s.*no "
+                                            r"extrapolation"):
+        resample_force_plate(fp, np.array([4.0, 5.0]))
 
 
 def test_zipped_kineticstoolkit_walk_four_plates(tmp_path, shared_data):

@@ -261,6 +261,18 @@ def test_simm_datarows_mismatch_warns_not_fails(tmp_path):
     np.testing.assert_array_equal(ts.values[:, 0], [1.0, 2.0])
 
 
+def test_writers_name_bad_tables_and_missing_folders(tmp_path):
+    from biodyn.errors import DataNotFoundError, ShapeError
+
+    with pytest.raises(ShapeError, match=r"write_trc needs a biodyn TimeSeries.*found ndarray"):
+        write_trc(tmp_path / "a.trc", np.zeros((3, 2, 3)))
+    ts = TimeSeries(np.arange(3) / 100, np.zeros((3, 2, 3)), labels=("A", "B"), unit="m")
+    with pytest.raises(DataNotFoundError, match=r"cannot write .*nodir.*a\.trc: the folder .*nodir does not exist"):
+        write_trc(tmp_path / "nodir" / "a.trc", ts)
+    with pytest.raises(DataNotFoundError, match=r"the folder .*nodir does not exist"):
+        write_mot(tmp_path / "nodir" / "a.mot", TimeSeries(np.arange(3) / 100, np.zeros((3, 1)), labels=("q",)))
+
+
 def test_utf16_text_file_with_bom_reads_like_utf8(tmp_path, shared_data):
     src = shared_data / WALK / "experimental" / "subject01_walk1_grf.mot"
     p = tmp_path / "utf16.mot"

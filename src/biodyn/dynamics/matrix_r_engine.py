@@ -30,9 +30,8 @@ from typing import Sequence
 import numpy as np
 import scipy.linalg
 
-from biodyn.dynamics.engine import ExternalWrench, wrench_vectors
+from biodyn.dynamics.engine import ExternalWrench, check_vector, wrench_vectors
 from biodyn.errors import ConfigError, ShapeError
-from biodyn.models.natural_coordinates import _check as _check_vector
 from biodyn.models.natural_coordinates import (
     NaturalModel,
     build_natural_model,
@@ -62,7 +61,7 @@ def _check(x, n: int, what: str) -> np.ndarray:
     hint = " (independent coordinates: lumbar point + 18 × 3 angles)"
     if np.shape(x) == (75,):
         hint += " (a Pinocchio configuration? map it with compute_independent_coordinates)"
-    return _check_vector(x, n, what, hint)
+    return check_vector(x, n, what, context=hint)
 
 
 # ---------------------------------------------------------------------------------------------------------

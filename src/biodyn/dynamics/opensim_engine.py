@@ -50,8 +50,8 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from biodyn.dynamics.engine import ExternalWrench, wrench_vectors
-from biodyn.errors import InputFileError, ModelError, ShapeError
+from biodyn.dynamics.engine import ExternalWrench, check_vector, wrench_vectors
+from biodyn.errors import InputFileError, ModelError
 
 __all__ = ["OpenSimEngine", "load_opensim_model"]
 
@@ -255,10 +255,7 @@ class OpenSimEngine:
         return tuple(blocks)
 
     def _check(self, x, n, what):
-        x = np.asarray(x, dtype=float)
-        if x.shape != (n,):
-            raise ShapeError(f"OpenSimEngine({self.model.getName()}): {what} must have shape ({n},), found {x.shape}")
-        return x
+        return check_vector(x, n, what, context=f" for OpenSimEngine({self.model.getName()})")
 
     def _set_state(self, q, v=None):
         osim, s = self._osim, self._state

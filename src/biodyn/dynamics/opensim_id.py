@@ -16,7 +16,7 @@ from typing import Sequence
 import numpy as np
 
 from biodyn.dynamics.engine import ExternalWrench
-from biodyn.errors import MissingChannelError, ModelError
+from biodyn.errors import ConfigError, MissingChannelError, ModelError
 from biodyn.signal.opensim_processing import fit_natural_spline, process_coordinates_like_opensim_id
 from biodyn.timeseries import TimeSeries
 
@@ -78,11 +78,18 @@ def solve_inverse_dynamics_like_opensim(engine, coordinates: TimeSeries, /, *, w
         The engine has Ball/Free joints (their speeds are not the rates of the coordinates).
     MissingChannelError
         A model coordinate has no column.
+    ConfigError
+        ``coordinates`` is not a TimeSeries.
+    DataGapError
+        A coordinate has NaN samples (fill the gaps first).
     """
     if not getattr(engine, "speeds_are_coordinate_rates", False):
         raise ModelError(f"{getattr(engine, 'name', engine)}: OpenSim-style ID differentiates the coordinates, so "
                          "every speed must be a coordinate rate; this model has Ball/Free joints (use "
                          "engine.inverse_dynamics with speeds in the engine's convention instead)")
+    if not isinstance(coordinates, TimeSeries):
+        raise ConfigError(f"coordinates must be a TimeSeries with one column per model coordinate (labels as in the "
+                          f"model, e.g. read_mot(ik_file)); found {type(coordinates).__name__}")
     missing = [c for c in engine.coordinate_names if c not in coordinates.labels]
     if missing:
         raise MissingChannelError(f"{coordinates.meta.get('source', 'coordinates')}: model coordinates "

@@ -6,7 +6,7 @@ from pathlib import Path
 from biodyn.errors import DataNotFoundError, InputFileError, TimeAxisError
 from biodyn.timeseries import check_time
 
-__all__ = ["read_bytes", "read_text_lines", "check_file_time"]
+__all__ = ["read_bytes", "read_text_lines", "check_file_time", "write_bytes", "check_table"]
 
 
 def read_bytes(path, /) -> bytes:
@@ -18,6 +18,29 @@ def read_bytes(path, /) -> bytes:
         raise DataNotFoundError(f"file not found: {p} (check the path; relative paths are from {Path.cwd()})") from None
     except OSError as exc:
         raise InputFileError(p, f"cannot be read ({exc.strerror or exc}); expected a readable regular file") from None
+
+
+def write_bytes(path, data: bytes, /) -> Path:
+    """Write ``data`` to ``path``; a missing folder → :class:`DataNotFoundError`, other failures →
+    :class:`InputFileError` (both name the file)."""
+    p = Path(path)
+    try:
+        p.write_bytes(data)
+    except FileNotFoundError:
+        raise DataNotFoundError(f"cannot write {p}: the folder {p.parent} does not exist (create it first)") from None
+    except OSError as exc:
+        raise InputFileError(p, f"cannot be written ({exc.strerror or exc}); expected a writable path") from None
+    return p
+
+
+def check_table(table, /, *, writer: str) -> None:
+    """Raise ShapeError unless ``table`` is a :class:`biodyn.timeseries.TimeSeries` (the writers need its labels)."""
+    from biodyn.errors import ShapeError
+    from biodyn.timeseries import TimeSeries
+
+    if not isinstance(table, TimeSeries):
+        raise ShapeError(f"{writer} needs a biodyn TimeSeries (time, values, labels); found {type(table).__name__}: "
+                         f"wrap the array as TimeSeries(time, values, labels=...)")
 
 
 def read_text_lines(path, /) -> tuple[list[str], bool]:

@@ -41,7 +41,7 @@ import warnings
 
 import numpy as np
 
-from biodyn.errors import BiodynWarning, InputFileError, ResampledWarning, UnitsWarning
+from biodyn.errors import BiodynWarning, InputFileError, ResampledWarning, TimeAxisError, UnitsWarning
 from biodyn.io._c3d_check import check_c3d_structure
 from biodyn.io._files import read_bytes
 from biodyn.io.units import length_scale, resolve_length_unit
@@ -391,6 +391,11 @@ def resample_force_plate(plate: ForcePlate, time, /) -> ForcePlate:
     time : (M,) array_like
         New time stamps [s], within the plate's time span.
 
+    Raises
+    ------
+    TimeAxisError
+        ``time`` not finite or outside the plate's time span.
+
     Returns
     -------
     ForcePlate
@@ -404,6 +409,14 @@ def resample_force_plate(plate: ForcePlate, time, /) -> ForcePlate:
     from scipy.interpolate import interp1d
 
     t = np.asarray(time, dtype=float)
+    t0, t1 = float(plate.time[0]), float(plate.time[-1])
+    if t.ndim != 1 or t.size == 0 or not np.isfinite(t).all():
+        raise TimeAxisError(f"resample_force_plate: time must be a finite (M,) array of seconds; found shape {t.shape}")
+    if t.min() < t0 - 1e-9 or t.max() > t1 + 1e-9:
+        raise TimeAxisError(f"resample_force_plate: time spans {t.min():.6g}–{t.max():.6g} s but force plate "
+                            f"{plate.name} covers {t0:.6g}–{t1:.6g} s; trim the new time axis to the plate's span "
+                            "(no extrapolation)")
+    t = np.clip(t, t0, t1)
     rate_old = (len(plate.time) - 1) / (plate.time[-1] - plate.time[0]) if len(plate.time) > 1 else float("nan")
     rate_new = (len(t) - 1) / (t[-1] - t[0]) if len(t) > 1 else float("nan")
     warnings.warn(f"force plate {plate.name} resampled from {rate_old:.6g} Hz to {rate_new:.6g} Hz (the marker "

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from biodyn.errors import DataNotFoundError, InputFileError, MissingChannelError
-from biodyn.io._files import read_bytes
+from biodyn.io._files import read_bytes, write_bytes
 from biodyn.timeseries import TimeSeries
 from biodyn.trial import Wrench
 
@@ -176,9 +176,7 @@ def write_external_loads(path, loads: ExternalLoadsSpec, /) -> Path:
         ET.SubElement(el, k).text = str(v)
     ET.SubElement(el, "datafile").text = loads.datafile
     ET.indent(doc, space="\t")
-    p = Path(path)
-    p.write_bytes(b'<?xml version="1.0" encoding="UTF-8" ?>\n' + ET.tostring(doc, encoding="utf-8") + b"\n")
-    return p
+    return write_bytes(path, b'<?xml version="1.0" encoding="UTF-8" ?>\n' + ET.tostring(doc, encoding="utf-8") + b"\n")
 
 
 def _columns(table: TimeSeries, identifier: str, /, *, force: ExternalForceSpec, what: str) -> np.ndarray:

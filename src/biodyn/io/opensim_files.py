@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from biodyn.errors import BiodynWarning, InputFileError, ShapeError
-from biodyn.io._files import check_file_time, read_text_lines
+from biodyn.io._files import check_file_time, check_table, read_text_lines, write_bytes
 from biodyn.io.units import length_scale, resolve_angle_unit, resolve_length_unit, select_rotational
 from biodyn.timeseries import TimeSeries
 
@@ -179,6 +179,7 @@ def write_trc(path, markers: TimeSeries, /, *, units: str = "mm", first_frame: i
     Path
         ``path``. Missing samples (NaN) are written as ``NaN``; ``DataRate`` is the mean rate of the time axis.
     """
+    check_table(markers, writer="write_trc")
     v = np.asarray(markers.values, dtype=float)
     if v.ndim != 3 or v.shape[2] != 3 or len(markers.labels) != v.shape[1]:
         raise ShapeError(f"write_trc needs markers of shape (N, n_markers, 3) with one label per marker; found "
@@ -199,8 +200,7 @@ def write_trc(path, markers: TimeSeries, /, *, units: str = "mm", first_frame: i
     flat = v.reshape(n, 3 * nm) * scale
     for i in range(n):
         out.append("\t".join([str(first_frame + i), _fmt(float(markers.time[i]))] + [_fmt(x) for x in flat[i]]))
-    p.write_text("\n".join(out) + "\n", encoding="utf-8")
-    return p
+    return write_bytes(p, ("\n".join(out) + "\n").encode("utf-8"))
 
 
 # ------------------------------------------------------------------------------------------------ MOT/STO
@@ -355,6 +355,7 @@ def write_mot(path, table: TimeSeries, /, *, in_degrees: bool = True, rotational
     Path
         ``path``.
     """
+    check_table(table, writer="write_mot")
     v = np.asarray(table.values, dtype=float)
     if v.ndim != 2 or len(table.labels) != v.shape[1]:
         raise ShapeError(f"write_mot needs values of shape (N, n_columns) with one label per column; found values "
@@ -378,8 +379,7 @@ def write_mot(path, table: TimeSeries, /, *, in_degrees: bool = True, rotational
            f"inDegrees={'yes' if in_degrees else 'no'}", "endheader", "\t".join(("time",) + table.labels)]
     for i in range(v.shape[0]):
         out.append("\t".join([_fmt(float(table.time[i]))] + [_fmt(x) for x in v[i]]))
-    p.write_text("\n".join(out) + "\n", encoding="utf-8")
-    return p
+    return write_bytes(p, ("\n".join(out) + "\n").encode("utf-8"))
 
 
 #: ``.sto`` files have the same format as ``.mot`` files.

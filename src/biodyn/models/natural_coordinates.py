@@ -54,7 +54,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from biodyn.errors import ConfigError, DataGapError, ModelError, ShapeError
+from biodyn.dynamics.engine import check_vector
+from biodyn.errors import ConfigError, ModelError
 
 __all__ = [
     "NaturalBody",
@@ -350,19 +351,8 @@ def compute_euler_angles(R, /) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------------------
 # position analysis, constraints, Jacobian
 # ---------------------------------------------------------------------------------------------------------
-def _check(x, n: int, what: str, hint: str = "") -> np.ndarray:
-    """``x`` as a finite float (n,) array, or a ShapeError / DataGapError naming ``what``."""
-    try:
-        x = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ShapeError(f"{what} must be a numeric array of shape ({n},){hint}; could not convert it: {exc}") from None
-    if x.shape != (n,):
-        raise ShapeError(f"{what} must have shape ({n},){hint}; got {x.shape}")
-    bad = np.flatnonzero(~np.isfinite(x))
-    if bad.size:
-        raise DataGapError(f"{what} has NaN/Inf at index {bad[:5].tolist()}; fill or trim the gaps first "
-                           "(biodyn.signal.fill_gaps)")
-    return x
+def _check(x, n: int, what: str) -> np.ndarray:
+    return check_vector(x, n, what)
 
 
 def compute_natural_coordinates(model: NaturalModel, z, /) -> np.ndarray:

@@ -45,7 +45,7 @@ import numpy as np
 
 from biodyn.datasets import dataset_path
 from biodyn.dynamics.planar_segments import PlanarSegment, solve_chain_bottom_up
-from biodyn.errors import DataNotFoundError, InputFileError
+from biodyn.errors import ConfigError, DataNotFoundError, InputFileError, MissingChannelError
 from biodyn.results import write_json
 from biodyn.signal import filter_butterworth, select_cutoff_residual
 
@@ -182,7 +182,12 @@ def compute_isb_moments(points: dict, grf, /, *, cop_x=None, grf_moment=None, fs
     grf = np.asarray(grf, dtype=float)
     n = grf.shape[0]
     if (cop_x is None) == (grf_moment is None):
-        raise ValueError("give exactly one of cop_x (force at the COP) or grf_moment (force at the lab origin)")
+        raise ConfigError("compute_isb_moments: give exactly one of cop_x (force at the COP) or grf_moment (force at "
+                          "the lab origin)")
+    missing = [p for p in _POINTS if p not in points]
+    if missing:
+        raise MissingChannelError(f"compute_isb_moments: points needs the joint positions {', '.join(_POINTS)} "
+                                  f"((N, 2) [m] each); missing {', '.join(missing)}")
     if cop_x is not None:
         point, free = np.column_stack([np.asarray(cop_x, dtype=float), np.zeros(n)]), None
     else:

@@ -37,6 +37,7 @@ from scipy import signal as _sig
 from scipy.interpolate import BSpline, make_interp_spline
 
 from biodyn.errors import ConfigError, ShapeError
+from biodyn.signal._input import as_signal_view
 from biodyn.timeseries import check_time
 
 __all__ = ["pad_reflect_odd", "filter_lowpass_iir_opensim", "fit_natural_spline", "ProcessedCoordinates",
@@ -88,10 +89,11 @@ def filter_lowpass_iir_opensim(x, /, *, cutoff_hz: float, fs_hz: float) -> np.nd
     initial state that ``scipy.signal.lfiltic`` builds from those three samples.
     """
     x = np.asarray(x, dtype=float)
-    if x.shape[0] < 4:
-        raise ShapeError(f"filter_lowpass_iir_opensim needs at least 4 samples, found {x.shape[0]}")
-    if cutoff_hz <= 0:
+    if x.ndim == 0 or x.shape[0] < 4:
+        raise ShapeError(f"filter_lowpass_iir_opensim needs at least 4 samples (time first), found shape {x.shape}")
+    if not cutoff_hz > 0:
         raise ConfigError(f"cutoff_hz must be positive, found {cutoff_hz!r}")
+    as_signal_view(x, fs_hz=fs_hz).require_finite("cannot filter")
     fc = min(float(cutoff_hz), 0.49 * fs_hz)
     b, a = _sig.butter(3, fc / (0.5 * fs_hz))
     flat = x.reshape(x.shape[0], -1)
@@ -129,9 +131,13 @@ def fit_natural_spline(t, y, /, *, degree: int = 5) -> BSpline:
         raise ConfigError(f"degree must be 1, 3, 5 or 7 (odd, GCVSPL half-order 1-4), found {degree!r}")
     t = check_time(t, name="t")
     y = np.asarray(y, dtype=float)
-    if y.shape[0] != t.shape[0]:
-        raise ShapeError(f"y must have {t.shape[0]} samples (one per knot), found {y.shape[0]}")
+    if y.ndim == 0 or y.shape[0] != t.shape[0]:
+        raise ShapeError(f"y must have {t.shape[0]} samples (one per knot), found shape {y.shape}")
     m = (degree + 1) // 2
+    if t.shape[0] < 2 * m:
+        raise ConfigError(f"a natural spline of degree {degree} needs at least {2 * m} samples (GCVSPL: N >= 2m), "
+                          f"found {t.shape[0]}; lower the degree or use a longer trial")
+    as_signal_view(y, time=t).require_finite("cannot fit a natural spline")
     if degree == 1:
         return make_interp_spline(t, y, k=1)
     bc = [(d, np.zeros(y.shape[1:])) for d in range(m, 2 * m - 1)]
@@ -190,6 +196,7 @@ def process_coordinates_like_opensim_id(time, values, /, *, labels, rotational, 
     x = np.asarray(values, dtype=float)
     if x.ndim != 2 or x.shape[0] != t.shape[0]:
         raise ShapeError(f"values must have shape ({t.shape[0]}, n_columns), found {x.shape}")
+    as_signal_view(x, time=t, labels=tuple(labels)).require_finite("cannot process the coordinates like OpenSim")
     rot = np.asarray(rotational, dtype=bool)
     if rot.shape != (x.shape[1],):
         raise ShapeError(f"rotational must have shape ({x.shape[1]},), found {rot.shape}")
