@@ -31,7 +31,7 @@ import numpy as np
 import scipy.linalg
 
 from biodyn.dynamics.engine import ExternalWrench, check_vector, wrench_vectors
-from biodyn.errors import ConfigError, ShapeError
+from biodyn.errors import ConfigError
 from biodyn.models.natural_coordinates import (
     NaturalModel,
     build_natural_model,
@@ -248,7 +248,19 @@ def _parents(model: NaturalModel) -> np.ndarray:
 
 
 def compute_pinocchio_configuration(model: NaturalModel, z, /) -> np.ndarray:
-    """Pinocchio configuration (75,) of ``z``: lumbar point, pelvis quaternion, relative joint quaternions (xyzw)."""
+    """Pinocchio configuration of ``z``.
+
+    Parameters
+    ----------
+    model : NaturalModel
+    z : (57,) ndarray
+        Lumbar point [m] (ground) and the 18 × 3 absolute angles ``α, β, γ`` [rad] (z-x-y sequence).
+
+    Returns
+    -------
+    (75,) ndarray
+        Lumbar point [m], pelvis quaternion, then each joint's quaternion relative to its parent (x, y, z, w).
+    """
     from scipy.spatial.transform import Rotation
 
     z = _check(z, model.nz, "z")
@@ -260,18 +272,27 @@ def compute_pinocchio_configuration(model: NaturalModel, z, /) -> np.ndarray:
 
 
 def compute_independent_coordinates(model: NaturalModel, q_pin, /) -> np.ndarray:
-    """``z`` (57,) of a Pinocchio configuration (75,) (angles on the branch ``|β| < π/2``, ``α, γ`` in (−π, π]).
+    """Independent coordinates ``z`` of a Pinocchio configuration (the inverse of
+    :func:`compute_pinocchio_configuration`).
 
-    For a trajectory, unwrap ``α`` and ``γ`` over time (``np.unwrap``) to keep ``z`` continuous.
+    Parameters
+    ----------
+    model : NaturalModel
+    q_pin : (75,) ndarray
+        Lumbar point [m], pelvis quaternion, relative joint quaternions (x, y, z, w).
+
+    Returns
+    -------
+    (57,) ndarray
+        Lumbar point [m] and absolute angles [rad] on the branch ``|β| < π/2``, ``α, γ`` in (−π, π]. For a
+        trajectory, unwrap ``α`` and ``γ`` over time (``np.unwrap``) to keep ``z`` continuous.
     """
     from scipy.spatial.transform import Rotation
 
     from biodyn.models.natural_coordinates import compute_euler_angles
 
-    q_pin = np.asarray(q_pin, dtype=float)
     nb = model.n_bodies
-    if q_pin.shape != (7 + 4 * (nb - 1),):
-        raise ShapeError(f"q_pin must be a Pinocchio configuration of shape ({7 + 4 * (nb - 1)},); got {q_pin.shape}")
+    q_pin = check_vector(q_pin, 7 + 4 * (nb - 1), "q_pin", context=" (a Pinocchio configuration)")
     rel = Rotation.from_quat(q_pin[3:].reshape(nb, 4)).as_matrix()
     par = _parents(model)
     Rb = np.empty_like(rel)

@@ -340,7 +340,24 @@ def format_markerset_toml(ms: MarkerSet, /) -> str:
 
 
 def write_markerset_toml(path, ms: MarkerSet, /) -> Path:
-    """Write ``ms`` as TOML to ``path``; returns the path."""
-    path = Path(path)
-    path.write_text(format_markerset_toml(ms), encoding="utf-8")
-    return path
+    """Write ``ms`` as TOML to ``path``.
+
+    Parameters
+    ----------
+    path : str or Path
+    ms : MarkerSet
+        Positions [m] in the segment frames, weights, fixed flags (:func:`read_markerset_toml` reads it back exactly).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    DataNotFoundError
+        The folder of ``path`` does not exist.
+    """
+    from biodyn.io._files import write_bytes
+
+    return write_bytes(path, format_markerset_toml(ms).encode("utf-8"))

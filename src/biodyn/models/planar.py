@@ -413,13 +413,42 @@ def compute_foot_offset(model: PlanarChainModel, plate, /) -> np.ndarray:
 
 
 def compute_ankle_wrench_from_plate(model: PlanarChainModel, plate, /) -> np.ndarray:
-    """φ_1 = φ_0 + λ_0 (eq. 1), wrench on segment 1 at O_1 from the plate data, shape of ``plate``."""
+    """φ_1 = φ_0 + λ_0 (eq. 1): the wrench on segment 1 at the ankle O_1 from the plate data.
+
+    Parameters
+    ----------
+    model : PlanarChainModel
+    plate : (N, 3) or (3,) ndarray
+        φ_0 = ⟨f_x0 [N], f_y0 [N], M_z0 [N·m about the plate origin O]⟩ on the feet, lab axes.
+
+    Returns
+    -------
+    (N, 3) or (3,) ndarray
+        φ_1 = ⟨f_x1 [N], f_y1 [N], M_z1 [N·m about O_1]⟩, lab axes.
+
+    Raises
+    ------
+    ShapeError, DataGapError
+        ``plate`` not (…, 3) numbers, or not finite.
+    """
     p = _as_wrench(plate, "plate")
     return p + compute_foot_offset(model, p)
 
 
 def compute_plate_from_ankle_wrench(model: PlanarChainModel, phi1, /) -> np.ndarray:
-    """Invert eq. (1): the ground reaction φ_0 [N, N, N·m about O] that gives the ankle wrench ``phi1``."""
+    """Invert eq. (1): the ground reaction φ_0 that gives the ankle wrench ``phi1``.
+
+    Parameters
+    ----------
+    model : PlanarChainModel
+    phi1 : (N, 3) or (3,) ndarray
+        φ_1 = ⟨f_x1 [N], f_y1 [N], M_z1 [N·m about O_1]⟩ on segment 1, lab axes.
+
+    Returns
+    -------
+    (N, 3) or (3,) ndarray
+        φ_0 = ⟨f_x0 [N], f_y0 [N], M_z0 [N·m about the plate origin O]⟩ on the feet, lab axes.
+    """
     p1 = _as_wrench(phi1, "phi1")
     f = model.foot
     w0 = f.mass * model.gravity
@@ -431,7 +460,21 @@ def compute_plate_from_ankle_wrench(model: PlanarChainModel, phi1, /) -> np.ndar
 
 
 def compute_segment_kinematics(model: PlanarChainModel, theta, theta_dot, theta_ddot, /) -> PlanarKinematics:
-    """Joint and centre-of-mass positions and accelerations relative to O_1 (lab axes), shapes (N, ...)."""
+    """Joint and centre-of-mass positions and accelerations of the chain.
+
+    Parameters
+    ----------
+    model : PlanarChainModel
+    theta, theta_dot, theta_ddot : (N, n) or (n,) ndarray
+        Relative joint angles [rad] and their rates [rad/s], [rad/s²] (θ_i as in Cahouët et al., Fig. 1).
+
+    Returns
+    -------
+    PlanarKinematics
+        Absolute angles and rates (N, n); joint positions (N, n + 1, 2) [m] and accelerations [m/s²], centre-of-mass
+        positions (N, n, 2) [m] and accelerations [m/s²], all relative to the ankle O_1 in lab axes (x forward,
+        y up).
+    """
     th, _ = _as_2d(theta, model)
     td, _ = _as_2d(theta_dot, model, "theta_dot", th.shape[0])
     tdd, _ = _as_2d(theta_ddot, model, "theta_ddot", th.shape[0])
@@ -450,7 +493,19 @@ def compute_segment_kinematics(model: PlanarChainModel, theta, theta_dot, theta_
 
 
 def compute_ground_reaction(model: PlanarChainModel, theta, theta_dot, theta_ddot, /) -> np.ndarray:
-    """Ground reaction φ_0 on the feet predicted from kinematics (eqs. 1–3) [N, N, N·m about O], (N, 3)."""
+    """Ground reaction φ_0 on the feet predicted from kinematics (eqs. 1–3).
+
+    Parameters
+    ----------
+    model : PlanarChainModel
+    theta, theta_dot, theta_ddot : (N, n) or (n,) ndarray
+        [rad], [rad/s], [rad/s²].
+
+    Returns
+    -------
+    (N, 3) or (3,) ndarray
+        ⟨f_x0 [N], f_y0 [N], M_z0 [N·m about the plate origin O]⟩, lab axes.
+    """
     return compute_plate_from_ankle_wrench(model, compute_ankle_wrench(model, theta, theta_dot, theta_ddot))
 
 
