@@ -309,8 +309,8 @@ def _write_report(out, results, time, tau, labels, reference):
     np.atleast_1d(axes)[0].legend(fontsize=8)
     fig.tight_layout()
     mx = results["max_rms_diff_pct_of_peak"]
-    body = (f"<p>Max rms_diff_pct_of_peak: legs {mx['legs']:.3f} % (floor {FLOOR_LEGS_PCT} %), pelvis "
-            f"{mx['pelvis']:.3f} % (floor {FLOOR_PELVIS_PCT} %). Without the 6 Hz low-pass: legs "
+    body = (f"<p>Max rms_diff_pct_of_peak: legs {mx['legs']:.3g} % (floor {FLOOR_LEGS_PCT} %), pelvis "
+            f"{mx['pelvis']:.3g} % (floor {FLOOR_PELVIS_PCT} %). Without the 6 Hz low-pass: legs "
             f"{results['unfiltered_max_rms_diff_pct_of_peak']['legs']:.1f} %, pelvis "
             f"{results['unfiltered_max_rms_diff_pct_of_peak']['pelvis']:.1f} %; with biodyn's 4th-order "
             f"Butterworth instead of OpenSim's filter: legs "
