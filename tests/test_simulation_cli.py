@@ -92,4 +92,18 @@ def test_reproduce_cuadrado_on_subject01_walk1(shared_data, tmp_path):
     assert all(not r["completed"] and 0 < r["diverged_at_fraction_of_cycle"] < 1.13 for r in ol)
     ft = res["floors"]["trapezoidal"]
     assert all(v["met"] for v in ft["pd_1ms"].values() if isinstance(v, dict))
+    # the seed's PD floors at 1 ms, same Table I gains and B-spline reference, with RK4
+    fr = res["floors"]["bspline, rk4"]
+    assert fr["pd_1ms"]["completed"] and all(v["met"] for v in fr["pd_1ms"].values() if isinstance(v, dict))
+    assert all(v["met"] for v in fr["ctc_1ms_cp1e3"].values() if isinstance(v, dict))
+    assert fr["ctc_position_error_falls_1e-1_to_1e3"]["met"]
+    # with the trapezoidal rule the PD errors are the rule's O(h²) error: observed order 2 for every metric ...
+    an = res["pd_floor_analysis"]
+    for orders in an["pd_trapezoidal_step_convergence"]["observed_order"].values():
+        assert all(1.8 < o < 2.2 for o in orders)
+    # ... whose size along this reference at 1 ms exceeds the seed's angle floor, and cancelling it (CTC, c_p = 1e5)
+    # costs more actuation than the seed's force/torque floors
+    floors = an["floors"]
+    assert an["trapezoidal_error_scale_1ms"]["oscillating_rad"] > floors["max_orientation_error_rad"]
+    assert an["ctc_trapezoidal_1ms_cp1e5"]["max_torque_error_Nm"] > floors["max_torque_error_Nm"]
     assert (tmp_path / "report.html").stat().st_size > 100_000

@@ -11,16 +11,16 @@ def _fig_sweep(records):
     keys = (("max_position_error_m", "lumbar position [m]"), ("max_orientation_error_rad", "segment angle [rad]"),
             ("max_reaction_force_error_N", "lumbar force [N]"), ("max_torque_error_Nm", "lower-limb torque [N·m]"))
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.4))
-    for ref_kind, ls in (("bspline", "-"), ("trapezoidal", ":")):
+    for ref_kind, method, ls in (("bspline", "trapezoidal", "-"), ("trapezoidal", "trapezoidal", ":"),
+                                 ("bspline", "rk4", "--")):
         for dt, c in ((0.001, "C0"), (0.01, "C1")):
             rs = sorted([r for r in records if r["drive"] == "ctc" and r["dt_s"] == dt and r["reference"] == ref_kind
-                     and r["method"] == "trapezoidal"],
-                        key=lambda r: r["gain"])
+                         and r["method"] == method], key=lambda r: r["gain"])
             if not rs:
                 continue
             for ax, (k, lab) in zip(axes, keys):
                 ax.loglog([r["gain"] for r in rs], [max(r[k], 1e-17) for r in rs], ls, color=c, marker="o", ms=3,
-                          label=f"{ref_kind}, dt={dt * 1e3:g} ms")
+                          label=f"{ref_kind}, {method}, dt={dt * 1e3:g} ms")
                 ax.set_xlabel("c_p [1/s²]")
                 ax.set_title(lab, fontsize=9)
     axes[0].legend(fontsize=7)
@@ -77,9 +77,9 @@ def _comparison_html(records):
     """The seed's statements beside the measured runs (B-spline reference, trapezoidal rule)."""
     from biodyn.report.html import table_html
 
-    def get(drive, dt, gain=None):
+    def get(drive, dt, gain=None, method="trapezoidal"):
         for r in records:
-            if (r["reference"], r["method"], r["drive"], r["dt_s"]) == ("bspline", "trapezoidal", drive, dt) and (
+            if (r["reference"], r["method"], r["drive"], r["dt_s"]) == ("bspline", method, drive, dt) and (
                     gain is None or r["gain"] == gain):
                 return r
         return None
@@ -90,11 +90,34 @@ def _comparison_html(records):
          _outcome(get("open-loop", 0.001))],
         ["PD + ID, 10 ms", "completely unstable", _outcome(get("pd", 0.01))],
         ["PD + ID, 1 ms", "entire motion; ~1e-7 m, ~1e-5 rad, ~1e-2 N, ~1e-4 N·m", _outcome(get("pd", 0.001))],
+        ["PD + ID, 1 ms, RK4 (not in the seed)", "—", _outcome(get("pd", 0.001, method="rk4"))],
         ["CTC c_p = 1e3, 10 ms", "completes; accurate positions, relevant force/torque errors",
          _outcome(get("ctc", 0.01, 1e3))],
         ["CTC c_p = 1e3, 1 ms", "~1e-6 m, ~1e-4 rad, ~1 N, ~1e-1 N·m", _outcome(get("ctc", 0.001, 1e3))],
     ]
     return table_html(rows, header=["run", "Cuadrado et al. (seed, Sec. IV)", "this reproduction (B-spline reference)"])
+
+
+def _pd_analysis_html(an):
+    """The PD floors against the trapezoidal rule's own error at 1 ms (``results["pd_floor_analysis"]``)."""
+    sc, cv, fl = an["trapezoidal_error_scale_1ms"], an["pd_trapezoidal_step_convergence"], an["floors"]
+    orders = ", ".join(f"{o:.2f}" for o in cv["observed_order"]["max_torque_error_Nm"] if o is not None)
+    ctc, rk4 = an["ctc_trapezoidal_1ms_cp1e5"], an["pd_rk4_1ms"]
+    text = (f"<p><b>PD at 1 ms and the trapezoidal rule.</b> Along the B-spline reference the rule's own global error "
+            f"(prescribed acceleration, no feedback) is h²/6·|a(t) − a(t₀)| up to {sc['oscillating_rad']:.1e} rad "
+            f"({sc['oscillating_segment']}) and {sc['oscillating_m']:.1e} m at the lumbar point, plus a drift "
+            f"h²/12·|ȧ(t₀)|·T up to {sc['drift_rad']:.1e} rad and {sc['drift_m']:.1e} m — already above the seed's "
+            f"{fl['max_orientation_error_rad']:g} rad and {fl['max_position_error_m']:g} m. Table I's gains are too "
+            f"weak to remove it, and with its light damping some modes amplify it; the PD errors fall as h² (observed "
+            f"orders of the torque error between 1, 0.5 and 0.25 ms: {orders}). A controller fast enough to cancel "
+            f"the rule's error pays it in actuation: computed-torque control at c_p = 1e5 keeps "
+            f"{ctc['max_reaction_force_error_N']:.1e} N and {ctc['max_torque_error_Nm']:.1e} N·m against the floors "
+            f"{fl['max_reaction_force_error_N']:g} N and {fl['max_torque_error_Nm']:g} N·m.</p>") if ctc else ""
+    if rk4:
+        text += (f"<p>With RK4 (O(h⁴)) at the same 1 ms step, the same Table I PD and the same reference: "
+                 f"{rk4['max_position_error_m']:.1e} m, {rk4['max_orientation_error_rad']:.1e} rad, "
+                 f"{rk4['max_reaction_force_error_N']:.1e} N, {rk4['max_torque_error_Nm']:.1e} N·m.</p>")
+    return text
 
 
 def write_cuadrado_report(path, results, runs, cycle, engine, /):
@@ -110,7 +133,7 @@ def write_cuadrado_report(path, results, runs, cycle, engine, /):
     figs = []
     caps = []
     for ref_kind in ("bspline", "trapezoidal"):
-        r = engine_runs.get((ref_kind, "open-loop", 0.001, None))
+        r = engine_runs.get((ref_kind, "open-loop", 0.001, None, "trapezoidal"))
         if r is not None:
             where = ("completed" if r.simulation.completed else
                      f"stopped at {100 * r.diverged_at_fraction_of_cycle:.0f} % of the cycle "
@@ -122,17 +145,18 @@ def write_cuadrado_report(path, results, runs, cycle, engine, /):
     for drive, gain, label, fign in (("pd", 350.0, "Method b — PD + ID actuation (Figs. 5–6)", (5, 6)),
                                      ("ctc", 1e3, "Method c — computed-torque control, c_p = 1e3 (Figs. 7–8)", (7, 8))):
         figs, caps = [], []
-        for ref_kind in ("bspline", "trapezoidal"):
-            r = engine_runs.get((ref_kind, drive, 0.001, gain))
+        for ref_kind, method in (("bspline", "trapezoidal"), ("trapezoidal", "trapezoidal"), ("bspline", "rk4")):
+            r = engine_runs.get((ref_kind, drive, 0.001, gain, method))
             if r is None:
                 continue
-            figs.append(plot_position_errors(r, f"{drive}, dt = 1 ms, reference = {ref_kind}: FDA − IDA, position level"))
-            caps.append(f"Fig. {fign[0]} equivalent ({ref_kind}): lumbar-point error and leg segment angle errors.")
-            figs.append(plot_actuation_errors(r, f"{drive}, dt = 1 ms, reference = {ref_kind}: FDA − IDA, force/torque level"))
-            caps.append(f"Fig. {fign[1]} equivalent ({ref_kind}): lumbar reaction force and lower-limb torque errors.")
+            what = f"reference = {ref_kind}, {method}"
+            figs.append(plot_position_errors(r, f"{drive}, dt = 1 ms, {what}: FDA − IDA, position level"))
+            caps.append(f"Fig. {fign[0]} equivalent ({what}): lumbar-point error and leg segment angle errors.")
+            figs.append(plot_actuation_errors(r, f"{drive}, dt = 1 ms, {what}: FDA − IDA, force/torque level"))
+            caps.append(f"Fig. {fign[1]} equivalent ({what}): lumbar reaction force and lower-limb torque errors.")
         sections.append(Section(label, "", figs, caps))
     sections.append(Section("Computed-torque gain sweep", "", [_fig_sweep(records)],
-                            ["Maximum errors vs c_p for both steps and both references."]))
+                            ["Maximum errors vs c_p for both steps, both references and the trapezoidal rule / RK4."]))
     ns = results["pd_neck_stability"]
     neck = (f"<p>PD with Table I gains: the neck gain 0.009·K_p·m_neck = {ns['kp_neck_Nm_per_rad']:.2f} N·m/rad is "
             f"{'above' if ns['stable'] else 'below'} the gravitational negative stiffness of the neck's absolute angle "
@@ -142,7 +166,8 @@ def write_cuadrado_report(path, results, runs, cycle, engine, /):
             f"errors; the next largest are the feet's (weakly damped PD modes excited by the rule's O(h²) "
             f"defect).</p>")
     sections.insert(0, Section("The seed's findings beside ours", _comparison_html(records)))
-    sections.append(Section("Floors of the issue", neck + _floors_html(results["floors"])))
+    sections.append(Section("Floors of the issue", neck + _pd_analysis_html(results["pd_floor_analysis"])
+                            + _floors_html(results["floors"])))
     sections.append(Section("All runs", _table(records)))
     src = results["reference_source"]
     intro = (f"<p>Trial subject01_walk1 ({subj['mass_kg']} kg, {subj['height_m']} m), gait cycle "

@@ -23,6 +23,14 @@ Two references are run (field ``reference`` of every run):
 Errors (:func:`biodyn.simulation.tracking.compute_tracking_errors`) are taken against the reference at the same
 instants: lumbar-point position, geodesic orientation angle of every segment, lumbar (pelvis) reaction force and
 lower-limb joint torques (FDA actuation − IDA actuation, as in the seed's Figs. 5–8).
+
+Every drive is also run with classical RK4 (field ``method``) on the B-spline reference at both steps, and the PD
+drive with the trapezoidal rule at 0.5 and 0.25 ms (observed order of its error). With the B-spline reference the
+trapezoidal rule's own global error, ``h²/6 (a(t) − a(t₀)) − h²/12 ȧ(t₀)(t − t₀)`` for a prescribed acceleration
+``a``, is at 1 ms above the seed's PD floors for this trial (:func:`trapezoidal_error_scale`); Table I's weak,
+lightly damped PD neither removes it nor — for the neck and the lumbar/yaw modes — keeps it from growing. The
+floors are therefore reported per integrator (``floors[reference]`` for the trapezoidal rule,
+``floors["<reference>, rk4"]`` for RK4), with the analysis in ``pd_floor_analysis``.
 """
 from __future__ import annotations
 
@@ -36,12 +44,13 @@ from biodyn.datasets import dataset_path
 from biodyn.errors import DataNotFoundError
 from biodyn.results import write_json
 
-__all__ = ["DATASET", "CTC_GAINS", "FLOORS", "KNOT_SPACING_S", "build_reference", "run_experiment", "check_floors",
-           "neck_stability", "run"]
+__all__ = ["DATASET", "CTC_GAINS", "FLOORS", "KNOT_SPACING_S", "PD_CONVERGENCE_STEPS", "build_reference",
+           "run_experiment", "check_floors", "neck_stability", "trapezoidal_error_scale", "pd_floor_analysis", "run"]
 
 DATASET = "opensim_subject01_walk1"
 CTC_GAINS = (1e-1, 1.0, 1e1, 1e2, 1e3, 1e4, 1e5)
 STEPS = (0.01, 0.001)
+PD_CONVERGENCE_STEPS = (0.0005, 0.00025)
 KNOT_SPACING_S = 0.05
 FLOORS = {
     "pd_1ms": {"max_position_error_m": 1e-7, "max_orientation_error_rad": 1e-5,
@@ -133,7 +142,7 @@ def _run_record(run, *, drive, dt, gain, reference_kind, wall, method="trapezoid
 
 
 def run_experiment(engine, cycle, reference, /, *, quiet: bool = True, references=("bspline", "trapezoidal")):
-    """All runs of the experiment: ``(records, runs)`` with ``runs[(reference, drive, dt, gain)] = TrackingRun``."""
+    """All runs of the experiment: ``(records, runs)`` with ``runs[(reference, drive, dt, gain, method)] = TrackingRun``."""
     from biodyn.progress import progress_bar
     from biodyn.simulation import ComputedTorqueDrive, OpenLoopDrive, PDDrive, table_i_gains
     from biodyn.simulation.tracking import run_tracking
@@ -145,10 +154,17 @@ def run_experiment(engine, cycle, reference, /, *, quiet: bool = True, reference
             plan.append((ref_kind, "open-loop", dt, None, OpenLoopDrive(), "trapezoidal"))
             plan.append((ref_kind, "pd", dt, 350.0, PDDrive(kp, kd), "trapezoidal"))
             plan += [(ref_kind, "ctc", dt, cp, ComputedTorqueDrive(cp), "trapezoidal") for cp in CTC_GAINS]
-    # the explicit integrators, for comparison (B-spline reference; the trapezoid-consistent one is rule-specific)
-    plan += [("bspline", "ctc", dt, 1e3, ComputedTorqueDrive(1e3), m) for m in ("semi-implicit-euler", "rk4")
-             for dt in STEPS]
-    t_end = cycle.start_s + max(cycle.left_toe_off_s - cycle.start_s, 1.0 * cycle.duration_s)
+    # step convergence of the PD run (trapezoidal rule, B-spline reference): the observed order of its error
+    plan += [("bspline", "pd", dt, 350.0, PDDrive(kp, kd), "trapezoidal") for dt in PD_CONVERGENCE_STEPS]
+    # the explicit integrators, for comparison (B-spline reference; the trapezoid-consistent one is rule-specific):
+    # RK4 with every drive and the whole sweep, semi-implicit Euler with each drive once
+    for dt in STEPS:
+        plan.append(("bspline", "open-loop", dt, None, OpenLoopDrive(), "rk4"))
+        plan.append(("bspline", "pd", dt, 350.0, PDDrive(kp, kd), "rk4"))
+        plan += [("bspline", "ctc", dt, cp, ComputedTorqueDrive(cp), "rk4") for cp in CTC_GAINS]
+    plan += [("bspline", name, dt, gain, drive, "semi-implicit-euler") for dt in STEPS for name, gain, drive in (
+        ("open-loop", None, OpenLoopDrive()), ("pd", 350.0, PDDrive(kp, kd)), ("ctc", 1e3, ComputedTorqueDrive(1e3)))]
+    t_end = _simulated_end(cycle)
     records, runs = [], {}
     for ref_kind, name, dt, gain, drive, method in progress_bar(plan, description="tracking runs", quiet=quiet):
         t0 = _time.perf_counter()
@@ -157,9 +173,13 @@ def run_experiment(engine, cycle, reference, /, *, quiet: bool = True, reference
         wall = _time.perf_counter() - t0
         records.append(_run_record(r, drive=name, dt=dt, gain=gain, reference_kind=ref_kind, wall=wall,
                                    method=method))
-        if method == "trapezoidal":
-            runs[(ref_kind, name, dt, gain)] = r
+        runs[(ref_kind, name, dt, gain, method)] = r
     return records, runs
+
+
+def _simulated_end(cycle) -> float:
+    """End of the simulated span [s]: the left toe-off after the cycle (at least one whole cycle)."""
+    return cycle.start_s + max(cycle.left_toe_off_s - cycle.start_s, 1.0 * cycle.duration_s)
 
 
 def _find(records, **kw):
@@ -167,17 +187,25 @@ def _find(records, **kw):
 
 
 def check_floors(records, /) -> dict:
-    """The issue's floors, per reference kind: met (True/False) with the measured values."""
+    """The issue's floors, per reference kind and integrator: met (True/False) with the measured values.
+
+    Keys: the reference kind (``"bspline"``, ``"trapezoidal"``) for the trapezoidal rule (the seed's integrator);
+    ``"<reference>, <method>"`` for another integrator that ran every drive and the CTC sweep.
+    """
     out = {}
-    records = [r for r in records if r["method"] == "trapezoidal"]
-    for ref_kind in sorted({r["reference"] for r in records}):
-        pd1 = _find(records, reference=ref_kind, drive="pd", dt_s=0.001)[0]
-        ctc1 = _find(records, reference=ref_kind, drive="ctc", dt_s=0.001, gain=1e3)[0]
-        ctc10 = _find(records, reference=ref_kind, drive="ctc", dt_s=0.01)
-        sweep = sorted(_find(records, reference=ref_kind, drive="ctc", dt_s=0.001), key=lambda r: r["gain"])
+    kinds = sorted({(r["reference"], r["method"]) for r in records}, key=lambda x: (x[1] != "trapezoidal", x))
+    for ref_kind, method in kinds:
+        sel = _find(records, reference=ref_kind, method=method)
+        pd1 = _find(sel, drive="pd", dt_s=0.001)
+        ctc1 = _find(sel, drive="ctc", dt_s=0.001, gain=1e3)
+        ctc10 = _find(sel, drive="ctc", dt_s=0.01)
+        sweep = sorted(_find(sel, drive="ctc", dt_s=0.001), key=lambda r: r["gain"])
+        if not (pd1 and ctc1 and ctc10) or len(sweep) < 2:
+            continue
+        pd1, ctc1 = pd1[0], ctc1[0]
         sweep = [r for r in sweep if r["gain"] <= 1e3]
         pos = [r["max_position_error_m"] for r in sweep]
-        out[ref_kind] = {
+        out[ref_kind if method == "trapezoidal" else f"{ref_kind}, {method}"] = {
             "pd_1ms": {"completed": pd1["completed"],
                        **{k: {"measured": pd1[k], "floor": f, "met": bool(pd1[k] <= f)}
                           for k, f in FLOORS["pd_1ms"].items()}},
@@ -209,6 +237,100 @@ def neck_stability(engine, /) -> dict:
             "stable": bool(0.009 * 350.0 * neck.mass > negative)}
 
 
+def trapezoidal_error_scale(engine, reference, /, *, dt: float, t_start: float, t_end: float,
+                            lumbar_frame: str = "torso") -> dict:
+    """Size of the trapezoidal rule's own global error along a prescribed motion, per segment and at the lumbar point.
+
+    Parameters
+    ----------
+    engine : Engine
+        Wrapping a Pinocchio model (frame accelerations).
+    reference : TrackingReference
+        The B-spline reference.
+    dt : float [s]
+        Step ``h``.
+    t_start, t_end : float [s]
+        Simulated span.
+    lumbar_frame : str
+        Body frame whose origin is the lumbar point.
+
+    Returns
+    -------
+    dict
+        ``oscillating_rad`` / ``oscillating_m``: ``h²/6 max_t |α(t) − α(t₀)|`` for every segment's absolute angular
+        acceleration α (ground frame) and ``h²/6 max_t |a_L(t) − a_L(t₀)|`` for the lumbar point's acceleration;
+        ``drift_rad`` / ``drift_m``: ``h²/12 |α̇(t₀)| (t_end − t₀)`` and the same for the lumbar point; the worst
+        segments.
+
+    Notes
+    -----
+    For ``q̈ = a(t)`` prescribed, the trapezoidal rule (``v₁ = v₀ + h/2 (a₀ + a₁)``, ``q₁ = q₀ + h/2 (v₀ + v₁)``)
+    started on the exact state has the global error ``e(t) = h²/6 (a(t) − a(t₀)) − h²/12 ȧ(t₀)(t − t₀) + O(h⁴)``
+    (sum of the local defects ``−h³/12 q⃛`` and ``−h³/12 v⃛``). A tracking controller slower than the gait's harmonics
+    leaves the oscillating part in the motion; one faster than them removes it by spending the actuation
+    ``M h²/6 ä`` (the computed-torque runs at high c_p show that limit). The jerk ``ȧ(t₀)`` is the difference of
+    the sampled accelerations over the first two steps.
+    """
+    import pinocchio as pin
+
+    from biodyn.simulation._backend import find_pinocchio_model
+
+    m = find_pinocchio_model(engine)
+    if m is None:
+        raise DataNotFoundError(f"engine {getattr(engine, 'name', '?')!r} wraps no Pinocchio model: the error scale "
+                                f"needs frame accelerations")
+    n = int(np.floor((t_end - t_start) / dt + 1e-9))
+    samples = reference.sample(t_start + np.arange(n + 1) * dt)
+    data = m.createData()
+    names = tuple(dict.fromkeys(f.name for f in m.frames if str(f.type).endswith("BODY")))
+    fids = [m.getFrameId(nm, pin.FrameType.BODY) for nm in names]
+    lid = m.getFrameId(lumbar_frame, pin.FrameType.BODY)
+    world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    alpha = np.empty((n + 1, len(names), 3))
+    acc = np.empty((n + 1, 3))
+    for k in range(n + 1):
+        pin.forwardKinematics(m, data, samples.q[k], samples.v[k], samples.a[k])
+        pin.updateFramePlacements(m, data)
+        for i, f in enumerate(fids):
+            alpha[k, i] = pin.getFrameAcceleration(m, data, f, world).angular
+        acc[k] = pin.getFrameClassicalAcceleration(m, data, lid, world).linear
+    c6, c12, span = dt * dt / 6.0, dt * dt / 12.0, float(samples.time[-1] - samples.time[0])
+    osc = c6 * np.linalg.norm(alpha - alpha[0], axis=2).max(axis=0)
+    drift = c12 * span * np.linalg.norm(alpha[2] - alpha[0], axis=1) / (2 * dt)
+    order = np.argsort(-osc)
+    return {"dt_s": float(dt), "oscillating_rad": float(osc.max()), "oscillating_segment": names[order[0]],
+            "oscillating_rad_by_segment": {names[i]: float(osc[i]) for i in order},
+            "drift_rad": float(drift.max()), "drift_segment": names[int(np.argmax(drift))],
+            "oscillating_m": float(c6 * np.linalg.norm(acc - acc[0], axis=1).max()),
+            "drift_m": float(c12 * span * np.linalg.norm(acc[2] - acc[0]) / (2 * dt))}
+
+
+def pd_floor_analysis(engine, reference, cycle, records, /) -> dict:
+    """Why the PD floors are (not) met with the trapezoidal rule at 1 ms, from the runs and the reference.
+
+    Returns the rule's error scale at 1 ms (:func:`trapezoidal_error_scale`), the PD errors at 1, 0.5 and 0.25 ms with
+    their observed order ``log2(e(h) / e(h/2))``, the actuation errors of computed-torque control at c_p = 1e5 (the
+    price of cancelling the rule's error at 1 ms) and the PD errors with RK4 at 1 ms, all beside the floors.
+    """
+    metrics = tuple(FLOORS["pd_1ms"])
+    scale = trapezoidal_error_scale(engine, reference, dt=0.001, t_start=cycle.start_s, t_end=_simulated_end(cycle))
+    conv = sorted(_find(records, reference="bspline", method="trapezoidal", drive="pd"), key=lambda r: -r["dt_s"])
+    conv = [r for r in conv if r["dt_s"] <= 0.001]
+    order = {k: [float(np.log2(a[k] / b[k])) if a[k] > 0 and b[k] > 0 else None for a, b in zip(conv, conv[1:])]
+             for k in metrics}
+    ctc = _find(records, reference="bspline", method="trapezoidal", drive="ctc", dt_s=0.001, gain=1e5)
+    rk4 = _find(records, reference="bspline", method="rk4", drive="pd", dt_s=0.001)
+    return {
+        "floors": dict(FLOORS["pd_1ms"]),
+        "trapezoidal_error_scale_1ms": scale,
+        "pd_trapezoidal_step_convergence": {"dt_s": [r["dt_s"] for r in conv],
+                                            **{k: [r[k] for r in conv] for k in metrics},
+                                            "observed_order": order},
+        "ctc_trapezoidal_1ms_cp1e5": {k: ctc[0][k] for k in metrics} if ctc else None,
+        "pd_rk4_1ms": {k: rk4[0][k] for k in metrics} if rk4 else None,
+    }
+
+
 def run(*, out, data=None, seeds=1, quiet=False):
     """``biodyn reproduce cuadrado``: write ``OUT/results.json`` and ``OUT/report.html``; return the results.
 
@@ -232,12 +354,14 @@ def run(*, out, data=None, seeds=1, quiet=False):
         "reference_source": notes,
         "gait_cycle": {"start_s": cycle.start_s, "end_s": cycle.end_s, "left_toe_off_s": cycle.left_toe_off_s,
                        "simulated_end_fraction": float((cycle.left_toe_off_s - cycle.start_s) / cycle.duration_s)},
-        "integrator": "implicit trapezoidal rule on the configuration manifold, Newton (see biodyn.simulation)",
+        "integrator": "implicit trapezoidal rule on the configuration manifold, Newton (see biodyn.simulation); "
+                      "RK4 and semi-implicit Euler for comparison (field method of each run)",
         "pd_gains": "Cuadrado et al. Table I: K_p = 350, K_d = 1; lumbar force antero-posterior K_p/K_d, "
                     "medio-lateral 6K_p/K_d, vertical 8K_p/8K_d; segment torques 0.009 K_p/0.003 K_d; times the "
                     "segment mass (lumbar forces: whole-body mass); applied to absolute segment orientations",
         "divergence_threshold": {"translation_m": 0.1, "rotation_rad": 0.5},
         "pd_neck_stability": neck_stability(engine),
+        "pd_floor_analysis": pd_floor_analysis(engine, reference, cycle, records),
         "runs": records,
         "floors": floors,
         "total_wall_time_s": float(_time.perf_counter() - t0),
