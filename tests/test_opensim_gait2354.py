@@ -26,6 +26,14 @@ def results(shared_data, tmp_path_factory):
     return res, json.loads((out / "results.json").read_text())
 
 
+def test_wrong_data_folder_is_named(tmp_path):
+    from biodyn.errors import DataNotFoundError
+    from biodyn.reproduce.opensim_gait2354 import run
+
+    with pytest.raises(DataNotFoundError, match=r"is not the opensim_subject01_walk1 data set: gait2354/.*pass --data"):
+        run(out=tmp_path / "out", data=tmp_path, quiet=True)
+
+
 def test_floors_every_leg_coordinate_and_pelvis_residual(results):
     res, on_disk = results
     pct = on_disk["rms_diff_pct_of_peak"]

@@ -73,6 +73,13 @@ def _check_floors(res):
     assert top["optimal"] < 0.1 * top["bottom_up"]
 
 
+def test_zero_seeds_is_refused():
+    from biodyn.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"seeds must be >= 1.*found 0"):
+        run_experiment(CahouetExperiment(), seeds=0)
+
+
 def test_floors_with_five_seeds_and_500_monte_carlo_draws():
     res, _ = run_experiment(CahouetExperiment(n_monte_carlo=500), seeds=5, weightings=("paper_1deg",),
                             sensitivity=False)

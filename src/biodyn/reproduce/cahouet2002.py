@@ -53,6 +53,7 @@ from biodyn.estimation.planar_optimal import (
     estimate_optimal_accelerations,
     propagate_acceleration_covariance,
 )
+from biodyn.errors import ConfigError
 from biodyn.metrics import compute_relative_rms_error, compute_rms_error
 from biodyn.models.planar import PlanarChainModel, compute_ground_reaction, compute_segment_kinematics
 from biodyn.results import write_json
@@ -433,6 +434,8 @@ def run_experiment(cfg: CahouetExperiment = CahouetExperiment(), /, *, seeds: in
     signals : dict
         ``truth``, ``examples`` (first seed's processed trial per weighting, ``sigma_t``), ``model``, ``segments``.
     """
+    if int(seeds) < 1:
+        raise ConfigError(f"seeds must be >= 1 (the number of noise draws to average), found {seeds!r}")
     model, segments, truth = _truth(cfg)
     children = np.random.SeedSequence(master_seed).spawn(seeds + 1)
     out = {"config": asdict(cfg), "seeds": seeds, "model": {

@@ -237,6 +237,12 @@ def run(*, out, data=None, seeds=1, quiet=False):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     folder = Path(data) if data is not None else dataset_path(DATASET)
+    missing = [f for case in CASES.values() for f in (case.model, case.coordinates, case.reference)
+               if not (folder / f).is_file()]
+    if missing:
+        raise DataNotFoundError(f"{folder} is not the {DATASET} data set: {missing[0]} (and {len(missing) - 1} more "
+                                f"file(s)) not found; pass --data DIR pointing at the {DATASET} folder of the shared "
+                                "data (or set BIODYN_DATA)")
     main = CASES["gait2354"]
     reference = read_mot(folder / main.reference, rotational=())
     time, tau, labels = compute_inverse_dynamics(folder)
