@@ -28,14 +28,14 @@ def write_id_directory(path, *, height=1.75, mass=70.0, seconds=0.6, rate=100.0)
     return path
 
 
-@pytest.mark.parametrize("drive, gain", [("ctc", "400"), ("pd", None), ("open-loop", None)])
-def test_track_command_writes_a_run_record(tmp_path, drive, gain):
+@pytest.mark.parametrize("drive, gain, method", [("ctc", "400", None), ("pd", None, "rk4"), ("open-loop", None, None)])
+def test_track_command_writes_a_run_record(tmp_path, drive, gain, method):
     ref = write_id_directory(tmp_path / "id")
     out = tmp_path / f"track_{drive}"
     args = ["track", "--reference", str(ref), "--drive", drive, "--dt", "0.005", "--out", str(out), "--quiet"]
-    main(args + (["--gain", gain] if gain else []))
+    main(args + (["--gain", gain] if gain else []) + (["--method", method] if method else []))
     rec = json.loads((out / "results.json").read_text())
-    assert rec["drive"] == drive and rec["dt_s"] == 0.005
+    assert rec["drive"] == drive and rec["dt_s"] == 0.005 and rec["method"] == (method or "trapezoidal")
     for k in ("max_position_error_m", "max_orientation_error_rad", "max_reaction_force_error_N", "max_torque_error_Nm",
               "wall_time_s", "completed", "diverged_at_fraction_of_cycle"):
         assert k in rec

@@ -125,12 +125,14 @@ def batch(
 def track(
     reference: Path = typer.Option(..., "--reference", help="Output directory of `biodyn id` (id_arrays.npz)."),
     drive: str = typer.Option(..., "--drive", help="open-loop, pd (Table I gains) or ctc (computed torque)."),
-    dt: float = typer.Option(..., "--dt", help="Integration step in seconds (implicit trapezoidal rule)."),
+    dt: float = typer.Option(..., "--dt", help="Integration step in seconds."),
     gain: Optional[float] = typer.Option(None, "--gain", help="ctc: c_p in 1/s² (default 1e3, c_d = 2√c_p); pd: K_p (default 350)."),
     out: Path = typer.Option(..., "--out", help="Output directory (results.json, tracking.npz)."),
     knot_spacing: float = typer.Option(0.05, "--knot-spacing", help="B-spline knot spacing in seconds; 0 = interpolating spline."),
     consistency: str = typer.Option("bspline", "--reference-kind",
                                     help="bspline (ID of the B-spline at the steps) or trapezoidal (exact discrete)."),
+    method: str = typer.Option("trapezoidal", "--method",
+                               help="Integrator: trapezoidal (implicit, the seed's), rk4 or semi-implicit-euler."),
     quiet: bool = typer.Option(False, "--quiet"),
 ):
     """Forward-dynamics tracking of a measured motion (Cuadrado et al.): errors against the ID reference."""
@@ -138,7 +140,7 @@ def track(
 
     track_id_reference(reference=reference, drive=drive, dt=dt, out=out, gain=gain,
                        knot_spacing_s=knot_spacing if knot_spacing > 0 else None, consistency=consistency,
-                       quiet=quiet)
+                       method=method, quiet=quiet)
 
 
 @app.command("id")

@@ -2,8 +2,7 @@
 
 Reads ``DIR/id_arrays.npz`` (``time``, ``q``, ``tau``, ``model``, ``engine``) and ``DIR/results.json`` (``info``: the
 built-in model's height and mass, or the ``.osim`` file), rebuilds the engine, fits the B-spline reference to ``q``,
-recomputes the model's ID at every integration instant and simulates one drive with the implicit trapezoidal rule.
-Writes ``OUT/results.json`` (one run record: completion, divergence, maximum errors, wall time), ``OUT/tracking.npz``
+recomputes the model's ID at every integration instant and simulates one drive with the implicit trapezoidal rule (or RK4 / semi-implicit Euler). Writes ``OUT/results.json`` (one run record: completion, divergence, maximum errors, wall time), ``OUT/tracking.npz``
 (time series) and, for the 18-segment model, ``OUT/report.html`` (figures in the form of Cuadrado et al. Figs. 4–8).
 """
 from __future__ import annotations
@@ -102,7 +101,8 @@ def make_drive(engine, drive: str, /, *, gain: float | None = None):
 
 
 def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | None = None,
-                       knot_spacing_s: float | None = 0.05, consistency: str = "bspline", quiet: bool = False) -> dict:
+                       knot_spacing_s: float | None = 0.05, consistency: str = "bspline", method: str = "trapezoidal",
+                       quiet: bool = False) -> dict:
     """The ``biodyn track`` command; returns the run record written to ``OUT/results.json``.
 
     Parameters
@@ -118,6 +118,8 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
         B-spline knot spacing (``None``: interpolating quintic spline).
     consistency : {"bspline", "trapezoidal"}
         See :func:`biodyn.simulation.tracking.run_tracking`.
+    method : {"trapezoidal", "rk4", "semi-implicit-euler"}
+        Integrator (:func:`biodyn.simulation.simulate`); the seed's is the implicit trapezoidal rule.
     """
     from biodyn.simulation import fit_tracking_reference
     from biodyn.simulation.tracking import run_tracking
@@ -133,14 +135,14 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
     lower = tuple(s for s in ("thigh_r", "shank_r", "hindfoot_r", "forefoot_r", "thigh_l", "shank_l", "hindfoot_l",
                               "forefoot_l") if s in seg_names)
     lumbar = "torso" if "torso" in seg_names else next(iter(getattr(eng, "body_names", ("torso",))))
-    run = run_tracking(eng, ref, drv, dt=dt, consistency=consistency, lumbar_frame=lumbar,
+    run = run_tracking(eng, ref, drv, dt=dt, method=method, consistency=consistency, lumbar_frame=lumbar,
                        lower_limb_segments=lower or tuple(seg_names))
     wall = _time.perf_counter() - t0
     e = run.errors
     record = {
         "drive": drive, "dt_s": float(dt), "gain": None if drive == "open-loop" else
         float(getattr(drv, "cp", 350.0 if gain is None else gain)),
-        "reference": consistency, "reference_directory": str(Path(reference)), "model": idr.model,
+        "reference": consistency, "method": method, "reference_directory": str(Path(reference)), "model": idr.model,
         "completed": bool(run.simulation.completed),
         "diverged_at_fraction_of_cycle": run.diverged_at_fraction_of_cycle,
         "diverged_where": run.simulation.diverged_coordinate,
@@ -168,7 +170,7 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
     if not quiet:
         state = "completed" if record["completed"] else (
             f"stopped at {100 * record['diverged_at_fraction_of_cycle']:.1f} % ({record['diverged_where']})")
-        print(f"biodyn track: {drive} dt={dt:g} s on {idr.model}: {state}; max errors: position "
+        print(f"biodyn track: {drive} dt={dt:g} s ({method}) on {idr.model}: {state}; max errors: position "
               f"{e.max_position_error_m:.3g} m, angle {e.max_orientation_error_rad:.3g} rad, reaction force "
               f"{e.max_reaction_force_error_N:.3g} N, lower-limb torque {e.max_torque_error_Nm:.3g} N·m -> {out}")
     return record
