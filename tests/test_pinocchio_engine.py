@@ -292,3 +292,15 @@ def test_model_without_body_frames_names_bodies_after_joints(rng):
         assert _rel(T[n], expect) < 1e-12
     R, p = eng.body_placements_batch(Q)
     assert np.allclose(p[2, 1], eng.body_placement(Q[2], "hip")[1], atol=1e-14)
+
+
+def test_engine_benchmark_times_the_same_computation():
+    """``biodyn bench engine``: the batch results it times equal the bare ``pin.rnea`` loop and the per-frame ID."""
+    from biodyn.bench.engine import measure_engine
+
+    res = measure_engine(n_frames=12, repeats=1)
+    assert res["max_rel_diff"]["batch_id_vs_pin_rnea_loop"] < 1e-12
+    assert res["max_rel_diff"]["batch_id_two_plates_vs_loop_id_two_plates"] < 1e-12
+    for variant in ("batch_id", "batch_id_two_plates", "loop_id_two_plates"):
+        r = res[f"ratio_{variant}_vs_pin_rnea_loop"]
+        assert r == pytest.approx(res["per_frame_us"][variant] / res["per_frame_us"]["pin_rnea_loop"], rel=1e-12)

@@ -9,7 +9,8 @@ Timed, best of ``repeats`` back-to-back runs each:
 * ``loop_id_two_plates`` — :meth:`PinocchioEngine.inverse_dynamics` frame by frame with the same wrenches;
 * single calls: mass matrix, forward dynamics, RNEA and ABA derivatives.
 
-Writes per-frame times [µs] and ``ratio_*_vs_pin_rnea_loop`` (engine / baseline, same process).
+Writes per-frame times [µs] and ``ratio_*_vs_pin_rnea_loop`` (engine / baseline, same process), and
+``max_rel_diff``: the timed variants' results against each other (the ratios compare the same computation).
 """
 from __future__ import annotations
 
@@ -33,7 +34,23 @@ def _best(fn, repeats: int) -> float:
 
 
 def measure_engine(*, n_frames: int = 600, repeats: int = 5, seed: int = 0) -> dict:
-    """Per-frame times [µs] and ratios against a bare ``pin.rnea`` loop (see the module docstring)."""
+    """Per-frame times [µs] and ratios against a bare ``pin.rnea`` loop (see the module docstring).
+
+    Parameters
+    ----------
+    n_frames : int, keyword-only
+        Random states (N) per timed loop.
+    repeats : int, keyword-only
+        Best of this many runs of each loop.
+    seed : int, keyword-only
+        Seed of the random states and loads.
+
+    Returns
+    -------
+    dict
+        ``per_frame_us``, ``single_call_us``, ``ratio_<variant>_vs_pin_rnea_loop`` and ``max_rel_diff`` (batch vs
+        per-frame results of the same frames).
+    """
     import pinocchio as pin
 
     from biodyn.dynamics.engine import ExternalWrench
@@ -50,14 +67,25 @@ def measure_engine(*, n_frames: int = 600, repeats: int = 5, seed: int = 0) -> d
                      applied_to=b) for b in ("hindfoot_r", "hindfoot_l")]
     model, data = eng.model, eng.model.createData()
 
-    def rnea_loop():
+    def loads(n):
+        return [ExternalWrench(w.applied_to, w.force[n], w.moment[n], w.point[n]) for w in plates]
+
+    def rnea_loop():  # the bare baseline: nothing but the calls
         for n in range(N):
             pin.rnea(model, data, Q[n], V[n], A[n])
 
     def id_loop_plates():
         for n in range(N):
-            eng.inverse_dynamics(Q[n], V[n], A[n], external=[
-                ExternalWrench(w.applied_to, w.force[n], w.moment[n], w.point[n]) for w in plates])
+            eng.inverse_dynamics(Q[n], V[n], A[n], external=loads(n))
+
+    def rel(x, ref):
+        return float(np.max(np.abs(x - ref)) / np.max(np.abs(ref)))
+
+    rnea_ref = np.array([pin.rnea(model, data, Q[n], V[n], A[n]) for n in range(N)])
+    loop_ref = np.array([eng.inverse_dynamics(Q[n], V[n], A[n], external=loads(n)) for n in range(N)])
+    agreement = {"batch_id_vs_pin_rnea_loop": rel(eng.inverse_dynamics_batch(Q, V, A), rnea_ref),
+                 "batch_id_two_plates_vs_loop_id_two_plates": rel(eng.inverse_dynamics_batch(Q, V, A, external=plates),
+                                                                  loop_ref)}
 
     per = {
         "pin_rnea_loop": _best(rnea_loop, repeats) / N,
@@ -80,6 +108,7 @@ def measure_engine(*, n_frames: int = 600, repeats: int = 5, seed: int = 0) -> d
         "n_frames": N,
         "per_frame_us": {k_: v_ * 1e6 for k_, v_ in per.items()},
         "single_call_us": {k_: v_ * 1e6 for k_, v_ in single.items()},
+        "max_rel_diff": agreement,
         **{f"ratio_{k_}_vs_pin_rnea_loop": v_ / base for k_, v_ in per.items() if k_ != "pin_rnea_loop"},
     }
 
