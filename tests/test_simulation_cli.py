@@ -106,4 +106,8 @@ def test_reproduce_cuadrado_on_subject01_walk1(shared_data, tmp_path):
     floors = an["floors"]
     assert an["trapezoidal_error_scale_1ms"]["oscillating_rad"] > floors["max_orientation_error_rad"]
     assert an["ctc_trapezoidal_1ms_cp1e5"]["max_torque_error_Nm"] > floors["max_torque_error_Nm"]
+    # a damped, neck-stable table of Table I's form removes most of the amplification, not the rule's error
+    damped = an["pd_damped_table_trapezoidal_1ms"]
+    assert damped["max_orientation_error_rad"] < 0.1 * fl["pd_1ms"]["max_orientation_error_rad"]["measured"]
+    assert damped["max_orientation_error_rad"] > floors["max_orientation_error_rad"]
     assert (tmp_path / "report.html").stat().st_size > 100_000

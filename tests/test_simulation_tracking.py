@@ -49,6 +49,14 @@ def test_table_i_gains_follow_the_paper_form(engine):
     np.testing.assert_allclose(kp_root[:3], np.array([1.0, 8.0, 6.0]) * 100 * mass["pelvis"])
     with pytest.raises(ConfigError, match="permutation"):
         table_i_gains(engine, root_axes=("ap", "ap", "ml"))
+    # per-segment ratios replace the common torque ratio for those segments only
+    kp_n, kd_n = table_i_gains(engine, table=TableIGains(segment_ratios={"neck": (0.027, 0.006)}))
+    neck = np.array([s == "neck" for s in segs])
+    np.testing.assert_allclose(kp_n[neck], 0.027 * 350 * mass["neck"])
+    np.testing.assert_allclose(kd_n[neck], 0.006 * 1 * mass["neck"])
+    np.testing.assert_array_equal(kp_n[~neck], kp[~neck])
+    with pytest.raises(ConfigError, match="nape"):
+        table_i_gains(engine, table=TableIGains(segment_ratios={"nape": (0.027, 0.003)}))
 
 
 def test_absolute_coordinate_map_gives_absolute_segment_velocities(engine, rng):

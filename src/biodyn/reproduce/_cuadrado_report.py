@@ -37,7 +37,8 @@ def _table(records):
         div = "—" if r["diverged_at_fraction_of_cycle"] is None else (
             f"{100 * r['diverged_at_fraction_of_cycle']:.1f} % ({r['diverged_where']})")
         gain = "" if r["gain"] is None else f"{r['gain']:g}"
-        rows.append([r["reference"], r["method"], r["drive"], f"{r['dt_s'] * 1e3:g} ms", gain,
+        variant = "" if r.get("gain_table") in (None, "table_i") else f" ({r['gain_table']})"
+        rows.append([r["reference"], r["method"], r["drive"] + variant, f"{r['dt_s'] * 1e3:g} ms", gain,
                      "yes" if r["completed"] else "no", div, r["max_position_error_m"], r["max_orientation_error_rad"],
                      r["max_reaction_force_error_N"], r["max_torque_error_Nm"], r["wall_time_s"]])
     return table_html(rows, header=["reference", "integrator", "drive", "dt", "gain", "completed",
@@ -77,10 +78,10 @@ def _comparison_html(records):
     """The seed's statements beside the measured runs (B-spline reference, trapezoidal rule)."""
     from biodyn.report.html import table_html
 
-    def get(drive, dt, gain=None, method="trapezoidal"):
+    def get(drive, dt, gain=None, method="trapezoidal", table="table_i"):
         for r in records:
             if (r["reference"], r["method"], r["drive"], r["dt_s"]) == ("bspline", method, drive, dt) and (
-                    gain is None or r["gain"] == gain):
+                    gain is None or r["gain"] == gain) and r.get("gain_table") in (None, table):
                 return r
         return None
 
@@ -91,6 +92,8 @@ def _comparison_html(records):
         ["PD + ID, 10 ms", "completely unstable", _outcome(get("pd", 0.01))],
         ["PD + ID, 1 ms", "entire motion; ~1e-7 m, ~1e-5 rad, ~1e-2 N, ~1e-4 N·m", _outcome(get("pd", 0.001))],
         ["PD + ID, 1 ms, RK4 (not in the seed)", "—", _outcome(get("pd", 0.001, method="rk4"))],
+        ["PD + ID, 1 ms, Table I form with K_d = 2√K_p and neck ×3 (not in the seed)", "—",
+         _outcome(get("pd", 0.001, table="table_i_damped"))],
         ["CTC c_p = 1e3, 10 ms", "completes; accurate positions, relevant force/torque errors",
          _outcome(get("ctc", 0.01, 1e3))],
         ["CTC c_p = 1e3, 1 ms", "~1e-6 m, ~1e-4 rad, ~1 N, ~1e-1 N·m", _outcome(get("ctc", 0.001, 1e3))],
@@ -100,6 +103,8 @@ def _comparison_html(records):
 
 def _pd_analysis_html(an):
     """The PD floors against the trapezoidal rule's own error at 1 ms (``results["pd_floor_analysis"]``)."""
+    import html
+
     sc, cv, fl = an["trapezoidal_error_scale_1ms"], an["pd_trapezoidal_step_convergence"], an["floors"]
     orders = ", ".join(f"{o:.2f}" for o in cv["observed_order"]["max_torque_error_Nm"] if o is not None)
     ctc, rk4 = an["ctc_trapezoidal_1ms_cp1e5"], an["pd_rk4_1ms"]
@@ -113,11 +118,20 @@ def _pd_analysis_html(an):
             f"the rule's error pays it in actuation: computed-torque control at c_p = 1e5 keeps "
             f"{ctc['max_reaction_force_error_N']:.1e} N and {ctc['max_torque_error_Nm']:.1e} N·m against the floors "
             f"{fl['max_reaction_force_error_N']:g} N and {fl['max_torque_error_Nm']:g} N·m.</p>") if ctc else ""
+    damped = an.get("pd_damped_table_trapezoidal_1ms")
+    if damped:
+        text += (f"<p>Stabilising the loop without leaving Table I's form ({html.escape(damped['table'])}) removes "
+                 f"the amplification but not the rule's error: {_errors(damped)} with the trapezoidal rule at "
+                 f"1 ms.</p>")
     if rk4:
         text += (f"<p>With RK4 (O(h⁴)) at the same 1 ms step, the same Table I PD and the same reference: "
-                 f"{rk4['max_position_error_m']:.1e} m, {rk4['max_orientation_error_rad']:.1e} rad, "
-                 f"{rk4['max_reaction_force_error_N']:.1e} N, {rk4['max_torque_error_Nm']:.1e} N·m.</p>")
+                 f"{_errors(rk4)}.</p>")
     return text
+
+
+def _errors(m):
+    return (f"{m['max_position_error_m']:.1e} m, {m['max_orientation_error_rad']:.1e} rad, "
+            f"{m['max_reaction_force_error_N']:.1e} N, {m['max_torque_error_Nm']:.1e} N·m")
 
 
 def write_cuadrado_report(path, results, runs, cycle, engine, /):

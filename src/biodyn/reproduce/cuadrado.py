@@ -44,7 +44,8 @@ from biodyn.datasets import dataset_path
 from biodyn.errors import DataNotFoundError
 from biodyn.results import write_json
 
-__all__ = ["DATASET", "CTC_GAINS", "FLOORS", "KNOT_SPACING_S", "PD_CONVERGENCE_STEPS", "build_reference",
+__all__ = ["DATASET", "CTC_GAINS", "FLOORS", "KNOT_SPACING_S", "PD_CONVERGENCE_STEPS", "DAMPED_TABLE_DESCRIPTION",
+           "build_reference",
            "run_experiment", "check_floors", "neck_stability", "trapezoidal_error_scale", "pd_floor_analysis", "run"]
 
 DATASET = "opensim_subject01_walk1"
@@ -58,7 +59,18 @@ FLOORS = {
     "ctc_1ms_cp1e3": {"max_position_error_m": 1e-6, "max_orientation_error_rad": 1e-4,
                       "max_reaction_force_error_N": 1.0, "max_torque_error_Nm": 0.1},
 }
+# Table I's form, two ratios changed (a comparison run, not the seed's table): K_d = 2√K_p — critical damping of the
+# antero-posterior lumbar actuator (k_d/k_p = 2/√K_p, the seed's eq. 10 relation), the others scaled alike — and the
+# neck's K_p ratio 3 × 0.009, above the head's gravity load on the neck (:func:`neck_stability`)
+DAMPED_TABLE_DESCRIPTION = ("Table I form, K_p = 350, K_d = 2√K_p ≈ 37.4 (all K_d ratios as in Table I), neck torque "
+                            "ratios 0.027 K_p / 0.003 K_d; other ratios as in Table I")
 _METRICS = ("max_position_error_m", "max_orientation_error_rad", "max_reaction_force_error_N", "max_torque_error_Nm")
+
+
+def _damped_table():
+    from biodyn.simulation import TableIGains
+
+    return TableIGains(kd_base=2.0 * float(np.sqrt(350.0)), segment_ratios={"neck": (0.027, 0.003)})
 
 
 def _subject(folder: Path) -> tuple[float, float]:
@@ -127,10 +139,10 @@ def build_reference(folder: Path, /, *, workdir: Path, knot_spacing_s: float = K
     return engine, cycle, reference, notes
 
 
-def _run_record(run, *, drive, dt, gain, reference_kind, wall, method="trapezoidal"):
+def _run_record(run, *, drive, dt, gain, reference_kind, wall, method="trapezoidal", gain_table=None):
     e = run.errors
-    rec = {"drive": drive, "dt_s": dt, "gain": gain, "reference": reference_kind, "method": method,
-           "completed": bool(run.simulation.completed),
+    rec = {"drive": drive, "dt_s": dt, "gain": gain, "gain_table": gain_table, "reference": reference_kind,
+           "method": method, "completed": bool(run.simulation.completed),
            "diverged_at_fraction_of_cycle": run.diverged_at_fraction_of_cycle,
            "diverged_where": run.simulation.diverged_coordinate,
            "simulated_until_fraction_of_cycle": float(run.fraction_of_cycle[-1]),
@@ -142,38 +154,51 @@ def _run_record(run, *, drive, dt, gain, reference_kind, wall, method="trapezoid
 
 
 def run_experiment(engine, cycle, reference, /, *, quiet: bool = True, references=("bspline", "trapezoidal")):
-    """All runs of the experiment: ``(records, runs)`` with ``runs[(reference, drive, dt, gain, method)] = TrackingRun``."""
+    """All runs of the experiment: ``(records, runs)``.
+
+    ``runs[(reference, drive, dt, gain, method)] = TrackingRun`` for every run with the seed's gains; the PD run
+    with the damped variant of Table I (:data:`DAMPED_TABLE_DESCRIPTION`, ``gain_table = "table_i_damped"``) is in
+    ``records`` only.
+    """
     from biodyn.progress import progress_bar
     from biodyn.simulation import ComputedTorqueDrive, OpenLoopDrive, PDDrive, table_i_gains
+
     from biodyn.simulation.tracking import run_tracking
 
     kp, kd = table_i_gains(engine)
-    plan = []
+    pd = PDDrive(kp, kd)
+    plan = []  # (reference, drive name, dt, gain, drive, method, gain table)
     for ref_kind in references:
         for dt in STEPS:
-            plan.append((ref_kind, "open-loop", dt, None, OpenLoopDrive(), "trapezoidal"))
-            plan.append((ref_kind, "pd", dt, 350.0, PDDrive(kp, kd), "trapezoidal"))
-            plan += [(ref_kind, "ctc", dt, cp, ComputedTorqueDrive(cp), "trapezoidal") for cp in CTC_GAINS]
+            plan.append((ref_kind, "open-loop", dt, None, OpenLoopDrive(), "trapezoidal", None))
+            plan.append((ref_kind, "pd", dt, 350.0, pd, "trapezoidal", "table_i"))
+            plan += [(ref_kind, "ctc", dt, cp, ComputedTorqueDrive(cp), "trapezoidal", None) for cp in CTC_GAINS]
     # step convergence of the PD run (trapezoidal rule, B-spline reference): the observed order of its error
-    plan += [("bspline", "pd", dt, 350.0, PDDrive(kp, kd), "trapezoidal") for dt in PD_CONVERGENCE_STEPS]
+    plan += [("bspline", "pd", dt, 350.0, pd, "trapezoidal", "table_i") for dt in PD_CONVERGENCE_STEPS]
+    # Table I's form with critical damping of the lumbar antero-posterior actuator and a neck above its gravity load
+    plan.append(("bspline", "pd", 0.001, 350.0, PDDrive(*table_i_gains(engine, table=_damped_table())), "trapezoidal",
+                 "table_i_damped"))
     # the explicit integrators, for comparison (B-spline reference; the trapezoid-consistent one is rule-specific):
     # RK4 with every drive and the whole sweep, semi-implicit Euler with each drive once
     for dt in STEPS:
-        plan.append(("bspline", "open-loop", dt, None, OpenLoopDrive(), "rk4"))
-        plan.append(("bspline", "pd", dt, 350.0, PDDrive(kp, kd), "rk4"))
-        plan += [("bspline", "ctc", dt, cp, ComputedTorqueDrive(cp), "rk4") for cp in CTC_GAINS]
-    plan += [("bspline", name, dt, gain, drive, "semi-implicit-euler") for dt in STEPS for name, gain, drive in (
-        ("open-loop", None, OpenLoopDrive()), ("pd", 350.0, PDDrive(kp, kd)), ("ctc", 1e3, ComputedTorqueDrive(1e3)))]
+        plan.append(("bspline", "open-loop", dt, None, OpenLoopDrive(), "rk4", None))
+        plan.append(("bspline", "pd", dt, 350.0, pd, "rk4", "table_i"))
+        plan += [("bspline", "ctc", dt, cp, ComputedTorqueDrive(cp), "rk4", None) for cp in CTC_GAINS]
+    plan += [("bspline", name, dt, gain, drive, "semi-implicit-euler", table) for dt in STEPS
+             for name, gain, drive, table in (("open-loop", None, OpenLoopDrive(), None), ("pd", 350.0, pd, "table_i"),
+                                              ("ctc", 1e3, ComputedTorqueDrive(1e3), None))]
     t_end = _simulated_end(cycle)
     records, runs = [], {}
-    for ref_kind, name, dt, gain, drive, method in progress_bar(plan, description="tracking runs", quiet=quiet):
+    for ref_kind, name, dt, gain, drive, method, table in progress_bar(plan, description="tracking runs",
+                                                                       quiet=quiet):
         t0 = _time.perf_counter()
         r = run_tracking(engine, reference, drive, dt=dt, method=method, t_start=cycle.start_s, t_end=t_end,
                          cycle=(cycle.start_s, cycle.end_s), consistency=ref_kind)
         wall = _time.perf_counter() - t0
         records.append(_run_record(r, drive=name, dt=dt, gain=gain, reference_kind=ref_kind, wall=wall,
-                                   method=method))
-        runs[(ref_kind, name, dt, gain, method)] = r
+                                   method=method, gain_table=table))
+        if table != "table_i_damped":
+            runs[(ref_kind, name, dt, gain, method)] = r
     return records, runs
 
 
@@ -196,7 +221,7 @@ def check_floors(records, /) -> dict:
     kinds = sorted({(r["reference"], r["method"]) for r in records}, key=lambda x: (x[1] != "trapezoidal", x))
     for ref_kind, method in kinds:
         sel = _find(records, reference=ref_kind, method=method)
-        pd1 = _find(sel, drive="pd", dt_s=0.001)
+        pd1 = _find(sel, drive="pd", dt_s=0.001, gain_table="table_i")
         ctc1 = _find(sel, drive="ctc", dt_s=0.001, gain=1e3)
         ctc10 = _find(sel, drive="ctc", dt_s=0.01)
         sweep = sorted(_find(sel, drive="ctc", dt_s=0.001), key=lambda r: r["gain"])
@@ -310,16 +335,20 @@ def pd_floor_analysis(engine, reference, cycle, records, /) -> dict:
 
     Returns the rule's error scale at 1 ms (:func:`trapezoidal_error_scale`), the PD errors at 1, 0.5 and 0.25 ms with
     their observed order ``log2(e(h) / e(h/2))``, the actuation errors of computed-torque control at c_p = 1e5 (the
-    price of cancelling the rule's error at 1 ms) and the PD errors with RK4 at 1 ms, all beside the floors.
+    price of cancelling the rule's error at 1 ms), the PD errors with RK4 at 1 ms and with the damped variant of
+    Table I (trapezoidal rule, 1 ms), all beside the floors.
     """
     metrics = tuple(FLOORS["pd_1ms"])
     scale = trapezoidal_error_scale(engine, reference, dt=0.001, t_start=cycle.start_s, t_end=_simulated_end(cycle))
-    conv = sorted(_find(records, reference="bspline", method="trapezoidal", drive="pd"), key=lambda r: -r["dt_s"])
+    conv = sorted(_find(records, reference="bspline", method="trapezoidal", drive="pd", gain_table="table_i"),
+                  key=lambda r: -r["dt_s"])
     conv = [r for r in conv if r["dt_s"] <= 0.001]
     order = {k: [float(np.log2(a[k] / b[k])) if a[k] > 0 and b[k] > 0 else None for a, b in zip(conv, conv[1:])]
              for k in metrics}
     ctc = _find(records, reference="bspline", method="trapezoidal", drive="ctc", dt_s=0.001, gain=1e5)
     rk4 = _find(records, reference="bspline", method="rk4", drive="pd", dt_s=0.001)
+    damped = _find(records, reference="bspline", method="trapezoidal", drive="pd", dt_s=0.001,
+                   gain_table="table_i_damped")
     return {
         "floors": dict(FLOORS["pd_1ms"]),
         "trapezoidal_error_scale_1ms": scale,
@@ -328,6 +357,8 @@ def pd_floor_analysis(engine, reference, cycle, records, /) -> dict:
                                             "observed_order": order},
         "ctc_trapezoidal_1ms_cp1e5": {k: ctc[0][k] for k in metrics} if ctc else None,
         "pd_rk4_1ms": {k: rk4[0][k] for k in metrics} if rk4 else None,
+        "pd_damped_table_trapezoidal_1ms": {"table": DAMPED_TABLE_DESCRIPTION, **{k: damped[0][k] for k in metrics}}
+        if damped else None,
     }
 
 
@@ -358,7 +389,9 @@ def run(*, out, data=None, seeds=1, quiet=False):
                       "RK4 and semi-implicit Euler for comparison (field method of each run)",
         "pd_gains": "Cuadrado et al. Table I: K_p = 350, K_d = 1; lumbar force antero-posterior K_p/K_d, "
                     "medio-lateral 6K_p/K_d, vertical 8K_p/8K_d; segment torques 0.009 K_p/0.003 K_d; times the "
-                    "segment mass (lumbar forces: whole-body mass); applied to absolute segment orientations",
+                    "segment mass (lumbar forces: whole-body mass); applied to absolute segment orientations "
+                    "(runs with gain_table 'table_i'); one comparison run with gain_table 'table_i_damped': "
+                    + DAMPED_TABLE_DESCRIPTION,
         "divergence_threshold": {"translation_m": 0.1, "rotation_rad": 0.5},
         "pd_neck_stability": neck_stability(engine),
         "pd_floor_analysis": pd_floor_analysis(engine, reference, cycle, records),
@@ -379,7 +412,10 @@ def _print_table(records):
     for r in records:
         div = "" if r["diverged_at_fraction_of_cycle"] is None else f"{100 * r['diverged_at_fraction_of_cycle']:.0f}%"
         gain = "" if r["gain"] is None else f"{r['gain']:g}"
-        print(f"{r['reference']:<12}{r['method']:<20}{r['drive']:<10}{r['dt_s']:>7g}{gain:>9}  "
+        drive = r["drive"] + ("*" if r.get("gain_table") == "table_i_damped" else "")
+        print(f"{r['reference']:<12}{r['method']:<20}{drive:<10}{r['dt_s']:>7g}{gain:>9}  "
               f"{str(r['completed']):<5}{div:>6}  "
               f"{r['max_position_error_m']:9.2e}{r['max_orientation_error_rad']:10.2e}"
               f"{r['max_reaction_force_error_N']:9.2e}{r['max_torque_error_Nm']:9.2e}{r['wall_time_s']:9.3f}")
+    if any(r.get("gain_table") == "table_i_damped" for r in records):
+        print(f"pd*: {DAMPED_TABLE_DESCRIPTION}")

@@ -2,8 +2,9 @@
 
 Reads ``DIR/id_arrays.npz`` (``time``, ``q``, ``tau``, ``model``, ``engine``) and ``DIR/results.json`` (``info``: the
 built-in model's height and mass, or the ``.osim`` file), rebuilds the engine, fits the B-spline reference to ``q``,
-recomputes the model's ID at every integration instant and simulates one drive with the implicit trapezoidal rule (or RK4 / semi-implicit Euler). Writes ``OUT/results.json`` (one run record: completion, divergence, maximum errors, wall time), ``OUT/tracking.npz``
-(time series) and, for the 18-segment model, ``OUT/report.html`` (figures in the form of Cuadrado et al. Figs. 4–8).
+recomputes the model's ID at every integration instant and simulates one drive with the implicit trapezoidal rule
+(or RK4 / semi-implicit Euler, ``--method``). Writes ``OUT/results.json`` (one run record: completion, divergence,
+maximum errors, wall time), ``OUT/tracking.npz`` (time series) and, for the 18-segment model, ``OUT/report.html`` (figures in the form of Cuadrado et al. Figs. 4–8).
 """
 from __future__ import annotations
 

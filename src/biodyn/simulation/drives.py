@@ -265,6 +265,11 @@ class TableIGains:
         Ratios of the 3 root-force actuators by anatomical direction (paper: ap 1/1, ml 6/1, vertical 8/8).
     torque_ratio_kp, torque_ratio_kd : float
         Ratios of every segment-torque actuator (paper: 0.009 and 0.003).
+    root_force_mass : {"total", "root"}
+        Mass of the root-force actuators (see :func:`table_i_gains`).
+    segment_ratios : dict
+        ``{segment: (kp ratio, kd ratio)}`` replacing ``torque_ratio_kp/kd`` for the named segments' torques
+        (paper: none).
     """
 
     kp_base: float = 350.0
@@ -274,6 +279,7 @@ class TableIGains:
     torque_ratio_kp: float = 0.009
     torque_ratio_kd: float = 0.003
     root_force_mass: str = "total"
+    segment_ratios: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
 
 def table_i_gains(engine, /, *, segment_mass: Mapping[str, float] | None = None,
@@ -320,6 +326,10 @@ def table_i_gains(engine, /, *, segment_mass: Mapping[str, float] | None = None,
     missing = sorted({s for s in segs if s not in segment_mass})
     if missing:
         raise ConfigError(f"segment_mass lacks segments {missing}; it has {sorted(segment_mass)}")
+    unknown = sorted(set(table.segment_ratios) - set(segs))
+    if unknown:
+        raise ConfigError(f"TableIGains.segment_ratios names segments {unknown} that the engine does not have; "
+                          f"segments: {sorted(set(segs))}")
     if sorted(root_axes) != ["ap", "ml", "vertical"]:
         raise ConfigError(f"root_axes must be a permutation of ('ap', 'ml', 'vertical'); got {tuple(root_axes)}")
     nv = int(engine.nv)
@@ -338,6 +348,7 @@ def table_i_gains(engine, /, *, segment_mass: Mapping[str, float] | None = None,
             kp[i] = table.force_ratios_kp[axis] * table.kp_base * mass
             kd[i] = table.force_ratios_kd[axis] * table.kd_base * mass
         else:
-            kp[i] = table.torque_ratio_kp * table.kp_base * mass
-            kd[i] = table.torque_ratio_kd * table.kd_base * mass
+            rp, rd = table.segment_ratios.get(segs[i], (table.torque_ratio_kp, table.torque_ratio_kd))
+            kp[i] = rp * table.kp_base * mass
+            kd[i] = rd * table.kd_base * mass
     return kp, kd
