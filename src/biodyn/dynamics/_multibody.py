@@ -3,9 +3,10 @@
 Two back ends behind one small interface:
 
 * :class:`PinocchioTerms` — a Pinocchio model whose first joint is a free-flyer (the base, e.g. the pelvis). Per
-  frame, bottom-up/top-down ID makes two Pinocchio calls (``computeJointJacobians``, ``rnea`` without external
-  forces) and the optimal accelerations three (``computeCentroidalMap``, ``rnea`` with the measured and with the
-  optimal accelerations); everything else (base rows of ``M``, external generalized forces ``Jᵀf``, frame
+  frame, bottom-up/top-down ID makes one Pinocchio call from Python (``computeJointJacobians``) and the optimal
+  accelerations one (``computeCentroidalMap``); the RNEA passes (without external forces; for the optimal
+  accelerations with the measured and with the optimal accelerations) run over all frames in one
+  ``pin.rneaInParallel`` call each; everything else (base rows of ``M``, external generalized forces ``Jᵀf``, frame
   changes, absolute torques) is batched numpy over the frames.
 * :class:`EngineTerms` — any :class:`~biodyn.dynamics.engine.Engine` (e.g. OpenSim), through the protocol only
   (``mass_matrix``, ``inverse_dynamics`` with external wrenches), frame by frame.
@@ -23,7 +24,7 @@ from typing import Sequence
 import numpy as np
 
 from biodyn.dynamics.engine import ExternalWrench
-from biodyn.errors import ModelError, ShapeError
+from biodyn.errors import ConfigError, ModelError, ShapeError
 
 __all__ = ["PinocchioTerms", "EngineTerms", "make_terms", "frame_id", "spatial_force_at_origin"]
 
@@ -88,6 +89,7 @@ class PinocchioTerms:
                 f"(found {m.joints[1].shortname() if m.njoints > 1 else 'no joint'}); build the model with the pelvis "
                 "on pin.JointModelFreeFlyer()")
         self.data = m.createData()
+        self._pools = {}
         self.nv, self.nq = m.nv, m.nq
         self.base = np.arange(6)
         self._pin = pin
@@ -103,6 +105,14 @@ class PinocchioTerms:
         self.joint_names = tuple(m.names[j] for j in range(1, m.njoints))
         self.total_mass = float(sum(m.inertias[j].mass for j in range(1, m.njoints)))
         self.parents = {j: int(m.parents[j]) for j in range(1, m.njoints)}
+        self.joint_slices = {j: slice(int(c[0]), int(c[-1]) + 1) for j, c in self.joint_cols.items()}
+        self._col_to_joint = np.zeros((m.nv, m.njoints - 1))
+        for j, cols in self.joint_cols.items():
+            self._col_to_joint[cols, j - 1] = 1.0
+        self._minus_children = np.eye(m.njoints - 1)  # T = w (I − C): column p minus its children's columns
+        for j, p in self.parents.items():
+            if p > 0:
+                self._minus_children[j - 1, p - 1] = -1.0
 
     # ------------------------------------------------------------------ names
     def joint_of(self, body: str) -> int:
@@ -116,14 +126,13 @@ class PinocchioTerms:
         raise ModelError(f"no body {body!r} in model {m.name!r}; known bodies: {', '.join(self.body_names)}")
 
     # ------------------------------------------------------------ kinematics
-    def centroidal(self, q, /):
-        """World joint Jacobian columns ``J`` (N, 6, nv) and momentum matrix about the world origin ``A_O`` (N, 6, nv).
+    def _centroidal_map(self, q, /):
+        """World joint Jacobians ``J`` (N, 6, nv), centroidal map ``Ag`` (N, 6, nv) and COM ``c`` (N, 3).
 
-        One ``pin.computeCentroidalMap`` per frame; ``A_O,lin = Ag,lin``, ``A_O,ang = Ag,ang + c × Ag,lin`` with
-        Pinocchio's centroidal map ``Ag`` about the COM ``c``; ``c`` is read off the free-flyer columns
-        (``Ag,lin[:, 3:6] = −m [c − p₀]× R₀``), which is cheaper than fetching ``data.com``. (A model holding several frames as disjoint copies
-        would save Python calls but Pinocchio's ``Data`` grows super-linearly with the joint count — 11 GB for ten
-        copies of the 18-segment model — so frames are looped.)
+        One ``pin.computeCentroidalMap`` per frame; ``c`` is read off the free-flyer columns
+        (``Ag,lin[:, 3:6] = −m [c − p₀]× R₀``), which is cheaper than fetching ``data.com``. (A model holding several
+        frames as disjoint copies would save Python calls but Pinocchio's ``Data`` grows super-linearly with the joint
+        count — 11 GB for ten copies of the 18-segment model — so frames are looped.)
         """
         pin, m, d = self._pin, self.model, self.data
         n = q.shape[0]
@@ -132,16 +141,39 @@ class PinocchioTerms:
         for k in range(n):
             A[k] = pin.computeCentroidalMap(m, d, q[k])
             J[k] = d.J
-        # COM from the free-flyer columns: Ag_lin[:, 3:6] = -m [c - p0]x R0 (R0 = angular block of J0, p0 = q[:3])
         R0 = J[:, 3:, 3:6]
-        S = -np.matmul(A[:, :3, 3:6], R0.transpose(0, 2, 1)) / self.total_mass
-        c = (q[:, :3] + 0.5 * np.stack([S[:, 2, 1] - S[:, 1, 2], S[:, 0, 2] - S[:, 2, 0], S[:, 1, 0] - S[:, 0, 1]],
-                                       axis=1))[:, :, None]
+        S = np.matmul(A[:, :3, 3:6], R0.transpose(0, 2, 1)) * (-1.0 / self.total_mass)
+        c = q[:, :3] + 0.5 * np.stack([S[:, 2, 1] - S[:, 1, 2], S[:, 0, 2] - S[:, 2, 0], S[:, 1, 0] - S[:, 0, 1]], axis=1)
+        return J, A, c
+
+    def centroidal(self, q, /):
+        """World joint Jacobian columns ``J`` (N, 6, nv) and momentum matrix about the world origin ``A_O`` (N, 6, nv).
+
+        ``A_O,lin = Ag,lin``, ``A_O,ang = Ag,ang + c × Ag,lin`` with Pinocchio's centroidal map ``Ag`` about the
+        COM ``c`` (:meth:`_centroidal_map`).
+        """
+        J, A, c = self._centroidal_map(q)
+        c = c[:, :, None]
         L = A[:, :3]
         A[:, 3] += c[:, 1] * L[:, 2] - c[:, 2] * L[:, 1]
         A[:, 4] += c[:, 2] * L[:, 0] - c[:, 0] * L[:, 2]
         A[:, 5] += c[:, 0] * L[:, 1] - c[:, 1] * L[:, 0]
         return J, A
+
+    def base_rows(self, q, /):
+        """World joint Jacobians ``J`` (N, 6, nv) and the base rows of the joint-space inertia ``B = M[:6, :]`` (N, 6, nv).
+
+        ``B = J₀ᵀ A_O = (J₀ᵀ X_c) Ag`` with ``X_c = [[I, 0], [[c]×, I]]`` the shift of the centroidal map to the
+        world origin (:meth:`base_matrix`): the shift is folded into the 6×6 factor, so the (6, nv) map is touched
+        by one product only.
+        """
+        J, A, c = self._centroidal_map(q)
+        J0t = J[:, :, :6].transpose(0, 2, 1)  # (N, 6 base, 6 spatial [lin; ang])
+        z = np.zeros(c.shape[0])
+        cx = np.stack([np.stack([z, -c[:, 2], c[:, 1]], -1), np.stack([c[:, 2], z, -c[:, 0]], -1),
+                       np.stack([-c[:, 1], c[:, 0], z], -1)], 1)  # [c]×
+        T = np.concatenate([J0t[:, :, :3] + np.matmul(J0t[:, :, 3:], cx), J0t[:, :, 3:]], axis=2)
+        return J, np.matmul(T, A)
 
     def jacobians(self, q, /) -> np.ndarray:
         """World joint Jacobian columns ``J`` (N, 6, nv) only (``pin.computeJointJacobians``, cheaper)."""
@@ -161,13 +193,22 @@ class PinocchioTerms:
         """
         return np.matmul(J[:, :, :6].transpose(0, 2, 1), A)
 
-    def rnea(self, q, v, a, /) -> np.ndarray:
-        """``M a + h`` (N, nv), no external forces (one ``pin.rnea`` per frame)."""
-        pin, m, d = self._pin, self.model, self.data
-        out = np.empty((q.shape[0], self.nv))
-        for k in range(q.shape[0]):
-            out[k] = pin.rnea(m, d, q[k], v[k], a[k])
-        return out
+    def rnea(self, q, v, a, /, *, num_threads: int = 1) -> np.ndarray:
+        """``M a + h`` (N, nv), no external forces: one ``pin.rneaInParallel`` call over all frames.
+
+        The frames are independent RNEA passes in C++ (the same algorithm as ``pin.rnea``, no Python per
+        frame), split between ``num_threads`` threads; the result does not depend on ``num_threads``.
+        """
+        pin = self._pin
+        if num_threads < 1:
+            raise ConfigError(f"num_threads must be >= 1, found {num_threads!r}")
+        pool = self._pools.get(num_threads)
+        if pool is None:
+            pool = self._pools[num_threads] = pin.ModelPool(self.model, num_threads)
+        out = np.empty((self.nv, q.shape[0]), order="F")  # (nv, N) column-major = (N, nv) C order transposed
+        pin.rneaInParallel(num_threads, pool, np.asfortranarray(q.T), np.asfortranarray(v.T), np.asfortranarray(a.T),
+                           out)
+        return out.T
 
     def external_generalized(self, J, loads, /) -> np.ndarray:
         """``Σ Jᵢᵀ fᵢ`` (N, nv) for ``loads`` = [(joint id, f_O (N, 6))]: world Jacobian columns of the support path."""
@@ -189,8 +230,11 @@ class PinocchioTerms:
 
     def joint_world_moments(self, J, tau, /) -> np.ndarray:
         """Moment part of each joint's generalized force in ground, (N, njoints-1, 3): ``Σ (oS_j)_ang τ_j``."""
-        starts = np.array([self.joint_cols[j][0] for j in range(1, self.model.njoints)])
-        return np.add.reduceat(J[:, 3:, :] * tau[:, None, :], starts, axis=2).transpose(0, 2, 1)
+        return self._joint_world_moments(J, tau).transpose(0, 2, 1)
+
+    def _joint_world_moments(self, J, tau, /) -> np.ndarray:
+        """(N, 3, njoints-1): one product with the column → joint indicator (nv, njoints-1)."""
+        return np.matmul(J[:, 3:, :] * tau[:, None, :], self._col_to_joint)
 
     def absolute_torques(self, J, tau, /) -> np.ndarray:
         """Seed-1 absolute segment torques (N, njoints-1, 3) in ground: own joint moment minus children's.
@@ -198,13 +242,7 @@ class PinocchioTerms:
         With absolute angular velocities ``ωᵢ`` as coordinates, power ``Σ τⱼ·(ωⱼ − ω_parent(j))`` equals
         ``Σ ωᵢ·(τᵢ − Σ_children τ_c)``, so ``Tᵢ = τᵢ − Σ_c τ_c`` (all in ground) is the torque conjugate to ``ωᵢ``.
         """
-        w = self.joint_world_moments(J, tau)
-        out = w.copy()
-        for j in range(2, self.model.njoints):
-            p = self.parents[j]
-            if p > 0:
-                out[:, p - 1] -= w[:, j - 1]
-        return out
+        return np.matmul(self._joint_world_moments(J, tau), self._minus_children).transpose(0, 2, 1)
 
     def body_positions(self, q, bodies, /) -> dict:
         """Origins (N, 3) in ground of the named bodies (frames)."""
@@ -269,7 +307,9 @@ class EngineTerms:
         """``M[base, :]`` (N, 6, nv)."""
         return np.stack([self.engine.mass_matrix(qk)[self.base] for qk in q])
 
-    def rnea(self, q, v, a, /) -> np.ndarray:
+    def rnea(self, q, v, a, /, *, num_threads: int = 1) -> np.ndarray:
+        """``ID(q, v, a)`` (N, nv) frame by frame (``num_threads`` is accepted and unused: engines are not
+        thread-safe)."""
         return np.stack([self.engine.inverse_dynamics(q[k], v[k], a[k]) for k in range(q.shape[0])])
 
     def external_generalized_direct(self, q, loads, /) -> np.ndarray:

@@ -182,7 +182,8 @@ def correct_double_support(required_O, loads, /, *, eps: float = 1e-12):
 
 
 def compute_inverse_dynamics_3d(engine, q, v, a, /, *, wrenches: Sequence[Wrench] = (), method: str = "bottom-up",
-                                time=None, base: Sequence[int] | None = None, terms=None) -> InverseDynamics3DResult:
+                                time=None, base: Sequence[int] | None = None, num_threads: int = 1,
+                                terms=None) -> InverseDynamics3DResult:
     """Inverse dynamics of a floating-base model over a trial.
 
     Parameters
@@ -202,6 +203,9 @@ def compute_inverse_dynamics_3d(engine, q, v, a, /, *, wrenches: Sequence[Wrench
     base : sequence of 6 int, keyword-only
         Velocity indices of the base coordinates (generic engines only), three translations then three rotations
         (the order of Pinocchio's free-flyer), e.g. ``pelvis_tx, _ty, _tz, _tilt, _list, _rotation``.
+    num_threads : int, keyword-only
+        Threads of the batched RNEA pass (Pinocchio back end: one ``pin.rneaInParallel`` over all frames); the
+        results do not depend on it.
     terms : internal, keyword-only
         A prebuilt back end (reuse across calls).
 
@@ -218,7 +222,7 @@ def compute_inverse_dynamics_3d(engine, q, v, a, /, *, wrenches: Sequence[Wrench
     loads = wrenches_at_origin(terms, q, wrenches) if method != "top-down" else []
     pin_path = isinstance(terms, PinocchioTerms)
     J = terms.jacobians(q) if pin_path else None
-    tau0 = terms.rnea(q, v, a)
+    tau0 = terms.rnea(q, v, a, num_threads=num_threads)
     applied = tuple(wrenches) if method != "top-down" else ()
     if method == "corrected" and loads:
         if not pin_path:
@@ -245,9 +249,9 @@ def _package(terms, q, J, tau, *, time, method, wrenches, diagnostics=None) -> I
         R = terms.base_rotation(J)
         fg = np.matmul(R, res[:, :3, None])[..., 0]
         mg = np.matmul(R, res[:, 3:, None])[..., 0]
-        jm = {terms.joint_names[j - 1]: tau[:, cols] for j, cols in terms.joint_cols.items()}
+        jm = {terms.joint_names[j - 1]: tau[:, sl] for j, sl in terms.joint_slices.items()}
         abs_t = terms.absolute_torques(J, tau)
-        seg = {terms.joint_names[i]: abs_t[:, i] for i in range(abs_t.shape[1])}
+        seg = {nm: abs_t[:, i] for i, nm in enumerate(terms.joint_names)}
     else:
         fg = mg = None
         jm = {nm: tau[:, [i]] for i, nm in enumerate(terms.coordinate_names)}

@@ -277,7 +277,7 @@ def _first_bad_frame(S):
 
 def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[Wrench] = (), sigma_a,
                                       base_covariance=None, plate_covariances=(), plate_loaded=None,
-                                      sigma_q=None, sigma_v=None, time=None, base=None,
+                                      sigma_q=None, sigma_v=None, time=None, base=None, num_threads: int = 1,
                                       terms=None) -> OptimalAccelerations3DResult:
     """Optimal accelerations and the joint moments they give (bottom-up ID), over a trial.
 
@@ -300,10 +300,20 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
     time : (N,) ndarray, keyword-only
     base : sequence of int, keyword-only
         Base velocity indices for non-Pinocchio engines.
+    num_threads : int, keyword-only
+        Threads of the two batched RNEA passes (Pinocchio back end: ``pin.rneaInParallel``); the results do not
+        depend on it.
 
     Returns
     -------
     OptimalAccelerations3DResult
+
+    Notes
+    -----
+    Pinocchio back end, per trial: one ``pin.computeCentroidalMap`` per frame (world Jacobians and the base rows
+    ``B``), the external generalized forces ``Σ Jᵢᵀ fᵢ`` in numpy, one ``pin.rneaInParallel`` over all frames with
+    ``ã`` (its base rows give ``r``), the Woodbury solve batched over frames (6×6 systems), and one more
+    ``pin.rneaInParallel`` with ``â`` for the joint moments and the residual after.
     """
     terms = terms or make_terms(engine, base=base)
     q, v, a = _check_kin(terms, q, v, a)
@@ -313,13 +323,12 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
     loads = wrenches_at_origin(terms, q, wrenches)
     pin_path = isinstance(terms, PinocchioTerms)
     if pin_path:
-        J, A_O = terms.centroidal(q)
-        B = terms.base_matrix(J, A_O)
+        J, B = terms.base_rows(q)
     else:
         J = None
         B = terms.base_matrix_direct(q)
     F = _external(terms, q, J, loads) if loads else np.zeros((n, terms.nv))
-    tau_m = terms.rnea(q, v, a) - F
+    tau_m = terms.rnea(q, v, a, num_threads=num_threads) - F
     r = tau_m[:, terms.base]
     if base_covariance is None:
         if not plate_covariances and sigma_q is None and sigma_v is None:
@@ -331,7 +340,7 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
     if B.shape[1] != 6:
         raise ShapeError(f"base rows must be 6, found {B.shape[1]}")
     a_opt, r_after = solve_optimal_accelerations(B, r, a, sig, cov)
-    tau = terms.rnea(q, v, a_opt) - F
+    tau = terms.rnea(q, v, a_opt, num_threads=num_threads) - F
     diag = {"residual_before_force_rms": float(np.sqrt(np.mean(np.sum(r[:, :3] ** 2, axis=1)))),
             "residual_before_moment_rms": float(np.sqrt(np.mean(np.sum(r[:, 3:] ** 2, axis=1))))}
     idr = _package(terms, q, J, tau, time=time, method="optimal", wrenches=tuple(wrenches), diagnostics=diag)
