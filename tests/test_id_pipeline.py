@@ -111,7 +111,7 @@ def test_id_cli_c3d_trial_end_to_end(shared_data, tmp_path):
     res = json.loads((out / "results.json").read_text())
     assert {"inverse_dynamics.sto", "kinematics_q.sto", "kinematics_a.sto", "id_arrays.npz"} <= set(res["files"])
     assert res["info"]["height_m"] == 1.68 and res["info"]["mass_kg"] == 60.0  # from the C3D subject
-    assert res["info"]["grf_negated"] is True  # this C3D stores the load on the plates
+    assert res["info"]["grf_negated"] is False  # read_c3d returns the ground reaction on the subject (upward)
     assert res["ik"]["marker_rms_m"] < 0.02
     arr = np.load(out / "id_arrays.npz")
     n = arr["time"].size

@@ -47,14 +47,18 @@ def test_force_plates_match_ezc3d_platform_module(shared_data, name):
     assert len(trial.force_plates) == len(refs) > 0
     for fp, ref in zip(trial.force_plates, refs):
         loaded = np.abs(fp.force[:, 2]) > 50.0
-        np.testing.assert_allclose(fp.force, ref["force"], rtol=0, atol=1e-9)
+        # ezc3d's platform module gives the load the subject applies TO the plate; ForcePlate holds the reaction
+        # ON the subject (upward in a z-up lab), the opposite
+        np.testing.assert_allclose(fp.force, -ref["force"], rtol=0, atol=1e-9)
+        if np.nanmax(np.abs(fp.force[:, 2])) > 200.0:  # a loaded plate; all these labs are z-up:
+            assert np.nanmax(fp.force[:, 2]) > 200.0  # the ground pushes the subject up
         moment_centre = fp.moment + np.cross(fp.origin - ref["centre"], fp.force)  # from the origin, not the COP
-        np.testing.assert_allclose(moment_centre, ref["moment_centre"], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(moment_centre, -ref["moment_centre"], rtol=0, atol=1e-9)
         np.testing.assert_allclose(fp.cop[loaded], ref["cop"][loaded], rtol=0, atol=1e-10)
         normal = np.cross(fp.corners[0] - fp.corners[1], fp.corners[0] - fp.corners[3])
         normal /= np.linalg.norm(normal)
         free_ref = np.outer(ref["free"] @ normal, normal)  # ezc3d keeps the (tiny) tangential part
-        np.testing.assert_allclose(fp.free_moment[loaded], free_ref[loaded], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(fp.free_moment[loaded], -free_ref[loaded], rtol=0, atol=1e-9)
         tangential = fp.free_moment - np.outer(fp.free_moment @ normal, normal)
         assert np.nanmax(np.abs(tangential), initial=0.0) < 1e-12
         if fp.plate_type != 3:  # Kistler COP correction (FPCOPPOLY) moves the COP off the moment's line
@@ -87,14 +91,14 @@ def test_opensim_c3d_files_match_opensim_exports(shared_data, walk):
         def cols(table, letter, scale=1.0):
             return np.column_stack([table.get(f"{letter}{k}_{j}") for j in (1, 2, 3)]) * scale
 
-        # OpenSim exports the load the subject applies to the plate: the opposite of ours
-        np.testing.assert_allclose(-fp.force[rows], cols(at_origin, "f"), rtol=0, atol=1e-8)
+        # OpenSim's C3DFileAdapter exports the ground reaction on the subject, as ForcePlate holds it
+        np.testing.assert_allclose(fp.force[rows], cols(at_origin, "f"), rtol=0, atol=1e-8)
         centre = cols(at_origin, "p", 1e-3)
         np.testing.assert_allclose(centre, np.broadcast_to(fp.corners.mean(axis=0), centre.shape), atol=1e-9)
         moment_centre = fp.moment[rows] + np.cross(fp.origin - centre, fp.force[rows])
-        np.testing.assert_allclose(-moment_centre, cols(at_origin, "m", 1e-3), rtol=0, atol=1e-8)
+        np.testing.assert_allclose(moment_centre, cols(at_origin, "m", 1e-3), rtol=0, atol=1e-8)
         np.testing.assert_allclose(fp.cop[rows], cols(at_cop, "p", 1e-3), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(-fp.free_moment[rows], cols(at_cop, "m", 1e-3), rtol=0, atol=1e-8)
+        np.testing.assert_allclose(fp.free_moment[rows], cols(at_cop, "m", 1e-3), rtol=0, atol=1e-8)
 
 
 def test_markers_analogs_rates_and_units(shared_data):
@@ -206,9 +210,9 @@ def test_type1_and_type4_plates_built_from_a_type2_plate(tmp_path, shared_data):
     z = np.cross(x, fp.corners[0] - fp.corners[3])
     z /= np.linalg.norm(z)
     R = np.column_stack([x, np.cross(z, x), z])
-    f_plate = -fp.force @ R  # load on the plate, plate axes
+    f_plate = fp.force @ R  # the channels, in the plate axes of the reader
     cop_plate = (fp.cop - fp.corners.mean(axis=0)) @ R * 1e3
-    tz_plate = -(fp.free_moment @ R)[:, 2] * 1e3
+    tz_plate = (fp.free_moment @ R)[:, 2] * 1e3
     c1 = ezc3d.c3d(str(src))
     c1["data"]["analogs"][0, rows, :] = np.column_stack([f_plate, cop_plate[:, :2], tz_plate]).T
     c1["parameters"]["FORCE_PLATFORM"]["TYPE"]["value"] = np.array([1, 2])

@@ -242,8 +242,8 @@ def _read_plates(P: _Params, analogs: np.ndarray, a_units, a_time, length_unit: 
         free[small] = np.nan
         centre = corners.mean(axis=0)
         plates.append(ForcePlate(
-            name=f"FP{k + 1}", time=a_time, force=-(f @ R.T), moment=-(m_o @ R.T) * ls,
-            cop=(r @ R.T + centre) * ls, free_moment=-(free @ R.T) * ls, origin=(centre - R @ o_vec) * ls,
+            name=f"FP{k + 1}", time=a_time, force=f @ R.T, moment=(m_o @ R.T) * ls,
+            cop=(r @ R.T + centre) * ls, free_moment=(free @ R.T) * ls, origin=(centre - R @ o_vec) * ls,
             corners=corners * ls, plate_type=kind))
     if unknown_units:
         warnings.warn(f"{path}: force-plate moment channels have units {sorted(unknown_units)!r}, not N·length; "
