@@ -179,3 +179,52 @@ def test_double_support_correction_property(f, req):
     loaded = np.any(f != 0, axis=2).any(axis=0)
     np.testing.assert_allclose(total[loaded], req[loaded], atol=1e-6)
     np.testing.assert_array_equal(total[~loaded], f.sum(axis=0)[~loaded])
+
+
+def test_batched_optimal_path_equals_dense_per_frame_reference():
+    """The fast path (centroidal base rows, batched RNEA, Woodbury) = per-frame crba + rnea(fext) + dense normal
+    equations of seed 0 eq. 10, on the 57-DOF model with two plates; and the thread count does not matter."""
+    import pinocchio as pin
+
+    from biodyn.bench.id import _frames
+
+    eng, t, q, v, a = _frames(8)
+    m = eng.model
+    d = m.createData()
+    n, nv = q.shape[0], m.nv
+    rng = np.random.default_rng(7)
+    W = [Wrench(t, rng.normal([20.0, 380.0, 5.0], 30.0, (n, 3)), rng.normal(0.0, 2.0, (n, 3)),
+                rng.normal([0.1 * s, 0.0, 0.1 * s], 0.05, (n, 3)), applied_to=b)
+         for s, b in ((1.0, "hindfoot_r"), (-1.0, "forefoot_l"))]
+    cov = sum(plate_wrench_covariance(force_sigma_N=[0.29, 0.87, 0.29], moment_sigma_Nm=0.87, origin=w.point[0])
+              for w in W)
+    sig = rng.uniform(0.1, 2.0, nv)
+    out = estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig, base_covariance=cov)
+    two = estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig, base_covariance=cov, num_threads=2)
+    np.testing.assert_array_equal(two.inverse_dynamics.tau, out.inverse_dynamics.tau)
+    joints = [m.frames[m.getFrameId(b, pin.FrameType.BODY)].parentJoint for b in ("hindfoot_r", "forefoot_l")]
+    for k in range(n):
+        M = pin.crba(m, d, q[k])
+        M = np.triu(M) + np.triu(M, 1).T
+        pin.forwardKinematics(m, d, q[k])
+        fext = pin.StdVec_Force()
+        for _ in range(m.njoints):
+            fext.append(pin.Force.Zero())
+        for j, w in zip(joints, W):
+            F, Mp, p = w.force[k], w.moment[k], w.point[k]
+            fext[j] = fext[j] + d.oMi[j].actInv(pin.Force(F, Mp + np.cross(p, F)))
+        r = pin.rnea(m, d, q[k], v[k], a[k], fext)[:6]
+        B = M[:6]
+        Si = np.linalg.inv(cov)
+        a_ref = np.linalg.solve(B.T @ Si @ B + np.diag(sig**-2), B.T @ Si @ (B @ a[k] - r) + a[k] / sig**2)
+        tau_ref = pin.rnea(m, d, q[k], v[k], a_ref, fext)
+        np.testing.assert_allclose(out.residual_before[k], r, rtol=1e-10, atol=1e-10 * np.abs(r).max())
+        np.testing.assert_allclose(out.a_optimal[k], a_ref, rtol=1e-10, atol=1e-10 * np.abs(a_ref).max())
+        np.testing.assert_allclose(out.inverse_dynamics.tau[k], tau_ref, rtol=1e-10, atol=1e-10 * np.abs(tau_ref).max())
+        # seed-1 absolute torques: own joint moment in ground minus the children's
+        w = {j: d.oMi[j].rotation @ tau_ref[m.joints[j].idx_v + m.joints[j].nv - 3:m.joints[j].idx_v + m.joints[j].nv]
+             for j in range(1, m.njoints)}
+        for j in range(1, m.njoints):
+            T = w[j] - sum((w[c] for c in range(2, m.njoints) if m.parents[c] == j), np.zeros(3))
+            np.testing.assert_allclose(out.inverse_dynamics.segment_torques[m.names[j]][k], T,
+                                       atol=1e-9 * (1 + np.abs(T).max()))

@@ -4,26 +4,34 @@ What is timed (same frames, same process, best of interleaved repeats):
 
 * **biodyn** — :func:`~biodyn.estimation.optimal3d.estimate_optimal_accelerations_3d` on the 18-segment,
   57-DOF model (:func:`~biodyn.models.segments18.build_18seg`) with two plate wrenches on the feet and ISO-GUM
-  weights given: base rows of ``M`` (centroidal map), bottom-up residual, the Woodbury/6×6 solve, the final
-  bottom-up ID with the optimal accelerations, residuals, joint moments and seed-1 absolute torques — everything
-  the call returns. Also bottom-up ID alone (:func:`~biodyn.dynamics.inverse3d.compute_inverse_dynamics_3d`).
+  weights given: base rows of ``M`` (one ``computeCentroidalMap`` per frame), ``Σ Jᵢᵀ fᵢ`` in numpy, the
+  bottom-up residual (one ``pin.rneaInParallel`` over all frames), the Woodbury/6×6 solve batched over frames,
+  the final bottom-up ID with the optimal accelerations (one more ``pin.rneaInParallel``), residuals, joint
+  moments and seed-1 absolute torques — everything the call returns. With ``num_threads=1`` (the library default)
+  and ``num_threads=2``. Also bottom-up ID alone (:func:`~biodyn.dynamics.inverse3d.compute_inverse_dynamics_3d`).
 * **pin.rnea loop** — ``for k in range(N): pin.rnea(model, data, q[k], v[k], a[k])`` (no external forces, nothing
   else): ``ratio_vs_pin_rnea_loop`` = biodyn / this (floor ≤ 2).
 * **OpenSim** — ``InverseDynamicsSolver.solve`` on the same model built in OpenSim
   (:func:`biodyn.bench._opensim_baseline.time_opensim_id`): ``speedup_vs_opensim`` = OpenSim / biodyn (floor ≥ 10).
 
+Clocks: ``us_per_frame`` is process CPU time (``time.process_time``, all threads — what the work costs, robust to
+other processes on a shared machine); ``us_per_frame_wall`` is wall-clock (``time.perf_counter``), the only clock
+on which a second thread can win. The headline ratios use the single-thread CPU figures; the two-thread figures
+are reported next to them as ``*_2threads_wall``.
+
 Frames: N configurations of a smooth synthetic gait-like motion about the standing pose (random smooth joint
 excursions of ~0.3 rad, pelvis translating at 1.2 m/s), velocities and accelerations from the same path.
 
 Why the floors are hard: per frame the method needs the six base rows of ``M`` (one ``computeCentroidalMap``,
-≈ 0.75 rnea), the bottom-up residual with the measured accelerations (one rnea) and the final bottom-up ID with the
-optimal accelerations (one rnea) — about 2.7 bare-rnea costs of C++ work before any Python, so
-``ratio_vs_pin_rnea_loop`` ≤ 2 is out of reach for any implementation built on per-frame Pinocchio calls in one
-thread; and with OpenSim's solver at ~11 rnea per frame, ``speedup_vs_opensim`` ≥ 10 would need ≈ 1.1 rnea per
-frame. The figures are reported as measured.
+≈ 0.75 of an RNEA in C++, plus the world Jacobians), the bottom-up residual with the measured accelerations (one
+RNEA) and the final bottom-up ID with the optimal accelerations (one RNEA) — about 2.7 RNEA costs of C++ work,
+while the bare loop is one RNEA plus ≈ 0.5 µs of Python per frame, so ``ratio_vs_pin_rnea_loop`` ≤ 2 is out of reach
+for any exact implementation on one core; and with OpenSim's solver at ~11 RNEA per frame, ``speedup_vs_opensim``
+≥ 10 would need ≈ 1.1 RNEA per frame. The figures are reported as measured.
 """
 from __future__ import annotations
 
+import os
 import platform
 import time
 from pathlib import Path
@@ -72,14 +80,14 @@ def _frames(n: int, seed: int = 2002):
 
 
 def _best_interleaved(fns: dict, repeats: int) -> tuple[dict, dict]:
-    """Best (min over repeats) CPU time of the calling thread and wall time of each function, interleaved."""
+    """Best (min over repeats) process CPU time (all threads) and wall time of each function, interleaved."""
     cpu = {k: np.inf for k in fns}
     wall = {k: np.inf for k in fns}
     for _ in range(repeats):
         for k, fn in fns.items():
-            w0, c0 = time.perf_counter(), time.thread_time()
+            w0, c0 = time.perf_counter(), time.process_time()
             fn()
-            cpu[k] = min(cpu[k], time.thread_time() - c0)
+            cpu[k] = min(cpu[k], time.process_time() - c0)
             wall[k] = min(wall[k], time.perf_counter() - w0)
     return cpu, wall
 
@@ -107,13 +115,12 @@ def measure_id_benchmark(*, n_frames: int = 500, repeats: int = 7, opensim: bool
         for k in range(n):
             pin.rnea(m, d, q[k], v[k], a[k])
 
-    def optimal():
-        estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig_a, base_covariance=cov)
+    def optimal(threads=1):
+        return estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig_a, base_covariance=cov,
+                                                 num_threads=threads)
 
-    def bottom_up():
-        compute_inverse_dynamics_3d(eng, q, v, a, wrenches=W)
-
-    fns = {"pin_rnea_loop": bare, "optimal_plus_id": optimal, "bottom_up_id": bottom_up}
+    fns = {"pin_rnea_loop": bare, "optimal_plus_id": optimal, "optimal_plus_id_2threads": lambda: optimal(2),
+           "bottom_up_id": lambda: compute_inverse_dynamics_3d(eng, q, v, a, wrenches=W)}
     if opensim:
         from biodyn.bench._opensim_baseline import _prepare, time_opensim_id
 
@@ -126,24 +133,29 @@ def measure_id_benchmark(*, n_frames: int = 500, repeats: int = 7, opensim: bool
                 solver.solve(state, Ud)
 
         fns["opensim_id_solver"] = opensim_loop
-    optimal()
+    one, two = optimal(1), optimal(2)
     cpu, wall = _best_interleaved(fns, repeats)
     us = {k: 1e6 * x / n for k, x in cpu.items()}
+    usw = {k: 1e6 * x / n for k, x in wall.items()}
     res = {
         "n_frames": n, "repeats": repeats, "model": {"nq": int(m.nq), "nv": int(m.nv), "bodies": 18},
-        "timing": "best of interleaved repeats, CPU time of the calling thread (time.thread_time: a shared, "
-                  "loaded machine does not distort it); wall-clock bests in us_per_frame_wall",
-        "us_per_frame": us,
-        "us_per_frame_wall": {k: 1e6 * x / n for k, x in wall.items()},
+        "timing": "best of interleaved repeats; us_per_frame = process CPU time (all threads), us_per_frame_wall = "
+                  "wall clock; headline ratios from the single-thread CPU figures",
+        "us_per_frame": us, "us_per_frame_wall": usw,
         "ratio_vs_pin_rnea_loop": us["optimal_plus_id"] / us["pin_rnea_loop"],
+        "ratio_vs_pin_rnea_loop_wall": usw["optimal_plus_id"] / usw["pin_rnea_loop"],
+        "ratio_vs_pin_rnea_loop_2threads_wall": usw["optimal_plus_id_2threads"] / usw["pin_rnea_loop"],
         "bottom_up_ratio_vs_pin_rnea_loop": us["bottom_up_id"] / us["pin_rnea_loop"],
-        "floors": FLOORS, "machine": {"python": platform.python_version(), "processor": platform.machine()},
+        "threads_agree_max_abs_tau": float(np.max(np.abs(one.inverse_dynamics.tau - two.inverse_dynamics.tau))),
+        "check_residual_after_over_before": float(np.linalg.norm(one.residual_after)
+                                                  / np.linalg.norm(one.residual_before)),
+        "floors": FLOORS, "machine": {"python": platform.python_version(), "processor": platform.machine(),
+                                      "cpu_count": os.cpu_count()},
     }
-    check = estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig_a, base_covariance=cov)
-    res["check_residual_after_over_before"] = float(np.linalg.norm(check.residual_after)
-                                                    / np.linalg.norm(check.residual_before))
     if opensim:
         res["speedup_vs_opensim"] = us["opensim_id_solver"] / us["optimal_plus_id"]
+        res["speedup_vs_opensim_wall"] = usw["opensim_id_solver"] / usw["optimal_plus_id"]
+        res["speedup_vs_opensim_2threads_wall"] = usw["opensim_id_solver"] / usw["optimal_plus_id_2threads"]
         res["bottom_up_speedup_vs_opensim"] = us["opensim_id_solver"] / us["bottom_up_id"]
         res["opensim_helper_time_opensim_id_wall_us"] = 1e6 * time_opensim_id(eng.spec, q, v, a, repeats=3)
     res["pass"] = {"ratio_vs_pin_rnea_loop": bool(res["ratio_vs_pin_rnea_loop"] <= FLOORS["ratio_vs_pin_rnea_loop"])}
@@ -158,10 +170,12 @@ def run(*, json_path, quiet: bool = False) -> dict:
     Path(json_path).parent.mkdir(parents=True, exist_ok=True)
     write_json(json_path, res)
     if not quiet:
-        u = res["us_per_frame"]
-        print(f"bench id ({res['n_frames']} frames, 57 DOF): optimal+ID {u['optimal_plus_id']:.2f} µs/frame, "
-              f"bottom-up ID {u['bottom_up_id']:.2f}, bare pin.rnea loop {u['pin_rnea_loop']:.2f}, OpenSim "
-              f"{u.get('opensim_id_solver', float('nan')):.1f} -> ratio_vs_pin_rnea_loop "
-              f"{res['ratio_vs_pin_rnea_loop']:.2f} (floor ≤ 2), speedup_vs_opensim "
-              f"{res.get('speedup_vs_opensim', float('nan')):.1f} (floor ≥ 10)")
+        u, w = res["us_per_frame"], res["us_per_frame_wall"]
+        print(f"bench id ({res['n_frames']} frames, 57 DOF, µs/frame CPU): optimal+ID {u['optimal_plus_id']:.2f} "
+              f"(2 threads, wall {w['optimal_plus_id_2threads']:.2f}), bottom-up ID {u['bottom_up_id']:.2f}, bare "
+              f"pin.rnea loop {u['pin_rnea_loop']:.2f}, OpenSim {u.get('opensim_id_solver', float('nan')):.1f} -> "
+              f"ratio_vs_pin_rnea_loop {res['ratio_vs_pin_rnea_loop']:.2f} (2 threads, wall "
+              f"{res['ratio_vs_pin_rnea_loop_2threads_wall']:.2f}; floor ≤ 2), speedup_vs_opensim "
+              f"{res.get('speedup_vs_opensim', float('nan')):.1f} (2 threads, wall "
+              f"{res.get('speedup_vs_opensim_2threads_wall', float('nan')):.1f}; floor ≥ 10)")
     return res
