@@ -138,9 +138,10 @@ class PinocchioTerms:
         n = q.shape[0]
         J = np.empty((n, 6, self.nv))
         A = np.empty((n, 6, self.nv))
-        for k in range(n):
-            A[k] = pin.computeCentroidalMap(m, d, q[k])
-            J[k] = d.J
+        cmap = pin.computeCentroidalMap
+        for k, qk in enumerate(q):
+            A[k] = cmap(m, d, qk)
+            J[k] = d.J  # data.J is filled by computeCentroidalMap (a view: copied here)
         R0 = J[:, 3:, 3:6]
         S = np.matmul(A[:, :3, 3:6], R0.transpose(0, 2, 1)) * (-1.0 / self.total_mass)
         c = q[:, :3] + 0.5 * np.stack([S[:, 2, 1] - S[:, 1, 2], S[:, 0, 2] - S[:, 2, 0], S[:, 1, 0] - S[:, 0, 1]], axis=1)
