@@ -22,17 +22,21 @@ are reported next to them as ``*_2threads_wall``.
 Frames: N configurations of a smooth synthetic gait-like motion about the standing pose (random smooth joint
 excursions of ~0.3 rad, pelvis translating at 1.2 m/s), velocities and accelerations from the same path.
 
-Why the floors are hard: per frame the method needs the six base rows of ``M`` (one ``computeCentroidalMap``,
-≈ 0.75 of an RNEA in C++, plus the world Jacobians), the bottom-up residual with the measured accelerations (one
-RNEA) and the final bottom-up ID with the optimal accelerations (one RNEA) — about 2.7 RNEA costs of C++ work,
-while the bare loop is one RNEA plus ≈ 0.5 µs of Python per frame, so ``ratio_vs_pin_rnea_loop`` ≤ 2 is out of reach
-for any exact implementation on one core; and with OpenSim's solver at ~11 RNEA per frame, ``speedup_vs_opensim``
-≥ 10 would need ≈ 1.1 RNEA per frame. The figures are reported as measured.
+Why the floors are not met (measured on the 2-core development machine, µs per frame, 500 frames): the bare loop
+is one RNEA (2.35 in C++, from one ``pin.rneaInParallel`` over the frames) plus ≈ 0.5 of Python. The method needs,
+exactly, the six base rows of ``M`` (one ``computeCentroidalMap`` per frame with its Jacobians: 2.8), the base
+residual with the measured accelerations (one RNEA: 2.4) and the joint moments with the optimal accelerations
+(one RNEA, or ``M Δa`` — the same cost: 2.4), then ≈ 3 of batched numpy (``Jᵀf``, the 6×6 solves, frame changes,
+absolute torques). The Pinocchio part alone is ≈ 7.6, i.e. ``ratio_vs_pin_rnea_loop`` ≥ 2.6 on one core for an
+exact implementation built on these Pinocchio calls; and with OpenSim's solver at ≈ 32, ``speedup_vs_opensim`` ≥ 10 would need ≈ 3.2 per frame — about
+one RNEA for everything. A second thread (``num_threads=2``) only helps when a core is free. The figures are
+reported as measured.
 """
 from __future__ import annotations
 
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -93,7 +97,17 @@ def _best_interleaved(fns: dict, repeats: int) -> tuple[dict, dict]:
 
 
 def measure_id_benchmark(*, n_frames: int = 500, repeats: int = 7, opensim: bool = True) -> dict:
-    """Run the timings of the module docstring; returns the results dict (µs per frame and ratios)."""
+    """Run the timings of the module docstring; returns the results dict (µs per frame and ratios).
+
+    Pinocchio's threads are OpenMP (libgomp), which by default spin-waits; on a machine whose other core is busy
+    that makes ``num_threads=2`` several times *slower* than one thread. When Pinocchio is not loaded yet, the
+    benchmark sets ``OMP_WAIT_POLICY=PASSIVE`` (unless the user set it) before loading it, and records the policy.
+    """
+    if "pinocchio" not in sys.modules:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+        policy = os.environ["OMP_WAIT_POLICY"]
+    else:
+        policy = os.environ.get("OMP_WAIT_POLICY", "libgomp default (pinocchio was loaded before the benchmark)")
     import pinocchio as pin
 
     from biodyn.dynamics.inverse3d import compute_inverse_dynamics_3d
@@ -149,7 +163,7 @@ def measure_id_benchmark(*, n_frames: int = 500, repeats: int = 7, opensim: bool
         "threads_agree_max_abs_tau": float(np.max(np.abs(one.inverse_dynamics.tau - two.inverse_dynamics.tau))),
         "check_residual_after_over_before": float(np.linalg.norm(one.residual_after)
                                                   / np.linalg.norm(one.residual_before)),
-        "floors": FLOORS, "machine": {"python": platform.python_version(), "processor": platform.machine(),
+        "omp_wait_policy": policy, "floors": FLOORS, "machine": {"python": platform.python_version(), "processor": platform.machine(),
                                       "cpu_count": os.cpu_count()},
     }
     if opensim:

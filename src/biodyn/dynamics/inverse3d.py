@@ -205,7 +205,8 @@ def compute_inverse_dynamics_3d(engine, q, v, a, /, *, wrenches: Sequence[Wrench
         (the order of Pinocchio's free-flyer), e.g. ``pelvis_tx, _ty, _tz, _tilt, _list, _rotation``.
     num_threads : int, keyword-only
         Threads of the batched RNEA pass (Pinocchio back end: one ``pin.rneaInParallel`` over all frames); the
-        results do not depend on it.
+        results do not depend on it. (Pinocchio's threads are OpenMP: on a machine with busy cores set
+        ``OMP_WAIT_POLICY=PASSIVE`` before Python starts, or a spin-waiting thread makes two threads slower than one.)
     terms : internal, keyword-only
         A prebuilt back end (reuse across calls).
 

@@ -302,7 +302,8 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
         Base velocity indices for non-Pinocchio engines.
     num_threads : int, keyword-only
         Threads of the two batched RNEA passes (Pinocchio back end: ``pin.rneaInParallel``); the results do not
-        depend on it.
+        depend on it. (Pinocchio's threads are OpenMP: on a machine with busy cores set ``OMP_WAIT_POLICY=PASSIVE``
+        before Python starts, or a spin-waiting thread makes two threads slower than one.)
 
     Returns
     -------
