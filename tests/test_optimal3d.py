@@ -202,6 +202,8 @@ def test_batched_optimal_path_equals_dense_per_frame_reference():
     out = estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig, base_covariance=cov)
     two = estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig, base_covariance=cov, num_threads=2)
     np.testing.assert_array_equal(two.inverse_dynamics.tau, out.inverse_dynamics.tau)
+    with pytest.raises(ConfigError, match="num_threads must be >= 1, found 0"):
+        estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig, base_covariance=cov, num_threads=0)
     joints = [m.frames[m.getFrameId(b, pin.FrameType.BODY)].parentJoint for b in ("hindfoot_r", "forefoot_l")]
     for k in range(n):
         M = pin.crba(m, d, q[k])
