@@ -48,3 +48,36 @@ def test_centred_differences_exact_on_quadratics():
     np.testing.assert_allclose(differentiate_centred(x, fs_hz=fs), 6 * t - 2, atol=1e-10)
     np.testing.assert_allclose(differentiate_centred_second(x, fs_hz=fs), 6.0, atol=1e-7)
     np.testing.assert_allclose(differentiate_centred_second(x, fs_hz=fs, step=1), 6.0, atol=1e-7)
+
+
+def test_regularize_time_recovers_the_grid_behind_rounded_stamps_and_keeps_real_irregularity():
+    from biodyn.timeseries import regularize_time
+
+    t = 0.2 + np.arange(73) / 60.0
+    rounded = np.round(t, 3)  # what TRC files print: steps of 16 and 17 ms
+    assert set(np.round(np.diff(rounded), 3)) == {0.016, 0.017}
+    np.testing.assert_allclose(regularize_time(rounded), np.linspace(rounded[0], rounded[-1], 73), atol=1e-15)
+    assert np.max(np.abs(regularize_time(rounded) - t)) < 1e-3
+    gappy = np.concatenate([t[:30], t[40:]])  # a real gap: left alone
+    np.testing.assert_array_equal(regularize_time(gappy), gappy)
+
+
+def test_smoothed_accelerations_do_not_feel_rounded_time_stamps():
+    """Metamorphic: printing the times with 3 decimals must not change the spline accelerations (it did: ±50 %)."""
+    import pinocchio as pin
+
+    from biodyn.kinematics.ik import smooth_coordinates
+
+    model = pin.Model()
+    jid = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "hinge")
+    model.appendBodyToJoint(jid, pin.Inertia.FromCylinder(1.0, 0.05, 0.4), pin.SE3.Identity())
+    t = 0.2 + np.arange(120) / 60.0
+    q = (0.4 * np.sin(2 * np.pi * 1.1 * t) + 0.1 * np.cos(2 * np.pi * 2.3 * t))[:, None]
+    exact = smooth_coordinates(model, TimeSeries(t, q), method="butterworth", cutoff_hz=6.0)
+    rounded = smooth_coordinates(model, TimeSeries(np.round(t, 3), q), method="butterworth", cutoff_hz=6.0)
+    inner = slice(10, -10)
+    a_true = -(0.4 * (2 * np.pi * 1.1) ** 2 * np.sin(2 * np.pi * 1.1 * exact.time)
+               + 0.1 * (2 * np.pi * 2.3) ** 2 * np.cos(2 * np.pi * 2.3 * exact.time))
+    scale = np.max(np.abs(a_true))
+    assert np.max(np.abs(rounded.a[inner, 0] - exact.a[inner, 0])) < 0.02 * scale
+    assert np.max(np.abs(exact.a[inner, 0] - a_true[inner])) < 0.05 * scale

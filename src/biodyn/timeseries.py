@@ -8,7 +8,7 @@ import numpy as np
 
 from biodyn.errors import MissingChannelError, ShapeError, TimeAxisError
 
-__all__ = ["TimeSeries", "check_time"]
+__all__ = ["TimeSeries", "check_time", "regularize_time"]
 
 
 def check_time(time, /, *, name: str = "time", source: str = "") -> np.ndarray:
@@ -52,6 +52,34 @@ def check_time(time, /, *, name: str = "time", source: str = "") -> np.ndarray:
                 f"with value {float(t[i - 1])!r}; time must be strictly increasing (sort the rows or drop duplicates)"
             )
     return t
+
+
+def regularize_time(time, /, *, max_jitter: float = 0.25) -> np.ndarray:
+    """The exact uniform grid behind nominally uniform time stamps (e.g. printed with 3 decimals).
+
+    Files often store the times of a 60 Hz capture rounded (0.183, 0.200, 0.217 ...): steps of 16 and 17 ms.
+    Interpolating splines through such stamps put a ±0.6 ms timing jitter into the derivatives (the second
+    derivative zig-zags frame to frame). When every stamp lies within ``max_jitter`` sampling intervals of the grid
+    ``t0 + k (t_end - t0)/(N - 1)``, that grid is returned; otherwise (gaps, real irregular sampling) the stamps
+    are returned unchanged.
+
+    Parameters
+    ----------
+    time : (N,) array_like
+        Time stamps [s], strictly increasing.
+    max_jitter : float, keyword-only
+        Largest deviation from the grid, as a fraction of the sampling interval, still read as rounding.
+
+    Returns
+    -------
+    (N,) ndarray
+    """
+    t = check_time(time)
+    if t.size < 3:
+        return t
+    grid = np.linspace(t[0], t[-1], t.size)
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    return grid if np.max(np.abs(t - grid)) <= max_jitter * dt else t
 
 
 @dataclass(frozen=True)

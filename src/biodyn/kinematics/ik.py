@@ -454,9 +454,13 @@ def smooth_coordinates(engine, coordinates: TimeSeries, /, *, method: str = "bsp
 def _fit_chart(D, t, *, method, smoothing, cutoff_hz, ssa_window, ssa_components, ssa_variance, degree):
     """The smoothing chain on chart coordinates ``D`` (N, C): filter, then a B-spline for the derivatives."""
     from biodyn.signal import filter_butterworth, filter_ssa, fit_bspline
+    from biodyn.timeseries import regularize_time
 
     fs = float((t.size - 1) / (t[-1] - t[0]))
-    settings: dict = {"method": method, "degree": degree}
+    t_rounded = np.asarray(t, float)
+    t = regularize_time(t_rounded)  # rounded stamps (TRC files): fit on the exact grid, not on the jitter
+    settings: dict = {"method": method, "degree": degree,
+                      "time_regularized_max_s": float(np.max(np.abs(t - t_rounded)))}
     if method == "butterworth":
         D = filter_butterworth(D, cutoff_hz=cutoff_hz, fs_hz=fs)
         settings["cutoff_hz"] = cutoff_hz
