@@ -158,6 +158,9 @@ def fit_tracking_reference(engine, time, q, /, *, knot_spacing_s: float | None =
     if not np.all(np.isfinite(q)):
         bad = int(np.argwhere(~np.isfinite(q))[0, 0])
         raise ShapeError(f"q contains NaN/Inf at row {bad} (t = {t[bad]:.4f} s); fill gaps before tracking")
+    from biodyn.timeseries import regularize_time
+
+    t = regularize_time(t)  # rounded file time stamps (16/17 ms steps at 60 Hz) are timing noise, not data
     ops = DynamicsOps(engine)
     base = q[t.size // 2] if q_base is None else np.asarray(q_base, dtype=float)
     delta = np.array([ops.difference(base, qk) for qk in q])
