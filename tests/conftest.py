@@ -21,6 +21,19 @@ def shared_data():
         pytest.skip(f"shared data not available (set BIODYN_DATA): {exc}")
 
 
+@pytest.fixture(scope="session")
+def native_kernel():
+    """The native kernel is built (``python -m biodyn._native.build``); FAILS under CI=true when it is not."""
+    from biodyn._native import kernel_status
+
+    ok, why = kernel_status()
+    if not ok:
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(f"CI=true and the native kernel is not usable: {why}")
+        pytest.skip(f"native kernel not usable: {why}")
+    return why
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(20021)

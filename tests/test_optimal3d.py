@@ -181,10 +181,15 @@ def test_double_support_correction_property(f, req):
     np.testing.assert_array_equal(total[~loaded], f.sum(axis=0)[~loaded])
 
 
-def test_batched_optimal_path_equals_dense_per_frame_reference():
-    """The fast path (centroidal base rows, batched RNEA, Woodbury) = per-frame crba + rnea(fext) + dense normal
-    equations of seed 0 eq. 10, on the 57-DOF model with two plates; and the thread count does not matter."""
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_batched_optimal_path_equals_dense_per_frame_reference(backend, request):
+    """Both fast paths (Python: centroidal base rows, batched RNEA, Woodbury; native kernel: one C++ call) =
+    per-frame crba + rnea(fext) + dense normal equations of seed 0 eq. 10, on the 57-DOF model with two plates;
+    and the thread count does not matter."""
     import pinocchio as pin
+
+    if backend == "native":
+        request.getfixturevalue("native_kernel")
 
     from biodyn.bench.id import _frames
 
@@ -199,11 +204,15 @@ def test_batched_optimal_path_equals_dense_per_frame_reference():
     cov = sum(plate_wrench_covariance(force_sigma_N=[0.29, 0.87, 0.29], moment_sigma_Nm=0.87, origin=w.point[0])
               for w in W)
     sig = rng.uniform(0.1, 2.0, nv)
-    out = estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig, base_covariance=cov)
-    two = estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig, base_covariance=cov, num_threads=2)
+    out = estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig, base_covariance=cov,
+                                            backend=backend)
+    assert out.diagnostics["kernel"].startswith(backend)
+    two = estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig, base_covariance=cov, num_threads=2,
+                                            backend=backend)
     np.testing.assert_array_equal(two.inverse_dynamics.tau, out.inverse_dynamics.tau)
     with pytest.raises(ConfigError, match="num_threads must be >= 1, found 0"):
-        estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig, base_covariance=cov, num_threads=0)
+        estimate_optimal_accelerations_3d(eng, q, v, a, wrenches=W, sigma_a=sig, base_covariance=cov, num_threads=0,
+                                          backend=backend)
     joints = [m.frames[m.getFrameId(b, pin.FrameType.BODY)].parentJoint for b in ("hindfoot_r", "forefoot_l")]
     for k in range(n):
         M = pin.crba(m, d, q[k])

@@ -163,6 +163,7 @@ def measure_id_benchmark(*, n_frames: int = 500, repeats: int = 7, opensim: bool
         "threads_agree_max_abs_tau": float(np.max(np.abs(one.inverse_dynamics.tau - two.inverse_dynamics.tau))),
         "check_residual_after_over_before": float(np.linalg.norm(one.residual_after)
                                                   / np.linalg.norm(one.residual_before)),
+        "kernel": one.diagnostics["kernel"], "kernel_2threads": two.diagnostics["kernel"],
         "omp_wait_policy": policy, "floors": FLOORS, "machine": {"python": platform.python_version(), "processor": platform.machine(),
                                       "cpu_count": os.cpu_count()},
     }

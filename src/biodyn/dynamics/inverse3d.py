@@ -243,15 +243,19 @@ def _wrench_from_origin(w: Wrench, fO, /) -> Wrench:
                    point_expressed_in="ground", name=(w.name or w.applied_to) + "(corrected)")
 
 
-def _package(terms, q, J, tau, *, time, method, wrenches, diagnostics=None) -> InverseDynamics3DResult:
+def _package(terms, q, J, tau, *, time, method, wrenches, diagnostics=None, base_rotation=None,
+             world_moments=None) -> InverseDynamics3DResult:
+    """The result from ``tau``; ``base_rotation`` (N, 3, 3) and ``world_moments`` (N, njoints-1, 3) replace what
+    would otherwise be read off the world Jacobians ``J`` (the native kernel returns them; ``J`` may then be None)."""
     base = terms.base
     res = tau[:, base]
     if isinstance(terms, PinocchioTerms):
-        R = terms.base_rotation(J)
+        R = terms.base_rotation(J) if base_rotation is None else base_rotation
         fg = np.matmul(R, res[:, :3, None])[..., 0]
         mg = np.matmul(R, res[:, 3:, None])[..., 0]
         jm = {terms.joint_names[j - 1]: tau[:, sl] for j, sl in terms.joint_slices.items()}
-        abs_t = terms.absolute_torques(J, tau)
+        abs_t = (terms.absolute_torques(J, tau) if world_moments is None
+                 else terms.absolute_torques_from_moments(world_moments))
         seg = {nm: abs_t[:, i] for i, nm in enumerate(terms.joint_names)}
     else:
         fg = mg = None

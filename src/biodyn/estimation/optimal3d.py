@@ -235,11 +235,7 @@ def solve_optimal_accelerations(B, r, a_measured, sigma_a, base_covariance, /):
             np.linalg.cholesky(S)  # S is symmetric positive semi-definite; definite <=> solvable
             mu = np.linalg.solve(S, r[..., None])
         except np.linalg.LinAlgError:
-            bad = _first_bad_frame(S)
-            raise RankDeficientError(
-                f"the 6×6 system Σ_b + B D Bᵀ is singular at frame {bad}: the base equations cannot be weighed "
-                "(zero plate/kinematic covariance and fewer than 6 independent uncertain accelerations); give "
-                "non-zero sigma_a or a positive base covariance") from None
+            raise _singular_6x6(_first_bad_frame(S)) from None
         a_opt = a_measured - np.matmul(mu.transpose(0, 2, 1), BD)[:, 0]
         return a_opt, np.matmul(base_covariance, mu)[..., 0]
     # dense path: some accelerations unweighted
@@ -266,6 +262,47 @@ def solve_optimal_accelerations(B, r, a_measured, sigma_a, base_covariance, /):
     return a_opt, res
 
 
+def _singular_6x6(frame: int) -> RankDeficientError:
+    return RankDeficientError(
+        f"the 6×6 system Σ_b + B D Bᵀ is singular at frame {frame}: the base equations cannot be weighed "
+        "(zero plate/kinematic covariance and fewer than 6 independent uncertain accelerations); give "
+        "non-zero sigma_a or a positive base covariance")
+
+
+def _base_jacobian(q, /) -> np.ndarray:
+    """World Jacobian of a free-flyer base (N, 6, 6) = its action matrix ``[[R, [p]× R], [0, R]]`` from ``q``."""
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_quat(q[:, 3:7]).as_matrix()  # Pinocchio's (x, y, z, w) order
+    p = q[:, :3]
+    z = np.zeros(q.shape[0])
+    px = np.stack([np.stack([z, -p[:, 2], p[:, 1]], -1), np.stack([p[:, 2], z, -p[:, 0]], -1),
+                   np.stack([-p[:, 1], p[:, 0], z], -1)], 1)
+    X = np.zeros((q.shape[0], 6, 6))
+    X[:, :3, :3] = X[:, 3:, 3:] = R
+    X[:, :3, 3:] = np.matmul(px, R)
+    return X
+
+
+def _native_model(terms, sig, backend: str):
+    """The kernel's model when the native path applies (else None) and why not."""
+    if backend == "python":
+        return None, "backend='python'"
+    if not isinstance(terms, PinocchioTerms):
+        why = "not a Pinocchio model"
+    elif not np.all(np.isfinite(sig)):
+        why = "some sigma_a are infinite (dense normal equations)"
+    else:
+        from biodyn._native import native_model_of
+
+        nm, why = native_model_of(terms.model)
+        if nm is not None:
+            return nm, ""
+    if backend == "native":
+        raise ConfigError(f"backend='native' is not available here: {why}; use backend='auto' or 'python'")
+    return None, why
+
+
 def _first_bad_frame(S):
     for k in range(S.shape[0]):
         try:
@@ -278,7 +315,7 @@ def _first_bad_frame(S):
 def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[Wrench] = (), sigma_a,
                                       base_covariance=None, plate_covariances=(), plate_loaded=None,
                                       sigma_q=None, sigma_v=None, time=None, base=None, num_threads: int = 1,
-                                      terms=None) -> OptimalAccelerations3DResult:
+                                      backend: str = "auto", terms=None) -> OptimalAccelerations3DResult:
     """Optimal accelerations and the joint moments they give (bottom-up ID), over a trial.
 
     Parameters
@@ -303,7 +340,13 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
     num_threads : int, keyword-only
         Threads of the two batched RNEA passes (Pinocchio back end: ``pin.rneaInParallel``); the results do not
         depend on it. (Pinocchio's threads are OpenMP: on a machine with busy cores set ``OMP_WAIT_POLICY=PASSIVE``
-        before Python starts, or a spin-waiting thread makes two threads slower than one.)
+        before Python starts, or a spin-waiting thread makes two threads slower than one.) With the native kernel,
+        its OpenMP threads over the frames.
+    backend : {"auto", "native", "python"}, keyword-only
+        ``auto`` uses the native kernel (:mod:`biodyn._native`) when it is built and applies (Pinocchio model, free-
+        flyer root and spherical joints, all ``sigma_a`` finite), else the Python path; ``native`` requires it.
+        ``diagnostics["kernel"]`` says which ran (and why not native). Both compute the same quantities (equal to
+        rounding).
 
     Returns
     -------
@@ -315,13 +358,26 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
     ``B``), the external generalized forces ``Σ Jᵢᵀ fᵢ`` in numpy, one ``pin.rneaInParallel`` over all frames with
     ``ã`` (its base rows give ``r``), the Woodbury solve batched over frames (6×6 systems), and one more
     ``pin.rneaInParallel`` with ``â`` for the joint moments and the residual after.
+
+    Native kernel, per frame in C++ (one call for all frames): Pinocchio's ``rnea`` with ``ã`` minus ``Σ Jᵢᵀ fᵢ``
+    (→ ``r``), ``B`` from the composite inertias in the world frame, the 6×6 Cholesky solve, and
+    ``τ = τ(ã) + M Δa`` (``τ`` is affine in ``a``) by one zero-velocity pass over the tree.
     """
+    if num_threads < 1:
+        raise ConfigError(f"num_threads must be >= 1, found {num_threads!r}")
+    if backend not in ("auto", "native", "python"):
+        raise ConfigError(f"backend must be 'auto', 'native' or 'python', found {backend!r}")
     terms = terms or make_terms(engine, base=base)
     q, v, a = _check_kin(terms, q, v, a)
     n = q.shape[0]
     time = np.arange(n, dtype=float) if time is None else np.asarray(time, float)
     sig = np.broadcast_to(np.asarray(sigma_a, float), (n, terms.nv)).copy()
     loads = wrenches_at_origin(terms, q, wrenches)
+    native, why = _native_model(terms, sig, backend)
+    if native is not None:
+        return _estimate_native(native, terms, q, v, a, loads, sig, time=time, wrenches=tuple(wrenches),
+                                base_covariance=base_covariance, plate_covariances=plate_covariances,
+                                plate_loaded=plate_loaded, sigma_q=sigma_q, sigma_v=sigma_v, num_threads=num_threads)
     pin_path = isinstance(terms, PinocchioTerms)
     if pin_path:
         J, B = terms.base_rows(q)
@@ -331,21 +387,47 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
     F = _external(terms, q, J, loads) if loads else np.zeros((n, terms.nv))
     tau_m = terms.rnea(q, v, a, num_threads=num_threads) - F
     r = tau_m[:, terms.base]
-    if base_covariance is None:
-        if not plate_covariances and sigma_q is None and sigma_v is None:
-            raise ConfigError("give base_covariance=, or plate_covariances= / sigma_q= to build it (ISO-GUM)")
-        cov = compute_base_covariance(terms, q, v, a, J=J, plate_covariances=plate_covariances, sigma_q=sigma_q,
-                                      sigma_v=sigma_v, loaded=plate_loaded)
-    else:
-        cov = np.broadcast_to(np.asarray(base_covariance, float), (n, 6, 6)).copy()
+    cov = _covariance(terms, q, v, a, J, base_covariance, plate_covariances, plate_loaded, sigma_q, sigma_v)
     if B.shape[1] != 6:
         raise ShapeError(f"base rows must be 6, found {B.shape[1]}")
     a_opt, r_after = solve_optimal_accelerations(B, r, a, sig, cov)
     tau = terms.rnea(q, v, a_opt, num_threads=num_threads) - F
-    diag = {"residual_before_force_rms": float(np.sqrt(np.mean(np.sum(r[:, :3] ** 2, axis=1)))),
-            "residual_before_moment_rms": float(np.sqrt(np.mean(np.sum(r[:, 3:] ** 2, axis=1))))}
-    idr = _package(terms, q, J, tau, time=time, method="optimal", wrenches=tuple(wrenches), diagnostics=diag)
+    idr = _package(terms, q, J, tau, time=time, method="optimal", wrenches=tuple(wrenches),
+                   diagnostics=_diagnostics(r, f"python ({why})"))
+    return _result(idr, a, a_opt, r, tau[:, terms.base], cov, sig)
+
+
+def _covariance(terms, q, v, a, J, base_covariance, plate_covariances, plate_loaded, sigma_q, sigma_v):
+    if base_covariance is None:
+        if not plate_covariances and sigma_q is None and sigma_v is None:
+            raise ConfigError("give base_covariance=, or plate_covariances= / sigma_q= to build it (ISO-GUM)")
+        return compute_base_covariance(terms, q, v, a, J=J, plate_covariances=plate_covariances, sigma_q=sigma_q,
+                                       sigma_v=sigma_v, loaded=plate_loaded)
+    return np.broadcast_to(np.asarray(base_covariance, float), (q.shape[0], 6, 6)).copy()
+
+
+def _diagnostics(r, kernel: str) -> dict:
+    return {"residual_before_force_rms": float(np.sqrt(np.mean(np.sum(r[:, :3] ** 2, axis=1)))),
+            "residual_before_moment_rms": float(np.sqrt(np.mean(np.sum(r[:, 3:] ** 2, axis=1)))), "kernel": kernel}
+
+
+def _result(idr, a, a_opt, r, r_after, cov, sig) -> OptimalAccelerations3DResult:
     return OptimalAccelerations3DResult(
-        success=True, message=f"optimal accelerations over {n} frames", diagnostics=idr.diagnostics,
-        a_measured=a, a_optimal=a_opt, residual_before=r, residual_after=tau[:, terms.base], base_covariance=cov,
+        success=True, message=f"optimal accelerations over {a.shape[0]} frames", diagnostics=idr.diagnostics,
+        a_measured=a, a_optimal=a_opt, residual_before=r, residual_after=r_after, base_covariance=cov,
         sigma_a=sig, inverse_dynamics=idr)
+
+
+def _estimate_native(native, terms, q, v, a, loads, sig, /, *, time, wrenches, base_covariance, plate_covariances,
+                     plate_loaded, sigma_q, sigma_v, num_threads) -> OptimalAccelerations3DResult:
+    """:func:`estimate_optimal_accelerations_3d` through the native kernel (one C++ call over all frames)."""
+    from biodyn._native import run_optimal_id
+
+    J0 = _base_jacobian(q) if base_covariance is None and plate_covariances else None
+    cov = _covariance(terms, q, v, a, J0, base_covariance, plate_covariances, plate_loaded, sigma_q, sigma_v)
+    a_opt, tau, r, R0, moments, bad = run_optimal_id(native, q, v, a, loads, sig**2, cov, num_threads=num_threads)
+    if bad >= 0:
+        raise _singular_6x6(bad)
+    idr = _package(terms, q, None, tau, time=time, method="optimal", wrenches=wrenches,
+                   diagnostics=_diagnostics(r, "native"), base_rotation=R0, world_moments=moments)
+    return _result(idr, a, a_opt, r, tau[:, terms.base], cov, sig)

@@ -1,0 +1,179 @@
+"""Native (C++) kernel for the optimal-accelerations + inverse-dynamics pass, loaded with :mod:`ctypes`.
+
+The kernel (``kernel.cpp``, compiled by ``python -m biodyn._native.build`` — ``make`` does it after installing)
+runs, for all frames in one call, Pinocchio's C++ ``rnea`` with the measured accelerations, the external loads
+``Σ Jᵢᵀ fᵢ``, the base rows of ``M`` from world-frame composite inertias, the 6×6 Woodbury solve, and ``M Δa``
+for the joint moments with the optimal accelerations (see
+:func:`biodyn.estimation.optimal3d.estimate_optimal_accelerations_3d`). It applies to Pinocchio models whose first
+joint is a free-flyer and all others spherical (the 18-segment model); anything else uses the Python path.
+
+Nothing is loaded at import time; :func:`kernel_status` says whether the library is usable and why not.
+"""
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["kernel_status", "native_model_of", "NativeModel", "run_optimal_id", "run_rnea"]
+
+_HERE = Path(__file__).resolve().parent
+_LIB: dict = {}
+_TYPES = {"JointModelFreeFlyer": 0, "JointModelSpherical": 1}
+
+
+def _load():
+    """The loaded library, or ``None`` and the reason (cached)."""
+    if "lib" in _LIB:
+        return _LIB["lib"], _LIB["why"]
+    from biodyn._native.build import KERNEL_LIBRARY, source_hash
+
+    lib, why = None, ""
+    if not KERNEL_LIBRARY.is_file():
+        why = f"{KERNEL_LIBRARY.name} not built (run `python -m biodyn._native.build`)"
+    else:
+        try:
+            cand = ctypes.CDLL(str(KERNEL_LIBRARY))
+        except OSError as exc:
+            why = f"{KERNEL_LIBRARY.name} cannot be loaded: {exc}"
+        else:
+            cand.biodyn_kernel_hash.restype = ctypes.c_char_p
+            built = cand.biodyn_kernel_hash().decode()
+            if built != source_hash():
+                why = f"{KERNEL_LIBRARY.name} was built from another kernel.cpp (rebuild: python -m biodyn._native.build)"
+            else:
+                lib = cand
+                _declare(lib)
+    _LIB["lib"], _LIB["why"] = lib, why
+    return lib, why
+
+
+def _declare(lib):
+    P = ctypes.c_void_p
+    i = ctypes.c_int
+    lib.biodyn_model_new.restype = P
+    lib.biodyn_model_new.argtypes = [i, P, P, P, P, P, P]
+    lib.biodyn_model_free.argtypes = [P]
+    lib.biodyn_model_nq.argtypes = lib.biodyn_model_nv.argtypes = [P]
+    lib.biodyn_rnea.argtypes = [P, i, P, P, P, P]
+    lib.biodyn_optimal_id.restype = i
+    lib.biodyn_optimal_id.argtypes = [P, i, P, P, P, i, P, P, P, P, P, P, P, P, P, i]
+
+
+def kernel_status() -> tuple[bool, str]:
+    """``(True, path)`` when the native kernel is built and loadable, else ``(False, reason)``."""
+    lib, why = _load()
+    return (True, str(_HERE / "_kernel.so")) if lib is not None else (False, why)
+
+
+def _ptr(x: np.ndarray):
+    return x.ctypes.data_as(ctypes.c_void_p)
+
+
+def _c(x, dtype=float) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=dtype)
+
+
+@dataclass(eq=False)
+class NativeModel:
+    """A copy of a Pinocchio model inside the kernel (free-flyer root + spherical joints); freed with the object."""
+
+    handle: int
+    nq: int
+    nv: int
+    njoints: int
+    _lib: object
+
+    def __del__(self):
+        if self.handle and self._lib is not None:
+            self._lib.biodyn_model_free(ctypes.c_void_p(self.handle))
+            self.handle = 0
+
+
+_MODELS: dict = {}
+
+
+def native_model_of(model, /) -> tuple[NativeModel | None, str]:
+    """The kernel's copy of ``model`` (cached per model object), or ``None`` and why the kernel does not apply."""
+    lib, why = _load()
+    if lib is None:
+        return None, why
+    hit = _MODELS.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1], ""
+    kinds = [model.joints[j].shortname() for j in range(1, model.njoints)]
+    if not kinds or kinds[0] != "JointModelFreeFlyer" or any(k not in _TYPES for k in kinds) \
+            or any(k == "JointModelFreeFlyer" for k in kinds[1:]):
+        return None, "the kernel handles a free-flyer root with spherical joints only; found " + \
+            ", ".join(sorted(set(kinds)))
+    nj = model.njoints - 1
+    # joints must be numbered as the kernel will add them (idx_v in depth-first order)
+    parents = _c([model.parents[j] for j in range(1, model.njoints)], np.int32)
+    types = _c([_TYPES[k] for k in kinds], np.int32)
+    placements = _c([np.concatenate([np.asarray(model.jointPlacements[j].rotation).ravel(),
+                                     model.jointPlacements[j].translation]) for j in range(1, model.njoints)])
+    inertias = _c([np.concatenate([[model.inertias[j].mass], model.inertias[j].lever,
+                                   np.asarray(model.inertias[j].inertia).ravel()]) for j in range(1, model.njoints)])
+    gravity = _c(model.gravity.linear)
+    armature = _c(model.armature)
+    h = lib.biodyn_model_new(nj, _ptr(parents), _ptr(types), _ptr(placements), _ptr(inertias), _ptr(gravity),
+                             _ptr(armature))
+    if not h:
+        return None, "the kernel refused the model"
+    nm = NativeModel(int(h), int(lib.biodyn_model_nq(h)), int(lib.biodyn_model_nv(h)), model.njoints, lib)
+    idx = [(model.joints[j].idx_q, model.joints[j].idx_v) for j in range(1, model.njoints)]
+    if (nm.nq, nm.nv) != (model.nq, model.nv) or idx != sorted(idx):
+        return None, "joint numbering differs from the kernel's depth-first numbering"
+    if len(_MODELS) > 16:
+        _MODELS.clear()
+    _MODELS[id(model)] = (model, nm)
+    return nm, ""
+
+
+def run_rnea(nm: NativeModel, q, v, a, /) -> np.ndarray:
+    """``M a + h`` (N, nv) with the kernel's model (no external forces), to check the model transfer."""
+    q, v, a = _c(q), _c(v), _c(a)
+    out = np.empty((q.shape[0], nm.nv))
+    nm._lib.biodyn_rnea(ctypes.c_void_p(nm.handle), q.shape[0], _ptr(q), _ptr(v), _ptr(a), _ptr(out))
+    return out
+
+
+def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threads: int = 1):
+    """One kernel call over all frames.
+
+    Parameters
+    ----------
+    nm : NativeModel
+    q : (N, nq) ndarray
+    v, a : (N, nv) ndarray
+    loads : list of (joint id, (N, 6) ndarray)
+        World spatial forces at the world origin ``[F; M_O]`` on the joints' bodies.
+    sigma2 : (N, nv) ndarray
+        Variances of the measured accelerations (finite).
+    cov : (N, 6, 6) ndarray
+        Base covariance :math:`\\Sigma_b`.
+    num_threads : int, keyword-only
+
+    Returns
+    -------
+    a_opt, tau : (N, nv) ndarray
+    r_before : (N, 6) ndarray
+    R0 : (N, 3, 3) ndarray
+        Base rotation base → ground.
+    moments : (N, njoints-1, 3) ndarray
+        Each joint's moment in ground (angular world Jacobian columns times its generalized forces).
+    bad : int
+        -1, or the first frame whose 6×6 system is not positive definite.
+    """
+    q, v, a, sigma2, cov = _c(q), _c(v), _c(a), _c(sigma2), _c(cov)
+    n = q.shape[0]
+    joints = _c([j for j, _ in loads], np.int32)
+    fO = _c(np.stack([f for _, f in loads]) if loads else np.zeros((0, n, 6)))
+    a_opt, tau = np.empty((n, nm.nv)), np.empty((n, nm.nv))
+    r0, R0, mom = np.empty((n, 6)), np.empty((n, 3, 3)), np.empty((n, nm.njoints - 1, 3))
+    st = nm._lib.biodyn_optimal_id(ctypes.c_void_p(nm.handle), n, _ptr(q), _ptr(v), _ptr(a), len(loads),
+                                   _ptr(joints), _ptr(fO), _ptr(sigma2), _ptr(cov), _ptr(a_opt), _ptr(tau),
+                                   _ptr(r0), _ptr(R0), _ptr(mom), int(num_threads))
+    return a_opt, tau, r0, R0, mom, st - 1
