@@ -1,11 +1,13 @@
 """Native (C++) kernel for the optimal-accelerations + inverse-dynamics pass, loaded with :mod:`ctypes`.
 
-The kernel (``kernel.cpp``, compiled by ``python -m biodyn._native.build`` — ``make`` does it after installing)
-runs, for all frames in one call, Pinocchio's C++ ``rnea`` with the measured accelerations, the external loads
-``Σ Jᵢᵀ fᵢ``, the base rows of ``M`` from world-frame composite inertias, the 6×6 Woodbury solve, and ``M Δa``
-for the joint moments with the optimal accelerations (see
+The kernel (``kernel.cpp``, C++ on Eigen, compiled by ``python -m biodyn._native.build`` — ``make`` does it after
+installing) runs, for all frames in one call: a Newton–Euler pass with the measured accelerations (Pinocchio's
+conventions, in the base frame), the external loads ``Σ Jᵢᵀ fᵢ``, the base rows of ``M`` from composite inertias,
+the 6×6 Woodbury solve, and ``M Δa`` for the joint moments with the optimal accelerations (see
 :func:`biodyn.estimation.optimal3d.estimate_optimal_accelerations_3d`). It applies to Pinocchio models whose first
-joint is a free-flyer and all others spherical (the 18-segment model); anything else uses the Python path.
+joint is a free-flyer and all others spherical (the 18-segment model), copied from the ``pinocchio.Model``
+(parents, joint placements, inertias, gravity, armature; ``tests/test_native_kernel.py`` checks its RNEA against
+``pin.rnea``); anything else uses the Python path.
 
 Nothing is loaded at import time; :func:`kernel_status` says whether the library is usable and why not.
 """
@@ -108,6 +110,8 @@ def native_model_of(model, /) -> tuple[NativeModel | None, str]:
             or any(k == "JointModelFreeFlyer" for k in kinds[1:]):
         return None, "the kernel handles a free-flyer root with spherical joints only; found " + \
             ", ".join(sorted(set(kinds)))
+    if any(model.parents[j] < 1 for j in range(2, model.njoints)):
+        return None, "the kernel needs one tree rooted at the free-flyer (another joint hangs from the universe)"
     nj = model.njoints - 1
     # joints must be numbered as the kernel will add them (idx_v in depth-first order)
     parents = _c([model.parents[j] for j in range(1, model.njoints)], np.int32)
@@ -160,10 +164,12 @@ def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threa
     -------
     a_opt, tau : (N, nv) ndarray
     r_before : (N, 6) ndarray
-    R0 : (N, 3, 3) ndarray
-        Base rotation base → ground.
-    moments : (N, njoints-1, 3) ndarray
-        Each joint's moment in ground (angular world Jacobian columns times its generalized forces).
+        Base residual with the measured accelerations (generalized base forces).
+    ground : (N, 6) ndarray
+        Base residual after as a wrench in ground: ``[R₀ τ_b,lin; R₀ τ_b,ang]`` (moment about the base origin).
+    torques : (N, njoints-1, 3) ndarray
+        Seed-1 absolute segment torques in ground: each joint's moment in ground (angular world Jacobian columns
+        times its generalized forces) minus its children's.
     bad : int
         -1, or the first frame whose 6×6 system is not positive definite.
     """
@@ -172,8 +178,8 @@ def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threa
     joints = _c([j for j, _ in loads], np.int32)
     fO = _c(np.stack([f for _, f in loads]) if loads else np.zeros((0, n, 6)))
     a_opt, tau = np.empty((n, nm.nv)), np.empty((n, nm.nv))
-    r0, R0, mom = np.empty((n, 6)), np.empty((n, 3, 3)), np.empty((n, nm.njoints - 1, 3))
+    r0, ground, torques = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, nm.njoints - 1, 3))
     st = nm._lib.biodyn_optimal_id(ctypes.c_void_p(nm.handle), n, _ptr(q), _ptr(v), _ptr(a), len(loads),
                                    _ptr(joints), _ptr(fO), _ptr(sigma2), _ptr(cov), _ptr(a_opt), _ptr(tau),
-                                   _ptr(r0), _ptr(R0), _ptr(mom), int(num_threads))
-    return a_opt, tau, r0, R0, mom, st - 1
+                                   _ptr(r0), _ptr(ground), _ptr(torques), int(num_threads))
+    return a_opt, tau, r0, ground, torques, st - 1

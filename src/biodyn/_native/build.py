@@ -1,9 +1,9 @@
 """Compile the native kernel ``kernel.cpp`` → ``_kernel.so`` next to it (``python -m biodyn._native.build``).
 
-Header-only use of Pinocchio's C++ API (its headers and Boost's ship in the ``pin`` wheel's ``cmeel.prefix``,
-Eigen's in ``cmeel-eigen``): nothing is linked but the C++ runtime and OpenMP. Flags: ``-O3 -march=x86-64-v2``
-(portable to any x86-64 of the last decade), ``-fopenmp``. The source's SHA-256 is compiled in; the loader
-(:mod:`biodyn._native`) refuses a library built from another source. Takes about 40 s.
+The kernel needs only Eigen's headers (the ``cmeel-eigen`` wheel installs them in ``site-packages/cmeel.prefix/
+include/eigen3``, next to Pinocchio's): nothing is linked but the C++ runtime and OpenMP. Flags: ``-O3
+-march=x86-64-v2`` (portable to any x86-64 of the last decade), ``-fopenmp``. The source's SHA-256 is compiled in;
+the loader (:mod:`biodyn._native`) refuses a library built from another source. Takes about 10 s.
 
 Exit status: 0 when built (or up to date); on failure 1 under ``CI=true`` or with ``--strict``, else 0 with a
 warning (the library then uses its Python path).
@@ -19,14 +19,12 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
-__all__ = ["build_kernel", "cmeel_include_dir", "main", "source_hash", "KERNEL_SOURCE", "KERNEL_LIBRARY"]
+__all__ = ["build_kernel", "eigen_include_dir", "main", "source_hash", "KERNEL_SOURCE", "KERNEL_LIBRARY"]
 
 HERE = Path(__file__).resolve().parent
 KERNEL_SOURCE = HERE / "kernel.cpp"
 KERNEL_LIBRARY = HERE / "_kernel.so"
-# the compile definitions Pinocchio's CMake config exports (boost::variant of 25 joint types, fusion arity)
-_DEFINES = ("BOOST_MPL_LIMIT_LIST_SIZE=30", "BOOST_MPL_LIMIT_VECTOR_SIZE=30", "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
-            "BOOST_FUSION_INVOKE_MAX_ARITY=12", "NDEBUG", "EIGEN_NO_DEBUG")
+_DEFINES = ("NDEBUG", "EIGEN_NO_DEBUG")
 
 
 def source_hash() -> str:
@@ -34,13 +32,13 @@ def source_hash() -> str:
     return hashlib.sha256(KERNEL_SOURCE.read_bytes()).hexdigest()[:16]
 
 
-def cmeel_include_dir() -> Path:
-    """``…/site-packages/cmeel.prefix/include`` holding ``pinocchio/``, ``boost/`` and ``eigen3/``."""
+def eigen_include_dir() -> Path:
+    """``…/site-packages/cmeel.prefix/include/eigen3`` (the ``cmeel-eigen`` wheel)."""
     for base in {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"], *sys.path}:
-        inc = Path(base) / "cmeel.prefix" / "include"
-        if (inc / "pinocchio" / "algorithm" / "rnea.hpp").is_file():
+        inc = Path(base) / "cmeel.prefix" / "include" / "eigen3"
+        if (inc / "Eigen" / "Core").is_file():
             return inc
-    raise FileNotFoundError("Pinocchio's C++ headers (cmeel.prefix/include/pinocchio) not found: install the `pin` wheel")
+    raise FileNotFoundError("Eigen headers (cmeel.prefix/include/eigen3) not found: pip install cmeel-eigen")
 
 
 def build_kernel(*, force: bool = False, quiet: bool = False) -> Path:
@@ -49,20 +47,17 @@ def build_kernel(*, force: bool = False, quiet: bool = False) -> Path:
     stamp = KERNEL_LIBRARY.with_suffix(".hash")
     if not force and KERNEL_LIBRARY.is_file() and stamp.is_file() and stamp.read_text().strip() == h:
         return KERNEL_LIBRARY
-    inc = cmeel_include_dir()
-    eigen = inc / "eigen3"
-    if not (eigen / "Eigen" / "Core").is_file():
-        raise FileNotFoundError(f"Eigen headers not found in {eigen}: install `cmeel-eigen`")
+    eigen = eigen_include_dir()
     cxx = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++")
     if cxx is None:
         raise FileNotFoundError("no C++ compiler (g++) on PATH")
     with tempfile.TemporaryDirectory(dir=HERE) as tmp:
         out = Path(tmp) / KERNEL_LIBRARY.name
         cmd = [cxx, "-std=c++17", "-O3", "-march=x86-64-v2", "-fopenmp", "-shared", "-fPIC", "-w",
-               *(f"-D{d}" for d in _DEFINES), f'-DBIODYN_KERNEL_HASH="{h}"', f"-I{inc}", f"-I{eigen}",
+               *(f"-D{d}" for d in _DEFINES), f'-DBIODYN_KERNEL_HASH="{h}"', f"-I{eigen}",
                str(KERNEL_SOURCE), "-o", str(out)]
         if not quiet:
-            print("biodyn: compiling the native kernel (about 40 s) …", flush=True)
+            print("biodyn: compiling the native kernel (about 10 s) …", flush=True)
         subprocess.run(cmd, check=True)
         os.replace(out, KERNEL_LIBRARY)
     stamp.write_text(h + "\n")

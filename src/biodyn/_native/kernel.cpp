@@ -1,75 +1,162 @@
 // biodyn native kernel: optimal (weighted least-squares) accelerations + bottom-up inverse dynamics, all frames in
-// one call, for a Pinocchio tree whose first joint is a free-flyer and all other joints are spherical (the
-// 18-segment, 57-DOF model of biodyn.models.segments18). C ABI, loaded with ctypes by biodyn._native.
+// one call, for a tree whose first joint is a free-flyer (the base) and all other joints are spherical (the
+// 18-segment, 57-DOF model of biodyn.models.segments18), with Pinocchio's conventions (configuration: base position
+// + quaternion (x, y, z, w), then one quaternion per joint; velocity: base [linear; angular] in the base frame, then
+// each joint's angular velocity relative to its parent in the child frame). C ABI, loaded with ctypes by
+// biodyn._native; the model is copied from a pinocchio.Model (parents, joint placements, inertias, gravity).
 //
-// Per frame k (see biodyn.estimation.optimal3d for the definitions):
-//   tau_s = rnea(q, v, a~) - sum_i J_i^T f_i        (pinocchio::rnea; external loads on the support paths)
-//   r     = tau_s[0:6]                              (base residual before)
-//   B     = M[0:6, :]  = X0^T oYc_j oS_j            (composite inertias in the world frame, joint columns)
-//   S     = Sigma_b + B D B^T,  mu = S^-1 r         (6x6 Cholesky)
+// Per frame (see biodyn.estimation.optimal3d for the definitions), everything in the base frame at the base origin
+// (frozen at the current instant: an inertial frame, the frame of the free-flyer's generalized forces), where
+// joint j is at (R_j, p_j), its motion columns are S_j = [p_j x R_j; R_j] and the base's the identity:
+//   tau_s = RNEA(q, v, a~) - sum_i J_i^T f_i         (Newton-Euler over the tree; loads on the support paths)
+//   r     = tau_s[0:6]                               (base residual before)
+//   B     = M[0:6, :] = Yc_j S_j                     (composite inertias)
+//   S     = Sigma_b + B D B^T,  mu = S^-1 r          (6x6 Cholesky)
 //   da    = -D B^T mu,  a* = a~ + da
-//   tau*  = tau_s + M da                            (one zero-velocity, zero-gravity pass over the tree)
-// Outputs also the pelvis rotation R0 and each joint's moment in ground (R_j tau_j angular part), which the
-// Python side needs for the ground residual and the absolute segment torques.
-#include <pinocchio/multibody.hpp>
-#include <pinocchio/algorithm/rnea.hpp>
-
+//   tau*  = tau_s + M da                             (one zero-velocity, zero-gravity pass over the tree)
+// Outputs also the residual after as a wrench in ground and seed 1's absolute segment torques (each joint's
+// moment in ground minus its children's).
 #include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 
-#include <cstring>
 #include <memory>
 #include <vector>
-
-#ifdef _OPENMP
-#include <omp.h>
-#endif
 
 #ifndef BIODYN_KERNEL_HASH
 #define BIODYN_KERNEL_HASH "unknown"
 #endif
 
-using pinocchio::Force;
-using pinocchio::Inertia;
-using pinocchio::Model;
-using pinocchio::Data;
-using pinocchio::Motion;
-using pinocchio::SE3;
-typedef Eigen::Map<const Eigen::VectorXd> CVec;
-
 namespace {
+
+typedef Eigen::Matrix3d M3;
+typedef Eigen::Vector3d V3;
+typedef Eigen::Map<const Eigen::VectorXd> CVec;
+typedef Eigen::Matrix<double, 6, 1> V6;
+
+struct Joint
+{
+  int parent, iq, iv;
+  M3 Rp;  // placement in the parent frame
+  V3 pp;
+  double m;  // body: mass, centre of mass and rotational inertia about it, joint frame
+  V3 c;
+  M3 Ic;
+};
 
 struct Kernel
 {
-  Model model;
-  std::vector<int> nvj;  // velocity width of each joint (index = joint id; 0 for the universe)
+  std::vector<Joint> J;  // J[0] = universe (unused)
+  int nq, nv, nj;
+  V3 g;
+  Eigen::VectorXd armature;
 };
 
-// world joint motion columns oS (6 x nv) from data.oMi
-void joint_columns(const Kernel & K, const Data & d, Eigen::Matrix<double, 6, Eigen::Dynamic> & oS)
+// rigid-body inertia about the base origin, base axes: mass, first moment h = m c, rotational inertia I_O
+struct Body
 {
-  const Model & m = K.model;
-  for (int j = 1; j < m.njoints; ++j)
+  double m;
+  V3 h;
+  M3 I;
+};
+
+inline M3 skew(const V3 & x)
+{
+  M3 S;
+  S << 0.0, -x[2], x[1], x[2], 0.0, -x[0], -x[1], x[0], 0.0;
+  return S;
+}
+
+inline M3 quat_rotation(const double * x)  // unit quaternion (x, y, z, w), as Pinocchio's joints read it
+{
+  return Eigen::Map<const Eigen::Quaterniond>(x).toRotationMatrix();
+}
+
+struct Work
+{
+  std::vector<M3> R;
+  std::vector<V3> p, vl, va, al, aa, fl, fa, w;
+  std::vector<Body> Y, Yc;
+  Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor> B, BD;
+  Eigen::VectorXd t, da;
+  M3 R0;  // base pose in ground
+  V3 p0;
+
+  explicit Work(const Kernel & K)
+  : R(K.nj), p(K.nj), vl(K.nj), va(K.nj), al(K.nj), aa(K.nj), fl(K.nj), fa(K.nj), w(K.nj), Y(K.nj), Yc(K.nj),
+    B(6, K.nv), BD(6, K.nv), t(K.nv), da(K.nv)
   {
-    const int iv = m.idx_vs[j];
-    if (K.nvj[j] == 6)
-    {
-      for (int c = 0; c < 6; ++c)
-      {
-        Motion::Vector6 e = Motion::Vector6::Zero();
-        e[c] = 1.0;
-        oS.col(iv + c) = d.oMi[j].act(Motion(e)).toVector();
-      }
-    }
-    else
-    {
-      for (int c = 0; c < 3; ++c)
-      {
-        Motion::Vector6 e = Motion::Vector6::Zero();
-        e[3 + c] = 1.0;
-        oS.col(iv + c) = d.oMi[j].act(Motion(e)).toVector();
-      }
-    }
   }
+};
+
+// Y (v, w) = (m v - h x w, I w + h x v)
+inline void body_times(const Body & b, const V3 & v, const V3 & w, V3 & f, V3 & n)
+{
+  f = b.m * v - b.h.cross(w);
+  n.noalias() = b.I * w;
+  n += b.h.cross(v);
+}
+
+// Poses and body inertias in the base frame, RNEA(q, v, a) -> W.t, composite inertias W.Yc.
+void rnea(const Kernel & K, Work & W, const double * q, const double * v, const double * a)
+{
+  const int nj = K.nj;
+  const Joint & b = K.J[1];
+  W.R0.noalias() = b.Rp * quat_rotation(q + b.iq + 3);
+  W.p0 = b.pp + b.Rp * V3(q[b.iq], q[b.iq + 1], q[b.iq + 2]);
+  W.R[1].setIdentity();
+  W.p[1].setZero();
+  W.vl[1] = V3(v[b.iv], v[b.iv + 1], v[b.iv + 2]);
+  W.va[1] = V3(v[b.iv + 3], v[b.iv + 4], v[b.iv + 5]);
+  W.al[1] = V3(a[b.iv], a[b.iv + 1], a[b.iv + 2]) - W.R0.transpose() * K.g;
+  W.aa[1] = V3(a[b.iv + 3], a[b.iv + 4], a[b.iv + 5]);
+  for (int j = 1; j < nj; ++j)
+  {
+    const Joint & J = K.J[j];
+    if (j > 1)
+    {
+      const int i = J.parent;
+      const M3 Ri = W.R[i] * J.Rp;
+      W.R[j].noalias() = Ri * quat_rotation(q + J.iq);
+      W.p[j] = W.p[i] + W.R[i] * J.pp;
+      const V3 u = W.R[j] * Eigen::Map<const V3>(v + J.iv);  // joint angular velocity, base axes
+      const V3 ul = W.p[j].cross(u);
+      W.vl[j] = W.vl[i] + ul;
+      W.va[j] = W.va[i] + u;
+      const V3 e = W.R[j] * Eigen::Map<const V3>(a + J.iv);
+      // a_j = a_i + v_j x S_j qd + S_j qdd
+      W.al[j] = W.al[i] + W.va[j].cross(ul) + W.vl[j].cross(u) + W.p[j].cross(e);
+      W.aa[j] = W.aa[i] + W.va[j].cross(u) + e;
+    }
+    Body & y = W.Y[j];
+    const V3 c = W.p[j] + W.R[j] * J.c;
+    y.m = J.m;
+    y.h = J.m * c;
+    y.I.noalias() = W.R[j] * J.Ic * W.R[j].transpose();
+    y.I += J.m * (c.squaredNorm() * M3::Identity() - c * c.transpose());  // about the base origin
+    W.Yc[j] = y;
+    // f_j = Y a_j + v_j x* (Y v_j)
+    V3 hl, hn, f, n;
+    body_times(y, W.vl[j], W.va[j], hl, hn);
+    body_times(y, W.al[j], W.aa[j], f, n);
+    W.fl[j] = f + W.va[j].cross(hl);
+    W.fa[j] = n + W.va[j].cross(hn) + W.vl[j].cross(hl);
+  }
+  for (int j = nj - 1; j > 1; --j)
+  {
+    const Joint & J = K.J[j];
+    const int i = J.parent;
+    W.t.segment<3>(J.iv).noalias() = W.R[j].transpose() * (W.fa[j] - W.p[j].cross(W.fl[j]));
+    W.fl[i] += W.fl[j];
+    W.fa[i] += W.fa[j];
+    Body & c = W.Yc[i];
+    c.m += W.Yc[j].m;
+    c.h += W.Yc[j].h;
+    c.I += W.Yc[j].I;
+  }
+  W.t.segment<3>(b.iv) = W.fl[1];
+  W.t.segment<3>(b.iv + 3) = W.fa[1];
+  W.t += K.armature.cwiseProduct(CVec(a, K.nv));
 }
 
 }  // namespace
@@ -78,167 +165,179 @@ extern "C" {
 
 const char * biodyn_kernel_hash() { return BIODYN_KERNEL_HASH; }
 
-// types[j-1]: 0 = free-flyer, 1 = spherical. placements (nj-1, 12): R row-major (9) then p (3).
-// inertias (nj-1, 13): mass, lever (3), rotational inertia about the COM row-major (9). gravity (3).
+// nj = number of joints without the universe. types[j-1]: 0 = free-flyer (first joint only), 1 = spherical.
+// parents (nj): parent joint ids (0 = universe). placements (nj, 12): R row-major (9) then p (3).
+// inertias (nj, 13): mass, centre of mass (3), rotational inertia about it row-major (9). gravity (3): linear.
+// armature (nv).
 void * biodyn_model_new(int nj, const int * parents, const int * types, const double * placements,
                         const double * inertias, const double * gravity, const double * armature)
 {
+  if (nj < 1 || types[0] != 0 || parents[0] != 0)
+    return nullptr;
   std::unique_ptr<Kernel> K(new Kernel());
-  Model & m = K->model;
-  K->nvj.assign(nj + 1, 0);
+  K->nj = nj + 1;
+  K->J.resize(nj + 1);
+  int iq = 0, iv = 0;
   for (int i = 0; i < nj; ++i)
   {
-    const double * P = placements + 12 * i;
-    Eigen::Matrix3d R;
-    R << P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7], P[8];
-    const SE3 M(R, Eigen::Vector3d(P[9], P[10], P[11]));
-    const std::string name = "j" + std::to_string(i + 1);
-    pinocchio::JointIndex id;
-    if (types[i] == 0)
-      id = m.addJoint((pinocchio::JointIndex)parents[i], pinocchio::JointModelFreeFlyer(), M, name);
-    else if (types[i] == 1)
-      id = m.addJoint((pinocchio::JointIndex)parents[i], pinocchio::JointModelSpherical(), M, name);
-    else
+    Joint & J = K->J[i + 1];
+    if ((i > 0 && (types[i] != 1 || parents[i] < 1 || parents[i] > i)))
       return nullptr;
+    J.parent = parents[i];
+    J.iq = iq;
+    J.iv = iv;
+    iq += types[i] == 0 ? 7 : 4;
+    iv += types[i] == 0 ? 6 : 3;
+    const double * P = placements + 12 * i;
+    J.Rp << P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7], P[8];
+    J.pp = V3(P[9], P[10], P[11]);
     const double * Y = inertias + 13 * i;
-    Eigen::Matrix3d I;
-    I << Y[4], Y[5], Y[6], Y[7], Y[8], Y[9], Y[10], Y[11], Y[12];
-    m.appendBodyToJoint(id, Inertia(Y[0], Eigen::Vector3d(Y[1], Y[2], Y[3]), I), SE3::Identity());
-    K->nvj[id] = types[i] == 0 ? 6 : 3;
+    J.m = Y[0];
+    J.c = V3(Y[1], Y[2], Y[3]);
+    J.Ic << Y[4], Y[5], Y[6], Y[7], Y[8], Y[9], Y[10], Y[11], Y[12];
   }
-  m.gravity.linear(Eigen::Vector3d(gravity[0], gravity[1], gravity[2]));
-  m.gravity.angular().setZero();
-  m.armature = CVec(armature, m.nv);
+  K->nq = iq;
+  K->nv = iv;
+  K->g = V3(gravity[0], gravity[1], gravity[2]);
+  K->armature = CVec(armature, iv);
   return K.release();
 }
 
 void biodyn_model_free(void * k) { delete static_cast<Kernel *>(k); }
 
-int biodyn_model_nq(void * k) { return static_cast<Kernel *>(k)->model.nq; }
-int biodyn_model_nv(void * k) { return static_cast<Kernel *>(k)->model.nv; }
+int biodyn_model_nq(void * k) { return static_cast<Kernel *>(k)->nq; }
+int biodyn_model_nv(void * k) { return static_cast<Kernel *>(k)->nv; }
 
-// plain rnea over n frames (q (n, nq), v, a, tau (n, nv)), to check the model transfer
+// RNEA over n frames (q (n, nq), v, a, tau (n, nv)), no external forces: checks the model transfer
 void biodyn_rnea(void * k, int n, const double * q, const double * v, const double * a, double * tau)
 {
-  const Model & m = static_cast<Kernel *>(k)->model;
-  Data d(m);
+  const Kernel & K = *static_cast<Kernel *>(k);
+  Work W(K);
   for (int f = 0; f < n; ++f)
   {
-    pinocchio::rnea(m, d, CVec(q + (size_t)f * m.nq, m.nq), CVec(v + (size_t)f * m.nv, m.nv),
-                    CVec(a + (size_t)f * m.nv, m.nv));
-    Eigen::Map<Eigen::VectorXd>(tau + (size_t)f * m.nv, m.nv) = d.tau;
+    rnea(K, W, q + (size_t)f * K.nq, v + (size_t)f * K.nv, a + (size_t)f * K.nv);
+    Eigen::Map<Eigen::VectorXd>(tau + (size_t)f * K.nv, K.nv) = W.t;
   }
 }
 
 // Optimal accelerations + ID over n frames. Row-major (C order) arrays:
-//   q (n, nq); v, a, sigma2 (n, nv); cov (n, 6, 6); load_joint (L); f_O (L, n, 6) world spatial forces at the
-//   world origin [F; M_O].
-// Outputs: a_opt, tau (n, nv); r_before (n, 6); R0 (n, 3, 3); moments (n, nj, 3) joint moments in ground.
+//   q (n, nq); v, a, sigma2 (n, nv); cov (n, 6, 6) (lower triangle read); load_joint (L); f_O (L, n, 6) world
+//   spatial forces at the world origin [F; M_O].
+// Outputs: a_opt, tau (n, nv); r_before (n, 6); ground (n, 6) residual after [R0 f; R0 m]; torques (n, nj-1, 3)
+// absolute segment torques in ground.
 // Returns 0, or 1 + the first frame whose 6x6 system is not positive definite.
 int biodyn_optimal_id(void * k, int n, const double * q, const double * v, const double * a, int L,
                       const int * load_joint, const double * fO, const double * sigma2, const double * cov,
-                      double * a_opt, double * tau, double * r_before, double * R0, double * moments,
+                      double * a_opt, double * tau, double * r_before, double * ground, double * torques,
                       int num_threads)
 {
   const Kernel & K = *static_cast<Kernel *>(k);
-  const Model & m = K.model;
-  const int nv = m.nv, nq = m.nq, nj = m.njoints;
+  const int nv = K.nv, nq = K.nq, nj = K.nj;
   int bad = n;
 #ifdef _OPENMP
 #pragma omp parallel num_threads(num_threads > 0 ? num_threads : 1) reduction(min : bad)
 #endif
   {
-    Data d(m);
-    Eigen::Matrix<double, 6, Eigen::Dynamic> oS(6, nv), B(6, nv), BD(6, nv);
-    std::vector<Inertia> oY(nj);
-    std::vector<Inertia> oYc(nj);
-    std::vector<Motion> oa(nj);
-    std::vector<Force> of(nj);
-    Eigen::VectorXd t(nv), da(nv);
+    Work W(K);
+    Eigen::VectorXd & t = W.t;
+    Eigen::VectorXd & da = W.da;
 #ifdef _OPENMP
 #pragma omp for schedule(static)
 #endif
     for (int f = 0; f < n; ++f)
     {
       const size_t fv = (size_t)f * nv;
-      pinocchio::rnea(m, d, CVec(q + (size_t)f * nq, nq), CVec(v + fv, nv), CVec(a + fv, nv));
-      t = d.tau;
-      d.oMi[0].setIdentity();
-      for (int j = 1; j < nj; ++j)
-        d.oMi[j] = d.oMi[m.parents[j]] * d.liMi[j];
-      // external loads: tau_s -= S_s^T (oMs^-1 f) along the support path of the loaded joint
+      rnea(K, W, q + (size_t)f * nq, v + fv, a + fv);
+      // external loads: f in the base frame, tau_s -= S_s^T f along the support path of the loaded joint
       for (int l = 0; l < L; ++l)
       {
         const double * g = fO + ((size_t)l * n + f) * 6;
-        const Force fw(Eigen::Vector3d(g[0], g[1], g[2]), Eigen::Vector3d(g[3], g[4], g[5]));
-        for (int s = load_joint[l]; s > 0; s = (int)m.parents[s])
-        {
-          const Force fl = d.oMi[s].actInv(fw);
-          const int iv = m.idx_vs[s];
-          if (K.nvj[s] == 6)
-            t.segment<6>(iv) -= fl.toVector();
-          else
-            t.segment<3>(iv) -= fl.angular();
-        }
+        const V3 F(g[0], g[1], g[2]);
+        const V3 fb = W.R0.transpose() * F;
+        const V3 nb = W.R0.transpose() * (V3(g[3], g[4], g[5]) - W.p0.cross(F));
+        for (int s = load_joint[l]; s > 1; s = K.J[s].parent)
+          t.segment<3>(K.J[s].iv).noalias() -= W.R[s].transpose() * (nb - W.p[s].cross(fb));
+        t.head<3>() -= fb;
+        t.segment<3>(3) -= nb;
       }
-      Eigen::Map<Eigen::Matrix<double, 6, 1>>(r_before + (size_t)f * 6) = t.head<6>();
-      // composite inertias in the world frame and the base rows of M
-      for (int j = 1; j < nj; ++j)
-        oYc[j] = oY[j] = d.oMi[j].act(m.inertias[j]);
-      for (int j = nj - 1; j > 1; --j)
-        oYc[m.parents[j]] += oYc[j];
-      joint_columns(K, d, oS);
-      for (int j = 1; j < nj; ++j)
+      Eigen::Map<V6>(r_before + (size_t)f * 6) = t.head<6>();
+      // base rows of M: base columns = composite inertia of the whole body; joint j: Yc_j [p x R; R]
       {
-        const int iv = m.idx_vs[j];
-        for (int c = 0; c < K.nvj[j]; ++c)
-        {
-          const Force fj = oYc[j] * Motion(Motion::Vector6(oS.col(iv + c)));
-          B.col(iv + c) = d.oMi[1].actInv(fj).toVector();
-        }
+        const Body & c = W.Yc[1];
+        W.B.block<3, 3>(0, 0) = c.m * M3::Identity();
+        W.B.block<3, 3>(0, 3) = -skew(c.h);
+        W.B.block<3, 3>(3, 0) = skew(c.h);
+        W.B.block<3, 3>(3, 3) = c.I;
       }
-      // 6x6 Woodbury solve
+      for (int j = 2; j < nj; ++j)
+      {
+        // [lin; ang] = [(m p - h) x R; (I_O + [h]x [p]x) R], [h]x [p]x = p h^T - (h.p) 1
+        const Body & c = W.Yc[j];
+        const int iv = K.J[j].iv;
+        const V3 u = c.m * W.p[j] - c.h;
+        M3 G = c.I;
+        G.noalias() += W.p[j] * c.h.transpose();
+        G.diagonal().array() -= c.h.dot(W.p[j]);
+        for (int e = 0; e < 3; ++e)
+          W.B.block<3, 1>(0, iv + e) = u.cross(W.R[j].col(e));
+        W.B.block<3, 3>(3, iv).noalias() = G * W.R[j];
+      }
+      // 6x6 Woodbury solve: S = Sigma_b + B D B^T (rows of B contiguous: 21 weighted dot products)
       const CVec D(sigma2 + fv, nv);
-      BD = B * D.asDiagonal();
+      for (int i = 0; i < 6; ++i)
+        W.BD.row(i) = W.B.row(i).cwiseProduct(D.transpose());
       Eigen::Matrix<double, 6, 6> S =
         Eigen::Map<const Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(cov + (size_t)f * 36);
-      S.noalias() += BD * B.transpose();
-      Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(S);
+      for (int i = 0; i < 6; ++i)
+        for (int l = 0; l <= i; ++l)
+          S(i, l) += W.BD.row(i).dot(W.B.row(l));
+      Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(S);  // reads the lower triangle only
       if (llt.info() != Eigen::Success)
       {
         bad = f < bad ? f : bad;
         continue;
       }
-      const Eigen::Matrix<double, 6, 1> mu = llt.solve(t.head<6>());
-      da.noalias() = -BD.transpose() * mu;
+      const V6 mu = llt.solve(t.head<6>());
+      da.noalias() = -mu[0] * W.BD.row(0).transpose();
+      for (int i = 1; i < 6; ++i)
+        da.noalias() -= mu[i] * W.BD.row(i).transpose();
       Eigen::Map<Eigen::VectorXd>(a_opt + fv, nv) = CVec(a + fv, nv) + da;
-      // tau* = tau_s + M da: world-frame pass with zero velocity and no gravity
-      oa[0].setZero();
-      for (int j = 1; j < nj; ++j)
+      // tau* = tau_s + M da: zero velocity, no gravity
+      W.al[1] = da.head<3>();
+      W.aa[1] = da.segment<3>(3);
+      for (int j = 2; j < nj; ++j)
       {
-        const int iv = m.idx_vs[j];
-        Motion::Vector6 acc = oa[m.parents[j]].toVector();
-        acc.noalias() += oS.middleCols(iv, K.nvj[j]) * da.segment(iv, K.nvj[j]);
-        oa[j] = Motion(acc);
-        of[j] = oY[j] * oa[j];
+        const int i = K.J[j].parent;
+        const V3 u = W.R[j] * da.segment<3>(K.J[j].iv);
+        W.aa[j] = W.aa[i] + u;
+        W.al[j] = W.al[i] + W.p[j].cross(u);
       }
+      for (int j = 1; j < nj; ++j)
+        body_times(W.Y[j], W.al[j], W.aa[j], W.fl[j], W.fa[j]);
       for (int j = nj - 1; j > 1; --j)
-        of[m.parents[j]] += of[j];
-      for (int j = 1; j < nj; ++j)
       {
-        const int iv = m.idx_vs[j];
-        t.segment(iv, K.nvj[j]).noalias() += oS.middleCols(iv, K.nvj[j]).transpose() * of[j].toVector();
+        const int i = K.J[j].parent;
+        W.fl[i] += W.fl[j];
+        W.fa[i] += W.fa[j];
+        t.segment<3>(K.J[j].iv).noalias() += W.R[j].transpose() * (W.fa[j] - W.p[j].cross(W.fl[j]));
       }
-      t.noalias() += m.armature.cwiseProduct(da);
+      t.head<3>() += W.fl[1];
+      t.segment<3>(3) += W.fa[1];
+      t.noalias() += K.armature.cwiseProduct(da);
       Eigen::Map<Eigen::VectorXd>(tau + fv, nv) = t;
-      Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(R0 + (size_t)f * 9) = d.oMi[1].rotation();
-      double * mo = moments + (size_t)f * (nj - 1) * 3;
+      // outputs in ground: residual after, absolute torques = joint moment R0 R_j tau_j minus the children's
+      const M3 & Rw = W.R0;
+      double * gr = ground + (size_t)f * 6;
+      Eigen::Map<V3>(gr).noalias() = Rw * t.head<3>();
+      Eigen::Map<V3>(gr + 3).noalias() = Rw * t.segment<3>(3);
+      W.w[1].noalias() = Rw * t.segment<3>(3);
+      for (int j = 2; j < nj; ++j)
+        W.w[j].noalias() = Rw * (W.R[j] * t.segment<3>(K.J[j].iv));
+      double * to = torques + (size_t)f * (nj - 1) * 3;
       for (int j = 1; j < nj; ++j)
-      {
-        const int iv = m.idx_vs[j];
-        Eigen::Map<Eigen::Vector3d>(mo + 3 * (j - 1)) =
-          d.oMi[j].rotation() * t.segment<3>(K.nvj[j] == 6 ? iv + 3 : iv);
-      }
+        Eigen::Map<V3>(to + 3 * (j - 1)) = W.w[j];
+      for (int j = 2; j < nj; ++j)
+        Eigen::Map<V3>(to + 3 * (K.J[j].parent - 1)) -= W.w[j];
     }
   }
   return bad < n ? bad + 1 : 0;

@@ -245,10 +245,6 @@ class PinocchioTerms:
         """
         return np.matmul(self._joint_world_moments(J, tau), self._minus_children).transpose(0, 2, 1)
 
-    def absolute_torques_from_moments(self, moments, /) -> np.ndarray:
-        """:meth:`absolute_torques` from the joint moments in ground (N, njoints-1, 3) (:meth:`joint_world_moments`)."""
-        return np.matmul(moments.transpose(0, 2, 1), self._minus_children).transpose(0, 2, 1)
-
     def body_positions(self, q, bodies, /) -> dict:
         """Origins (N, 3) in ground of the named bodies (frames)."""
         pin, m, d = self._pin, self.model, self.data

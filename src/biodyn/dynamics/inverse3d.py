@@ -243,19 +243,22 @@ def _wrench_from_origin(w: Wrench, fO, /) -> Wrench:
                    point_expressed_in="ground", name=(w.name or w.applied_to) + "(corrected)")
 
 
-def _package(terms, q, J, tau, *, time, method, wrenches, diagnostics=None, base_rotation=None,
-             world_moments=None) -> InverseDynamics3DResult:
-    """The result from ``tau``; ``base_rotation`` (N, 3, 3) and ``world_moments`` (N, njoints-1, 3) replace what
-    would otherwise be read off the world Jacobians ``J`` (the native kernel returns them; ``J`` may then be None)."""
+def _package(terms, q, J, tau, *, time, method, wrenches, diagnostics=None, residual_ground=None,
+             absolute_torques=None) -> InverseDynamics3DResult:
+    """The result from ``tau``; ``residual_ground`` (N, 6) and ``absolute_torques`` (N, njoints-1, 3) replace what
+    would otherwise be computed from the world Jacobians ``J`` (the native kernel returns them; ``J`` may then be
+    None)."""
     base = terms.base
     res = tau[:, base]
     if isinstance(terms, PinocchioTerms):
-        R = terms.base_rotation(J) if base_rotation is None else base_rotation
-        fg = np.matmul(R, res[:, :3, None])[..., 0]
-        mg = np.matmul(R, res[:, 3:, None])[..., 0]
+        if residual_ground is None:
+            R = terms.base_rotation(J)
+            fg = np.matmul(R, res[:, :3, None])[..., 0]
+            mg = np.matmul(R, res[:, 3:, None])[..., 0]
+        else:
+            fg, mg = residual_ground[:, :3], residual_ground[:, 3:]
         jm = {terms.joint_names[j - 1]: tau[:, sl] for j, sl in terms.joint_slices.items()}
-        abs_t = (terms.absolute_torques(J, tau) if world_moments is None
-                 else terms.absolute_torques_from_moments(world_moments))
+        abs_t = terms.absolute_torques(J, tau) if absolute_torques is None else absolute_torques
         seg = {nm: abs_t[:, i] for i, nm in enumerate(terms.joint_names)}
     else:
         fg = mg = None

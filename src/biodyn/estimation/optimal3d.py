@@ -359,9 +359,9 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
     ``ã`` (its base rows give ``r``), the Woodbury solve batched over frames (6×6 systems), and one more
     ``pin.rneaInParallel`` with ``â`` for the joint moments and the residual after.
 
-    Native kernel, per frame in C++ (one call for all frames): Pinocchio's ``rnea`` with ``ã`` minus ``Σ Jᵢᵀ fᵢ``
-    (→ ``r``), ``B`` from the composite inertias in the world frame, the 6×6 Cholesky solve, and
-    ``τ = τ(ã) + M Δa`` (``τ`` is affine in ``a``) by one zero-velocity pass over the tree.
+    Native kernel, per frame in C++ (one call for all frames, in the base frame): Newton–Euler with ``ã`` minus
+    ``Σ Jᵢᵀ fᵢ`` (→ ``r``), ``B`` from the composite inertias, the 6×6 Cholesky solve, and ``τ = τ(ã) + M Δa``
+    (``τ`` is affine in ``a``) by one zero-velocity pass over the tree.
     """
     if num_threads < 1:
         raise ConfigError(f"num_threads must be >= 1, found {num_threads!r}")
@@ -425,9 +425,9 @@ def _estimate_native(native, terms, q, v, a, loads, sig, /, *, time, wrenches, b
 
     J0 = _base_jacobian(q) if base_covariance is None and plate_covariances else None
     cov = _covariance(terms, q, v, a, J0, base_covariance, plate_covariances, plate_loaded, sigma_q, sigma_v)
-    a_opt, tau, r, R0, moments, bad = run_optimal_id(native, q, v, a, loads, sig**2, cov, num_threads=num_threads)
+    a_opt, tau, r, ground, torques, bad = run_optimal_id(native, q, v, a, loads, sig**2, cov, num_threads=num_threads)
     if bad >= 0:
         raise _singular_6x6(bad)
     idr = _package(terms, q, None, tau, time=time, method="optimal", wrenches=wrenches,
-                   diagnostics=_diagnostics(r, "native"), base_rotation=R0, world_moments=moments)
+                   diagnostics=_diagnostics(r, "native"), residual_ground=ground, absolute_torques=torques)
     return _result(idr, a, a_opt, r, tau[:, terms.base], cov, sig)
