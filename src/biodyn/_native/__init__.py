@@ -21,7 +21,6 @@ import numpy as np
 
 __all__ = ["kernel_status", "native_model_of", "NativeModel", "run_optimal_id", "run_rnea"]
 
-_HERE = Path(__file__).resolve().parent
 _LIB: dict = {}
 _TYPES = {"JointModelFreeFlyer": 0, "JointModelSpherical": 1}
 
@@ -30,26 +29,39 @@ def _load():
     """The loaded library, or ``None`` and the reason (cached)."""
     if "lib" in _LIB:
         return _LIB["lib"], _LIB["why"]
-    from biodyn._native.build import KERNEL_LIBRARY, source_hash
+    from biodyn._native.build import KERNEL_LIBRARY, KERNEL_LIBRARY_V3, source_hash
 
     lib, why = None, ""
-    if not KERNEL_LIBRARY.is_file():
-        why = f"{KERNEL_LIBRARY.name} not built (run `python -m biodyn._native.build`)"
+    path = KERNEL_LIBRARY_V3 if KERNEL_LIBRARY_V3.is_file() and _has_x86_64_v3() else KERNEL_LIBRARY
+    if not path.is_file():
+        why = f"{path.name} not built (run `python -m biodyn._native.build`)"
     else:
         try:
-            cand = ctypes.CDLL(str(KERNEL_LIBRARY))
+            cand = ctypes.CDLL(str(path))
         except OSError as exc:
-            why = f"{KERNEL_LIBRARY.name} cannot be loaded: {exc}"
+            why = f"{path.name} cannot be loaded: {exc}"
         else:
             cand.biodyn_kernel_hash.restype = ctypes.c_char_p
             built = cand.biodyn_kernel_hash().decode()
             if built != source_hash():
-                why = f"{KERNEL_LIBRARY.name} was built from another kernel.cpp (rebuild: python -m biodyn._native.build)"
+                why = f"{path.name} was built from another kernel.cpp (rebuild: python -m biodyn._native.build)"
             else:
                 lib = cand
                 _declare(lib)
-    _LIB["lib"], _LIB["why"] = lib, why
+    _LIB["lib"], _LIB["why"], _LIB["path"] = lib, why, path
     return lib, why
+
+
+def _has_x86_64_v3() -> bool:
+    """The CPU has the x86-64-v3 instructions (AVX2, FMA, BMI1/2, F16C, LZCNT, MOVBE) — read from /proc/cpuinfo."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    for line in text.splitlines():
+        if line.startswith("flags"):
+            return {"avx", "avx2", "fma", "bmi1", "bmi2", "f16c", "abm", "movbe"} <= set(line.split(":", 1)[1].split())
+    return False
 
 
 def _declare(lib):
@@ -67,7 +79,7 @@ def _declare(lib):
 def kernel_status() -> tuple[bool, str]:
     """``(True, path)`` when the native kernel is built and loadable, else ``(False, reason)``."""
     lib, why = _load()
-    return (True, str(_HERE / "_kernel.so")) if lib is not None else (False, why)
+    return (True, str(_LIB["path"])) if lib is not None else (False, why)
 
 
 def _ptr(x: np.ndarray):

@@ -1,9 +1,11 @@
 """Compile the native kernel ``kernel.cpp`` → ``_kernel.so`` next to it (``python -m biodyn._native.build``).
 
 The kernel needs only Eigen's headers (the ``cmeel-eigen`` wheel installs them in ``site-packages/cmeel.prefix/
-include/eigen3``, next to Pinocchio's): nothing is linked but the C++ runtime and OpenMP. Flags: ``-O3
--march=x86-64-v2`` (portable to any x86-64 of the last decade), ``-fopenmp``. The source's SHA-256 is compiled in;
-the loader (:mod:`biodyn._native`) refuses a library built from another source. Takes about 10 s.
+include/eigen3``, next to Pinocchio's): nothing is linked but the C++ runtime and OpenMP. Two builds, ``-O3
+-fopenmp`` and ``-march=x86-64-v2`` (``_kernel.so``, any x86-64 of the last fifteen years) or ``-march=x86-64-v3``
+(``_kernel_v3.so``, AVX2 + FMA, about 10 % faster); the loader (:mod:`biodyn._native`) takes the second when the
+CPU has those instructions. The source's SHA-256 is compiled in; the loader refuses a library built from another
+source. Takes about 15 s.
 
 Exit status: 0 when built (or up to date); on failure 1 under ``CI=true`` or with ``--strict``, else 0 with a
 warning (the library then uses its Python path).
@@ -19,11 +21,13 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
-__all__ = ["build_kernel", "eigen_include_dir", "main", "source_hash", "KERNEL_SOURCE", "KERNEL_LIBRARY"]
+__all__ = ["build_kernel", "eigen_include_dir", "main", "source_hash", "KERNEL_SOURCE", "KERNEL_LIBRARY",
+           "KERNEL_LIBRARY_V3"]
 
 HERE = Path(__file__).resolve().parent
 KERNEL_SOURCE = HERE / "kernel.cpp"
 KERNEL_LIBRARY = HERE / "_kernel.so"
+KERNEL_LIBRARY_V3 = HERE / "_kernel_v3.so"
 _DEFINES = ("NDEBUG", "EIGEN_NO_DEBUG")
 
 
@@ -42,24 +46,27 @@ def eigen_include_dir() -> Path:
 
 
 def build_kernel(*, force: bool = False, quiet: bool = False) -> Path:
-    """Compile ``kernel.cpp`` to ``_kernel.so`` (atomically) unless an up-to-date build exists; returns its path."""
+    """Compile ``kernel.cpp`` to ``_kernel.so`` and ``_kernel_v3.so`` (atomically) unless up-to-date builds exist;
+    returns the path of the first."""
     h = source_hash()
     stamp = KERNEL_LIBRARY.with_suffix(".hash")
-    if not force and KERNEL_LIBRARY.is_file() and stamp.is_file() and stamp.read_text().strip() == h:
+    built = KERNEL_LIBRARY.is_file() and KERNEL_LIBRARY_V3.is_file()
+    if not force and built and stamp.is_file() and stamp.read_text().strip() == h:
         return KERNEL_LIBRARY
     eigen = eigen_include_dir()
     cxx = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++")
     if cxx is None:
         raise FileNotFoundError("no C++ compiler (g++) on PATH")
+    if not quiet:
+        print("biodyn: compiling the native kernel (about 15 s) …", flush=True)
     with tempfile.TemporaryDirectory(dir=HERE) as tmp:
-        out = Path(tmp) / KERNEL_LIBRARY.name
-        cmd = [cxx, "-std=c++17", "-O3", "-march=x86-64-v2", "-fopenmp", "-shared", "-fPIC", "-w",
-               *(f"-D{d}" for d in _DEFINES), f'-DBIODYN_KERNEL_HASH="{h}"', f"-I{eigen}",
-               str(KERNEL_SOURCE), "-o", str(out)]
-        if not quiet:
-            print("biodyn: compiling the native kernel (about 10 s) …", flush=True)
-        subprocess.run(cmd, check=True)
-        os.replace(out, KERNEL_LIBRARY)
+        for march, lib in (("x86-64-v2", KERNEL_LIBRARY), ("x86-64-v3", KERNEL_LIBRARY_V3)):
+            out = Path(tmp) / lib.name
+            cmd = [cxx, "-std=c++17", "-O3", f"-march={march}", "-fopenmp", "-shared", "-fPIC", "-w",
+                   *(f"-D{d}" for d in _DEFINES), f'-DBIODYN_KERNEL_HASH="{h}"', f"-I{eigen}",
+                   str(KERNEL_SOURCE), "-o", str(out)]
+            subprocess.run(cmd, check=True)
+            os.replace(out, lib)
     stamp.write_text(h + "\n")
     return KERNEL_LIBRARY
 

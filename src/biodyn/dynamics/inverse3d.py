@@ -120,7 +120,7 @@ def wrenches_at_origin(terms, q, wrenches: Sequence[Wrench], /):
         if w.force.shape[0] != n:
             raise ShapeError(f"wrench {w.name or w.applied_to} has {w.force.shape[0]} samples, the kinematics {n}; "
                              "resample the plates onto the kinematic time base first")
-        F, M, p = (np.nan_to_num(x) for x in (w.force, w.moment, w.point))
+        F, M, p = (x if np.isfinite(x).all() else np.nan_to_num(x) for x in (w.force, w.moment, w.point))
         if w.expressed_in != "ground" or w.point_expressed_in != "ground":
             if not isinstance(terms, PinocchioTerms):
                 raise ModelError("wrenches expressed in a body frame need the Pinocchio back end; express them in ground")
