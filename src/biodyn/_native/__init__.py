@@ -73,7 +73,7 @@ def _declare(lib):
     lib.biodyn_model_nq.argtypes = lib.biodyn_model_nv.argtypes = [P]
     lib.biodyn_rnea.argtypes = [P, i, P, P, P, P]
     lib.biodyn_optimal_id.restype = i
-    lib.biodyn_optimal_id.argtypes = [P, i, P, P, P, i, P, P, P, P, P, P, P, P, P, i]
+    lib.biodyn_optimal_id.argtypes = [P, i, P, P, P, i, P, P, P, i, P, i, P, P, P, P, P, i]
 
 
 def kernel_status() -> tuple[bool, str]:
@@ -166,10 +166,10 @@ def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threa
     v, a : (N, nv) ndarray
     loads : list of (joint id, (N, 6) ndarray)
         World spatial forces at the world origin ``[F; M_O]`` on the joints' bodies.
-    sigma2 : (N, nv) ndarray
-        Variances of the measured accelerations (finite).
-    cov : (N, 6, 6) ndarray
-        Base covariance :math:`\\Sigma_b`.
+    sigma2 : (N, nv) or (nv,) ndarray
+        Variances of the measured accelerations (finite), per frame or for all frames.
+    cov : (N, 6, 6) or (6, 6) ndarray
+        Base covariance :math:`\\Sigma_b`, per frame or for all frames.
     num_threads : int, keyword-only
 
     Returns
@@ -187,11 +187,14 @@ def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threa
     """
     q, v, a, sigma2, cov = _c(q), _c(v), _c(a), _c(sigma2), _c(cov)
     n = q.shape[0]
+    if sigma2.shape not in ((n, nm.nv), (nm.nv,)) or cov.shape not in ((n, 6, 6), (6, 6)):
+        raise ValueError(f"sigma2 {sigma2.shape} / cov {cov.shape} do not match {n} frames and nv = {nm.nv}")
     joints = _c([j for j, _ in loads], np.int32)
     fO = _c(np.stack([f for _, f in loads]) if loads else np.zeros((0, n, 6)))
     a_opt, tau = np.empty((n, nm.nv)), np.empty((n, nm.nv))
     r0, ground, torques = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, nm.njoints - 1, 3))
     st = nm._lib.biodyn_optimal_id(ctypes.c_void_p(nm.handle), n, _ptr(q), _ptr(v), _ptr(a), len(loads),
-                                   _ptr(joints), _ptr(fO), _ptr(sigma2), _ptr(cov), _ptr(a_opt), _ptr(tau),
+                                   _ptr(joints), _ptr(fO), _ptr(sigma2), int(sigma2.ndim == 2), _ptr(cov),
+                                   int(cov.ndim == 3), _ptr(a_opt), _ptr(tau),
                                    _ptr(r0), _ptr(ground), _ptr(torques), int(num_threads))
     return a_opt, tau, r0, ground, torques, st - 1

@@ -39,6 +39,7 @@ struct Joint
   int parent, iq, iv;
   M3 Rp;  // placement in the parent frame
   V3 pp;
+  bool Rp_identity;
   double m;  // body: mass, centre of mass and rotational inertia about it, joint frame
   V3 c;
   M3 Ic;
@@ -116,8 +117,10 @@ void rnea(const Kernel & K, Work & W, const double * q, const double * v, const 
     if (j > 1)
     {
       const int i = J.parent;
-      const M3 Ri = W.R[i] * J.Rp;
-      W.R[j].noalias() = Ri * quat_rotation(q + J.iq);
+      if (J.Rp_identity)
+        W.R[j].noalias() = W.R[i] * quat_rotation(q + J.iq);
+      else
+        W.R[j].noalias() = (W.R[i] * J.Rp) * quat_rotation(q + J.iq);
       W.p[j] = W.p[i] + W.R[i] * J.pp;
       const V3 u = W.R[j] * Eigen::Map<const V3>(v + J.iv);  // joint angular velocity, base axes
       const V3 ul = W.p[j].cross(u);
@@ -191,6 +194,7 @@ void * biodyn_model_new(int nj, const int * parents, const int * types, const do
     const double * P = placements + 12 * i;
     J.Rp << P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7], P[8];
     J.pp = V3(P[9], P[10], P[11]);
+    J.Rp_identity = J.Rp == M3::Identity();
     const double * Y = inertias + 13 * i;
     J.m = Y[0];
     J.c = V3(Y[1], Y[2], Y[3]);
@@ -221,15 +225,16 @@ void biodyn_rnea(void * k, int n, const double * q, const double * v, const doub
 }
 
 // Optimal accelerations + ID over n frames. Row-major (C order) arrays:
-//   q (n, nq); v, a, sigma2 (n, nv); cov (n, 6, 6) (lower triangle read); load_joint (L); f_O (L, n, 6) world
-//   spatial forces at the world origin [F; M_O].
+//   q (n, nq); v, a (n, nv); sigma2 (n, nv), or (nv) for all frames when sigma2_per_frame = 0; cov (n, 6, 6),
+//   or (6, 6) when cov_per_frame = 0 (lower triangle read); load_joint (L); f_O (L, n, 6) world spatial forces at
+//   the world origin [F; M_O].
 // Outputs: a_opt, tau (n, nv); r_before (n, 6); ground (n, 6) residual after [R0 f; R0 m]; torques (n, nj-1, 3)
 // absolute segment torques in ground.
 // Returns 0, or 1 + the first frame whose 6x6 system is not positive definite.
 int biodyn_optimal_id(void * k, int n, const double * q, const double * v, const double * a, int L,
-                      const int * load_joint, const double * fO, const double * sigma2, const double * cov,
-                      double * a_opt, double * tau, double * r_before, double * ground, double * torques,
-                      int num_threads)
+                      const int * load_joint, const double * fO, const double * sigma2, int sigma2_per_frame,
+                      const double * cov, int cov_per_frame, double * a_opt, double * tau, double * r_before,
+                      double * ground, double * torques, int num_threads)
 {
   const Kernel & K = *static_cast<Kernel *>(k);
   const int nv = K.nv, nq = K.nq, nj = K.nj;
@@ -283,11 +288,11 @@ int biodyn_optimal_id(void * k, int n, const double * q, const double * v, const
         W.B.block<3, 3>(3, iv).noalias() = G * W.R[j];
       }
       // 6x6 Woodbury solve: S = Sigma_b + B D B^T (rows of B contiguous: 21 weighted dot products)
-      const CVec D(sigma2 + fv, nv);
+      const CVec D(sigma2 + (sigma2_per_frame ? fv : 0), nv);
       for (int i = 0; i < 6; ++i)
         W.BD.row(i) = W.B.row(i).cwiseProduct(D.transpose());
       Eigen::Matrix<double, 6, 6> S =
-        Eigen::Map<const Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(cov + (size_t)f * 36);
+        Eigen::Map<const Eigen::Matrix<double, 6, 6, Eigen::RowMajor>>(cov + (cov_per_frame ? 36 * (size_t)f : 0));
       for (int i = 0; i < 6; ++i)
         for (int l = 0; l <= i; ++l)
           S(i, l) += W.BD.row(i).dot(W.B.row(l));

@@ -375,9 +375,10 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
     loads = wrenches_at_origin(terms, q, wrenches)
     native, why = _native_model(terms, sig, backend)
     if native is not None:
-        return _estimate_native(native, terms, q, v, a, loads, sig, time=time, wrenches=tuple(wrenches),
-                                base_covariance=base_covariance, plate_covariances=plate_covariances,
-                                plate_loaded=plate_loaded, sigma_q=sigma_q, sigma_v=sigma_v, num_threads=num_threads)
+        return _estimate_native(native, terms, q, v, a, loads, sig, sigma_a=sigma_a, time=time,
+                                wrenches=tuple(wrenches), base_covariance=base_covariance,
+                                plate_covariances=plate_covariances, plate_loaded=plate_loaded, sigma_q=sigma_q,
+                                sigma_v=sigma_v, num_threads=num_threads)
     pin_path = isinstance(terms, PinocchioTerms)
     if pin_path:
         J, B = terms.base_rows(q)
@@ -418,14 +419,17 @@ def _result(idr, a, a_opt, r, r_after, cov, sig) -> OptimalAccelerations3DResult
         sigma_a=sig, inverse_dynamics=idr)
 
 
-def _estimate_native(native, terms, q, v, a, loads, sig, /, *, time, wrenches, base_covariance, plate_covariances,
-                     plate_loaded, sigma_q, sigma_v, num_threads) -> OptimalAccelerations3DResult:
+def _estimate_native(native, terms, q, v, a, loads, sig, /, *, sigma_a, time, wrenches, base_covariance,
+                     plate_covariances, plate_loaded, sigma_q, sigma_v, num_threads) -> OptimalAccelerations3DResult:
     """:func:`estimate_optimal_accelerations_3d` through the native kernel (one C++ call over all frames)."""
     from biodyn._native import run_optimal_id
 
     J0 = _base_jacobian(q) if base_covariance is None and plate_covariances else None
     cov = _covariance(terms, q, v, a, J0, base_covariance, plate_covariances, plate_loaded, sigma_q, sigma_v)
-    a_opt, tau, r, ground, torques, bad = run_optimal_id(native, q, v, a, loads, sig**2, cov, num_threads=num_threads)
+    # one (nv,) / (6, 6) for all frames when they are the same (the kernel then reads them once)
+    s2 = sig[0] ** 2 if np.ndim(sigma_a) == 1 else sig**2
+    c = cov[0] if base_covariance is not None and np.ndim(base_covariance) == 2 else cov
+    a_opt, tau, r, ground, torques, bad = run_optimal_id(native, q, v, a, loads, s2, c, num_threads=num_threads)
     if bad >= 0:
         raise _singular_6x6(bad)
     idr = _package(terms, q, None, tau, time=time, method="optimal", wrenches=wrenches,
