@@ -4,11 +4,13 @@ What is timed (same frames, same process, best of interleaved repeats):
 
 * **biodyn** — :func:`~biodyn.estimation.optimal3d.estimate_optimal_accelerations_3d` on the 18-segment,
   57-DOF model (:func:`~biodyn.models.segments18.build_18seg`) with two plate wrenches on the feet and ISO-GUM
-  weights given: base rows of ``M`` (one ``computeCentroidalMap`` per frame), ``Σ Jᵢᵀ fᵢ`` in numpy, the
-  bottom-up residual (one ``pin.rneaInParallel`` over all frames), the Woodbury/6×6 solve batched over frames,
-  the final bottom-up ID with the optimal accelerations (one more ``pin.rneaInParallel``), residuals, joint
-  moments and seed-1 absolute torques — everything the call returns. With ``num_threads=1`` (the library default)
-  and ``num_threads=2``. Also bottom-up ID alone (:func:`~biodyn.dynamics.inverse3d.compute_inverse_dynamics_3d`).
+  weights given — the whole library call and everything it returns (optimal accelerations, joint moments, residuals
+  before/after in generalized and ground form, seed-1 absolute torques, diagnostics). With the native kernel
+  (:mod:`biodyn._native`, built by ``make``; ``kernel`` in the JSON says which path ran) the per-frame work is one
+  C++ call over all frames: Newton–Euler with the measured accelerations and the plate loads, the base rows of ``M``
+  from composite inertias, the 6×6 Woodbury solve and ``M Δa``. With ``num_threads=1`` (the library default) and
+  ``num_threads=2``. Also bottom-up ID alone (:func:`~biodyn.dynamics.inverse3d.compute_inverse_dynamics_3d`, Python
+  path: one ``computeJointJacobians`` per frame + one ``pin.rneaInParallel``).
 * **pin.rnea loop** — ``for k in range(N): pin.rnea(model, data, q[k], v[k], a[k])`` (no external forces, nothing
   else): ``ratio_vs_pin_rnea_loop`` = biodyn / this (floor ≤ 2).
 * **OpenSim** — ``InverseDynamicsSolver.solve`` on the same model built in OpenSim
@@ -22,15 +24,11 @@ are reported next to them as ``*_2threads_wall``.
 Frames: N configurations of a smooth synthetic gait-like motion about the standing pose (random smooth joint
 excursions of ~0.3 rad, pelvis translating at 1.2 m/s), velocities and accelerations from the same path.
 
-Why the floors are not met (measured on the 2-core development machine, µs per frame, 500 frames): the bare loop
-is one RNEA (2.35 in C++, from one ``pin.rneaInParallel`` over the frames) plus ≈ 0.5 of Python. The method needs,
-exactly, the six base rows of ``M`` (one ``computeCentroidalMap`` per frame with its Jacobians: 2.8), the base
-residual with the measured accelerations (one RNEA: 2.4) and the joint moments with the optimal accelerations
-(one RNEA, or ``M Δa`` — the same cost: 2.4), then ≈ 3 of batched numpy (``Jᵀf``, the 6×6 solves, frame changes,
-absolute torques). The Pinocchio part alone is ≈ 7.6, i.e. ``ratio_vs_pin_rnea_loop`` ≥ 2.6 on one core for an
-exact implementation built on these Pinocchio calls; and with OpenSim's solver at ≈ 32, ``speedup_vs_opensim`` ≥ 10 would need ≈ 3.2 per frame — about
-one RNEA for everything. A second thread (``num_threads=2``) only helps when a core is free. The figures are
-reported as measured.
+Cost (measured on the 2-core development machine, 500 frames, µs per frame, single thread): the kernel ≈ 2.3
+(Newton–Euler 1.0, base rows of ``M`` 0.4, 6×6 solves 0.5, ``M Δa`` 0.3, outputs 0.2) and the Python around it
+(wrench conversion, result packaging, norms) ≈ 0.8–1.2, against ≈ 2.9 for the bare ``pin.rnea`` loop and ≈ 32 for
+OpenSim. ``ratio_vs_pin_rnea_loop`` (≤ 2) is met; ``speedup_vs_opensim`` (≥ 10) needs ≤ 3.2 per frame and lands at
+8.5–9.6 on one core, ≥ 10 with two threads when the second core is free. The figures are reported as measured.
 """
 from __future__ import annotations
 
@@ -192,5 +190,5 @@ def run(*, json_path, quiet: bool = False) -> dict:
               f"ratio_vs_pin_rnea_loop {res['ratio_vs_pin_rnea_loop']:.2f} (2 threads, wall "
               f"{res['ratio_vs_pin_rnea_loop_2threads_wall']:.2f}; floor ≤ 2), speedup_vs_opensim "
               f"{res.get('speedup_vs_opensim', float('nan')):.1f} (2 threads, wall "
-              f"{res.get('speedup_vs_opensim_2threads_wall', float('nan')):.1f}; floor ≥ 10)")
+              f"{res.get('speedup_vs_opensim_2threads_wall', float('nan')):.1f}; floor ≥ 10); path: {res['kernel']}")
     return res
