@@ -82,8 +82,8 @@ def kernel_status() -> tuple[bool, str]:
     return (True, str(_LIB["path"])) if lib is not None else (False, why)
 
 
-def _ptr(x: np.ndarray):
-    return x.ctypes.data_as(ctypes.c_void_p)
+def _ptr(x: np.ndarray) -> int:
+    return x.ctypes.data  # the buffer's address (argtypes c_void_p); x must stay alive during the call
 
 
 def _c(x, dtype=float) -> np.ndarray:
@@ -190,7 +190,7 @@ def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threa
     if sigma2.shape not in ((n, nm.nv), (nm.nv,)) or cov.shape not in ((n, 6, 6), (6, 6)):
         raise ValueError(f"sigma2 {sigma2.shape} / cov {cov.shape} do not match {n} frames and nv = {nm.nv}")
     joints = _c([j for j, _ in loads], np.int32)
-    fO = _c(np.stack([f for _, f in loads]) if loads else np.zeros((0, n, 6)))
+    fO = _c(np.stack([f for _, f in loads]) if loads else np.zeros((0, n, 6)))  # (L, N, 6)
     a_opt, tau = np.empty((n, nm.nv)), np.empty((n, nm.nv))
     r0, ground, torques = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, nm.njoints - 1, 3))
     st = nm._lib.biodyn_optimal_id(ctypes.c_void_p(nm.handle), n, _ptr(q), _ptr(v), _ptr(a), len(loads),

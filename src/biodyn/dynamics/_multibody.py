@@ -30,9 +30,18 @@ __all__ = ["PinocchioTerms", "EngineTerms", "make_terms", "frame_id", "spatial_f
 
 
 def spatial_force_at_origin(force, moment, point, /) -> np.ndarray:
-    """World spatial force at the world origin ``[F; M + p × F]`` (N, 6) from ground-frame ``F``, ``M`` about ``p``."""
-    force = np.asarray(force, float)
-    return np.concatenate([force, np.asarray(moment, float) + np.cross(np.asarray(point, float), force)], axis=-1)
+    """World spatial force at the world origin ``[F; M + p × F]`` (..., 6) from ground-frame ``F``, ``M`` about ``p``
+    (arrays (..., 3) of one shape)."""
+    F = np.asarray(force, float)
+    p = np.asarray(point, float)
+    out = np.empty(F.shape[:-1] + (6,))
+    out[..., :3] = F
+    out[..., 3:] = moment
+    # p × F by components (np.cross costs ~20 array operations)
+    out[..., 3] += p[..., 1] * F[..., 2] - p[..., 2] * F[..., 1]
+    out[..., 4] += p[..., 2] * F[..., 0] - p[..., 0] * F[..., 2]
+    out[..., 5] += p[..., 0] * F[..., 1] - p[..., 1] * F[..., 0]
+    return out
 
 
 def _pin():
@@ -90,6 +99,7 @@ class PinocchioTerms:
                 "on pin.JointModelFreeFlyer()")
         self.data = m.createData()
         self._pools = {}
+        self._joint_of = {}
         self.nv, self.nq = m.nv, m.nq
         self.base = np.arange(6)
         self._pin = pin
@@ -116,14 +126,20 @@ class PinocchioTerms:
 
     # ------------------------------------------------------------------ names
     def joint_of(self, body: str) -> int:
-        """Joint id carrying ``body`` (a Pinocchio frame name, or a joint name)."""
+        """Joint id carrying ``body`` (a Pinocchio frame name, or a joint name); memoized (the model is immutable)."""
+        hit = self._joint_of.get(body)
+        if hit is not None:
+            return hit
         m = self.model
         fid = frame_id(m, body)
         if fid >= 0:
-            return int(m.frames[fid].parentJoint)
-        if m.existJointName(body):
-            return int(m.getJointId(body))
-        raise ModelError(f"no body {body!r} in model {m.name!r}; known bodies: {', '.join(self.body_names)}")
+            j = int(m.frames[fid].parentJoint)
+        elif m.existJointName(body):
+            j = int(m.getJointId(body))
+        else:
+            raise ModelError(f"no body {body!r} in model {m.name!r}; known bodies: {', '.join(self.body_names)}")
+        self._joint_of[body] = j
+        return j
 
     # ------------------------------------------------------------ kinematics
     def _centroidal_map(self, q, /):

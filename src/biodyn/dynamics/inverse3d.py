@@ -111,7 +111,7 @@ def wrenches_at_origin(terms, q, wrenches: Sequence[Wrench], /):
     ``target`` is the joint id (Pinocchio back end) or body name (generic engine). Wrenches with an empty
     ``applied_to`` raise :class:`~biodyn.errors.ConfigError` (assign plates first).
     """
-    out = []
+    targets, Fs, Ms, ps = [], [], [], []
     n = q.shape[0]
     for w in wrenches:
         if not w.applied_to:
@@ -120,10 +120,11 @@ def wrenches_at_origin(terms, q, wrenches: Sequence[Wrench], /):
         if w.force.shape[0] != n:
             raise ShapeError(f"wrench {w.name or w.applied_to} has {w.force.shape[0]} samples, the kinematics {n}; "
                              "resample the plates onto the kinematic time base first")
-        F, M, p = (x if np.isfinite(x).all() else np.nan_to_num(x) for x in (w.force, w.moment, w.point))
+        F, M, p = w.force, w.moment, w.point
         if w.expressed_in != "ground" or w.point_expressed_in != "ground":
             if not isinstance(terms, PinocchioTerms):
                 raise ModelError("wrenches expressed in a body frame need the Pinocchio back end; express them in ground")
+            F, M, p = (np.nan_to_num(x) for x in (F, M, p))
             frames = {w.expressed_in, w.point_expressed_in} - {"ground"}
             R = terms.body_rotations(q, sorted(frames))
             P = terms.body_positions(q, sorted(frames))
@@ -133,8 +134,16 @@ def wrenches_at_origin(terms, q, wrenches: Sequence[Wrench], /):
             if w.point_expressed_in != "ground":
                 b = w.point_expressed_in
                 p = P[b] + np.einsum("nij,nj->ni", R[b], p)
-        out.append((terms.joint_of(w.applied_to), spatial_force_at_origin(F, M, p)))
-    return out
+        targets.append(terms.joint_of(w.applied_to))
+        Fs.append(F)
+        Ms.append(M)
+        ps.append(p)
+    if not targets:
+        return []
+    # all wrenches at once (L, N, 3); missing samples (NaN) count as no load
+    F, M, p = (x if np.isfinite(x).all() else np.nan_to_num(x) for x in (np.stack(Fs), np.stack(Ms), np.stack(ps)))
+    fO = spatial_force_at_origin(F, M, p)
+    return [(t, fO[i]) for i, t in enumerate(targets)]
 
 
 def _external(terms, q, J, loads):
