@@ -73,6 +73,9 @@ def test_kernel_equals_python_path_with_two_plates(native_kernel, model57, rng, 
     for name in pi.segment_torques:
         close(ni.segment_torques[name], pi.segment_torques[name])
         close(ni.joint_moments[name], pi.joint_moments[name])
+    for k in ("residual_force_rms_N", "residual_moment_rms_Nm", "residual_force_peak_N", "residual_moment_peak_Nm",
+              "residual_before_force_rms", "residual_before_moment_rms", "n_frames"):
+        assert nat.diagnostics[k] == pytest.approx(py.diagnostics[k], rel=1e-10), k
     # the optimum lowers the residual (the plates are inconsistent with random kinematics)
     assert np.linalg.norm(nat.residual_after) < np.linalg.norm(nat.residual_before)
 

@@ -14,6 +14,7 @@ Nothing is loaded at import time; :func:`kernel_status` says whether the library
 from __future__ import annotations
 
 import ctypes
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -73,7 +74,7 @@ def _declare(lib):
     lib.biodyn_model_nq.argtypes = lib.biodyn_model_nv.argtypes = [P]
     lib.biodyn_rnea.argtypes = [P, i, P, P, P, P]
     lib.biodyn_optimal_id.restype = i
-    lib.biodyn_optimal_id.argtypes = [P, i, P, P, P, i, P, P, P, i, P, i, P, P, P, P, P, i]
+    lib.biodyn_optimal_id.argtypes = [P, i, P, P, P, i, P, P, P, i, P, i, P, P, P, P, P, P, P, i]
 
 
 def kernel_status() -> tuple[bool, str]:
@@ -175,13 +176,17 @@ def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threa
     Returns
     -------
     a_opt, tau : (N, nv) ndarray
-    r_before : (N, 6) ndarray
-        Base residual with the measured accelerations (generalized base forces).
+    r_before, r_after : (N, 6) ndarray
+        Base residual with the measured / optimal accelerations (generalized base forces).
     ground : (N, 6) ndarray
         Base residual after as a wrench in ground: ``[R₀ τ_b,lin; R₀ τ_b,ang]`` (moment about the base origin).
     torques : (N, njoints-1, 3) ndarray
         Seed-1 absolute segment torques in ground: each joint's moment in ground (angular world Jacobian columns
         times its generalized forces) minus its children's.
+    stats : dict
+        ``residual_before_force_rms``, ``residual_before_moment_rms`` (generalized), and of the residual after in
+        ground ``residual_force_rms_N``, ``residual_moment_rms_Nm``, ``residual_force_peak_N``,
+        ``residual_moment_peak_Nm``.
     bad : int
         -1, or the first frame whose 6×6 system is not positive definite.
     """
@@ -192,9 +197,15 @@ def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threa
     joints = _c([j for j, _ in loads], np.int32)
     fO = _c(np.stack([f for _, f in loads]) if loads else np.zeros((0, n, 6)))  # (L, N, 6)
     a_opt, tau = np.empty((n, nm.nv)), np.empty((n, nm.nv))
-    r0, ground, torques = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, nm.njoints - 1, 3))
+    r0, r1, ground = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    torques, st6 = np.empty((n, nm.njoints - 1, 3)), np.zeros(6)
     st = nm._lib.biodyn_optimal_id(ctypes.c_void_p(nm.handle), n, _ptr(q), _ptr(v), _ptr(a), len(loads),
                                    _ptr(joints), _ptr(fO), _ptr(sigma2), int(sigma2.ndim == 2), _ptr(cov),
-                                   int(cov.ndim == 3), _ptr(a_opt), _ptr(tau),
-                                   _ptr(r0), _ptr(ground), _ptr(torques), int(num_threads))
-    return a_opt, tau, r0, ground, torques, st - 1
+                                   int(cov.ndim == 3), _ptr(a_opt), _ptr(tau), _ptr(r0), _ptr(r1), _ptr(ground),
+                                   _ptr(torques), _ptr(st6), int(num_threads))
+    s = st6.tolist()
+    k = max(n, 1)
+    stats = {"residual_before_force_rms": math.sqrt(s[0] / k), "residual_before_moment_rms": math.sqrt(s[1] / k),
+             "residual_force_rms_N": math.sqrt(s[2] / k), "residual_moment_rms_Nm": math.sqrt(s[3] / k),
+             "residual_force_peak_N": s[4], "residual_moment_peak_Nm": s[5]}
+    return a_opt, tau, r0, r1, ground, torques, stats, st - 1

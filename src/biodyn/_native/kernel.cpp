@@ -20,6 +20,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include <algorithm>
 #include <memory>
 #include <vector>
 
@@ -228,19 +229,22 @@ void biodyn_rnea(void * k, int n, const double * q, const double * v, const doub
 //   q (n, nq); v, a (n, nv); sigma2 (n, nv), or (nv) for all frames when sigma2_per_frame = 0; cov (n, 6, 6),
 //   or (6, 6) when cov_per_frame = 0 (lower triangle read); load_joint (L); f_O (L, n, 6) world spatial forces at
 //   the world origin [F; M_O].
-// Outputs: a_opt, tau (n, nv); r_before (n, 6); ground (n, 6) residual after [R0 f; R0 m]; torques (n, nj-1, 3)
-// absolute segment torques in ground.
+// Outputs: a_opt, tau (n, nv); r_before, r_after (n, 6) base residuals; ground (n, 6) residual after in ground
+// [R0 f; R0 m]; torques (n, nj-1, 3) absolute segment torques in ground; stats (6): sums over frames of
+// |r_before,lin|^2, |r_before,ang|^2, |ground_f|^2, |ground_m|^2, then max |ground_f|, max |ground_m|.
 // Returns 0, or 1 + the first frame whose 6x6 system is not positive definite.
 int biodyn_optimal_id(void * k, int n, const double * q, const double * v, const double * a, int L,
                       const int * load_joint, const double * fO, const double * sigma2, int sigma2_per_frame,
                       const double * cov, int cov_per_frame, double * a_opt, double * tau, double * r_before,
-                      double * ground, double * torques, int num_threads)
+                      double * r_after, double * ground, double * torques, double * stats, int num_threads)
 {
   const Kernel & K = *static_cast<Kernel *>(k);
   const int nv = K.nv, nq = K.nq, nj = K.nj;
   int bad = n;
+  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0, m4 = 0.0, m5 = 0.0;
 #ifdef _OPENMP
-#pragma omp parallel num_threads(num_threads > 0 ? num_threads : 1) reduction(min : bad)
+#pragma omp parallel num_threads(num_threads > 0 ? num_threads : 1) reduction(min : bad) \
+  reduction(+ : s0, s1, s2, s3) reduction(max : m4, m5)
 #endif
   {
     Work W(K);
@@ -266,6 +270,8 @@ int biodyn_optimal_id(void * k, int n, const double * q, const double * v, const
         t.segment<3>(3) -= nb;
       }
       Eigen::Map<V6>(r_before + (size_t)f * 6) = t.head<6>();
+      s0 += t.head<3>().squaredNorm();
+      s1 += t.segment<3>(3).squaredNorm();
       // base rows of M: base columns = composite inertia of the whole body; joint j: Yc_j [p x R; R]
       {
         const Body & c = W.Yc[1];
@@ -330,11 +336,17 @@ int biodyn_optimal_id(void * k, int n, const double * q, const double * v, const
       t.segment<3>(3) += W.fa[1];
       t.noalias() += K.armature.cwiseProduct(da);
       Eigen::Map<Eigen::VectorXd>(tau + fv, nv) = t;
+      Eigen::Map<V6>(r_after + (size_t)f * 6) = t.head<6>();
       // outputs in ground: residual after, absolute torques = joint moment R0 R_j tau_j minus the children's
       const M3 & Rw = W.R0;
       double * gr = ground + (size_t)f * 6;
-      Eigen::Map<V3>(gr).noalias() = Rw * t.head<3>();
-      Eigen::Map<V3>(gr + 3).noalias() = Rw * t.segment<3>(3);
+      const V3 gf = Rw * t.head<3>(), gm = Rw * t.segment<3>(3);
+      Eigen::Map<V6> gw(gr);
+      gw << gf, gm;
+      s2 += gf.squaredNorm();
+      s3 += gm.squaredNorm();
+      m4 = std::max(m4, gf.norm());
+      m5 = std::max(m5, gm.norm());
       W.w[1].noalias() = Rw * t.segment<3>(3);
       for (int j = 2; j < nj; ++j)
         W.w[j].noalias() = Rw * (W.R[j] * t.segment<3>(K.J[j].iv));
@@ -345,6 +357,12 @@ int biodyn_optimal_id(void * k, int n, const double * q, const double * v, const
         Eigen::Map<V3>(to + 3 * (K.J[j].parent - 1)) -= W.w[j];
     }
   }
+  stats[0] = s0;
+  stats[1] = s1;
+  stats[2] = s2;
+  stats[3] = s3;
+  stats[4] = m4;
+  stats[5] = m5;
   return bad < n ? bad + 1 : 0;
 }
 

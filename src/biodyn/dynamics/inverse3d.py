@@ -252,33 +252,39 @@ def _wrench_from_origin(w: Wrench, fO, /) -> Wrench:
                    point_expressed_in="ground", name=(w.name or w.applied_to) + "(corrected)")
 
 
-def _package(terms, q, J, tau, *, time, method, wrenches, diagnostics=None, residual_ground=None,
-             absolute_torques=None) -> InverseDynamics3DResult:
-    """The result from ``tau``; ``residual_ground`` (N, 6) and ``absolute_torques`` (N, njoints-1, 3) replace what
-    would otherwise be computed from the world Jacobians ``J`` (the native kernel returns them; ``J`` may then be
-    None)."""
-    base = terms.base
-    res = tau[:, base]
+def _package(terms, q, J, tau, *, time, method, wrenches, diagnostics=None, precomputed=None) -> InverseDynamics3DResult:
+    """The result from ``tau`` and the world Jacobians ``J``.
+
+    ``precomputed`` (from the native kernel; ``J`` may then be None): ``residual_generalized`` (N, 6),
+    ``residual_ground`` (N, 6) ``[F; M]`` in ground, ``absolute_torques`` (N, njoints-1, 3) and ``residual_stats``
+    (the four residual RMS/peak diagnostics) replace what would be computed here.
+    """
+    pre = precomputed or {}
+    res = pre["residual_generalized"] if "residual_generalized" in pre else tau[:, terms.base]
     if isinstance(terms, PinocchioTerms):
-        if residual_ground is None:
+        if "residual_ground" in pre:
+            fg, mg = pre["residual_ground"][:, :3], pre["residual_ground"][:, 3:]
+        else:
             R = terms.base_rotation(J)
             fg = np.matmul(R, res[:, :3, None])[..., 0]
             mg = np.matmul(R, res[:, 3:, None])[..., 0]
-        else:
-            fg, mg = residual_ground[:, :3], residual_ground[:, 3:]
         jm = {terms.joint_names[j - 1]: tau[:, sl] for j, sl in terms.joint_slices.items()}
-        abs_t = terms.absolute_torques(J, tau) if absolute_torques is None else absolute_torques
+        abs_t = pre["absolute_torques"] if "absolute_torques" in pre else terms.absolute_torques(J, tau)
         seg = {nm: abs_t[:, i] for i, nm in enumerate(terms.joint_names)}
     else:
         fg = mg = None
         jm = {nm: tau[:, [i]] for i, nm in enumerate(terms.coordinate_names)}
         seg = {}
-    fn = np.linalg.norm(fg if fg is not None else res[:, :3], axis=1)
-    mn = np.linalg.norm(mg if mg is not None else res[:, 3:], axis=1)
-    diag = {"residual_force_rms_N": float(np.sqrt(np.mean(fn**2))),
-            "residual_moment_rms_Nm": float(np.sqrt(np.mean(mn**2))),
-            "residual_force_peak_N": float(fn.max(initial=0.0)),
-            "residual_moment_peak_Nm": float(mn.max(initial=0.0)), "n_frames": int(q.shape[0])}
+    if "residual_stats" in pre:
+        diag = dict(pre["residual_stats"])
+    else:
+        fn = np.linalg.norm(fg if fg is not None else res[:, :3], axis=1)
+        mn = np.linalg.norm(mg if mg is not None else res[:, 3:], axis=1)
+        diag = {"residual_force_rms_N": float(np.sqrt(np.mean(fn**2))),
+                "residual_moment_rms_Nm": float(np.sqrt(np.mean(mn**2))),
+                "residual_force_peak_N": float(fn.max(initial=0.0)),
+                "residual_moment_peak_Nm": float(mn.max(initial=0.0))}
+    diag["n_frames"] = int(q.shape[0])
     diag.update(diagnostics or {})
     return InverseDynamics3DResult(
         success=True, message=f"{method} inverse dynamics over {q.shape[0]} frames", diagnostics=diag,

@@ -429,9 +429,13 @@ def _estimate_native(native, terms, q, v, a, loads, sig, /, *, sigma_a, time, wr
     # one (nv,) / (6, 6) for all frames when they are the same (the kernel then reads them once)
     s2 = sig[0] ** 2 if np.ndim(sigma_a) == 1 else sig**2
     c = cov[0] if base_covariance is not None and np.ndim(base_covariance) == 2 else cov
-    a_opt, tau, r, ground, torques, bad = run_optimal_id(native, q, v, a, loads, s2, c, num_threads=num_threads)
+    a_opt, tau, r, r_after, ground, torques, stats, bad = run_optimal_id(native, q, v, a, loads, s2, c,
+                                                                         num_threads=num_threads)
     if bad >= 0:
         raise _singular_6x6(bad)
+    before = {k: stats.pop(k) for k in ("residual_before_force_rms", "residual_before_moment_rms")}
+    pre = {"residual_generalized": r_after, "residual_ground": ground, "absolute_torques": torques,
+           "residual_stats": stats}
     idr = _package(terms, q, None, tau, time=time, method="optimal", wrenches=wrenches,
-                   diagnostics=_diagnostics(r, "native"), residual_ground=ground, absolute_torques=torques)
-    return _result(idr, a, a_opt, r, tau[:, terms.base], cov, sig)
+                   diagnostics={**before, "kernel": "native"}, precomputed=pre)
+    return _result(idr, a, a_opt, r, r_after, cov, sig)
