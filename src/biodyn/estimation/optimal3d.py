@@ -75,9 +75,9 @@ class OptimalAccelerations3DResult(Result):
     residual_before, residual_after : (N, 6) ndarray
         Base rows of bottom-up ID with the measured / optimal accelerations (generalized base forces).
     base_covariance : (N, 6, 6) ndarray
-        :math:`\\Sigma_b` used.
+        :math:`\\Sigma_b` used (a read-only broadcast when one matrix was given for all frames).
     sigma_a : (N, nv) ndarray
-        Standard uncertainties of the measured accelerations used.
+        Standard uncertainties of the measured accelerations used (read-only broadcast when given as (nv,)).
     inverse_dynamics : InverseDynamics3DResult
         Bottom-up ID with the optimal accelerations (joint moments, residual after).
     """
@@ -371,9 +371,10 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
     q, v, a = _check_kin(terms, q, v, a)
     n = q.shape[0]
     time = np.arange(n, dtype=float) if time is None else np.asarray(time, float)
-    sig = np.broadcast_to(np.asarray(sigma_a, float), (n, terms.nv)).copy()
+    sig0 = np.array(sigma_a, dtype=float)  # a private copy; one (nv,) row is broadcast (read-only) over the frames
+    sig = np.broadcast_to(sig0, (n, terms.nv))
     loads = wrenches_at_origin(terms, q, wrenches)
-    native, why = _native_model(terms, sig, backend)
+    native, why = _native_model(terms, sig0, backend)
     if native is not None:
         return _estimate_native(native, terms, q, v, a, loads, sig, sigma_a=sigma_a, time=time,
                                 wrenches=tuple(wrenches), base_covariance=base_covariance,
@@ -404,7 +405,7 @@ def _covariance(terms, q, v, a, J, base_covariance, plate_covariances, plate_loa
             raise ConfigError("give base_covariance=, or plate_covariances= / sigma_q= to build it (ISO-GUM)")
         return compute_base_covariance(terms, q, v, a, J=J, plate_covariances=plate_covariances, sigma_q=sigma_q,
                                        sigma_v=sigma_v, loaded=plate_loaded)
-    return np.broadcast_to(np.asarray(base_covariance, float), (q.shape[0], 6, 6)).copy()
+    return np.broadcast_to(np.array(base_covariance, dtype=float), (q.shape[0], 6, 6))  # private, read-only
 
 
 def _diagnostics(r, kernel: str) -> dict:
