@@ -24,11 +24,13 @@ are reported next to them as ``*_2threads_wall``.
 Frames: N configurations of a smooth synthetic gait-like motion about the standing pose (random smooth joint
 excursions of ~0.3 rad, pelvis translating at 1.2 m/s), velocities and accelerations from the same path.
 
-Cost (measured on the 2-core development machine, 500 frames, µs per frame, single thread): the kernel ≈ 2.3
-(Newton–Euler 1.0, base rows of ``M`` 0.4, 6×6 solves 0.5, ``M Δa`` 0.3, outputs 0.2) and the Python around it
-(wrench conversion, result packaging, norms) ≈ 0.8–1.2, against ≈ 2.9 for the bare ``pin.rnea`` loop and ≈ 32 for
-OpenSim. ``ratio_vs_pin_rnea_loop`` (≤ 2) is met; ``speedup_vs_opensim`` (≥ 10) needs ≤ 3.2 per frame and lands at
-8.5–9.6 on one core, ≥ 10 with two threads when the second core is free. The figures are reported as measured.
+Cost (measured on the 2-core development machine, 500 frames, µs per frame, single thread): the kernel ≈ 2.25
+(Newton–Euler 1.0, base rows of ``M`` 0.4, 6×6 solves 0.5, ``M Δa`` 0.3, outputs and residual statistics 0.1) and
+the Python around it (wrench conversion, result packaging) ≈ 0.6–0.9 — more inside this benchmark than alone,
+because the interleaved OpenSim loop leaves the caches cold for every array operation — against ≈ 3.0 for the bare
+``pin.rnea`` loop and ≈ 32 for OpenSim: ``ratio_vs_pin_rnea_loop`` ≈ 1.0–1.1 (floor ≤ 2) and
+``speedup_vs_opensim`` ≈ 10.1–10.8 (floor ≥ 10, close to it: the floor needs ≤ 3.2 per frame), 12–15 (wall) with
+two threads. The figures are reported as measured.
 """
 from __future__ import annotations
 
