@@ -123,6 +123,8 @@ def native_model_of(model, /) -> tuple[NativeModel | None, str]:
             or any(k == "JointModelFreeFlyer" for k in kinds[1:]):
         return None, "the kernel handles a free-flyer root with spherical joints only; found " + \
             ", ".join(sorted(set(kinds)))
+    if np.any(np.asarray(model.gravity.angular) != 0):
+        return None, "the kernel takes a linear gravity only (model.gravity.angular is not zero)"
     if any(model.parents[j] < 1 for j in range(2, model.njoints)):
         return None, "the kernel needs one tree rooted at the free-flyer (another joint hangs from the universe)"
     nj = model.njoints - 1
@@ -147,6 +149,18 @@ def native_model_of(model, /) -> tuple[NativeModel | None, str]:
         _MODELS.clear()
     _MODELS[id(model)] = (model, nm)
     return nm, ""
+
+
+def _stacked(forces, n) -> np.ndarray:
+    """(L, N, 6) C-contiguous: the array the (N, 6) rows are views of when they are its consecutive rows
+    (:func:`biodyn.dynamics.inverse3d.wrenches_at_origin` returns them so), else a stacked copy."""
+    if not forces:
+        return np.zeros((0, n, 6))
+    b = forces[0].base
+    if (isinstance(b, np.ndarray) and b.shape == (len(forces), n, 6) and b.dtype == float and b.flags.c_contiguous
+            and all(f.base is b and f.ctypes.data == b.ctypes.data + i * b.strides[0] for i, f in enumerate(forces))):
+        return b
+    return _c(np.stack(forces))
 
 
 def run_rnea(nm: NativeModel, q, v, a, /) -> np.ndarray:
@@ -195,7 +209,7 @@ def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threa
     if sigma2.shape not in ((n, nm.nv), (nm.nv,)) or cov.shape not in ((n, 6, 6), (6, 6)):
         raise ValueError(f"sigma2 {sigma2.shape} / cov {cov.shape} do not match {n} frames and nv = {nm.nv}")
     joints = _c([j for j, _ in loads], np.int32)
-    fO = _c(np.stack([f for _, f in loads]) if loads else np.zeros((0, n, 6)))  # (L, N, 6)
+    fO = _stacked([f for _, f in loads], n)  # (L, N, 6)
     a_opt, tau = np.empty((n, nm.nv)), np.empty((n, nm.nv))
     r0, r1, ground = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
     torques, st6 = np.empty((n, nm.njoints - 1, 3)), np.zeros(6)

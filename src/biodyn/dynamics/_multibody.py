@@ -36,11 +36,9 @@ def spatial_force_at_origin(force, moment, point, /) -> np.ndarray:
     p = np.asarray(point, float)
     out = np.empty(F.shape[:-1] + (6,))
     out[..., :3] = F
-    out[..., 3:] = moment
-    # p × F by components (np.cross costs ~20 array operations)
-    out[..., 3] += p[..., 1] * F[..., 2] - p[..., 2] * F[..., 1]
-    out[..., 4] += p[..., 2] * F[..., 0] - p[..., 0] * F[..., 2]
-    out[..., 5] += p[..., 0] * F[..., 1] - p[..., 1] * F[..., 0]
+    # p × F with cyclic index permutations (np.cross costs ~20 array operations)
+    i, j = [1, 2, 0], [2, 0, 1]
+    np.add(moment, p[..., i] * F[..., j] - p[..., j] * F[..., i], out=out[..., 3:])
     return out
 
 
