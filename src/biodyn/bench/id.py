@@ -29,8 +29,8 @@ Cost (measured on the 2-core development machine, 500 frames, µs per frame, sin
 the Python around it (wrench conversion, result packaging) ≈ 0.6–0.9 — more inside this benchmark than alone,
 because the interleaved OpenSim loop leaves the caches cold for every array operation — against ≈ 3.0 for the bare
 ``pin.rnea`` loop and ≈ 32 for OpenSim: ``ratio_vs_pin_rnea_loop`` ≈ 1.0–1.1 (floor ≤ 2) and
-``speedup_vs_opensim`` ≈ 10.1–10.8 (floor ≥ 10, close to it: the floor needs ≤ 3.2 per frame), 12–15 (wall) with
-two threads. The figures are reported as measured.
+``speedup_vs_opensim`` ≈ 10–11 (floor ≥ 10, with little margin: the floor needs ≤ 3.2 per frame), 12–15 (wall)
+with two threads. The figures are reported as measured.
 """
 from __future__ import annotations
 
