@@ -74,7 +74,7 @@ class Gait18Backend:
                         + (f" + {forces.name}" if forces != path else ""), files={"markers": str(path),
                                                                                    "forces": str(forces)})
 
-    def _run(self, raw: RawTrial, method: str):
+    def _run(self, raw: RawTrial, method: str, *, quiet: bool = True):
         from biodyn.dynamics.id_pipeline import run_inverse_dynamics
 
         if method not in self._runs:
@@ -86,7 +86,7 @@ class Gait18Backend:
                 self.loaded, grf=raw.files["forces"], method=_METHOD[method], markers=raw.markers,
                 cutoff_hz=cfg.filter.marker_cutoff_hz, time_range=window, grf_cutoff_hz=cfg.filter.force_cutoff_hz,
                 force_resolution_N=(idc.force_resolution_n[0], idc.force_resolution_n[1], idc.force_resolution_n[0]),
-                moment_resolution_Nm=idc.moment_resolution_nm)
+                moment_resolution_Nm=idc.moment_resolution_nm, quiet=quiet)
         return self._runs[method]
 
     def prepare_trial(self, raw: RawTrial, cfg: PipelineConfig, /, *, quiet: bool = True) -> PreparedTrial:
@@ -97,7 +97,7 @@ class Gait18Backend:
 
         status(f"inverse kinematics on the 18-segment model: {raw.markers.n_samples} marker frames ...", quiet=quiet)
         t_start = time.perf_counter()
-        run = self._run(raw, "top_down")
+        run = self._run(raw, "top_down", quiet=quiet)
         status(f"inverse kinematics and top-down inverse dynamics done in {time.perf_counter() - t_start:.1f} s",
                quiet=quiet)
         self._raw = raw

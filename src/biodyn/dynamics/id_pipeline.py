@@ -451,7 +451,7 @@ def _in_window(t, time_range):
 
 
 def _marker_kinematics(lm: LoadedModel, markers, *, filter_method, cutoff_hz, rate_hz, time_range, weights,
-                       prior_weight, joint_prior, smoothing=0.0):
+                       prior_weight, joint_prior, smoothing=0.0, quiet=True):
     from biodyn.kinematics.ik import propagate_smoothing_uncertainty, smooth_coordinates, solve_ik
 
     mk = _read_markers(markers) if not isinstance(markers, TimeSeries) else markers
@@ -461,7 +461,8 @@ def _marker_kinematics(lm: LoadedModel, markers, *, filter_method, cutoff_hz, ra
     ms = lm.markerset
     known = [n for n in ms.names if n in mk.labels]
     sub = ms.subset(known)
-    ik = solve_ik(lm.engine, mk, sub, weights=weights, prior_weight=prior_weight, joint_prior=joint_prior)
+    ik = solve_ik(lm.engine, mk, sub, weights=weights, prior_weight=prior_weight, joint_prior=joint_prior,
+                  quiet=quiet)
     kw = dict(method=filter_method, cutoff_hz=cutoff_hz, rate_hz=rate_hz, smoothing=smoothing)
     kin = smooth_coordinates(lm.engine, ik.coordinates, **kw)
     sig = propagate_smoothing_uncertainty(ik.coordinates.time, ik.sigma_q, **kw)
@@ -477,7 +478,7 @@ def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, 
                          moment_resolution_Nm=DEFAULT_MOMENT_RESOLUTION_NM, marker_weights=None,
                          prior_weight: float = 1e-4, joint_prior=None, plate_override=None,
                          propagate_kinematic_uncertainty: bool = True, lab_up="auto",
-                         smoothing: float = 0.0) -> IdRun:
+                         smoothing: float = 0.0, quiet: bool = True) -> IdRun:
     """Stages 2–4 of the module docstring on a loaded model; returns an :class:`IdRun` (nothing written).
 
     ``lab_up``: the lab's vertical (``"auto"``: from the markers, else the ground reactions, :func:`detect_lab_up`);
@@ -542,7 +543,7 @@ def run_inverse_dynamics(lm: LoadedModel, /, *, grf, method: str, markers=None, 
             t, q, v, a, sig, filt, ik = _marker_kinematics(
                 lm, markers, filter_method=filter_method, cutoff_hz=cutoff_hz, rate_hz=rate_hz,
                 time_range=time_range, weights=marker_weights, prior_weight=prior_weight, joint_prior=joint_prior,
-                smoothing=smoothing)
+                smoothing=smoothing, quiet=quiet)
         base = None
         from biodyn.kinematics.ik import configuration_labels
 
@@ -691,7 +692,7 @@ def run_id(*, model: str, grf, method: str, out, markers=None, coordinates=None,
     run = run_inverse_dynamics(lm, grf=grf, method=method, markers=markers, coordinates=coordinates,
                                external_loads=external_loads, filter_method=filter_method, cutoff_hz=cutoff_hz,
                                rate_hz=rate_hz, time_range=time_range, grf_cutoff_hz=grf_cutoff_hz,
-                               smoothing=smoothing)
+                               smoothing=smoothing, quiet=quiet)
     res = write_id_outputs(run, out)
     if not quiet:
         r, p = res["residual_rms"], res["residual_peak"]

@@ -278,7 +278,8 @@ def _solve_frame(mk, y, w, q, *, max_iter, tol, prior):
 
 def solve_ik(engine, markers: TimeSeries, marker_set, /, *, weights: Mapping | None = None, q0=None,
              max_iter: int = 30, max_iter_first: int = 200, tol: float = 1e-9,
-             min_markers: int = 3, prior_weight: float = 0.0, joint_prior: Mapping | None = None) -> IKResult:
+             min_markers: int = 3, prior_weight: float = 0.0, joint_prior: Mapping | None = None,
+             quiet: bool = True) -> IKResult:
     """Weighted least-squares inverse kinematics, frame by frame with warm start (see the module docstring).
 
     Parameters
@@ -304,6 +305,8 @@ def solve_ik(engine, markers: TimeSeries, marker_set, /, *, weights: Mapping | N
         determine (a forefoot with one marker) stay near the neutral stance; 0 = none.
     joint_prior : mapping, keyword-only
         Joint name → λ overriding ``prior_weight`` (e.g. ``{"mtp_r": 1000}``, OpenSim's locked-coordinate task).
+    quiet : bool, keyword-only
+        No progress bar (the default for library calls; the CLI shows one unless ``--quiet``).
 
     Returns
     -------
@@ -340,7 +343,9 @@ def solve_ik(engine, markers: TimeSeries, marker_set, /, *, weights: Mapping | N
     iters = np.zeros(n, int)
     q = pin.neutral(model) if q0 is None else np.asarray(q0, float).copy()
     first = True
-    for k in range(n):
+    from biodyn.progress import progress_bar
+
+    for k in progress_bar(range(n), description="inverse kinematics", quiet=quiet):
         vis = np.all(np.isfinite(Y[k]), axis=1)
         if vis.sum() < min_markers:
             Q[k] = q
