@@ -57,6 +57,28 @@ def test_track_command_writes_a_run_record(tmp_path, drive, gain, method):
         assert rec["max_torque_error_Nm"] == 0.0 and rec["max_reaction_force_error_N"] == 0.0
 
 
+def test_track_command_tunes_the_pd_table_when_asked(tmp_path, capsys):
+    ref = write_id_directory(tmp_path / "id", seconds=0.3)
+    base = ["track", "--reference", str(ref), "--drive", "pd", "--dt", "0.005", "--quiet"]
+    main(base + ["--out", str(tmp_path / "plain")])
+    main(base + ["--out", str(tmp_path / "tuned"), "--tune-pd", "12"])
+    plain = json.loads((tmp_path / "plain" / "results.json").read_text())
+    tuned = json.loads((tmp_path / "tuned" / "results.json").read_text())
+    tu = tuned["pd_tuning"]
+    assert plain["pd_tuning"] is None and 1 < tu["runs"] <= 12
+    # the search starts from Table I: its start is the plain run, and the tuned run is the search's best
+    metrics = ("max_position_error_m", "max_orientation_error_rad", "max_reaction_force_error_N", "max_torque_error_Nm")
+    start = max(plain[k] / tu["targets"][k] for k in metrics)
+    assert tu["start_worst_error_over_target"] == pytest.approx(start, rel=1e-12)
+    assert max(tuned[k] / tu["targets"][k] for k in metrics) == pytest.approx(tu["worst_error_over_target"],
+                                                                                rel=1e-12)
+    assert tu["worst_error_over_target"] <= start
+    with pytest.raises(SystemExit) as exc:
+        main(["track", "--reference", str(ref), "--drive", "ctc", "--dt", "0.005", "--out", str(tmp_path / "x"),
+              "--tune-pd", "5"])
+    assert exc.value.code == 2 and "--drive pd" in capsys.readouterr().err
+
+
 def test_track_command_reports_a_missing_directory(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["track", "--reference", str(tmp_path / "nope"), "--drive", "ctc", "--dt", "0.001",
@@ -110,4 +132,12 @@ def test_reproduce_cuadrado_on_subject01_walk1(shared_data, tmp_path):
     damped = an["pd_damped_table_trapezoidal_1ms"]
     assert damped["max_orientation_error_rad"] < 0.1 * fl["pd_1ms"]["max_orientation_error_rad"]["measured"]
     assert damped["max_orientation_error_rad"] > floors["max_orientation_error_rad"]
+    # Table I's form tuned for this trial: completes, never worse than the search's start, far better than Table I
+    tuned = an["pd_tuned_table_trapezoidal_1ms"]
+    assert fl["pd_1ms_tuned_table"]["completed"] and tuned["runs_in_this_search"] > 1
+    assert tuned["worst_error_over_floor"] <= tuned["search_start_worst_error_over_floor"]
+    assert tuned["worst_error_over_floor"] < tuned["table_i_worst_error_over_floor"] / 20
+    assert set(tuned["groups"]) == {"trunk", "arms", "thigh", "shank", "hindfoot", "forefoot"}
+    tuned_run = [r for r in runs if r.get("gain_table") == "table_i_tuned"]
+    assert len(tuned_run) == 1 and tuned_run[0]["max_torque_error_Nm"] == tuned["max_torque_error_Nm"]
     assert (tmp_path / "report.html").stat().st_size > 100_000

@@ -133,6 +133,7 @@ def track(
                                     help="bspline (ID of the B-spline at the steps) or trapezoidal (exact discrete)."),
     method: str = typer.Option("trapezoidal", "--method",
                                help="Integrator: trapezoidal (implicit, the seed's), rk4 or semi-implicit-euler."),
+    tune_pd: int = typer.Option(0, "--tune-pd", help="pd: tune Table I's ratios for this trial first, with this many runs."),
     quiet: bool = typer.Option(False, "--quiet"),
 ):
     """Forward-dynamics tracking of a measured motion (Cuadrado et al.): errors against the ID reference."""
@@ -140,7 +141,7 @@ def track(
 
     track_id_reference(reference=reference, drive=drive, dt=dt, out=out, gain=gain,
                        knot_spacing_s=knot_spacing if knot_spacing > 0 else None, consistency=consistency,
-                       method=method, quiet=quiet)
+                       method=method, tune_pd_runs=tune_pd, quiet=quiet)
 
 
 @app.command("id")

@@ -94,6 +94,8 @@ def _comparison_html(records):
         ["PD + ID, 1 ms, RK4 (not in the seed)", "—", _outcome(get("pd", 0.001, method="rk4"))],
         ["PD + ID, 1 ms, Table I form with K_d = 2√K_p and neck ×3 (not in the seed)", "—",
          _outcome(get("pd", 0.001, table="table_i_damped"))],
+        ["PD + ID, 1 ms, Table I form tuned for this trial (not in the seed)", "—",
+         _outcome(get("pd", 0.001, table="table_i_tuned"))],
         ["CTC c_p = 1e3, 10 ms", "completes; accurate positions, relevant force/torque errors",
          _outcome(get("ctc", 0.01, 1e3))],
         ["CTC c_p = 1e3, 1 ms", "~1e-6 m, ~1e-4 rad, ~1 N, ~1e-1 N·m", _outcome(get("ctc", 0.001, 1e3))],
@@ -123,6 +125,15 @@ def _pd_analysis_html(an):
         text += (f"<p>Stabilising the loop without leaving Table I's form ({html.escape(damped['table'])}) removes "
                  f"the amplification but not the rule's error: {_errors(damped)} with the trapezoidal rule at "
                  f"1 ms.</p>")
+    tuned = an.get("pd_tuned_table_trapezoidal_1ms")
+    if tuned:
+        text += (f"<p>Tuning Table I's form for this trial (K_p = 350, K_d = 1, lumbar ratios in Table I's "
+                 f"proportions, one kp/kd ratio pair per segment group; Nelder–Mead on the worst error/floor, "
+                 f"{tuned['runs_in_this_search']} runs here after an offline search of 1 150) reaches "
+                 f"{_errors(tuned)}: worst error/floor {tuned['worst_error_over_floor']:.2f}, against "
+                 f"{tuned['table_i_worst_error_over_floor']:.0f} with Table I verbatim. The best tables are almost "
+                 f"pure damping on the lower limbs — stiffer ones spend the rule's error as torque, softer ones leave "
+                 f"it in the motion — and no table found meets the four floors together.</p>")
     if rk4:
         text += (f"<p>With RK4 (O(h⁴)) at the same 1 ms step, the same Table I PD and the same reference: "
                  f"{_errors(rk4)}.</p>")

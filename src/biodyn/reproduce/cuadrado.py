@@ -43,9 +43,10 @@ import numpy as np
 from biodyn.datasets import dataset_path
 from biodyn.errors import DataNotFoundError
 from biodyn.results import write_json
+from biodyn.simulation.tuning import SEED_PD_TARGETS
 
 __all__ = ["DATASET", "CTC_GAINS", "FLOORS", "KNOT_SPACING_S", "PD_CONVERGENCE_STEPS", "DAMPED_TABLE_DESCRIPTION",
-           "build_reference",
+           "TUNING_GROUPS", "TUNING_START_LOG10", "TUNING_RUNS", "build_reference", "tune_pd_table",
            "run_experiment", "check_floors", "neck_stability", "trapezoidal_error_scale", "pd_floor_analysis", "run"]
 
 DATASET = "opensim_subject01_walk1"
@@ -54,8 +55,7 @@ STEPS = (0.01, 0.001)
 PD_CONVERGENCE_STEPS = (0.0005, 0.00025)
 KNOT_SPACING_S = 0.05
 FLOORS = {
-    "pd_1ms": {"max_position_error_m": 1e-7, "max_orientation_error_rad": 1e-5,
-               "max_reaction_force_error_N": 1e-2, "max_torque_error_Nm": 1e-4},
+    "pd_1ms": dict(SEED_PD_TARGETS),
     "ctc_1ms_cp1e3": {"max_position_error_m": 1e-6, "max_orientation_error_rad": 1e-4,
                       "max_reaction_force_error_N": 1.0, "max_torque_error_Nm": 0.1},
 }
@@ -65,6 +65,46 @@ FLOORS = {
 DAMPED_TABLE_DESCRIPTION = ("Table I form, K_p = 350, K_d = 2√K_p ≈ 37.4 (all K_d ratios as in Table I), neck torque "
                             "ratios 0.027 K_p / 0.003 K_d; other ratios as in Table I")
 _METRICS = ("max_position_error_m", "max_orientation_error_rad", "max_reaction_force_error_N", "max_torque_error_Nm")
+
+
+# Gain tuning in Table I's form (:func:`biodyn.simulation.tune_table_i_gains`): torque-ratio groups, and the start
+# of the search — the best table of an offline search of 1 150 runs (Nelder–Mead from Table I and from a damped
+# variant, 4-, 8- and 14-parameter groupings, all plateauing at a worst error/floor ratio of 2.1–2.3; the 14-parameter
+# optimum, log10 x = 0.511 1.898 −2.491 0.419 −2.354 0.008 −3.712 −0.457 −3.354 −0.513 −3.411 −0.484 −3.537 −0.467).
+# The reproduction re-runs the search from it for TUNING_RUNS runs on the run's own reference.
+TUNING_GROUPS = {"trunk": ("pelvis", "torso", "neck", "head"),
+                 "arms": tuple(f"{s}_{x}" for x in "rl" for s in ("arm", "forearm", "hand")),
+                 **{s: (f"{s}_r", f"{s}_l") for s in ("thigh", "shank", "hindfoot", "forefoot")}}
+TUNING_START_LOG10 = {"lumbar_kp_multiplier": 0.511, "lumbar_kd_multiplier": 1.898,
+                      "trunk": (-2.491, 0.419), "arms": (-2.354, 0.008), "thigh": (-3.712, -0.457),
+                      "shank": (-3.354, -0.513), "hindfoot": (-3.411, -0.484), "forefoot": (-3.537, -0.467)}
+TUNING_RUNS = 40
+
+
+def _tuning_start():
+    from biodyn.simulation import TableIGains
+
+    base, x = TableIGains(), TUNING_START_LOG10
+    fp, fd = 10.0 ** x["lumbar_kp_multiplier"], 10.0 ** x["lumbar_kd_multiplier"]
+    return TableIGains(force_ratios_kp={k: v * fp for k, v in base.force_ratios_kp.items()},
+                       force_ratios_kd={k: v * fd for k, v in base.force_ratios_kd.items()},
+                       segment_ratios={s: (10.0 ** x[g][0], 10.0 ** x[g][1])
+                                       for g, segs in TUNING_GROUPS.items() for s in segs})
+
+
+def tune_pd_table(engine, cycle, reference, /, *, max_runs: int = TUNING_RUNS):
+    """Table I's form tuned for this model and trial (trapezoidal rule, 1 ms, the seed's PD results as targets).
+
+    The seed tuned Table I by trial and error for its model; its values, verbatim, leave the neck of this model
+    below its gravity load (:func:`neck_stability`) and every PD mode almost undamped. This is the same tuning done
+    systematically (:func:`biodyn.simulation.tune_table_i_gains`, groups :data:`TUNING_GROUPS`), from the best
+    table of an offline search (:data:`TUNING_START_LOG10`). It is tuned on the run it is evaluated on.
+    """
+    from biodyn.simulation import tune_table_i_gains
+
+    return tune_table_i_gains(engine, reference, dt=0.001, t_start=cycle.start_s, t_end=_simulated_end(cycle),
+                              cycle=(cycle.start_s, cycle.end_s), targets=FLOORS["pd_1ms"], groups=TUNING_GROUPS,
+                              start=_tuning_start(), max_runs=max_runs, step_decades=0.1)
 
 
 def _damped_table():
@@ -153,11 +193,13 @@ def _run_record(run, *, drive, dt, gain, reference_kind, wall, method="trapezoid
     return rec
 
 
-def run_experiment(engine, cycle, reference, /, *, quiet: bool = True, references=("bspline", "trapezoidal")):
+def run_experiment(engine, cycle, reference, /, *, quiet: bool = True, references=("bspline", "trapezoidal"),
+                   tuned_table=None):
     """All runs of the experiment: ``(records, runs)``.
 
     ``runs[(reference, drive, dt, gain, method)] = TrackingRun`` for every run with the seed's gains; the PD run
-    with the damped variant of Table I (:data:`DAMPED_TABLE_DESCRIPTION`, ``gain_table = "table_i_damped"``) is in
+    with the damped variant of Table I (:data:`DAMPED_TABLE_DESCRIPTION`, ``gain_table = "table_i_damped"``) and the
+    one with ``tuned_table`` (a ``TableIGains``, ``gain_table = "table_i_tuned"``; :func:`tune_pd_table`) are in
     ``records`` only.
     """
     from biodyn.progress import progress_bar
@@ -178,6 +220,9 @@ def run_experiment(engine, cycle, reference, /, *, quiet: bool = True, reference
     # Table I's form with critical damping of the lumbar antero-posterior actuator and a neck above its gravity load
     plan.append(("bspline", "pd", 0.001, 350.0, PDDrive(*table_i_gains(engine, table=_damped_table())), "trapezoidal",
                  "table_i_damped"))
+    if tuned_table is not None:
+        plan.append(("bspline", "pd", 0.001, 350.0, PDDrive(*table_i_gains(engine, table=tuned_table)), "trapezoidal",
+                     "table_i_tuned"))
     # the explicit integrators, for comparison (B-spline reference; the trapezoid-consistent one is rule-specific):
     # RK4 with every drive and the whole sweep, semi-implicit Euler with each drive once
     for dt in STEPS:
@@ -197,7 +242,7 @@ def run_experiment(engine, cycle, reference, /, *, quiet: bool = True, reference
         wall = _time.perf_counter() - t0
         records.append(_run_record(r, drive=name, dt=dt, gain=gain, reference_kind=ref_kind, wall=wall,
                                    method=method, gain_table=table))
-        if table != "table_i_damped":
+        if table in (None, "table_i"):
             runs[(ref_kind, name, dt, gain, method)] = r
     return records, runs
 
@@ -222,6 +267,7 @@ def check_floors(records, /) -> dict:
     for ref_kind, method in kinds:
         sel = _find(records, reference=ref_kind, method=method)
         pd1 = _find(sel, drive="pd", dt_s=0.001, gain_table="table_i")
+        tuned = _find(sel, drive="pd", dt_s=0.001, gain_table="table_i_tuned")
         ctc1 = _find(sel, drive="ctc", dt_s=0.001, gain=1e3)
         ctc10 = _find(sel, drive="ctc", dt_s=0.01)
         sweep = sorted(_find(sel, drive="ctc", dt_s=0.001), key=lambda r: r["gain"])
@@ -234,6 +280,9 @@ def check_floors(records, /) -> dict:
             "pd_1ms": {"completed": pd1["completed"],
                        **{k: {"measured": pd1[k], "floor": f, "met": bool(pd1[k] <= f)}
                           for k, f in FLOORS["pd_1ms"].items()}},
+            **({"pd_1ms_tuned_table": {"completed": tuned[0]["completed"],
+                                       **{k: {"measured": tuned[0][k], "floor": f, "met": bool(tuned[0][k] <= f)}
+                                          for k, f in FLOORS["pd_1ms"].items()}}} if tuned else {}),
             "ctc_10ms_completes": {"met": all(r["completed"] for r in ctc10),
                                    "completed_gains": [r["gain"] for r in ctc10 if r["completed"]]},
             "ctc_1ms_cp1e3": {"completed": ctc1["completed"],
@@ -330,13 +379,14 @@ def trapezoidal_error_scale(engine, reference, /, *, dt: float, t_start: float, 
             "drift_m": float(c12 * span * np.linalg.norm(acc[2] - acc[0]) / (2 * dt))}
 
 
-def pd_floor_analysis(engine, reference, cycle, records, /) -> dict:
+def pd_floor_analysis(engine, reference, cycle, records, /, *, tuning=None) -> dict:
     """Why the PD floors are (not) met with the trapezoidal rule at 1 ms, from the runs and the reference.
 
     Returns the rule's error scale at 1 ms (:func:`trapezoidal_error_scale`), the PD errors at 1, 0.5 and 0.25 ms with
     their observed order ``log2(e(h) / e(h/2))``, the actuation errors of computed-torque control at c_p = 1e5 (the
     price of cancelling the rule's error at 1 ms), the PD errors with RK4 at 1 ms and with the damped variant of
-    Table I (trapezoidal rule, 1 ms), all beside the floors.
+    Table I (trapezoidal rule, 1 ms), all beside the floors; with ``tuning`` (:func:`tune_pd_table`), the best table
+    of Table I's form found for this trial and its errors.
     """
     metrics = tuple(FLOORS["pd_1ms"])
     scale = trapezoidal_error_scale(engine, reference, dt=0.001, t_start=cycle.start_s, t_end=_simulated_end(cycle))
@@ -359,6 +409,14 @@ def pd_floor_analysis(engine, reference, cycle, records, /) -> dict:
         "pd_rk4_1ms": {k: rk4[0][k] for k in metrics} if rk4 else None,
         "pd_damped_table_trapezoidal_1ms": {"table": DAMPED_TABLE_DESCRIPTION, **{k: damped[0][k] for k in metrics}}
         if damped else None,
+        "pd_tuned_table_trapezoidal_1ms": None if tuning is None else {
+            "met": bool(tuning.success), "message": tuning.message,
+            "worst_error_over_floor": float(10.0 ** tuning.objective),
+            "table_i_worst_error_over_floor": max(conv[0][k] / f for k, f in FLOORS["pd_1ms"].items())
+            if conv else None,
+            "search_start_worst_error_over_floor": float(10.0 ** tuning.start_objective),
+            "runs_in_this_search": tuning.evaluations, "groups": tuning.groups, "table": tuning.table,
+            **tuning.errors},
     }
 
 
@@ -374,7 +432,8 @@ def run(*, out, data=None, seeds=1, quiet=False):
     folder = Path(data) if data is not None else dataset_path(DATASET)
     t0 = _time.perf_counter()
     engine, cycle, reference, notes = build_reference(folder, workdir=out / "work")
-    records, runs = run_experiment(engine, cycle, reference, quiet=quiet)
+    tuning = tune_pd_table(engine, cycle, reference)
+    records, runs = run_experiment(engine, cycle, reference, quiet=quiet, tuned_table=tuning.table)
     floors = check_floors(records)
     results = {
         "reproduction": "cuadrado",
@@ -391,10 +450,12 @@ def run(*, out, data=None, seeds=1, quiet=False):
                     "medio-lateral 6K_p/K_d, vertical 8K_p/8K_d; segment torques 0.009 K_p/0.003 K_d; times the "
                     "segment mass (lumbar forces: whole-body mass); applied to absolute segment orientations "
                     "(runs with gain_table 'table_i'); one comparison run with gain_table 'table_i_damped': "
-                    + DAMPED_TABLE_DESCRIPTION,
+                    + DAMPED_TABLE_DESCRIPTION + "; one with gain_table 'table_i_tuned': Table I's form (K_p = 350, "
+                    "K_d = 1, lumbar ratios in Table I's proportions, torque ratios per segment group) tuned for this "
+                    "trial by biodyn.simulation.tune_table_i_gains (pd_floor_analysis.pd_tuned_table_trapezoidal_1ms)",
         "divergence_threshold": {"translation_m": 0.1, "rotation_rad": 0.5},
         "pd_neck_stability": neck_stability(engine),
-        "pd_floor_analysis": pd_floor_analysis(engine, reference, cycle, records),
+        "pd_floor_analysis": pd_floor_analysis(engine, reference, cycle, records, tuning=tuning),
         "runs": records,
         "floors": floors,
         "total_wall_time_s": float(_time.perf_counter() - t0),
@@ -412,10 +473,12 @@ def _print_table(records):
     for r in records:
         div = "" if r["diverged_at_fraction_of_cycle"] is None else f"{100 * r['diverged_at_fraction_of_cycle']:.0f}%"
         gain = "" if r["gain"] is None else f"{r['gain']:g}"
-        drive = r["drive"] + ("*" if r.get("gain_table") == "table_i_damped" else "")
+        drive = r["drive"] + {"table_i_damped": "*", "table_i_tuned": "+"}.get(r.get("gain_table"), "")
         print(f"{r['reference']:<12}{r['method']:<20}{drive:<10}{r['dt_s']:>7g}{gain:>9}  "
               f"{str(r['completed']):<5}{div:>6}  "
               f"{r['max_position_error_m']:9.2e}{r['max_orientation_error_rad']:10.2e}"
               f"{r['max_reaction_force_error_N']:9.2e}{r['max_torque_error_Nm']:9.2e}{r['wall_time_s']:9.3f}")
     if any(r.get("gain_table") == "table_i_damped" for r in records):
         print(f"pd*: {DAMPED_TABLE_DESCRIPTION}")
+    if any(r.get("gain_table") == "table_i_tuned" for r in records):
+        print("pd+: Table I's form tuned for this trial (pd_floor_analysis.pd_tuned_table_trapezoidal_1ms)")

@@ -26,9 +26,12 @@ from biodyn.simulation.reference import (
     make_trapezoidal_consistent,
 )
 from biodyn.simulation.tracking import TrackingErrors, TrackingRun, compute_tracking_errors, run_tracking
+from biodyn.simulation.tuning import SEED_PD_TARGETS, PDTuning, tune_table_i_gains
 
 __all__ = [
     "METHODS",
+    "PDTuning",
+    "SEED_PD_TARGETS",
     "ComputedTorqueDrive",
     "DivergenceCriterion",
     "NewtonOptions",
@@ -49,4 +52,5 @@ __all__ = [
     "run_tracking",
     "simulate",
     "table_i_gains",
+    "tune_table_i_gains",
 ]

@@ -103,7 +103,7 @@ def make_drive(engine, drive: str, /, *, gain: float | None = None):
 
 def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | None = None,
                        knot_spacing_s: float | None = 0.05, consistency: str = "bspline", method: str = "trapezoidal",
-                       quiet: bool = False) -> dict:
+                       tune_pd_runs: int = 0, quiet: bool = False) -> dict:
     """The ``biodyn track`` command; returns the run record written to ``OUT/results.json``.
 
     Parameters
@@ -121,6 +121,10 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
         See :func:`biodyn.simulation.tracking.run_tracking`.
     method : {"trapezoidal", "rk4", "semi-implicit-euler"}
         Integrator (:func:`biodyn.simulation.simulate`); the seed's is the implicit trapezoidal rule.
+    tune_pd_runs : int
+        ``pd`` only: first tune the ratios of Table I's form for this model, reference and step with that many
+        tracking runs (:func:`biodyn.simulation.tune_table_i_gains`, the seed's PD results as targets, left/right
+        segment pairs sharing ratios); the record's ``pd_tuning`` gives the table and the search.
     """
     from biodyn.simulation import fit_tracking_reference
     from biodyn.simulation.tracking import run_tracking
@@ -131,11 +135,23 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
     eng = idr.engine
     t0 = _time.perf_counter()
     ref = fit_tracking_reference(eng, idr.time, idr.q, knot_spacing_s=knot_spacing_s)
+    if tune_pd_runs and drive != "pd":
+        raise ConfigError(f"--tune-pd tunes the PD drive's gains: use it with --drive pd (got --drive {drive})")
+    if tune_pd_runs < 0:
+        raise ConfigError(f"--tune-pd must be a number of runs >= 0; got {tune_pd_runs}")
     drv = make_drive(eng, drive, gain=gain)
     seg_names = set(getattr(eng, "body_names", ()))
     lower = tuple(s for s in ("thigh_r", "shank_r", "hindfoot_r", "forefoot_r", "thigh_l", "shank_l", "hindfoot_l",
                               "forefoot_l") if s in seg_names)
     lumbar = "torso" if "torso" in seg_names else next(iter(getattr(eng, "body_names", ("torso",))))
+    tuning = None
+    if tune_pd_runs:
+        from biodyn.simulation import PDDrive, TableIGains, table_i_gains, tune_table_i_gains
+
+        tuning = tune_table_i_gains(eng, ref, dt=dt, method=method, max_runs=int(tune_pd_runs),
+                                    start=TableIGains(kp_base=350.0 if gain is None else float(gain)),
+                                    lumbar_frame=lumbar, lower_limb_segments=lower or tuple(seg_names))
+        drv = PDDrive(*table_i_gains(eng, table=tuning.table), coordinates=drv.coordinates)
     run = run_tracking(eng, ref, drv, dt=dt, method=method, consistency=consistency, lumbar_frame=lumbar,
                        lower_limb_segments=lower or tuple(seg_names))
     wall = _time.perf_counter() - t0
@@ -153,6 +169,11 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
         "realtime_factor": float((run.simulation.time[-1] - run.simulation.time[0]) / run.simulation.wall_time_s)
         if run.simulation.wall_time_s > 0 else None,
         "newton": dict(run.diagnostics),
+        "pd_tuning": None if tuning is None else {
+            "met_targets": tuning.success, "message": tuning.message, "targets": tuning.diagnostics["targets"],
+            "worst_error_over_target": 10.0 ** tuning.objective,
+            "start_worst_error_over_target": 10.0 ** tuning.start_objective, "runs": tuning.evaluations,
+            "groups": tuning.groups, "table": tuning.table},
         "note": "errors against the model's ID of the B-spline kinematics at the integration instants, without "
                 "ground contact (the 6 root actuators carry the reaction, as in Cuadrado et al.); the directory's "
                 "own torques include the measured ground reactions and are not used",
