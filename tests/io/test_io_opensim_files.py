@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from biodyn import TimeSeries
-from biodyn.errors import BiodynWarning, InputFileError, TimeAxisError, UnitsWarning
+from biodyn.errors import BiodynWarning, DataGapError, InputFileError, TimeAxisError, UnitsWarning
 from biodyn.io import read_mot, read_trc, write_mot, write_trc
 
 import opensim  # noqa: E402  (a declared dependency: no skip)
@@ -281,3 +281,91 @@ def test_utf16_text_file_with_bom_reads_like_utf8(tmp_path, shared_data):
     p.write_bytes(b"version=1\x00\x01endheader\n")
     with pytest.raises(InputFileError, match=r"utf16\.mot \(byte 9, line 1\): contains a NUL byte"):
         read_mot(p)
+
+
+# ------------------------------------------------------------------------------------------------ NaN in .mot
+def _table_with_nan(rng, n, m, cells):
+    """A (n, m) table, column 0 an angle [rad], NaN at ``cells`` [(row, column)]."""
+    v = rng.normal(size=(n, m))
+    for i, j in cells:
+        v[i, j] = np.nan
+    labels = ("hip_flexion_r",) + tuple(f"ground_force_v{k}" for k in range(1, m))
+    return TimeSeries(np.arange(n) / 100, v, labels=labels, unit=("rad",) + ("N",) * (m - 1))
+
+
+def _storage_rows(path):
+    """``(time, values)`` of every row OpenSim's Storage (the ID/Analyze/CMC/ExternalLoads reader) keeps."""
+    sto = opensim.Storage(str(path))
+    t, rows = [], []
+    for i in range(sto.getSize()):
+        sv = sto.getStateVector(i)
+        d = sv.getData()
+        t.append(sv.getTime())
+        rows.append([d.get(k) for k in range(d.getSize())])
+    return np.array(t), np.array(rows)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(n=st.integers(2, 15), m=st.integers(1, 4), seed=st.integers(0, 2**16), n_nan=st.integers(1, 5))
+def test_write_mot_refuses_nan_naming_column_first_row_and_fix(tmp_path, n, m, seed, n_nan):
+    rng = np.random.default_rng(seed)
+    cells = sorted({(int(rng.integers(n)), int(rng.integers(m))) for _ in range(n_nan)})
+    ts = _table_with_nan(rng, n, m, cells)
+    i, j = cells[0]
+    path = tmp_path / f"nan_{seed}.mot"
+    with pytest.raises(DataGapError) as info:
+        write_mot(path, ts, in_degrees=True)
+    msg = str(info.value)
+    assert f"column {ts.labels[j]!r} has NaN at row {i} (t = {ts.time[i]:.6g} s, line {8 + i} of the file)" in msg
+    assert f"{len(cells)} such sample(s) in {len({r for r, _ in cells})} row(s)" in msg
+    assert "fill_gaps" in msg and "allow_nan=True" in msg and "Storage" in msg
+    assert not path.exists()
+    # the line named in the message is the one holding the NaN when the file is written anyway
+    written = write_mot(path, ts, in_degrees=True, allow_nan=True).read_text().split("\n")
+    assert written[8 + i - 1].split("\t")[1 + j] == "NaN"
+    path.unlink()  # tmp_path is shared by the Hypothesis examples
+
+
+def test_opensim_storage_truncates_at_first_nan_row_which_is_why_write_mot_refuses(tmp_path):
+    ts = _table_with_nan(np.random.default_rng(3), 9, 3, [(4, 1), (6, 0)])
+    path = write_mot(tmp_path / "gaps.mot", ts, in_degrees=False, allow_nan=True)
+    t, rows = _storage_rows(path)
+    # OpenSim 4.6: rows 0..3 intact, row 4 garbled (its NaN read as 0), rows 5..8 dropped without an error. If this
+    # fails, OpenSim's Storage now keeps NaN and write_mot's default refusal can be revisited.
+    assert t.size == 5
+    np.testing.assert_allclose(rows[:4], ts.values[:4], rtol=1e-14)
+    np.testing.assert_allclose(rows[4, :2], [ts.values[4, 0], 0.0], rtol=1e-14)
+
+
+@pytest.mark.parametrize("in_degrees", [True, False])
+def test_write_mot_allow_nan_round_trips_through_opensim_timeseriestable(tmp_path, in_degrees):
+    ts = _table_with_nan(np.random.default_rng(11), 12, 3, [(0, 2), (5, 0), (5, 1), (11, 0)])
+    path = write_mot(tmp_path / "gaps.mot", ts, in_degrees=in_degrees, allow_nan=True)
+    t_os, labels_os, m_os = _opensim_table(path)
+    expected = ts.values.copy()
+    if in_degrees:
+        expected[:, 0] = np.rad2deg(expected[:, 0])
+    assert tuple(labels_os) == ts.labels
+    np.testing.assert_allclose(t_os, ts.time, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(np.isnan(m_os), np.isnan(ts.values))
+    np.testing.assert_allclose(m_os, expected, rtol=1e-13, equal_nan=True)
+    back = read_mot(path)
+    np.testing.assert_allclose(back.values, ts.values, rtol=1e-13, equal_nan=True)
+
+
+def test_write_mot_refuses_inf_even_with_allow_nan(tmp_path):
+    ts = _table_with_nan(np.random.default_rng(5), 6, 2, [])
+    v = ts.values.copy()
+    v[3, 1] = -np.inf
+    with pytest.raises(DataGapError, match=r"column 'ground_force_v1' has -inf at row 3 \(t = 0\.03 s, line 11 of the "
+                                           r"file\).*TimeSeriesTable.*finite value"):
+        write_mot(tmp_path / "inf.mot", ts.with_values(v), allow_nan=True)
+    # the reason: OpenSim's TimeSeriesTable reads an infinite field back as NaN
+    path = write_mot(tmp_path / "finite.mot", ts, in_degrees=False)
+    lines = path.read_text().split("\n")
+    fields = lines[10].split("\t")
+    fields[2] = "-inf"
+    lines[10] = "\t".join(fields)
+    path.write_text("\n".join(lines))
+    _, _, m_os = _opensim_table(path)
+    assert np.isnan(m_os[3, 1]) and np.isfinite(np.delete(m_os.ravel(), 3 * 2 + 1)).all()

@@ -3,7 +3,8 @@
 Inside biodyn every value is SI: marker positions in metres, rotational coordinates in radians. The readers
 convert from what the file declares (TRC ``Units``; MOT/STO ``inDegrees``) and the writers convert back, so
 ``read_trc(write_trc(p, ts))`` and ``read_mot(write_mot(p, ts))`` return ``ts``. Files we write open in OpenSim
-(``opensim.TimeSeriesTable``, ``opensim.Storage``, ``opensim.MarkerData``; checked by the tests).
+(``opensim.TimeSeriesTable``, ``opensim.Storage``, ``opensim.MarkerData``; checked by the tests). :func:`write_mot`
+refuses NaN unless asked (``allow_nan=True``): OpenSim's ``Storage`` silently stops reading a table at its first NaN.
 
 Formats read
 ------------
@@ -27,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from biodyn.errors import BiodynWarning, InputFileError, ShapeError
+from biodyn.errors import BiodynWarning, DataGapError, InputFileError, ShapeError
 from biodyn.io._files import check_file_time, check_table, read_text_lines, write_bytes
 from biodyn.io.units import length_scale, resolve_angle_unit, resolve_length_unit, select_rotational
 from biodyn.timeseries import TimeSeries
@@ -331,7 +332,8 @@ def read_mot(path, /, *, rotational=None, angle_unit: str | None = None) -> Time
                             "rotational": tuple(s for s, m in zip(names, mask) if m), "source": str(path)})
 
 
-def write_mot(path, table: TimeSeries, /, *, in_degrees: bool = True, rotational=None, name: str | None = None) -> Path:
+def write_mot(path, table: TimeSeries, /, *, in_degrees: bool = True, rotational=None, name: str | None = None,
+              allow_nan: bool = False) -> Path:
     """Write a table as an OpenSim ``.mot``/``.sto`` file (``version=1`` header).
 
     Parameters
@@ -349,11 +351,28 @@ def write_mot(path, table: TimeSeries, /, *, in_degrees: bool = True, rotational
         :func:`read_mot`.
     name : str or None, keyword-only
         Optional. First header line. Default is the file name.
+    allow_nan : bool, keyword-only
+        Optional. Write missing samples (NaN) as ``NaN`` instead of refusing them. Default is False. Only for files
+        read by :func:`read_mot` or ``opensim.TimeSeriesTable`` (both read ``NaN`` back as NaN); see Notes.
 
     Returns
     -------
     Path
         ``path``.
+
+    Raises
+    ------
+    DataGapError
+        ``values`` hold NaN (without ``allow_nan``) or ±inf; the message names the column, the first row, its time
+        and file line, and the fix.
+
+    Notes
+    -----
+    Why NaN is refused by default (checked with OpenSim 4.6 by the tests): ``opensim.Storage``, the reader of the
+    Inverse Dynamics, Analyze, Static Optimization and CMC tools, of ``ExternalLoads`` and of the GUI, stops at the
+    first row holding a ``NaN`` (any spelling) without an error: that field is read as 0, the fields after it keep
+    the previous row's values and all later rows are dropped. ``opensim.TimeSeriesTable`` (``STOFileAdapter``) reads
+    ``NaN`` as NaN. An infinite value is refused always: ``TimeSeriesTable`` reads ``inf`` back as NaN.
     """
     check_table(table, writer="write_mot")
     v = np.asarray(table.values, dtype=float)
@@ -375,11 +394,43 @@ def write_mot(path, table: TimeSeries, /, *, in_degrees: bool = True, rotational
         v = v.copy()
         v[:, mask] = np.rad2deg(v[:, mask])
     p = Path(path)
+    _check_finite(v, table, path=p, allow_nan=allow_nan)
     out = [name or p.name, "version=1", f"nRows={v.shape[0]}", f"nColumns={v.shape[1] + 1}",
            f"inDegrees={'yes' if in_degrees else 'no'}", "endheader", "\t".join(("time",) + table.labels)]
     for i in range(v.shape[0]):
         out.append("\t".join([_fmt(float(table.time[i]))] + [_fmt(x) for x in v[i]]))
     return write_bytes(p, ("\n".join(out) + "\n").encode("utf-8"))
+
+
+#: Lines before data row 0 in a file written by :func:`write_mot` (name, version, nRows, nColumns, inDegrees,
+#: endheader, labels).
+_MOT_HEADER_LINES = 7
+
+
+def _check_finite(v: np.ndarray, table: TimeSeries, /, *, path: Path, allow_nan: bool) -> None:
+    """Raise DataGapError at the first row :func:`write_mot` must not write (NaN unless ``allow_nan``, or ±inf)."""
+    inf = np.isinf(v)
+    bad = inf if allow_nan else inf | np.isnan(v)
+    if not bad.any():
+        return
+    rows = np.flatnonzero(bad.any(axis=1))
+    i = int(rows[0])
+    j = int(np.flatnonzero(bad[i])[0])
+    where = (f"write_mot {path}: column {table.labels[j]!r} has {_fmt(float(v[i, j]))} at row {i} "
+             f"(t = {table.time[i]:.6g} s, line {_MOT_HEADER_LINES + 1 + i} of the file)")
+    cols = [table.labels[k] for k in np.flatnonzero(bad.any(axis=0))]
+    more = f"; {int(bad.sum())} such sample(s) in {len(rows)} row(s), column(s) {', '.join(cols[:8])}" + (
+        " ..." if len(cols) > 8 else "")
+    if inf[i, j]:
+        raise DataGapError(f"{where}{more}. OpenSim reads an infinite value back as NaN (opensim.TimeSeriesTable) or "
+                           "stops reading the file there (opensim.Storage). Replace it with a finite value (or with "
+                           "NaN and allow_nan=True) before writing.")
+    raise DataGapError(
+        f"{where}{more}. OpenSim's Storage reader (Inverse Dynamics, Analyze, Static Optimization and CMC tools, "
+        "ExternalLoads, the GUI) silently stops at the first row holding NaN, so the file would be truncated there. "
+        "Fill the gaps first (biodyn.signal.gaps.fill_gaps(table, max_gap_frames=...)) or crop the table to the "
+        "rows without gaps; or pass allow_nan=True to write them as NaN for readers that keep them "
+        "(biodyn.io.read_mot, opensim.TimeSeriesTable).")
 
 
 #: ``.sto`` files have the same format as ``.mot`` files.
