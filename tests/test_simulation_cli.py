@@ -138,6 +138,10 @@ def test_reproduce_cuadrado_on_subject01_walk1(shared_data, tmp_path):
     assert tuned["worst_error_over_floor"] <= tuned["search_start_worst_error_over_floor"]
     assert tuned["worst_error_over_floor"] < tuned["table_i_worst_error_over_floor"] / 20
     assert set(tuned["groups"]) == {"trunk", "arms", "thigh", "shank", "hindfoot", "forefoot"}
-    tuned_run = [r for r in runs if r.get("gain_table") == "table_i_tuned"]
+    tuned_run = [r for r in runs if r.get("gain_table") == "table_i_tuned" and r["dt_s"] == 0.001]
     assert len(tuned_run) == 1 and tuned_run[0]["max_torque_error_Nm"] == tuned["max_torque_error_Nm"]
+    # halving the step divides the rule's O(h²) error by about 4 (observed order 1.8 to 2.2 on every metric)
+    half = tuned["at_0.5ms"]
+    for k in floors:
+        assert 1.8 < np.log2(tuned[k] / half[k]) < 2.2
     assert (tmp_path / "report.html").stat().st_size > 100_000

@@ -133,7 +133,10 @@ def _pd_analysis_html(an):
                  f"{_errors(tuned)}: worst error/floor {tuned['worst_error_over_floor']:.2f}, against "
                  f"{tuned['table_i_worst_error_over_floor']:.0f} with Table I verbatim. The best tables are almost "
                  f"pure damping on the lower limbs — stiffer ones spend the rule's error as torque, softer ones leave "
-                 f"it in the motion — and no table found meets the four floors together.</p>")
+                 f"it in the motion — and no table found meets the four floors together at 1 ms."
+                 + (f" The same table at 0.5 ms (the rule's error ÷ 4): {_errors(tuned['at_0.5ms'])}"
+                    f"{' — every floor met' if tuned['at_0.5ms']['met'] else ''}." if tuned.get("at_0.5ms") else "")
+                 + "</p>")
     if rk4:
         text += (f"<p>With RK4 (O(h⁴)) at the same 1 ms step, the same Table I PD and the same reference: "
                  f"{_errors(rk4)}.</p>")

@@ -31,6 +31,12 @@ trapezoidal rule's own global error, ``h²/6 (a(t) − a(t₀)) − h²/12 ȧ(t�
 lightly damped PD neither removes it nor — for the neck and the lumbar/yaw modes — keeps it from growing. The
 floors are therefore reported per integrator (``floors[reference]`` for the trapezoidal rule,
 ``floors["<reference>, rk4"]`` for RK4), with the analysis in ``pd_floor_analysis``.
+
+The seed tuned Table I by trial and error for its own model. Beside Table I verbatim, the PD drive is also run with
+Table I's *form* tuned for this model and trial (:func:`tune_pd_table`, gain table ``"table_i_tuned"``, at 1 ms and
+0.5 ms; ``floors["bspline"]["pd_1ms_tuned_table"]`` and ``pd_floor_analysis["pd_tuned_table_trapezoidal_1ms"]``).
+The best tables found trade the rule's error between motion and actuation and stay about 2× above the seed's PD
+results at 1 ms; at 0.5 ms they meet them.
 """
 from __future__ import annotations
 
@@ -220,9 +226,9 @@ def run_experiment(engine, cycle, reference, /, *, quiet: bool = True, reference
     # Table I's form with critical damping of the lumbar antero-posterior actuator and a neck above its gravity load
     plan.append(("bspline", "pd", 0.001, 350.0, PDDrive(*table_i_gains(engine, table=_damped_table())), "trapezoidal",
                  "table_i_damped"))
-    if tuned_table is not None:
-        plan.append(("bspline", "pd", 0.001, 350.0, PDDrive(*table_i_gains(engine, table=tuned_table)), "trapezoidal",
-                     "table_i_tuned"))
+    if tuned_table is not None:  # at the seed's 1 ms, and at 0.5 ms (the rule's error / 4)
+        tuned_pd = PDDrive(*table_i_gains(engine, table=tuned_table))
+        plan += [("bspline", "pd", dt, 350.0, tuned_pd, "trapezoidal", "table_i_tuned") for dt in (0.001, 0.0005)]
     # the explicit integrators, for comparison (B-spline reference; the trapezoid-consistent one is rule-specific):
     # RK4 with every drive and the whole sweep, semi-implicit Euler with each drive once
     for dt in STEPS:
@@ -399,6 +405,8 @@ def pd_floor_analysis(engine, reference, cycle, records, /, *, tuning=None) -> d
     rk4 = _find(records, reference="bspline", method="rk4", drive="pd", dt_s=0.001)
     damped = _find(records, reference="bspline", method="trapezoidal", drive="pd", dt_s=0.001,
                    gain_table="table_i_damped")
+    tuned_half = _find(records, reference="bspline", method="trapezoidal", drive="pd", dt_s=0.0005,
+                       gain_table="table_i_tuned")
     return {
         "floors": dict(FLOORS["pd_1ms"]),
         "trapezoidal_error_scale_1ms": scale,
@@ -416,7 +424,11 @@ def pd_floor_analysis(engine, reference, cycle, records, /, *, tuning=None) -> d
             if conv else None,
             "search_start_worst_error_over_floor": float(10.0 ** tuning.start_objective),
             "runs_in_this_search": tuning.evaluations, "groups": tuning.groups, "table": tuning.table,
-            **tuning.errors},
+            **tuning.errors,
+            "at_0.5ms": {**{k: tuned_half[0][k] for k in metrics},
+                         "met": bool(tuned_half[0]["completed"] and all(tuned_half[0][k] <= f
+                                                                        for k, f in FLOORS["pd_1ms"].items()))}
+            if tuned_half else None},
     }
 
 
