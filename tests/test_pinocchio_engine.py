@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from biodyn.dynamics.engine import Engine, ExternalWrench
-from biodyn.errors import ConfigError, DataGapError, ShapeError
+from biodyn.errors import ConfigError, DataGapError, NonUnitQuaternionError, ShapeError
 from biodyn.models import build_18seg, standing_configuration
 from biodyn.trial import Wrench
 
@@ -304,3 +304,164 @@ def test_engine_benchmark_times_the_same_computation():
     for variant in ("batch_id", "batch_id_two_plates", "loop_id_two_plates"):
         r = res[f"ratio_{variant}_vs_pin_rnea_loop"]
         assert r == pytest.approx(res["per_frame_us"][variant] / res["per_frame_us"]["pin_rnea_loop"], rel=1e-12)
+
+
+# ------------------------------------------------------------------------------------------------ unit quaternions
+def _quaternions(eng):
+    """(joint name, first q index) of every quaternion (x, y, z, w) of the model, from Pinocchio's joint table."""
+    m = eng.model
+    out = []
+    for j in range(1, m.njoints):
+        jm = m.joints[j]
+        if jm.shortname() == "JointModelFreeFlyer":
+            out.append((m.names[j], jm.idx_q + 3))
+        elif jm.shortname() == "JointModelSpherical":
+            out.append((m.names[j], jm.idx_q))
+    return out
+
+
+def _scaled(q, i, factor):
+    q = np.array(q, dtype=float)
+    q[i:i + 4] *= factor
+    return q
+
+
+#: Every single-configuration entry point, called with the configuration as ``q`` (the name the error gives).
+_SINGLE = {
+    "inverse_dynamics": lambda e, q, x: e.inverse_dynamics(q, x, x),
+    "inverse_dynamics with a wrench": lambda e, q, x: e.inverse_dynamics(
+        q, x, x, external=[ExternalWrench("hindfoot_r", np.array([0.0, 700.0, 0.0]))]),
+    "forward_dynamics": lambda e, q, x: e.forward_dynamics(q, x, x),
+    "mass_matrix": lambda e, q, x: e.mass_matrix(q),
+    "inverse_mass_matrix": lambda e, q, x: e.inverse_mass_matrix(q),
+    "bias_forces": lambda e, q, x: e.bias_forces(q, x),
+    "gravity_forces": lambda e, q, x: e.gravity_forces(q),
+    "external_forces": lambda e, q, x: e.external_forces(q, [ExternalWrench("hand_l", np.ones(3))]),
+    "rnea_derivatives": lambda e, q, x: e.rnea_derivatives(q, x, x),
+    "aba_derivatives": lambda e, q, x: e.aba_derivatives(q, x, x),
+    "integrate": lambda e, q, x: e.integrate(q, x),
+    "integrate_jacobian": lambda e, q, x: e.integrate_jacobian(q, x),
+    "body_placement": lambda e, q, x: e.body_placement(q, "hand_r"),
+    "body_placements": lambda e, q, x: e.body_placements(q),
+    "body_jacobian": lambda e, q, x: e.body_jacobian(q, "hand_r"),
+    "point_positions": lambda e, q, x: e.point_positions(q, ["head"], [np.zeros(3)]),
+    "point_jacobians": lambda e, q, x: e.point_jacobians(q, ["head"], [np.zeros(3)]),
+    "centre_of_mass": lambda e, q, x: e.centre_of_mass(q),
+    "centre_of_mass_jacobian": lambda e, q, x: e.centre_of_mass_jacobian(q),
+}
+
+
+@pytest.mark.parametrize("method", sorted(_SINGLE))
+def test_non_unit_quaternion_is_refused_by_every_single_entry_point(eng, rng, method):
+    quats = _quaternions(eng)
+    assert len(quats) == 18  # pelvis free-flyer + 17 spherical joints
+    q = eng.random_configuration(rng)
+    x = rng.normal(size=eng.nv) * 0.01
+    _SINGLE[method](eng, q, x)  # a unit configuration runs
+    name, i = quats[int(rng.integers(len(quats)))]
+    factor = float(rng.choice([0.9, 1.001, 1.5]))
+    with pytest.raises(NonUnitQuaternionError) as info:
+        _SINGLE[method](eng, _scaled(q, i, factor), x)
+    msg = str(info.value)
+    assert msg.startswith("q (model 'segments18'): ")
+    assert f"joint {name!r}, q[{i}:{i + 4}], has norm {factor:.9g};" in msg
+    assert "engine.normalize(q)" in msg and "engine.integrate(q, dq)" in msg and "frame" not in msg
+
+
+def test_difference_names_which_configuration(eng, rng):
+    q0, q1 = eng.random_configuration(rng), eng.random_configuration(rng)
+    with pytest.raises(NonUnitQuaternionError, match=r"^q1 .*joint 'pelvis', q1\[3:7\], has norm 1\.2;"):
+        eng.difference(q0, _scaled(q1, 3, 1.2))
+    with pytest.raises(NonUnitQuaternionError, match=r"^q0 .*joint 'pelvis', q0\[3:7\], has norm 0\.8;"):
+        eng.difference(_scaled(q0, 3, 0.8), q1)
+
+
+def test_non_unit_quaternion_changes_pinocchio_dynamics_and_normalize_restores_them(eng, rng):
+    """Why the check exists: Pinocchio takes the quaternion as given (no error, other torques); ``normalize`` is the
+    documented fix and gives back the unit configuration's dynamics exactly (q and λq are the same rotation)."""
+    import pinocchio as pin
+
+    q, v, a = _state(eng, rng)
+    tau = eng.inverse_dynamics(q, v, a)
+    for name, i in _quaternions(eng)[:3]:
+        bad = _scaled(q, i, 1.05)
+        tau_bad = pin.rnea(eng.model, eng.model.createData(), bad, v, a)
+        assert np.isfinite(tau_bad).all() and _rel(tau_bad, tau) > 1e-2, name
+        fixed = eng.normalize(bad)
+        np.testing.assert_allclose(fixed, q, rtol=0, atol=1e-15)
+        assert _rel(eng.inverse_dynamics(fixed, v, a), tau) < 1e-13
+
+
+def test_quaternion_tolerance_admits_rounding_and_refuses_beyond_1e_5(eng, rng):
+    q, v, a = _state(eng, rng)
+    for _ in range(5):  # a configuration written to a text file with six decimals is accepted
+        eng.inverse_dynamics(np.round(eng.random_configuration(rng), 6), v, a)
+    eng.inverse_dynamics(_scaled(q, 3, 1 + 0.9e-5), v, a)
+    eng.inverse_dynamics(_scaled(q, 3, 1 - 0.9e-5), v, a)
+    with pytest.raises(NonUnitQuaternionError, match=r"has norm 1\.0000[12]"):
+        eng.inverse_dynamics(_scaled(q, 3, 1 + 1.2e-5), v, a)
+
+
+def test_integrate_keeps_quaternions_unit_over_a_long_path(eng, rng):
+    """q moved only with ``integrate`` (as the simulators do) never trips the check: 2000 steps of a random walk."""
+    q = eng.random_configuration(rng)
+    for _ in range(2000):
+        q = eng.integrate(q, rng.normal(size=eng.nv) * 0.05)
+    norms = [np.linalg.norm(q[i:i + 4]) for _, i in _quaternions(eng)]
+    assert np.max(np.abs(np.array(norms) - 1.0)) < 1e-12
+    eng.forward_dynamics(q, np.zeros(eng.nv), np.zeros(eng.nv))
+
+
+def test_nan_in_a_quaternion_is_reported_as_a_gap_not_a_norm(eng):
+    q = eng.neutral()
+    q[5] = np.nan
+    with pytest.raises(DataGapError, match=r"q has NaN/Inf at index \[5\]"):
+        eng.inverse_dynamics(q, np.zeros(eng.nv), np.zeros(eng.nv))
+
+
+def test_normalize_accepts_any_norm(eng, rng):
+    q = eng.random_configuration(rng)
+    out = eng.normalize(_scaled(_scaled(q, 3, 3.0), 7, 0.2))
+    np.testing.assert_allclose(out, q, rtol=0, atol=1e-15)
+
+
+_BATCH = {
+    "inverse_dynamics_batch": lambda e, Q, X: e.inverse_dynamics_batch(Q, X, X),
+    "inverse_dynamics_batch with a plate": lambda e, Q, X: e.inverse_dynamics_batch(
+        Q, X, X, external=[Wrench(np.arange(len(Q)) * 0.01, np.tile([0.0, 700.0, 0.0], (len(Q), 1)),
+                                  np.zeros((len(Q), 3)), np.zeros((len(Q), 3)), applied_to="hindfoot_l")]),
+    "forward_dynamics_batch": lambda e, Q, X: e.forward_dynamics_batch(Q, X, X),
+    "mass_matrix_batch": lambda e, Q, X: e.mass_matrix_batch(Q),
+    "joint_placements_batch": lambda e, Q, X: e.joint_placements_batch(Q),
+    "body_placements_batch": lambda e, Q, X: e.body_placements_batch(Q),
+    "point_positions_batch": lambda e, Q, X: e.point_positions_batch(Q, ["head"], [np.zeros(3)]),
+    "external_generalized_forces_batch": lambda e, Q, X: e.external_generalized_forces_batch(
+        Q, [Wrench(np.arange(len(Q)) * 0.01, np.ones((len(Q), 3)), np.zeros((len(Q), 3)), np.zeros((len(Q), 3)),
+                   applied_to="hand_r")]),
+}
+
+
+@settings(max_examples=6, deadline=None)
+@given(method=st.sampled_from(sorted(_BATCH)), seed=st.integers(0, 2**16), n_bad=st.integers(1, 4))
+def test_batch_entry_points_name_the_first_bad_frame(eng, method, seed, n_bad):
+    rng = np.random.default_rng(seed)
+    N = 9
+    Q = np.array([eng.random_configuration(rng) for _ in range(N)])
+    X = rng.normal(size=(N, eng.nv)) * 0.01
+    _BATCH[method](eng, Q, X)  # unit configurations run
+    quats = _quaternions(eng)
+    frames = sorted(int(f) for f in rng.choice(N, size=n_bad, replace=False))
+    joint_of = {}
+    for f in frames:
+        k = int(rng.integers(len(quats)))
+        joint_of[f] = quats[k]
+        Q[f] = _scaled(Q[f], quats[k][1], 1.1)
+    f = frames[0]
+    name, i = joint_of[f]
+    with pytest.raises(NonUnitQuaternionError) as info:
+        _BATCH[method](eng, Q, X)
+    msg = str(info.value)
+    assert msg.startswith(f"Q at frame {f} (model 'segments18'): ")
+    assert f"joint {name!r}, Q[{f}, {i}:{i + 4}], has norm 1.1; {n_bad} of {N} frames have a non-unit quaternion"\
+        in msg
+    assert "engine.normalize(q) for q in Q" in msg and "engine.integrate(q, dq)" in msg

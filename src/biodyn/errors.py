@@ -19,6 +19,7 @@ __all__ = [
     "DataNotFoundError",
     "ConfigError",
     "ModelError",
+    "NonUnitQuaternionError",
     "BiodynWarning",
     "UnitsWarning",
     "GapFilledWarning",
@@ -98,6 +99,10 @@ class ConfigError(BiodynError, ValueError):
 
 class ModelError(BiodynError, ValueError):
     """A multibody model is invalid, or uses a feature an engine does not support (names the model and feature)."""
+
+
+class NonUnitQuaternionError(BiodynError, ValueError):
+    """A quaternion in a configuration ``q`` (free-flyer or spherical joint) is not of unit length."""
 
 
 class BiodynWarning(UserWarning):

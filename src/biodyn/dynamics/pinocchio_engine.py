@@ -5,6 +5,11 @@ Conventions (those of :mod:`biodyn.dynamics.engine`, made concrete for Pinocchio
 * ``q`` (nq,) is Pinocchio's configuration (free-flyer: position + quaternion xyzw; spherical: quaternion);
   ``v`` (nv,) its tangent vector (free-flyer: [linear, angular] velocity in the *root body frame*; spherical:
   relative angular velocity in the *child* frame). ``q`` is moved only with :meth:`PinocchioEngine.integrate`.
+* Every method taking ``q`` (or ``Q`` (N, nq) over frames) checks that its quaternions are of unit length,
+  ``|‖quat‖ − 1| ≤ 1e-5`` (a non-unit quaternion gives wrong dynamics without any error; 1e-5 admits quaternions
+  rounded to six decimals in a text file), and raises :class:`~biodyn.errors.NonUnitQuaternionError` naming the
+  parameter, the frame, the joint and the norm. Single calls use ``pin.isNormalized`` (≈ 0.2 µs on the 57-DOF
+  model), batches one numpy pass over all frames; internal calls on already checked arrays skip the check.
 * Generalized forces ``tau`` (nv,) are conjugate to ``v``: for the free-flyer, the force [N] and moment [N·m]
   acting on the root body at its origin, in the root frame (the "pelvis residuals"); for a spherical joint the
   moment [N·m] exerted by the parent on the child, in the child frame.
@@ -26,9 +31,12 @@ import numpy as np
 import pinocchio as pin
 
 from biodyn.dynamics.engine import ExternalWrench, wrench_vectors
-from biodyn.errors import ConfigError, DataGapError, ShapeError
+from biodyn.errors import ConfigError, DataGapError, NonUnitQuaternionError, ShapeError
 
 __all__ = ["PinocchioEngine"]
+
+#: Largest accepted |‖quat‖ − 1| of a configuration's quaternions.
+_QUAT_TOL = 1e-5
 
 _REFERENCE = {"world": pin.ReferenceFrame.WORLD, "local": pin.ReferenceFrame.LOCAL,
               "local_world_aligned": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED}
@@ -101,6 +109,11 @@ class PinocchioEngine:
             self._zero_fext.append(pin.Force.Zero())
         self._identity_placement = [bool(np.array_equal(X.rotation, np.eye(3))) for X in model.jointPlacements]
         self._pool = None
+        # q indices (k, 4) of the quaternions (x, y, z, w) of the free-flyer and spherical joints, and their joints
+        quats = [(j, model.joints[j].idx_q + (3 if model.joints[j].nq == 7 else 0)) for j in range(1, model.njoints)
+                 if model.joints[j].shortname() in ("JointModelFreeFlyer", "JointModelSpherical")]
+        self._quat_q = np.array([np.arange(i, i + 4) for _, i in quats], dtype=np.intp).reshape(-1, 4)
+        self._quat_joint = tuple(model.names[j] for j, _ in quats)
 
     # ------------------------------------------------------------------ description
     @property
@@ -163,12 +176,53 @@ class PinocchioEngine:
                               ) from None
 
     # ------------------------------------------------------------------ checks
-    def _q(self, q) -> np.ndarray:
-        q = _as_float(q, "q", f"(nq,)=({self.nq},)")
+    def _q(self, q, what: str = "q", *, unit: bool = True) -> np.ndarray:
+        q = _as_float(q, what, f"(nq,)=({self.nq},)")
         if q.shape != (self.nq,):
             hint = " (did you pass v?)" if q.shape == (self.nv,) else ""
-            raise ShapeError(f"q must have shape (nq,)=({self.nq},) for model {self.name!r}; got {q.shape}{hint}")
+            raise ShapeError(f"{what} must have shape (nq,)=({self.nq},) for model {self.name!r}; got {q.shape}{hint}")
+        if unit and self._quat_q.size and not pin.isNormalized(self._model, q, _QUAT_TOL):
+            self._check_quaternions(q, what)
         return q
+
+    def _Q(self, Q, /) -> np.ndarray:
+        """``Q`` (N, nq) checked: shape and unit quaternions in every frame."""
+        Q = _as_float(Q, "Q", f"(N, nq)=(N, {self.nq})")
+        if Q.ndim != 2 or Q.shape[1] != self.nq:
+            raise ShapeError(f"Q must have shape (N, nq)=(N, {self.nq}) for model {self.name!r}; got {Q.shape}")
+        self._check_quaternions(Q, "Q")
+        return Q
+
+    def _check_quaternions(self, Q: np.ndarray, what: str, /) -> None:
+        """Raise NonUnitQuaternionError at the first quaternion of ``Q`` ((nq,) or (N, nq)) off unit length.
+
+        Non-finite quaternions pass here: the dynamics name NaN/Inf inputs themselves (DataGapError).
+        """
+        if not self._quat_q.size:
+            return
+        X = Q[..., self._quat_q]  # (..., k, 4)
+        norm = np.sqrt(np.einsum("...i,...i->...", X, X))
+        bad = np.abs(norm - 1.0) > _QUAT_TOL
+        if not bad.any():
+            return
+        if Q.ndim == 1:
+            k = int(np.flatnonzero(bad)[0])
+            where, found, rest = "", norm[k], ""
+            fix = f"normalize it first (engine.normalize({what}))"
+        else:
+            frames = np.flatnonzero(bad.any(axis=1))
+            f = int(frames[0])
+            k = int(np.flatnonzero(bad[f])[0])
+            where, found = f" at frame {f}", norm[f, k]
+            rest = f"; {frames.size} of {Q.shape[0]} frames have a non-unit quaternion"
+            fix = f"normalize every frame first (np.array([engine.normalize(q) for q in {what}]))"
+        i = int(self._quat_q[k, 0])
+        index = f"{what}[{i}:{i + 4}]" if Q.ndim == 1 else f"{what}[{f}, {i}:{i + 4}]"
+        raise NonUnitQuaternionError(
+            f"{what}{where} (model {self.name!r}): the quaternion (x, y, z, w) of joint {self._quat_joint[k]!r}, "
+            f"{index}, has norm {found:.9g}{rest}; expected 1 (|norm - 1| <= {_QUAT_TOL:g}). A non-unit quaternion "
+            f"gives wrong dynamics without any error: {fix}, and move configurations with engine.integrate(q, dq), "
+            "never q + dq")
 
     def _v(self, v, what: str = "v") -> np.ndarray:
         v = _as_float(v, what, f"(nv,)=({self.nv},)")
@@ -195,11 +249,11 @@ class PinocchioEngine:
 
     def difference(self, q0: np.ndarray, q1: np.ndarray, /) -> np.ndarray:
         """Displacement (nv,) with ``integrate(q0, difference(q0, q1)) == q1`` (``pin.difference``)."""
-        return pin.difference(self._model, self._q(q0), self._q(q1))
+        return pin.difference(self._model, self._q(q0, "q0"), self._q(q1, "q1"))
 
     def normalize(self, q: np.ndarray, /) -> np.ndarray:
-        """``q`` with unit quaternions."""
-        return pin.normalize(self._model, self._q(q).copy())
+        """``q`` with unit quaternions (any non-zero norm accepted)."""
+        return pin.normalize(self._model, self._q(q, unit=False).copy())
 
     def random_configuration(self, rng: np.random.Generator, /, *, position_range_m: float = 1.0) -> np.ndarray:
         """A configuration with uniformly random rotations and root position in ±``position_range_m``."""
@@ -223,7 +277,10 @@ class PinocchioEngine:
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q: np.ndarray, /) -> np.ndarray:
         """Joint-space inertia matrix M(q), (nv, nv), symmetric (``pin.crba``)."""
-        M = pin.crba(self._model, self._data, self._q(q))
+        return self._mass_matrix(self._q(q))
+
+    def _mass_matrix(self, q: np.ndarray, /) -> np.ndarray:
+        M = pin.crba(self._model, self._data, q)
         return np.triu(M) + np.triu(M, 1).T
 
     def bias_forces(self, q: np.ndarray, v: np.ndarray, /) -> np.ndarray:
@@ -250,9 +307,14 @@ class PinocchioEngine:
         All frame changes are Pinocchio SE3 actions (C++): ``(f, m)`` about ``p`` → about the ground origin by
         ``SE3(I, p)``, then into the joint frame by ``oMiⱼ⁻¹``.
         """
+        return self._fext(q if kinematics_done else self._q(q), external, kinematics_done=kinematics_done)
+
+    def _fext(self, q: np.ndarray, external: Sequence[ExternalWrench], /, *,
+              kinematics_done: bool) -> "pin.StdVec_Force":
+        """:meth:`external_forces` on a checked ``q``."""
         model, data = self._model, self._data
         if not kinematics_done:
-            pin.forwardKinematics(model, data, self._q(q))
+            pin.forwardKinematics(model, data, q)
         fext = pin.StdVec_Force(self._zero_fext)
         for w in external:
             j = self.body_index(w.applied_to)
@@ -276,19 +338,19 @@ class PinocchioEngine:
 
     def inverse_dynamics(self, q, v, a, /, *, external: Sequence[ExternalWrench] = ()) -> np.ndarray:
         """tau = M(q) a + h(q, v) − Σ J_iᵀ f_ext,i (nv,) [N, N·m] (``pin.rnea``)."""
-        return self._call(pin.rnea, q, v, self._v(a, "a"), external).copy()
+        return self._call(pin.rnea, self._q(q), self._v(v), self._v(a, "a"), external).copy()
 
     def forward_dynamics(self, q, v, tau, /, *, external: Sequence[ExternalWrench] = ()) -> np.ndarray:
         """a = M(q)⁻¹ (tau + Σ J_iᵀ f_ext,i − h(q, v)) (nv,) [m/s², rad/s²] (``pin.aba``)."""
-        return self._call(pin.aba, q, v, self._v(tau, "tau"), external).copy()
+        return self._call(pin.aba, self._q(q), self._v(v), self._v(tau, "tau"), external).copy()
 
     def _call(self, fun, q, v, x, external):
-        """``fun(model, data, q, v, x[, fext])`` — the Pinocchio algorithms that take optional external forces."""
-        q, v = self._q(q), self._v(v)
+        """``fun(model, data, q, v, x[, fext])`` on checked arrays — the Pinocchio algorithms that take optional
+        external forces."""
         if not external:
             out = fun(self._model, self._data, q, v, x)
         else:
-            out = fun(self._model, self._data, q, v, x, self.external_forces(q, external))
+            out = fun(self._model, self._data, q, v, x, self._fext(q, external, kinematics_done=False))
         if isinstance(out, np.ndarray) and not math.isfinite(out @ out):
             # one dot product per call: the inputs are only searched when the output is not finite
             _raise_non_finite(self.name, q=q, v=v, **{"a" if fun is pin.rnea else "tau": x})
@@ -307,7 +369,7 @@ class PinocchioEngine:
         held fixed *in the joint-local frames* (Pinocchio's convention); for ground-fixed loads the exact
         q-derivative also contains the rotation of the load into the moving frame, which this omits.
         """
-        dq, dv, M = self._call(pin.computeRNEADerivatives, q, v, self._v(a, "a"), external)
+        dq, dv, M = self._call(pin.computeRNEADerivatives, self._q(q), self._v(v), self._v(a, "a"), external)
         return dq.copy(), dv.copy(), np.triu(M) + np.triu(M, 1).T
 
     def aba_derivatives(self, q, v, tau, /, *, external: Sequence[ExternalWrench] = ()
@@ -316,7 +378,7 @@ class PinocchioEngine:
 
         Same manifold and external-load conventions as :meth:`rnea_derivatives`.
         """
-        dq, dv, Mi = self._call(pin.computeABADerivatives, q, v, self._v(tau, "tau"), external)
+        dq, dv, Mi = self._call(pin.computeABADerivatives, self._q(q), self._v(v), self._v(tau, "tau"), external)
         return dq.copy(), dv.copy(), np.triu(Mi) + np.triu(Mi, 1).T
 
     def integrate_jacobian(self, q: np.ndarray, dq: np.ndarray, /) -> np.ndarray:
@@ -399,6 +461,7 @@ class PinocchioEngine:
             if X.ndim != 2 or X.shape != (n, w):
                 raise ShapeError(f"{nm} must have shape (N, {w}) with the same N for Q, V, A (model "
                                  f"{self.name!r}); got Q {Q.shape}, V {V.shape}, A {A.shape}")
+        self._check_quaternions(Q, "Q")
         return Q, V, A
 
     def joint_placements_batch(self, Q, /, *, joints: Sequence[int] | None = None
@@ -410,9 +473,10 @@ class PinocchioEngine:
         per frame. With ``joints`` only those joints and their ancestors are computed (the others are left
         unspecified).
         """
-        Q = np.asarray(Q, dtype=float)
-        if Q.ndim != 2 or Q.shape[1] != self.nq:
-            raise ShapeError(f"Q must have shape (N, nq)=(N, {self.nq}) for model {self.name!r}; got {Q.shape}")
+        return self._joint_placements(self._Q(Q), joints)
+
+    def _joint_placements(self, Q: np.ndarray, joints, /) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`joint_placements_batch` on a checked ``Q``."""
         model = self._model
         N, nj = Q.shape[0], model.njoints
         R = np.empty((N, nj, 3, 3))
@@ -478,13 +542,16 @@ class PinocchioEngine:
     def external_generalized_forces_batch(self, Q, external, /) -> np.ndarray:
         """Σ J_iᵀ f_ext,i over N frames (N, nv) [N, N·m] for time series of wrenches (see
         :meth:`inverse_dynamics_batch`); ``inverse_dynamics_batch(..., external=w) = ID − this``."""
-        Q = np.asarray(Q, dtype=float)
+        return self._external_generalized(self._Q(Q), external)
+
+    def _external_generalized(self, Q: np.ndarray, external, /) -> np.ndarray:
+        """:meth:`external_generalized_forces_batch` on a checked ``Q``."""
         N = Q.shape[0]
         loads = self._batch_loads(external, N)
         model = self._model
         used = [ld[0] for ld in loads] + [self._frame(f)[0] for ld in loads
                                            for f in ld[1:3] if f is not None]
-        Rj, pj = self.joint_placements_batch(Q, joints=used)
+        Rj, pj = self._joint_placements(Q, used)
         out = np.zeros((N, self.nv))
         for j_body, frame_f, frame_p, F, Mo, P in loads:
             if frame_f is not None:
@@ -532,7 +599,7 @@ class PinocchioEngine:
         if external:
             if not self._numpy_fk_ok():
                 return self._inverse_dynamics_loop(Q, V, A, external)
-            tau -= self.external_generalized_forces_batch(Q, external)
+            tau -= self._external_generalized(Q, external)
         return tau
 
     def _inverse_dynamics_loop(self, Q, V, A, external) -> np.ndarray:
@@ -544,7 +611,7 @@ class PinocchioEngine:
             ws = [ExternalWrench(body, F[n], Mo[n], P[n],
                                  expressed_in=fe or "ground", point_expressed_in=fp or "ground")
                   for body, (_, fe, fp, F, Mo, P) in zip(names, series)]
-            out[n] = self.inverse_dynamics(Q[n], V[n], A[n], external=ws)
+            out[n] = self._call(pin.rnea, Q[n], V[n], A[n], ws)
         return out
 
     def _batch_loads(self, external, N: int) -> list:
@@ -586,10 +653,7 @@ class PinocchioEngine:
 
     def mass_matrix_batch(self, Q, /) -> np.ndarray:
         """M(q) for N frames: (N, nv, nv)."""
-        Q = np.asarray(Q, dtype=float)
-        if Q.ndim != 2 or Q.shape[1] != self.nq:
-            raise ShapeError(f"Q must have shape (N, nq)=(N, {self.nq}); got {Q.shape}")
-        return np.array([self.mass_matrix(q) for q in Q])
+        return np.array([self._mass_matrix(q) for q in self._Q(Q)])
 
 
 def _as_float(x, what: str, shape: str) -> np.ndarray:
