@@ -25,6 +25,42 @@ Chain:
 
 Floors: ``ik_marker_rms_m`` ≤ 0.02, ``ik_marker_max_m`` ≤ 0.04, optimal residual RMS ≤ 10 % of the ID residual RMS
 (force and moment).
+
+Why the flexion moments differ from OpenSim's (``opensim_coordinate_mapping``)
+------------------------------------------------------------------------------
+The knee difference (11.3 / 22.7 N·m RMS right / left, 13.9 / 28.5 N·m in stance, 2.8 / 1.6 N·m in swing) is not in
+the dynamics but in what the number is a component *of*. Each biodyn joint transmits a force ``F`` and a moment
+``M_O`` about its centre ``O`` (parent on child, ground axes; :func:`compute_joint_wrenches`); an OpenSim
+coordinate ``c`` moves its child body with a twist per unit ``ċ``: axis ``w`` and velocity ``v_P`` of the child
+origin ``P``. Its generalized force is the power of the joint wrench on that twist,
+``τ_c = w·M_O + F·(v_P + w × (O − P))`` (:func:`project_onto_coordinate`). Evaluated with biodyn's ``F, M_O`` and
+the twists of OpenSim's scaled ``subject01_simbody.osim`` at OpenSim's own IK poses
+(:func:`compute_opensim_coordinate_twists`), it reproduces OpenSim's knee moment to 2.5 / 2.2 N·m RMS (optimal
+accelerations; 2.0 / 1.7 N·m bottom-up, as OpenSim computes it) and the ankle's to 0.5 / 0.4 N·m: the distal force
+systems agree. ``moment_rms_diff_Nm`` adds the three model differences one at a time (knee, optimal, right / left):
+
+1. the axis (11.3 / 22.7 → 6.7 / 12.5 N·m) — biodyn's ``rz`` is along the *shank* z axis, OpenSim's ``knee_angle``
+   axis is the femur's z. The calibrated shank frame is turned about its long axis relative to the thigh
+   (``rotation_about_child_long_axis_stance_deg``: −24° right, +10° left; −28° / +15° already in the calibrated
+   standing pose, because the static fit weights the generic positions of the cluster markers like the anatomical
+   landmarks, where OpenSim's marker placer weights the landmarks 1000 : 1), so ``rz`` takes in part of the large
+   stance ab/adduction moment;
+2. the centre (→ 3.5 / 2.7 N·m) — OpenSim's tibia origin is on average 2.3 cm (right) / 3.6 cm (left) from biodyn's
+   knee centre in stance (``joint_centre_offset_stance_mm``; de Leva segment lengths and a spherical knee vs the
+   marker-scaled hinge); in left terminal stance, knee almost straight, biodyn's knee is 3.6 cm anterior:
+   0.78 kN × 3.6 cm ≈ 28 N·m;
+3. OpenSim's moving knee centre (→ 2.5 / 2.2 N·m) — the tibia translates along SimmSplines of ``knee_angle``
+   (≈ 1.3 cm/rad), so its generalized force is the moment about the instantaneous centre of rotation.
+
+The hip keeps 7.5 / 6.6 N·m after the mapping (6.8 / 7.0 in stance, 8.6 / 6.0 in swing): not explained here. Its
+distal system includes the thigh, whose parameters differ (10.3 kg, I_zz 0.21 kg·m² de Leva; 9.0 kg, 0.14 kg·m²
+gait2354); that share was not separated. The left/right asymmetry is not a mirroring error: the chain run
+on the trial mirrored left ↔ right gives the mirrored moments to 1e-5 N·m (``tests/test_gait_18seg.py``); the
+window 0.4–1.6 s holds two left terminal stances (where the offset is largest) and one right.
+``moment_rms_diff_vs_opensim_parent_axis_Nm``: the comparison with the joint moment along the *parent* segment's z
+axis (the flexion axis of a joint coordinate system; OpenSim's hip, knee and ankle coordinates rotate about
+parent-fixed axes): knee 5.2 / 17.1 N·m — no cure either, the calibrated thigh frames are themselves 11° / 8° from
+OpenSim's femur z axis.
 """
 from __future__ import annotations
 
@@ -34,14 +70,19 @@ from pathlib import Path
 import numpy as np
 
 from biodyn.datasets import dataset_path
+from biodyn.errors import TimeAxisError
 from biodyn.results import write_json
 
-__all__ = ["run", "compute_gait_18seg", "read_ik_task_weights", "read_subject", "FLOORS"]
+__all__ = ["run", "compute_gait_18seg", "read_ik_task_weights", "read_subject", "FLOORS", "compute_joint_wrenches",
+           "compute_opensim_coordinate_twists", "project_onto_coordinate", "compare_on_opensim_coordinates"]
 
 DATASET = "opensim_subject01_walk1"
 TIME_RANGE = (0.4, 1.6)
 FLOORS = {"ik_marker_rms_m": 0.02, "ik_marker_max_m": 0.04, "optimal_over_id_residual": 0.10}
 _FLEXION = {"hip_flexion": "hip", "knee_angle": "knee", "ankle_angle": "ankle"}
+# OpenSim coordinate -> (child body of gait2354, biodyn joint)
+_OSIM_CHILD = {"hip_flexion": "femur", "knee_angle": "tibia", "ankle_angle": "talus"}
+_STANCE_N = 20.0
 
 
 def read_ik_task_weights(path, /) -> dict:
@@ -55,6 +96,236 @@ def read_subject(path, /) -> tuple[float, float]:
     """(height [m], mass [kg]) from an OpenSim Scale setup (``<height>`` is in mm)."""
     root = ET.parse(path).getroot()
     return float(root.find(".//height").text) / 1000.0, float(root.find(".//mass").text)
+
+
+def compute_joint_wrenches(engine, q, v, a, /, *, wrenches, joints) -> dict:
+    """Force and moment each joint transmits from its parent to the child subtree, in ground axes.
+
+    Parameters
+    ----------
+    engine : PinocchioEngine
+        Spherical joints (the 18-segment model).
+    q, v, a : (N, nq), (N, nv), (N, nv) ndarray
+        Configurations, velocities and accelerations (Pinocchio conventions).
+    wrenches : sequence of Wrench
+        External loads sampled at the N frames (``IdRun.wrenches``).
+    joints : sequence of str
+        Joint names of ``engine``.
+
+    Returns
+    -------
+    dict
+        ``{joint: {"centre": (N, 3) [m], "force": (N, 3) [N], "moment": (N, 3) [N·m] about the centre,
+        "R_child": (N, 3, 3), "R_parent": (N, 3, 3)}}``, vectors in ground; ``R_*`` map segment axes to ground.
+
+    Notes
+    -----
+    Pinocchio's RNEA leaves in ``data.f[j]`` the spatial force joint ``j`` transmits to its subtree, in the joint
+    frame; the joint's generalized force is its angular part, so ``R_childᵀ moment`` equals the joint's slice of
+    ``tau`` (the joint moments biodyn reports).
+    """
+    from biodyn.dynamics.engine import ExternalWrench
+
+    model, data = engine.model, engine.data
+    ids = {j: model.getJointId(j) for j in joints}
+    n = np.asarray(q).shape[0]
+    out = {j: {"centre": np.zeros((n, 3)), "force": np.zeros((n, 3)), "moment": np.zeros((n, 3)),
+               "R_child": np.zeros((n, 3, 3)), "R_parent": np.zeros((n, 3, 3))} for j in joints}
+    for i in range(n):
+        ext = [ExternalWrench(w.applied_to, force=w.force[i], moment=w.moment[i], point=w.point[i],
+                              expressed_in=w.expressed_in, point_expressed_in=w.point_expressed_in) for w in wrenches]
+        engine.inverse_dynamics(q[i], v[i], a[i], external=ext)
+        for j, jid in ids.items():
+            X, f, o = data.oMi[jid], data.f[jid], out[j]
+            o["centre"][i] = X.translation
+            o["force"][i] = X.rotation @ f.linear
+            o["moment"][i] = X.rotation @ f.angular
+            o["R_child"][i] = X.rotation
+            o["R_parent"][i] = data.oMi[model.parents[jid]].rotation
+    return out
+
+
+def compute_opensim_coordinate_twists(model_path, coordinates, /, *, children, step_rad: float = 1e-6) -> dict:
+    """Twist of a child body per unit rate of its OpenSim coordinate, at each pose of an IK result.
+
+    Parameters
+    ----------
+    model_path : path
+        ``.osim`` model (e.g. gait2354's scaled ``subject01_simbody.osim``).
+    coordinates : TimeSeries
+        One column per model coordinate, rotational ones in [rad] (``read_mot`` of OpenSim's IK ``.mot``).
+    children : dict
+        ``{coordinate: child body}``, e.g. ``{"knee_angle_r": "tibia_r"}``.
+    step_rad : float
+        Central-difference step [rad].
+
+    Returns
+    -------
+    dict
+        ``{coordinate: {"origin": (N, 3) [m], "axis": (N, 3) [rad per rad], "origin_velocity": (N, 3) [m per rad]}}``
+        in ground: the child's origin ``P``, its angular velocity ``w`` and the velocity ``v_P`` of ``P`` per unit
+        coordinate rate (all other coordinates fixed).
+
+    Notes
+    -----
+    With ``R(c)``, ``P(c)`` the child's orientation and origin, ``[w]× = (∂R/∂c) Rᵀ`` and ``v_P = ∂P/∂c``, both by
+    central differences of step ``h``: ``(X(c + h) − X(c − h)) / 2h`` (error O(h²)). For a custom joint whose child
+    translates with the coordinate (gait2354's knee) ``v_P ≠ 0``.
+    """
+    from biodyn.dynamics.opensim_engine import load_opensim_model
+
+    model = load_opensim_model(model_path)
+    state = model.initSystem()
+    cs = model.getCoordinateSet()
+    names = [cs.get(k).getName() for k in range(cs.getSize())]
+    table = {nm: np.asarray(coordinates.get(nm), dtype=float) for nm in names}
+    bodies = {c: model.getBodySet().get(b) for c, b in children.items()}
+
+    def pose(body):
+        X = body.getTransformInGround(state)
+        p, R = X.p(), X.R()
+        return np.array([p.get(k) for k in range(3)]), np.array([[R.get(r, k) for k in range(3)] for r in range(3)])
+
+    def set_pose(i, coord=None, delta=0.0):
+        for nm in names:
+            cs.get(nm).setValue(state, float(table[nm][i] + (delta if nm == coord else 0.0)), False)
+        model.realizePosition(state)
+
+    n = coordinates.n_samples
+    out = {c: {k: np.zeros((n, 3)) for k in ("origin", "axis", "origin_velocity")} for c in children}
+    for i in range(n):
+        set_pose(i)
+        for c, b in bodies.items():
+            out[c]["origin"][i] = pose(b)[0]
+        for c, b in bodies.items():
+            set_pose(i, c, step_rad)
+            p1, R1 = pose(b)
+            set_pose(i, c, -step_rad)
+            p0, R0 = pose(b)
+            W = (R1 - R0) @ (0.5 * (R1 + R0)).T / (2.0 * step_rad)
+            out[c]["axis"][i] = 0.5 * np.array([W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1]])
+            out[c]["origin_velocity"][i] = (p1 - p0) / (2.0 * step_rad)
+    return out
+
+
+def project_onto_coordinate(force, moment, centre, origin, axis, origin_velocity, /) -> np.ndarray:
+    """Generalized force of a coordinate from a joint wrench: its power on the coordinate's unit-rate twist.
+
+    Parameters
+    ----------
+    force, moment : (N, 3) ndarray
+        Joint force [N] and moment [N·m] about ``centre`` (parent on child), ground axes.
+    centre : (N, 3) ndarray
+        Point ``O`` the moment is taken about [m].
+    origin, axis, origin_velocity : (N, 3) ndarray
+        The coordinate's child twist per unit rate (:func:`compute_opensim_coordinate_twists`): point ``P`` [m],
+        angular velocity ``w``, velocity ``v_P`` of ``P`` [m].
+
+    Returns
+    -------
+    (N,) ndarray
+        ``τ = w·M_O + F·(v_P + w × (O − P))`` [N·m]: ``v_P + w × (O − P)`` is the velocity of the child point at
+        ``O``, so ``τ`` does not depend on which point the twist is given at. For a hinge through ``O``
+        (``v_P = w × (P − O)``) it is ``w·M_O``.
+    """
+    F, M, O, P, w, vP = (np.asarray(x, dtype=float) for x in (force, moment, centre, origin, axis, origin_velocity))
+    return np.einsum("ij,ij->i", w, M) + np.einsum("ij,ij->i", F, vP + np.cross(w, O - P))
+
+
+def compare_on_opensim_coordinates(engine, run, ref, folder, /) -> dict:
+    """Split biodyn-vs-OpenSim flexion moment differences into axis, centre and moving-centre parts.
+
+    Parameters
+    ----------
+    engine : PinocchioEngine
+        The 18-segment model of ``run``.
+    run : IdRun
+        The optimal-accelerations run: ``q``, ``v``, ``a`` with the wrenches its solution applied
+        (``run.inverse_dynamics.wrenches``), and ``a_measured`` with the measured ``run.wrenches`` (bottom-up).
+    ref : TimeSeries
+        OpenSim's ID output.
+    folder : Path
+        The data set folder (OpenSim's scaled model and IK result).
+
+    Returns
+    -------
+    dict
+        ``moment_rms_diff_Nm`` {"optimal", "bottom_up"} → coordinate → the four variants of the module docstring
+        (``biodyn_child_z_axis`` is the headline comparison, ``opensim_coordinate`` the full mapping), their
+        stance/swing split, the parent-axis comparison, joint-centre offsets and the rotation of each child segment
+        about its long axis relative to the parent (stance means). RMS over OpenSim's ``ref.time`` (biodyn
+        interpolated linearly, as in the headline).
+    """
+    from scipy.spatial.transform import Rotation
+
+    from biodyn.io import read_mot
+
+    gait = folder / "gait2354" / "OutputReference"
+    joints = [f"{j}_{s}" for s in ("r", "l") for j in _FLEXION.values()]
+    ik = read_mot(gait / "subject01_walk1_ik.mot")
+    t = ref.time
+    if ik.n_samples != t.size or not np.allclose(ik.time, t, atol=1e-4):
+        raise TimeAxisError(f"{gait / 'subject01_walk1_ik.mot'}: expected the {t.size} times of OpenSim's ID output "
+                            f"({t[0]:.4f}–{t[-1]:.4f} s), found {ik.n_samples} ({ik.time[0]:.4f}–{ik.time[-1]:.4f} s);"
+                            " use the IK result the ID output was computed from")
+    children = {f"{c}_{s}": f"{b}_{s}" for s in ("r", "l") for c, b in _OSIM_CHILD.items()}
+    tw = compute_opensim_coordinate_twists(gait / "subject01_simbody.osim", ik, children=children)
+
+    def at(x):
+        flat = x.reshape(x.shape[0], -1)
+        return np.stack([np.interp(t, run.time, flat[:, k]) for k in range(flat.shape[1])], 1).reshape(
+            (t.size,) + x.shape[1:])
+
+    def rms(e, sel=slice(None)):
+        return float(np.sqrt(np.mean(e[sel] ** 2)))
+
+    def dot(x, y):
+        return np.einsum("ij,ij->i", x, y)
+
+    stance = {}
+    for side in ("r", "l"):
+        fy = sum(w.force[:, 1] for w in run.wrenches if w.applied_to.endswith(f"_{side}"))
+        stance[side] = np.interp(t, run.time, fy) > _STANCE_N
+    out = {"moment_rms_diff_Nm": {}, "moment_rms_diff_stance_swing_Nm": {},
+           "moment_rms_diff_vs_opensim_parent_axis_Nm": {}, "joint_centre_offset_stance_mm": {},
+           "rotation_about_child_long_axis_stance_deg": {}}
+    for label, acc, wrenches in (("optimal", run.a, run.inverse_dynamics.wrenches),
+                                 ("bottom_up", run.a_measured, run.wrenches)):
+        jw = compute_joint_wrenches(engine, run.q, run.v, acc, wrenches=wrenches, joints=joints)
+        steps, split, parent = {}, {}, {}
+        for side in ("r", "l"):
+            for osim, joint in _FLEXION.items():
+                c, j = f"{osim}_{side}", f"{joint}_{side}"
+                own = {k: np.interp(t, run.time, dot(jw[j]["moment"], jw[j][f"R_{k}"][:, :, 2]))
+                       for k in ("child", "parent")}  # interpolated as the headline is
+                w, o, y = {k: at(v) for k, v in jw[j].items()}, tw[c], ref.get(f"{c}_moment")
+                P = o["origin"]
+                variants = {
+                    "biodyn_child_z_axis": own["child"],
+                    "opensim_axis_biodyn_centre": dot(w["moment"], o["axis"]),
+                    "opensim_axis_opensim_centre": project_onto_coordinate(w["force"], w["moment"], w["centre"], P,
+                                                                           o["axis"], np.zeros_like(P)),
+                    "opensim_coordinate": project_onto_coordinate(w["force"], w["moment"], w["centre"], P,
+                                                                  o["axis"], o["origin_velocity"]),
+                }
+                steps[c] = {k: rms(v - y) for k, v in variants.items()}
+                split[c] = {k: {"stance": rms(v - y, stance[side]), "swing": rms(v - y, ~stance[side])}
+                            for k, v in variants.items()}
+                parent[c] = rms(own["parent"] - y)
+                if label == "optimal":
+                    st = stance[side]
+                    out["joint_centre_offset_stance_mm"][j] = (1000.0 * (P - w["centre"])[st].mean(axis=0)).tolist()
+                    rel = np.einsum("nji,njk->nik", w["R_parent"][st], w["R_child"][st])
+                    out["rotation_about_child_long_axis_stance_deg"][j] = float(
+                        np.degrees(Rotation.from_matrix(rel).as_euler("ZXY")[:, 2]).mean())
+        out["moment_rms_diff_Nm"][label] = steps
+        out["moment_rms_diff_stance_swing_Nm"][label] = split
+        out["moment_rms_diff_vs_opensim_parent_axis_Nm"][label] = parent
+    out["stance_threshold_N"] = _STANCE_N
+    out["method"] = ("biodyn's joint wrenches (parent on child) projected on the unit-rate twists of OpenSim's scaled "
+                     "gait2354 coordinates at OpenSim's IK poses; offsets: OpenSim's child origin minus biodyn's "
+                     "joint centre in the lab, mean over the stance frames (vertical GRF of that side > 20 N)")
+    return out
 
 
 def compute_gait_18seg(data=None, /):
@@ -101,6 +372,7 @@ def compute_gait_18seg(data=None, /):
                 diffs[key] = float(np.sqrt(np.mean((ours - ref.get(col)) ** 2)))
             peaks[f"{osim}_{side}"] = float(np.abs(ref.get(col)).max())
     ratio = {k: res_opt[k] / res_id[k] for k in res_id}
+    mapping = compare_on_opensim_coordinates(lm.engine, run, ref, folder)
     results = {
         "reproduction": "gait-18seg",
         "data": DATASET,
@@ -124,9 +396,15 @@ def compute_gait_18seg(data=None, /):
                  "optimal_residual_force": bool(ratio["force_N"] <= FLOORS["optimal_over_id_residual"]),
                  "optimal_residual_moment": bool(ratio["moment_Nm"] <= FLOORS["optimal_over_id_residual"])},
         "filters": run.filters,
+        "opensim_coordinate_mapping": mapping,
         "notes": ["Flexion moments are the rz (medio-lateral) components of biodyn's spherical-joint moments in the "
                   "child segment frame; OpenSim's are generalized forces of gait2354's hinge/Euler coordinates on a "
-                  "different skeleton — agreement is indicative, not a floor."],
+                  "different skeleton — agreement is indicative, not a floor.",
+                  "opensim_coordinate_mapping: biodyn's joint wrenches projected on OpenSim's own coordinate twists "
+                  "(axis, joint centre, moving knee centre, at OpenSim's IK poses) reproduce OpenSim's knee and ankle "
+                  "moments to a few N·m; the knee difference is the axis (the calibrated shank frame is turned about "
+                  "its long axis relative to the thigh), the joint-centre location and OpenSim's moving knee centre, "
+                  "not the dynamics (module docstring)."],
     }
     return results, run, ref
 
@@ -182,11 +460,19 @@ def _write_report(out, results, idrun, ref):
              ["residual moment RMS [N·m] ID / optimal", f"{r['id']['moment_Nm']:.2f} / {r['optimal']['moment_Nm']:.3f}",
               "optimal ≤ 10 % of ID", results["pass"]["optimal_residual_moment"]]]
     diffs = [[k, v, results["opensim_peak_abs_moment_Nm"][k]] for k, v in results["moment_rms_diff_vs_opensim_Nm"].items()]
+    mapping = results["opensim_coordinate_mapping"]["moment_rms_diff_Nm"]
+    variants = list(next(iter(mapping["optimal"].values())))
+    steps = [[f"{c} ({label})", *(f"{v[k]:.2f}" for k in variants)] for label in ("optimal", "bottom_up")
+             for c, v in mapping[label].items()]
     write_report(out / "report.html", title="gait-18seg: OpenSim walk on the 18-segment model", sections=[
         Section("Floors", table_html(rows, header=["quantity", "value", "floor", "pass"])),
         Section("Pelvis residuals", "", [fig2], ["bottom-up ID vs optimal accelerations"]),
         Section("Flexion moments vs OpenSim", table_html(diffs, header=["coordinate", "RMS diff [N·m]",
                                                                        "OpenSim peak |M| [N·m]"]), [fig],
                 ["biodyn 18seg (optimal accelerations) vs OpenSim gait2354 ID"]),
+        Section("biodyn's joint wrenches on OpenSim's coordinates",
+                "<p>RMS difference [N·m] to OpenSim's ID as biodyn's joint moment is taken along OpenSim's axis, "
+                "about OpenSim's joint centre, and with OpenSim's moving knee centre (module docstring).</p>"
+                + table_html(steps, header=["coordinate", *variants])),
     ])
     plt.close("all")
