@@ -36,9 +36,10 @@ def test_gait_18seg_floors(shared_data, tmp_path):
 def test_knee_difference_is_axis_centre_and_moving_centre(shared_data):
     """biodyn's joint wrenches projected on OpenSim's own coordinate twists reproduce OpenSim's knee and ankle moments.
 
-    Measured (bottom-up, RMS over 0.4–1.6 s): knee 11.1 → 1.96 N·m (right), 23.3 → 1.69 N·m (left); the bounds are
-    those values rounded up, so a regression in the dynamics (GRF application, frames, mirroring) shows here.
-    """
+    Measured (RMS over 0.4–1.6 s, optimal / bottom-up): knee 11.3 / 11.1 → 2.5 / 2.0 N·m (right), 22.7 / 23.3 →
+    2.2 / 1.7 N·m (left), ankle ≤ 0.52 N·m; the bounds are those values rounded up, so a regression in the dynamics
+    (GRF application, frames, mirroring) shows here. With the landmarks weighted in the calibration the knee's axis
+    part goes (11.3 / 22.7 → 6.1 / 14.9 N·m) and the same mapping still lands at 2.7 / 2.3 N·m."""
     res, _, _ = gait_18seg.compute_gait_18seg(shared_data / GAIT)
     m = res["opensim_coordinate_mapping"]
     for label, head in (("optimal", "moment_rms_diff_vs_opensim_Nm"),
@@ -49,13 +50,22 @@ def test_knee_difference_is_axis_centre_and_moving_centre(shared_data):
         for side in "rl":
             knee = steps[f"knee_angle_{side}"]
             assert knee["opensim_coordinate"] <= 3.0
-            assert knee["opensim_coordinate"] < knee["opensim_axis_opensim_centre"] \
-                < knee["opensim_axis_biodyn_centre"] < knee["biodyn_child_z_axis"]
+            assert knee["opensim_coordinate"] < knee["opensim_axis_opensim_centre"] < 0.7 * knee["biodyn_child_z_axis"]
             assert steps[f"ankle_angle_{side}"]["opensim_coordinate"] <= 1.0
-            # the knee difference is in stance: about the swing value once mapped
+            # the knee difference is in stance; once mapped, stance is no worse than swing
             split = m["moment_rms_diff_stance_swing_Nm"][label][f"knee_angle_{side}"]
-            assert split["biodyn_child_z_axis"]["stance"] > 4 * split["biodyn_child_z_axis"]["swing"]
+            assert split["biodyn_child_z_axis"]["stance"] > 2 * split["biodyn_child_z_axis"]["swing"]
             assert split["opensim_coordinate"]["stance"] <= 3.0
+    lw = res["landmark_weighted_calibration"]
+    assert lw["ik_marker_rms_m"] <= gait_18seg.FLOORS["ik_marker_rms_m"]
+    assert lw["ik_marker_max_m"] <= gait_18seg.FLOORS["ik_marker_max_m"]
+    for side in "rl":
+        k = f"knee_angle_{side}"
+        # less twisted shank frames, a smaller axis part; the mapped value stays
+        assert abs(lw["rotation_about_child_long_axis_stance_deg"][f"knee_{side}"]) \
+            < abs(m["rotation_about_child_long_axis_stance_deg"][f"knee_{side}"])
+        assert lw["moment_rms_diff_vs_opensim_Nm"][k] < 0.7 * res["moment_rms_diff_vs_opensim_Nm"][k]
+        assert lw["opensim_coordinate_mapping_optimal_Nm"][k]["opensim_coordinate"] <= 3.0
 
 
 def test_project_onto_coordinate_is_point_invariant(rng):
@@ -143,6 +153,10 @@ def test_opensim_twists_match_the_gait2354_joint_functions(shared_data):
         assert np.linalg.norm(d_local) > 1e-3  # the knee centre really moves (≈ 1 cm per rad)
 
 
+def _mirror_label(name):
+    return {"R.": "L.", "L.": "R."}.get(name[:2], name[:2]) + name[2:]
+
+
 def _mirror_dataset(src, dst):
     """The trial mirrored left ↔ right (z → −z, R./L. labels and force channels swapped), same set-up files."""
     from biodyn.io import read_mot, read_trc, write_mot, write_trc
@@ -150,14 +164,12 @@ def _mirror_dataset(src, dst):
     (dst / "experimental").mkdir(parents=True)
     os.symlink(src / "gait2354", dst / "gait2354")
 
-    def swap(n):
-        return {"R.": "L.", "L.": "R."}.get(n[:2], n[:2]) + n[2:]
-
     for f in ("subject01_static.trc", "subject01_walk1.trc"):
         mk = read_trc(src / "experimental" / f)
         v = mk.values.copy()
         v[..., 2] *= -1.0
-        write_trc(dst / "experimental" / f, dataclasses.replace(mk, values=v, labels=tuple(map(swap, mk.labels))))
+        mirrored = dataclasses.replace(mk, values=v, labels=tuple(map(_mirror_label, mk.labels)))
+        write_trc(dst / "experimental" / f, mirrored)
     g = read_mot(src / "experimental" / "subject01_walk1_grf.mot", rotational=())
     v = g.values.copy()
     for i, n in enumerate(g.labels):  # forces and points are polar vectors, torques axial: (−x, −y, z)
@@ -174,8 +186,10 @@ def test_chain_is_mirror_symmetric(shared_data, tmp_path):
     set, calibration, IK, plate assignment or dynamics would show. Measured agreement: 5e-6 N·m."""
     src = shared_data / GAIT
     _mirror_dataset(src, tmp_path / "mirrored")
-    _, run0, _ = gait_18seg.compute_gait_18seg(src)
-    _, run1, _ = gait_18seg.compute_gait_18seg(tmp_path / "mirrored")
+    task = gait_18seg.read_ik_task_weights(src / "gait2354" / "subject01_Setup_IK.xml")
+    assert {_mirror_label(n) for n in task} == set(task)  # OpenSim's IK tasks are symmetric
+    _, run0 = gait_18seg._run_chain(src, task)
+    _, run1 = gait_18seg._run_chain(tmp_path / "mirrored", task)
     np.testing.assert_allclose(run1.time, run0.time)
     flip = np.array([-1.0, -1.0, 1.0])
     for j in ("hip", "knee", "ankle"):

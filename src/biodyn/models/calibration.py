@@ -5,7 +5,14 @@ Method (:func:`calibrate_markerset`)
 1. The model is built from the subject's height and mass (no marker-based segment scaling); the marker set's
    default positions are scaled to the height (:meth:`MarkerSet.for_height`).
 2. The static trial is averaged over time (NaN samples ignored) and the pose ``q`` of the model is fitted to the
-   averaged positions by :func:`fit_pose_to_markers` (weighted least squares, Levenberg–Marquardt on the manifold).
+   averaged positions by :func:`fit_pose_to_markers` (weighted least squares, Levenberg–Marquardt on the manifold)
+   with each marker's ``calibration_weight`` (default its ``weight``). Weighting the anatomical landmarks of pelvis,
+   knees and ankles 1000 : 1 against the cluster markers, as OpenSim's marker placer does
+   (``subject01_Setup_Scale.xml``), keeps the generic cluster positions from turning the segment axes: with equal
+   weights the calibrated standing pose of OpenSim's subject01 has the shank turned −28° / +15° (right / left) about
+   its long axis relative to the thigh, with the landmarks weighted +1° / −5° (``tests/test_calibration_weights.py``;
+   the built-in sets do not set calibration weights yet, ``biodyn reproduce gait-18seg`` reports both).
+   Several frames (step 4) are fitted with the ``weight`` of each marker instead.
 3. Every marker not flagged ``fixed`` is moved to its measured position expressed in its fitted segment frame,
    ``r_k ← R_b(k)ᵀ (m_k − o_b(k))`` — OpenSim Scale's "move markers to match the static pose" step. The fitted pose
    with the calibrated markers then reproduces the static trial exactly for the moved markers; the residuals before
@@ -18,7 +25,7 @@ Method (:func:`calibrate_markerset`)
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -208,6 +215,11 @@ def _trial_frames(trial, labels, frames):
     return values[idx], list(labels)
 
 
+def _with_calibration_weights(ms: MarkerSet, /) -> MarkerSet:
+    """``ms`` with each marker's ``weight`` replaced by its calibration weight (for the static-pose fits)."""
+    return replace(ms, markers=tuple(replace(m, weight=float(w)) for m, w in zip(ms.markers, ms.calibration_weights)))
+
+
 def calibrate_markerset(markerset: MarkerSet, engine, trial, /, *, labels=None, frames=None,
                         height_m: float | None = None, ignore_unknown: bool = False, prior_weight: float = 1e-4,
                         max_rounds: int = 20, tol_m: float = 1e-6) -> CalibrationResult:
@@ -244,9 +256,9 @@ def calibrate_markerset(markerset: MarkerSet, engine, trial, /, *, labels=None, 
     Notes
     -----
     With K frames, poses ``q_k`` and local positions ``r_i`` minimise ``Σ_k Σ_i w_i ‖p_i(q_k; r_i) − m_ik‖²`` (plus
-    the joint prior) by alternation: poses by :func:`fit_pose_to_markers` for fixed ``r``; then, for fixed poses,
-    the least-squares ``r_i = mean_k R_b(q_k)ᵀ (m_ik − o_b(q_k))`` (closed form). Each half-step cannot increase the
-    cost. For K = 1 one round is exact (the moved markers then fit with zero residual).
+    the joint prior; ``w_i`` the markers' calibration weights for K = 1, their weights otherwise) by alternation:
+    poses by :func:`fit_pose_to_markers` for fixed ``r``; then, for fixed poses, the least-squares
+    ``r_i = mean_k R_b(q_k)ᵀ (m_ik − o_b(q_k))`` (closed form). Each half-step cannot increase the cost. For K = 1 one round is exact (the moved markers then fit with zero residual).
     """
     data, labels = _trial_frames(trial, labels, frames)
     if height_m is None:
@@ -270,9 +282,12 @@ def calibrate_markerset(markerset: MarkerSet, engine, trial, /, *, labels=None, 
     fits = []
     for _ in range(max_rounds):
         fits = []
+        # one pose (a static trial): the calibration weights set the segment axes; several poses: the joint fit
+        # of poses and positions uses the inverse-kinematics weights (its block alternation stalls on 1000 : 1)
+        fit_set = _with_calibration_weights(cur) if data.shape[0] == 1 else cur
         for k in range(data.shape[0]):
             cols_k = np.flatnonzero(vis[k])
-            fit = fit_pose_to_markers(engine, cur.subset([names[i] for i in cols_k]), data[k, cols_k], q0=qs[k],
+            fit = fit_pose_to_markers(engine, fit_set.subset([names[i] for i in cols_k]), data[k, cols_k], q0=qs[k],
                                       prior_weight=prior_weight)
             qs[k] = fit.q
             fits.append((cols_k, fit))

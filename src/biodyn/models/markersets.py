@@ -14,6 +14,7 @@ TOML format (read with :mod:`tomllib`)::
     [markers]
     RASI = { segment = "pelvis", position = [0.091, -0.055, 0.128] }   # [m], segment frame
     RHEE = { segment = "hindfoot_r", position = [-0.065, -0.045, 0.0], weight = 2.0, fixed = true }
+    RKNE = { segment = "thigh_r", position = [0.0, -0.437, 0.05], calibration_weight = 1000.0 }
 
 or a *mapping* onto a built-in (or another file's) set::
 
@@ -24,7 +25,10 @@ or a *mapping* onto a built-in (or another file's) set::
     [markers]                          # optional additions / overrides, as above
 
 Positions are in the segment frames of the model: origin at the proximal joint centre, x forward, y up, z right
-in the neutral stance.
+in the neutral stance. ``weight`` weighs the marker in inverse kinematics; ``calibration_weight`` (default: ``weight``)
+in the static-pose fit of :func:`~biodyn.models.calibration.calibrate_markerset` — anatomical landmarks (ASIS,
+epicondyles, malleoli) get a high one so that they, not the generic positions of the cluster markers, set the
+segment axes of the calibrated pose (OpenSim's marker placer weighs them 1000 : 1 too).
 """
 from __future__ import annotations
 
@@ -68,6 +72,8 @@ class Marker:
         Relative weight in least-squares fits (inverse kinematics, calibration).
     fixed : bool
         Calibration leaves the position unchanged.
+    calibration_weight : float or None
+        Weight in the static-pose (single-frame) fit of the calibration (``None``: ``weight``).
     """
 
     name: str
@@ -75,6 +81,7 @@ class Marker:
     position: tuple[float, float, float]
     weight: float = 1.0
     fixed: bool = False
+    calibration_weight: float | None = None
 
 
 @dataclass(frozen=True)
@@ -122,6 +129,12 @@ class MarkerSet:
     def weights(self) -> np.ndarray:
         """(M,) ndarray of weights."""
         return np.array([m.weight for m in self.markers], dtype=float)
+
+    @property
+    def calibration_weights(self) -> np.ndarray:
+        """(M,) ndarray of the weights of the calibration's static-pose fit (``calibration_weight`` or ``weight``)."""
+        return np.array([m.weight if m.calibration_weight is None else m.calibration_weight for m in self.markers],
+                        dtype=float)
 
     def __len__(self) -> int:
         return len(self.markers)
@@ -234,12 +247,16 @@ def _marker_from_table(name: str, t, /, *, path) -> Marker:
     pos = t["position"]
     if not (isinstance(pos, list) and len(pos) == 3 and all(isinstance(x, (int, float)) for x in pos)):
         raise InputFileError(path, f"marker {name!r}: position must be 3 numbers [m]; found {pos!r}")
-    extra = set(t) - {"segment", "position", "weight", "fixed"}
+    extra = set(t) - {"segment", "position", "weight", "fixed", "calibration_weight"}
     if extra:
         raise InputFileError(path, f"marker {name!r}: unknown keys {sorted(extra)} (allowed: segment, position, "
-                                   "weight, fixed)")
+                                   "weight, fixed, calibration_weight)")
+    cw = t.get("calibration_weight")
+    if cw is not None and not (isinstance(cw, (int, float)) and not isinstance(cw, bool) and math.isfinite(cw)
+                               and cw > 0):
+        raise InputFileError(path, f"marker {name!r}: calibration_weight must be a positive number; found {cw!r}")
     return Marker(str(name), str(t["segment"]), tuple(float(x) for x in pos), float(t.get("weight", 1.0)),
-                  bool(t.get("fixed", False)))
+                  bool(t.get("fixed", False)), None if cw is None else float(cw))
 
 
 def _builtin_path(name: str) -> Path:
@@ -335,6 +352,8 @@ def format_markerset_toml(ms: MarkerSet, /) -> str:
             fields.append(f"weight = {_fmt_num(m.weight)}")
         if m.fixed:
             fields.append("fixed = true")
+        if m.calibration_weight is not None:
+            fields.append(f"calibration_weight = {_fmt_num(m.calibration_weight)}")
         lines.append(f"{_fmt_key(m.name)} = {{ " + ", ".join(fields) + " }")
     return "\n".join(lines) + "\n"
 

@@ -57,6 +57,13 @@ distal system includes the thigh, whose parameters differ (10.3 kg, I_zz 0.21 kg
 gait2354); that share was not separated. The left/right asymmetry is not a mirroring error: the chain run
 on the trial mirrored left ↔ right gives the mirrored moments to 1e-5 N·m (``tests/test_gait_18seg.py``); the
 window 0.4–1.6 s holds two left terminal stances (where the offset is largest) and one right.
+``landmark_weighted_calibration``: the same chain with OpenSim's marker-placer weights (1000 : 1, from
+``subject01_Setup_Scale.xml``) on the pelvis, knee and ankle landmarks in the static fit (:func:`weigh_landmarks`):
+the calibrated knees turn +3° / −9° about the shank axis in stance (was −24° / +10°), the knee differences fall to
+6.1 / 14.9 N·m (ankle 2.2 / 2.3, hip 8.8 / 10.0 N·m), IK unchanged (11.8 mm RMS, 33 mm max); mapped on OpenSim's
+coordinates the knee is again 2.7 / 2.3 N·m — what remains is the centre. It is not the built-in set's default
+because it changes the kinematics of every other 18-segment chain (``biodyn reproduce cuadrado``: the RK4 PD
+orientation error at 1 ms goes from 1.5e-6 to 1.004e-5 rad, just over its 1e-5 floor).
 ``moment_rms_diff_vs_opensim_parent_axis_Nm``: the comparison with the joint moment along the *parent* segment's z
 axis (the flexion axis of a joint coordinate system; OpenSim's hip, knee and ankle coordinates rotate about
 parent-fixed axes): knee 5.2 / 17.1 N·m — no cure either, the calibrated thigh frames are themselves 11° / 8° from
@@ -74,7 +81,8 @@ from biodyn.errors import TimeAxisError
 from biodyn.results import write_json
 
 __all__ = ["run", "compute_gait_18seg", "read_ik_task_weights", "read_subject", "FLOORS", "compute_joint_wrenches",
-           "compute_opensim_coordinate_twists", "project_onto_coordinate", "compare_on_opensim_coordinates"]
+           "compute_opensim_coordinate_twists", "project_onto_coordinate", "compare_on_opensim_coordinates",
+           "weigh_landmarks"]
 
 DATASET = "opensim_subject01_walk1"
 TIME_RANGE = (0.4, 1.6)
@@ -328,30 +336,80 @@ def compare_on_opensim_coordinates(engine, run, ref, folder, /) -> dict:
     return out
 
 
-def compute_gait_18seg(data=None, /):
-    """Run the chain of the module docstring; returns (results dict, IdRun, OpenSim reference TimeSeries)."""
-    from biodyn.dynamics.id_pipeline import load_model, run_inverse_dynamics
-    from biodyn.dynamics.inverse3d import compute_inverse_dynamics_3d
-    from biodyn.io import read_mot
+def weigh_landmarks(markerset, placer_weights, /):
+    """``markerset`` with OpenSim's marker-placer weights as the calibration weights of its anatomical landmarks.
 
-    folder = Path(data) if data is not None else dataset_path(DATASET)
+    Parameters
+    ----------
+    markerset : MarkerSet
+        E.g. ``load_markerset("opensim_gait")``.
+    placer_weights : dict
+        Marker → weight of the MarkerPlacer's ``IKMarkerTask`` entries of an OpenSim Scale set-up
+        (:func:`read_ik_task_weights` of ``subject01_Setup_Scale.xml``: 1000 for the landmarks, 1 for the clusters).
+
+    Returns
+    -------
+    MarkerSet
+        ``calibration_weight`` = the placer weight for markers weighted above 1 that are not on a foot segment. Heel
+        and toe tip are left out: their offsets from the ankle depend on a foot geometry the 18-segment model does
+        not scale, and on subject01 weighting them pitches the calibrated standing foot by 18–28°.
+    """
+    from dataclasses import replace
+
+    def landmark(m):
+        return placer_weights.get(m.name, 1.0) > 1.0 and not m.segment.startswith(("hindfoot", "forefoot"))
+
+    return replace(markerset, markers=tuple(replace(m, calibration_weight=placer_weights[m.name]) if landmark(m)
+                                            else m for m in markerset.markers))
+
+
+def _run_chain(folder, task, /, *, markerset="opensim_gait"):
+    """Steps 1–5 of the module docstring: (LoadedModel, IdRun)."""
+    from biodyn.dynamics.id_pipeline import load_model, run_inverse_dynamics
+
     exp = folder / "experimental"
     height_m, mass_kg = read_subject(folder / "gait2354" / "subject01_Setup_Scale.xml")
-    lm = load_model("18seg", height_m=height_m, mass_kg=mass_kg, static=exp / "subject01_static.trc")
-    task = read_ik_task_weights(folder / "gait2354" / "subject01_Setup_IK.xml")
+    lm = load_model("18seg", height_m=height_m, mass_kg=mass_kg, static=exp / "subject01_static.trc",
+                    markerset=markerset)
     weights = {n: task.get(n, 0.1) for n in lm.markerset.names}
     run = run_inverse_dynamics(lm, grf=exp / "subject01_walk1_grf.mot", method="optimal",
                                markers=exp / "subject01_walk1.trc", filter_method="butterworth", cutoff_hz=6.0,
                                time_range=TIME_RANGE, marker_weights=weights, prior_weight=1e-4)
+    return lm, run
+
+
+def _flexion_diffs(results_by_label, time, ref, /) -> dict:
+    """RMS [N·m] of (biodyn rz − OpenSim) per coordinate and label, biodyn interpolated at ``ref.time``."""
+    return {label: {f"{osim}_{side}": float(np.sqrt(np.mean(
+        (np.interp(ref.time, time, res.joint_moments[f"{joint}_{side}"][:, 2]) - ref.get(f"{osim}_{side}_moment"))
+        ** 2))) for side in ("r", "l") for osim, joint in _FLEXION.items()} for label, res in results_by_label.items()}
+
+
+def _ik_window_errors(run, task, /):
+    ik = run.ik
+    tracked = [i for i, n in enumerate(ik.marker_names) if n in task]
+    in_win = (ik.coordinates.time >= TIME_RANGE[0] - 1e-9) & (ik.coordinates.time <= TIME_RANGE[1] + 1e-9)
+    return tracked, in_win, ik.marker_errors[:, tracked]
+
+
+def compute_gait_18seg(data=None, /):
+    """Run the chain of the module docstring; returns (results dict, IdRun, OpenSim reference TimeSeries)."""
+    import tempfile
+
+    from biodyn.dynamics.inverse3d import compute_inverse_dynamics_3d
+    from biodyn.io import read_mot
+    from biodyn.models.markersets import load_markerset, write_markerset_toml
+
+    folder = Path(data) if data is not None else dataset_path(DATASET)
+    task = read_ik_task_weights(folder / "gait2354" / "subject01_Setup_IK.xml")
+    lm, run = _run_chain(folder, task)
     bu = compute_inverse_dynamics_3d(lm.engine, run.q, run.v, run.a_measured, wrenches=run.wrenches,
                                      method="bottom-up", time=run.time)
     td = compute_inverse_dynamics_3d(lm.engine, run.q, run.v, run.a_measured, method="top-down", time=run.time)
     corr = compute_inverse_dynamics_3d(lm.engine, run.q, run.v, run.a_measured, wrenches=run.wrenches,
                                        method="corrected", time=run.time)
     ik = run.ik
-    tracked = [i for i, n in enumerate(ik.marker_names) if n in task]
-    e_tr = ik.marker_errors[:, tracked]
-    in_win = (ik.coordinates.time >= TIME_RANGE[0] - 1e-9) & (ik.coordinates.time <= TIME_RANGE[1] + 1e-9)
+    tracked, in_win, e_tr = _ik_window_errors(run, task)
     e_win = e_tr[in_win]
 
     def rms_of(res):
@@ -361,16 +419,29 @@ def compute_gait_18seg(data=None, /):
     res_id, res_opt = rms_of(bu), rms_of(run.inverse_dynamics)
     ref = read_mot(folder / "gait2354" / "OutputReference" / "ResultsInverseDynamics" / "inverse_dynamics.sto",
                    rotational=())
-    diffs, peaks = {}, {}
-    for side in ("r", "l"):
-        for osim, joint in _FLEXION.items():
-            col = f"{osim}_{side}_moment"
-            j = f"{joint}_{side}"
-            for label, result in (("optimal", run.inverse_dynamics), ("id", bu)):
-                ours = np.interp(ref.time, run.time, result.joint_moments[j][:, 2])
-                key = f"{osim}_{side}" if label == "optimal" else f"{osim}_{side}_id"
-                diffs[key] = float(np.sqrt(np.mean((ours - ref.get(col)) ** 2)))
-            peaks[f"{osim}_{side}"] = float(np.abs(ref.get(col)).max())
+    diffs = _flexion_diffs({"optimal": run.inverse_dynamics, "id": bu}, run.time, ref)
+    peaks = {f"{osim}_{side}": float(np.abs(ref.get(f"{osim}_{side}_moment")).max())
+             for side in ("r", "l") for osim in _FLEXION}
+    # the same chain with OpenSim's marker-placer weights on the landmarks in the static calibration
+    placer = read_ik_task_weights(folder / "gait2354" / "subject01_Setup_Scale.xml")
+    weighted = weigh_landmarks(load_markerset("opensim_gait"), placer)
+    with tempfile.TemporaryDirectory() as tmp:
+        lm_w, run_w = _run_chain(folder, task, markerset=str(write_markerset_toml(Path(tmp) / "landmarks.toml",
+                                                                                  weighted)))
+    map_w = compare_on_opensim_coordinates(lm_w.engine, run_w, ref, folder)
+    _, in_w, e_w = _ik_window_errors(run_w, task)
+    landmark_variant = {
+        "calibration_weights": {m.name: m.calibration_weight for m in weighted.markers
+                                if m.calibration_weight is not None},
+        "moment_rms_diff_vs_opensim_Nm": _flexion_diffs({"optimal": run_w.inverse_dynamics}, run_w.time,
+                                                        ref)["optimal"],
+        "ik_marker_rms_m": float(np.sqrt(np.nanmean(e_w[in_w] ** 2))),
+        "ik_marker_max_m": float(np.nanmax(e_w[in_w])),
+        "calibration_rms_before_m": lm_w.info["calibration_rms_before_m"],
+        "opensim_coordinate_mapping_optimal_Nm": map_w["moment_rms_diff_Nm"]["optimal"],
+        "joint_centre_offset_stance_mm": map_w["joint_centre_offset_stance_mm"],
+        "rotation_about_child_long_axis_stance_deg": map_w["rotation_about_child_long_axis_stance_deg"],
+    }
     ratio = {k: res_opt[k] / res_id[k] for k in res_id}
     mapping = compare_on_opensim_coordinates(lm.engine, run, ref, folder)
     results = {
@@ -387,8 +458,8 @@ def compute_gait_18seg(data=None, /):
         "ik_marker_rms_whole_trial_m": float(np.sqrt(np.nanmean(e_tr**2))),
         "residual_rms": {"id": res_id, "optimal": res_opt, "top_down": rms_of(td), "corrected_seed1": rms_of(corr)},
         "residual_ratio_optimal_over_id": ratio,
-        "moment_rms_diff_vs_opensim_Nm": {k: v for k, v in diffs.items() if not k.endswith("_id")},
-        "moment_rms_diff_vs_opensim_bottom_up_Nm": {k[:-3]: v for k, v in diffs.items() if k.endswith("_id")},
+        "moment_rms_diff_vs_opensim_Nm": diffs["optimal"],
+        "moment_rms_diff_vs_opensim_bottom_up_Nm": diffs["id"],
         "opensim_peak_abs_moment_Nm": peaks,
         "floors": FLOORS,
         "pass": {"ik_marker_rms_m": bool(np.sqrt(np.nanmean(e_win**2)) <= FLOORS["ik_marker_rms_m"]),
@@ -397,6 +468,7 @@ def compute_gait_18seg(data=None, /):
                  "optimal_residual_moment": bool(ratio["moment_Nm"] <= FLOORS["optimal_over_id_residual"])},
         "filters": run.filters,
         "opensim_coordinate_mapping": mapping,
+        "landmark_weighted_calibration": landmark_variant,
         "notes": ["Flexion moments are the rz (medio-lateral) components of biodyn's spherical-joint moments in the "
                   "child segment frame; OpenSim's are generalized forces of gait2354's hinge/Euler coordinates on a "
                   "different skeleton — agreement is indicative, not a floor.",
@@ -459,7 +531,9 @@ def _write_report(out, results, idrun, ref):
               "optimal ≤ 10 % of ID", results["pass"]["optimal_residual_force"]],
              ["residual moment RMS [N·m] ID / optimal", f"{r['id']['moment_Nm']:.2f} / {r['optimal']['moment_Nm']:.3f}",
               "optimal ≤ 10 % of ID", results["pass"]["optimal_residual_moment"]]]
-    diffs = [[k, v, results["opensim_peak_abs_moment_Nm"][k]] for k, v in results["moment_rms_diff_vs_opensim_Nm"].items()]
+    lw = results["landmark_weighted_calibration"]["moment_rms_diff_vs_opensim_Nm"]
+    diffs = [[k, v, lw[k], results["opensim_peak_abs_moment_Nm"][k]]
+             for k, v in results["moment_rms_diff_vs_opensim_Nm"].items()]
     mapping = results["opensim_coordinate_mapping"]["moment_rms_diff_Nm"]
     variants = list(next(iter(mapping["optimal"].values())))
     steps = [[f"{c} ({label})", *(f"{v[k]:.2f}" for k in variants)] for label in ("optimal", "bottom_up")
@@ -467,8 +541,9 @@ def _write_report(out, results, idrun, ref):
     write_report(out / "report.html", title="gait-18seg: OpenSim walk on the 18-segment model", sections=[
         Section("Floors", table_html(rows, header=["quantity", "value", "floor", "pass"])),
         Section("Pelvis residuals", "", [fig2], ["bottom-up ID vs optimal accelerations"]),
-        Section("Flexion moments vs OpenSim", table_html(diffs, header=["coordinate", "RMS diff [N·m]",
-                                                                       "OpenSim peak |M| [N·m]"]), [fig],
+        Section("Flexion moments vs OpenSim", table_html(diffs, header=[
+            "coordinate", "RMS diff [N·m]", "RMS diff, landmark-weighted calibration [N·m]",
+            "OpenSim peak |M| [N·m]"]), [fig],
                 ["biodyn 18seg (optimal accelerations) vs OpenSim gait2354 ID"]),
         Section("biodyn's joint wrenches on OpenSim's coordinates",
                 "<p>RMS difference [N·m] to OpenSim's ID as biodyn's joint moment is taken along OpenSim's axis, "

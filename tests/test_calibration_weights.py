@@ -1,0 +1,98 @@
+"""Calibration weights: anatomical landmarks, not the generic positions of cluster markers, set the segment axes of
+the calibrated static pose (OpenSim's marker placer weighs them 1000 : 1)."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from biodyn.errors import InputFileError
+from biodyn.models import build_18seg
+from biodyn.models.calibration import calibrate_markerset
+from biodyn.models.markersets import MarkerSet, load_markerset, read_markerset_toml, write_markerset_toml
+
+LANDMARKS = ("R.ASIS", "L.ASIS", "V.Sacral", "R.Knee.Lat", "R.Knee.Med", "L.Knee.Lat", "L.Knee.Med",
+             "R.Ankle.Lat", "R.Ankle.Med", "L.Ankle.Lat", "L.Ankle.Med")
+JOINTS = {"hip": ("pelvis", "thigh"), "knee": ("thigh", "shank")}
+
+
+@pytest.fixture(scope="module")
+def subject01():
+    return build_18seg(height_m=1.8034, mass_kg=72.6)
+
+
+def _landmarks_weighted(ms: MarkerSet) -> MarkerSet:
+    return dataclasses.replace(ms, markers=tuple(
+        dataclasses.replace(m, calibration_weight=1000.0 if m.name in LANDMARKS else None) for m in ms.markers))
+
+
+def _relative_rotations_deg(eng, q) -> dict:
+    """Rotation vector [deg] of each hip and knee (child relative to parent) at ``q``."""
+    out = {}
+    for side in "rl":
+        for j, (p, c) in JOINTS.items():
+            Rp, _ = eng.body_placement(q, p if p == "pelvis" else f"{p}_{side}")
+            Rc, _ = eng.body_placement(q, f"{c}_{side}")
+            out[f"{j}_{side}"] = np.degrees(Rotation.from_matrix(Rp.T @ Rc).as_rotvec())
+    return out
+
+
+def test_calibration_weight_toml_round_trip_and_errors(tmp_path):
+    plain = load_markerset("opensim_gait")
+    np.testing.assert_array_equal(plain.calibration_weights, plain.weights)  # default: the IK weight
+    ms = _landmarks_weighted(plain)
+    w = dict(zip(ms.names, ms.calibration_weights))
+    assert all(w[n] == 1000.0 for n in LANDMARKS) and all(w[n] == 1.0 for n in ms.names if n not in LANDMARKS)
+    np.testing.assert_array_equal(ms.weights, plain.weights)  # inverse-kinematics weights are untouched
+    path = write_markerset_toml(tmp_path / "set.toml", ms)
+    back = read_markerset_toml(path)
+    assert back == ms
+    np.testing.assert_array_equal(back.calibration_weights, ms.calibration_weights)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[markers]\nA = { segment = "pelvis", position = [0, 0, 0], calibration_weight = -1 }\n')
+    with pytest.raises(InputFileError, match="calibration_weight must be a positive number"):
+        read_markerset_toml(bad)
+
+
+def test_landmarks_recover_the_static_pose_despite_misplaced_clusters(subject01, rng):
+    """Synthetic static trial: landmarks at their default places, every cluster marker 3 cm (σ) off its default —
+    as on a real subject. Weighted landmarks give back the true hip and knee rotations; equal weights do not (the
+    fit turns the segments to meet the misplaced clusters)."""
+    ms = _landmarks_weighted(load_markerset("opensim_gait")).for_height(1.8034)
+    is_cluster = np.array([n not in LANDMARKS for n in ms.names])
+    true = ms.with_positions(ms.positions + is_cluster[:, None] * rng.normal(scale=0.03, size=ms.positions.shape))
+    d = np.zeros(subject01.nv)
+    d[:3] = [0.5, 0.95, 0.1]
+    d[6:] = rng.normal(scale=0.05, size=subject01.nv - 6)  # a standing pose, joints within a few degrees
+    q_true = subject01.integrate(subject01.neutral(), d)
+    static = subject01.point_positions(q_true, list(true.segments), true.positions)
+    want = _relative_rotations_deg(subject01, q_true)
+    err = {}
+    for label, cal_set in (("weighted", ms), ("equal", load_markerset("opensim_gait").for_height(1.8034))):
+        cal = calibrate_markerset(cal_set, subject01, static, labels=ms.names, height_m=None)
+        got = _relative_rotations_deg(subject01, cal.q)
+        err[label] = max(np.linalg.norm(got[k] - want[k]) for k in want)
+    assert err["weighted"] < 0.5, err
+    assert err["equal"] > 4.0 * err["weighted"] and err["equal"] > 2.0, err
+
+
+def test_subject01_static_pose_has_untwisted_knees(shared_data, subject01):
+    """OpenSim's subject01 standing trial: with the landmarks weighted the calibrated knees turn ≤ 6° about the shank
+    axis (measured 1.1° right, −5.0° left); with equal weights the right shank is turned −27.5° (left +15.2°)."""
+    from biodyn.dynamics.id_pipeline import select_stillest_window
+    from biodyn.io import read_trc
+
+    static = select_stillest_window(read_trc(shared_data / "opensim_subject01_walk1" / "experimental"
+                                             / "subject01_static.trc"))
+    twist = {}
+    for label, ms in (("weighted", _landmarks_weighted(load_markerset("opensim_gait"))),
+                      ("equal", load_markerset("opensim_gait"))):
+        cal = calibrate_markerset(ms, subject01, static, ignore_unknown=True)
+        for side in "rl":
+            Rt, _ = subject01.body_placement(cal.q, f"thigh_{side}")
+            Rs, _ = subject01.body_placement(cal.q, f"shank_{side}")
+            twist[label, side] = float(np.degrees(Rotation.from_matrix(Rt.T @ Rs).as_euler("ZXY")[2]))
+    assert abs(twist["weighted", "r"]) <= 6.0 and abs(twist["weighted", "l"]) <= 6.0, twist
+    assert abs(twist["equal", "r"]) >= 20.0, twist  # what the built-in set's equal weights do
