@@ -258,7 +258,8 @@ def calibrate_markerset(markerset: MarkerSet, engine, trial, /, *, labels=None, 
     With K frames, poses ``q_k`` and local positions ``r_i`` minimise ``Σ_k Σ_i w_i ‖p_i(q_k; r_i) − m_ik‖²`` (plus
     the joint prior; ``w_i`` the markers' calibration weights for K = 1, their weights otherwise) by alternation:
     poses by :func:`fit_pose_to_markers` for fixed ``r``; then, for fixed poses, the least-squares
-    ``r_i = mean_k R_b(q_k)ᵀ (m_ik − o_b(q_k))`` (closed form). Each half-step cannot increase the cost. For K = 1 one round is exact (the moved markers then fit with zero residual).
+    ``r_i = mean_k R_b(q_k)ᵀ (m_ik − o_b(q_k))`` (closed form). Each half-step cannot increase the cost. For K = 1
+    one round is exact (the moved markers then fit with zero residual).
     """
     data, labels = _trial_frames(trial, labels, frames)
     if height_m is None:
