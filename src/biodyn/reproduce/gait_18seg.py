@@ -52,9 +52,11 @@ systems agree. ``moment_rms_diff_Nm`` adds the three model differences one at a 
 3. OpenSim's moving knee centre (→ 2.5 / 2.2 N·m) — the tibia translates along SimmSplines of ``knee_angle``
    (≈ 1.3 cm/rad), so its generalized force is the moment about the instantaneous centre of rotation.
 
-The hip keeps 7.5 / 6.6 N·m after the mapping (6.8 / 7.0 in stance, 8.6 / 6.0 in swing): not explained here. Its
-distal system includes the thigh, whose parameters differ (10.3 kg, I_zz 0.21 kg·m² de Leva; 9.0 kg, 0.14 kg·m²
-gait2354); that share was not separated. The left/right asymmetry is not a mirroring error: the chain run
+The hip keeps 7.5 / 6.6 N·m after the mapping (bottom-up, OpenSim's own method: 5.9 / 4.7 N·m, of which 3.3 / 4.1
+in stance and 8.9 / 5.7 in swing): not explained here. Not the inertial parameters — the thigh is 10.3 kg,
+I_zz 0.21 kg·m² (de Leva) vs 9.0 kg, 0.14 kg·m² (gait2354), but giving biodyn's thighs and shanks gait2354's mass,
+CM and inertia changes the mapped hip difference by < 0.1 N·m (a one-off check); presumably the swing accelerations
+of the two IK solutions, not verified. The left/right asymmetry is not a mirroring error: the chain run
 on the trial mirrored left ↔ right gives the mirrored moments to 1e-5 N·m (``tests/test_gait_18seg.py``); the
 window 0.4–1.6 s holds two left terminal stances (where the offset is largest) and one right.
 ``landmark_weighted_calibration``: the same chain with OpenSim's marker-placer weights (1000 : 1, from
