@@ -51,12 +51,13 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from biodyn.dynamics.engine import ExternalWrench, check_vector, wrench_vectors
-from biodyn.errors import InputFileError, ModelError
+from biodyn.errors import ConfigError, InputFileError, ModelError
 
 __all__ = ["OpenSimEngine", "load_opensim_model"]
 
 _ROTATIONAL = 1  # opensim.Coordinate.Rotational
 _GROUND = "ground"
+_JACOBIAN_REFERENCES = ("local_world_aligned", "local", "world")
 
 
 def _import_opensim():
@@ -152,6 +153,8 @@ class OpenSimEngine:
         self._bodies = {bodies.get(i).getName(): bodies.get(i) for i in range(bodies.getSize())}
         self._mobod = {n: int(b.getMobilizedBodyIndex()) for n, b in self._bodies.items()}
         self._nmobod = max(self._mobod.values(), default=0) + 1
+        self._coordinate_bodies = tuple(c.getJoint().getChildFrame().findBaseFrame().getName()
+                                        for c in self._coords)
         self._ids = osim.InverseDynamicsSolver(m)
         self._blocks = self._classify_joints()
         self._zero_sv = osim.SpatialVec(osim.Vec3(0.0), osim.Vec3(0.0))
@@ -196,6 +199,21 @@ class OpenSimEngine:
     def state_u_index(self) -> np.ndarray:
         """(nv,) int — Simbody U slot of each coordinate (``State.getU()[state_u_index] == v``)."""
         return self._uidx.copy()
+
+    @property
+    def coordinate_bodies(self) -> tuple[str, ...]:
+        """(nv,) body moved by each coordinate: the child body of the coordinate's joint (CoordinateSet order)."""
+        return self._coordinate_bodies
+
+    @property
+    def body_masses(self) -> dict[str, float]:
+        """``{body name: mass [kg]}`` in BodySet order."""
+        return {n: float(b.getMass()) for n, b in self._bodies.items()}
+
+    @property
+    def total_mass(self) -> float:
+        """Total mass of the bodies [kg]."""
+        return float(sum(self.body_masses.values()))
 
     def copy(self) -> "OpenSimEngine":
         """An independent engine on a fresh copy of the same model (one per thread or process)."""
@@ -302,6 +320,61 @@ class OpenSimEngine:
                 out[rot] = (R1 * R0.inv()).as_rotvec()
         return out
 
+    # ------------------------------------------------------------------ kinematics
+    def body_placement(self, q, body: str, /) -> tuple[np.ndarray, np.ndarray]:
+        """(R (3, 3), p (3,)): orientation and origin [m] of ``body`` in ground (``Frame.getTransformInGround``).
+
+        ``R`` maps body-frame vectors to ground; ``body`` is a body name or ``"ground"``.
+        """
+        q = self._check(q, self.nq, "q")
+        self._check_body(body)
+        self._set_state(q)
+        self.model.realizePosition(self._state)
+        return self._frame_pose(body)
+
+    def body_jacobian(self, q, body: str, /, *, reference: str = "local_world_aligned") -> np.ndarray:
+        """Jacobian (6, nv) of ``body``, rows [linear; angular], columns the engine's ``v`` (coordinate order).
+
+        Parameters
+        ----------
+        q : (nq,) ndarray
+        body : str
+            Body name (or ``"ground"``: zeros).
+        reference : {"local_world_aligned", "local", "world"}, keyword-only
+            Pinocchio's conventions: ``"local_world_aligned"`` — velocity of the body origin and angular velocity,
+            both in ground axes; ``"local"`` — the same two vectors in the body frame; ``"world"`` — the spatial
+            velocity at the ground origin (linear rows ``v_o − ω × p``), ground axes.
+
+        Notes
+        -----
+        Simbody's ``calcFrameJacobian`` at the body origin gives ``[ω; v_o]`` (ground axes) per generalized speed
+        ``u``; its columns are permuted to coordinate order (:attr:`state_u_index`) and its row blocks swapped.
+        With ``R``, ``p`` of :meth:`body_placement`: LOCAL = ``diag(Rᵀ, Rᵀ)`` LWA, WORLD linear = ``v_o + p × ω``.
+        """
+        if reference not in _JACOBIAN_REFERENCES:
+            raise ConfigError(f"reference must be one of {list(_JACOBIAN_REFERENCES)}; got {reference!r}")
+        q = self._check(q, self.nq, "q")
+        self._check_body(body)
+        if body == _GROUND:
+            return np.zeros((6, self.nv))
+        self._set_state(q)
+        self.model.realizePosition(self._state)
+        J = self._osim.Matrix()
+        self._matter.calcFrameJacobian(self._state, self._mobod[body], self._osim.Vec3(0.0), J)
+        Ju = J.to_numpy()[:, self._uidx]
+        out = np.vstack([Ju[3:], Ju[:3]])  # [linear at the body origin; angular], ground axes
+        R, p = self._frame_pose(body)
+        if reference == "local":
+            out[:3], out[3:] = R.T @ out[:3], R.T @ out[3:]
+        elif reference == "world":
+            out[:3] += np.cross(p, out[3:], axis=0)  # v(ground origin) = v_o + p × ω
+        return out
+
+    def _check_body(self, name):
+        if name != _GROUND and name not in self._bodies:
+            raise ModelError(f"{self.model.getName()}: unknown body {name!r}; bodies are "
+                             f"{', '.join(self._bodies)} (or 'ground')")
+
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q, /) -> np.ndarray:
         """Joint-space inertia matrix M(q), (nv, nv), coordinate order (Simbody ``calcM``, permuted)."""
@@ -396,9 +469,7 @@ class OpenSimEngine:
         """Rotation (3, 3) and origin (3,) of a body frame in ground at the current state."""
         if name == _GROUND:
             return np.eye(3), np.zeros(3)
-        if name not in self._bodies:
-            raise ModelError(f"{self.model.getName()}: unknown body {name!r}; bodies are "
-                             f"{', '.join(self._bodies)} (or 'ground')")
+        self._check_body(name)
         T = self._bodies[name].getTransformInGround(self._state)
         R = T.R()
         Rn = np.array([[R.get(i, j) for j in range(3)] for i in range(3)])
