@@ -5,6 +5,10 @@ built-in model's height and mass, or the ``.osim`` file), rebuilds the engine, f
 recomputes the model's ID at every integration instant and simulates one drive with the implicit trapezoidal rule
 (or RK4 / semi-implicit Euler, ``--method``). Writes ``OUT/results.json`` (one run record: completion, divergence,
 maximum errors, wall time), ``OUT/tracking.npz`` (time series) and, for the 18-segment model, ``OUT/report.html`` (figures in the form of Cuadrado et al. Figs. 4–8).
+
+An ``.osim`` model runs on :class:`~biodyn.dynamics.opensim_engine.OpenSimEngine`: the PD gains take its body masses,
+the reaction-force error its root translations (a ``FreeJoint`` lists them after the rotations; the force is then in
+ground axes, Pinocchio's in the pelvis frame), and no report is written (the figures read a Pinocchio model).
 """
 from __future__ import annotations
 
@@ -17,6 +21,7 @@ import numpy as np
 
 from biodyn.errors import ConfigError, InputFileError
 from biodyn.results import write_json
+from biodyn.simulation._backend import find_pinocchio_model
 
 __all__ = ["IdReference", "read_id_reference", "make_drive", "track_id_reference"]
 
@@ -89,7 +94,9 @@ def make_drive(engine, drive: str, /, *, gain: float | None = None):
     if drive == "open-loop":
         return OpenLoopDrive()
     if drive == "pd":
-        kp, kd = table_i_gains(engine, table=TableIGains(kp_base=350.0 if gain is None else float(gain)))
+        masses = None if find_pinocchio_model(engine) is not None else getattr(engine, "body_masses", None)
+        kp, kd = table_i_gains(engine, segment_mass=masses,
+                               table=TableIGains(kp_base=350.0 if gain is None else float(gain)))
         try:
             absolute_coordinate_map(engine, engine.neutral())
             coords = "segment"
@@ -139,7 +146,12 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
         raise ConfigError(f"--tune-pd tunes the PD drive's gains: use it with --drive pd (got --drive {drive})")
     if tune_pd_runs < 0:
         raise ConfigError(f"--tune-pd must be a number of runs >= 0; got {tune_pd_runs}")
+    on_pinocchio = find_pinocchio_model(eng) is not None
+    if tune_pd_runs and not on_pinocchio:
+        raise ConfigError(f"--tune-pd needs a Pinocchio model (the built-in 18seg); {idr.model!r} runs on "
+                          f"{getattr(eng, 'name', '?')}: run --drive pd without --tune-pd")
     drv = make_drive(eng, drive, gain=gain)
+    forces = _root_force_slice(eng)
     seg_names = set(getattr(eng, "body_names", ()))
     lower = tuple(s for s in ("thigh_r", "shank_r", "hindfoot_r", "forefoot_r", "thigh_l", "shank_l", "hindfoot_l",
                               "forefoot_l") if s in seg_names)
@@ -156,6 +168,11 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
                        lower_limb_segments=lower or tuple(seg_names))
     wall = _time.perf_counter() - t0
     e = run.errors
+    if forces != slice(0, 3):  # run_tracking takes the Pinocchio free-flyer's 0:3
+        from biodyn.simulation.tracking import compute_tracking_errors
+
+        e = compute_tracking_errors(eng, run.simulation, run.reference, lumbar_frame=lumbar,
+                                    lower_limb_segments=lower or tuple(seg_names), root_force_slice=forces)
     record = {
         "drive": drive, "dt_s": float(dt), "gain": None if drive == "open-loop" else
         float(getattr(drv, "cp", 350.0 if gain is None else gain)),
@@ -187,7 +204,7 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
              orientation_error=e.orientation_error, segment_names=np.array(e.segment_names),
              reaction_force_error=e.reaction_force_error, torque_error=e.torque_error,
              lower_limb_joints=np.array(e.lower_limb_joints))
-    if {"thigh_r", "thigh_l", "torso"} <= seg_names and len(sim.time) > 1:
+    if on_pinocchio and {"thigh_r", "thigh_l", "torso"} <= seg_names and len(sim.time) > 1:
         _write_track_report(out / "report.html", eng, run, record)
     if not quiet:
         state = "completed" if record["completed"] else (
@@ -196,6 +213,18 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
               f"{e.max_position_error_m:.3g} m, angle {e.max_orientation_error_rad:.3g} rad, reaction force "
               f"{e.max_reaction_force_error_N:.3g} N, lower-limb torque {e.max_torque_error_Nm:.3g} N·m -> {out}")
     return record
+
+
+def _root_force_slice(engine, /) -> slice:
+    """Components of ``tau`` that are the root's three force actuators: its translational coordinates."""
+    from biodyn.simulation.drives import coordinate_segments
+
+    segs, trans = coordinate_segments(engine)
+    idx = [i for i, s in enumerate(segs) if s == segs[0] and trans[i]]
+    if len(idx) != 3 or idx[-1] - idx[0] != 2:
+        raise ConfigError(f"the root {segs[0]!r} of {getattr(engine, 'name', '?')!r} has translations at {idx}; "
+                          "tracking errors need 3 consecutive root translations (a free-floating root)")
+    return slice(idx[0], idx[0] + 3)
 
 
 def _write_track_report(path, engine, run, record, /):
