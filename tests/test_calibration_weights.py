@@ -28,6 +28,10 @@ def _landmarks_weighted(ms: MarkerSet) -> MarkerSet:
         dataclasses.replace(m, calibration_weight=1000.0 if m.name in LANDMARKS else None) for m in ms.markers))
 
 
+def _equal(ms: MarkerSet) -> MarkerSet:
+    return dataclasses.replace(ms, markers=tuple(dataclasses.replace(m, calibration_weight=None) for m in ms.markers))
+
+
 def _relative_rotations_deg(eng, q) -> dict:
     """Rotation vector [deg] of each hip and knee (child relative to parent) at ``q``."""
     out = {}
@@ -40,7 +44,7 @@ def _relative_rotations_deg(eng, q) -> dict:
 
 
 def test_calibration_weight_toml_round_trip_and_errors(tmp_path):
-    plain = load_markerset("opensim_gait")
+    plain = _equal(load_markerset("opensim_gait"))
     np.testing.assert_array_equal(plain.calibration_weights, plain.weights)  # default: the IK weight
     ms = _landmarks_weighted(plain)
     w = dict(zip(ms.names, ms.calibration_weights))
@@ -70,7 +74,7 @@ def test_landmarks_recover_the_static_pose_despite_misplaced_clusters(subject01,
     static = subject01.point_positions(q_true, list(true.segments), true.positions)
     want = _relative_rotations_deg(subject01, q_true)
     err = {}
-    for label, cal_set in (("weighted", ms), ("equal", load_markerset("opensim_gait").for_height(1.8034))):
+    for label, cal_set in (("weighted", ms), ("equal", _equal(load_markerset("opensim_gait")).for_height(1.8034))):
         cal = calibrate_markerset(cal_set, subject01, static, labels=ms.names, height_m=None)
         got = _relative_rotations_deg(subject01, cal.q)
         err[label] = max(np.linalg.norm(got[k] - want[k]) for k in want)
@@ -88,11 +92,22 @@ def test_subject01_static_pose_has_untwisted_knees(shared_data, subject01):
                                              / "subject01_static.trc"))
     twist = {}
     for label, ms in (("weighted", _landmarks_weighted(load_markerset("opensim_gait"))),
-                      ("equal", load_markerset("opensim_gait"))):
+                      ("equal", _equal(load_markerset("opensim_gait")))):
         cal = calibrate_markerset(ms, subject01, static, ignore_unknown=True)
         for side in "rl":
             Rt, _ = subject01.body_placement(cal.q, f"thigh_{side}")
             Rs, _ = subject01.body_placement(cal.q, f"shank_{side}")
             twist[label, side] = float(np.degrees(Rotation.from_matrix(Rt.T @ Rs).as_euler("ZXY")[2]))
     assert abs(twist["weighted", "r"]) <= 6.0 and abs(twist["weighted", "l"]) <= 6.0, twist
-    assert abs(twist["equal", "r"]) >= 20.0, twist  # what the built-in set's equal weights do
+    assert abs(twist["equal", "r"]) >= 20.0, twist  # what equal weights (the set's former default) do
+
+
+def test_built_in_set_weighs_the_landmarks_as_opensims_marker_placer(shared_data):
+    """The opensim_gait TOML's calibration weights are the MarkerPlacer weights of subject01_Setup_Scale.xml (foot
+    landmarks left out, see :func:`biodyn.reproduce.gait_18seg.weigh_landmarks`)."""
+    from biodyn.reproduce.gait_18seg import read_ik_task_weights, weigh_landmarks
+
+    built_in = load_markerset("opensim_gait")
+    placer = read_ik_task_weights(shared_data / "opensim_subject01_walk1" / "gait2354" / "subject01_Setup_Scale.xml")
+    assert weigh_landmarks(_equal(built_in), placer) == built_in
+    assert built_in == _landmarks_weighted(built_in)

@@ -36,10 +36,10 @@ def test_gait_18seg_floors(shared_data, tmp_path):
 def test_knee_difference_is_axis_centre_and_moving_centre(shared_data):
     """biodyn's joint wrenches projected on OpenSim's own coordinate twists reproduce OpenSim's knee and ankle moments.
 
-    Measured (RMS over 0.4–1.6 s, optimal / bottom-up): knee 11.3 / 11.1 → 2.5 / 2.0 N·m (right), 22.7 / 23.3 →
-    2.2 / 1.7 N·m (left), ankle ≤ 0.52 N·m; the bounds are those values rounded up, so a regression in the dynamics
-    (GRF application, frames, mirroring) shows here. With the landmarks weighted in the calibration the knee's axis
-    part goes (11.3 / 22.7 → 6.1 / 14.9 N·m) and the same mapping still lands at 2.7 / 2.3 N·m."""
+    Measured (RMS over 0.4–1.6 s, optimal / bottom-up; the built-in set's landmark-weighted calibration): knee
+    6.1 / 5.6 → 2.7 / 1.9 N·m (right), 14.9 / 15.2 → 2.3 / 1.4 N·m (left), ankle ≤ 0.54 N·m; the bounds are those values
+    rounded up, so a regression in the dynamics (GRF application, frames, mirroring) shows here. With equal
+    calibration weights the knee's axis part grows (11.3 / 22.7 N·m) and the same mapping still lands at ≈ 2.5 N·m."""
     res, _, _ = gait_18seg.compute_gait_18seg(shared_data / GAIT)
     m = res["opensim_coordinate_mapping"]
     for label, head in (("optimal", "moment_rms_diff_vs_opensim_Nm"),
@@ -56,16 +56,16 @@ def test_knee_difference_is_axis_centre_and_moving_centre(shared_data):
             split = m["moment_rms_diff_stance_swing_Nm"][label][f"knee_angle_{side}"]
             assert split["biodyn_child_z_axis"]["stance"] > 2 * split["biodyn_child_z_axis"]["swing"]
             assert split["opensim_coordinate"]["stance"] <= 3.0
-    lw = res["landmark_weighted_calibration"]
-    assert lw["ik_marker_rms_m"] <= gait_18seg.FLOORS["ik_marker_rms_m"]
-    assert lw["ik_marker_max_m"] <= gait_18seg.FLOORS["ik_marker_max_m"]
+    eq = res["equal_weight_calibration"]
+    assert eq["ik_marker_rms_m"] <= gait_18seg.FLOORS["ik_marker_rms_m"]
+    assert eq["ik_marker_max_m"] <= gait_18seg.FLOORS["ik_marker_max_m"]
     for side in "rl":
         k = f"knee_angle_{side}"
-        # less twisted shank frames, a smaller axis part; the mapped value stays
-        assert abs(lw["rotation_about_child_long_axis_stance_deg"][f"knee_{side}"]) \
-            < abs(m["rotation_about_child_long_axis_stance_deg"][f"knee_{side}"])
-        assert lw["moment_rms_diff_vs_opensim_Nm"][k] < 0.7 * res["moment_rms_diff_vs_opensim_Nm"][k]
-        assert lw["opensim_coordinate_mapping_optimal_Nm"][k]["opensim_coordinate"] <= 3.0
+        # equal calibration weights twist the shank frames more and enlarge the axis part; the mapped value stays
+        assert abs(eq["rotation_about_child_long_axis_stance_deg"][f"knee_{side}"]) \
+            > abs(m["rotation_about_child_long_axis_stance_deg"][f"knee_{side}"])
+        assert res["moment_rms_diff_vs_opensim_Nm"][k] < 0.7 * eq["moment_rms_diff_vs_opensim_Nm"][k]
+        assert eq["opensim_coordinate_mapping_optimal_Nm"][k]["opensim_coordinate"] <= 3.0
 
 
 def test_project_onto_coordinate_is_point_invariant(rng):

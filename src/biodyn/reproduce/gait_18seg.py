@@ -28,48 +28,45 @@ Floors: ``ik_marker_rms_m`` ≤ 0.02, ``ik_marker_max_m`` ≤ 0.04, optimal resi
 
 Why the flexion moments differ from OpenSim's (``opensim_coordinate_mapping``)
 ------------------------------------------------------------------------------
-The knee difference (11.3 / 22.7 N·m RMS right / left, 13.9 / 28.5 N·m in stance, 2.8 / 1.6 N·m in swing) is not in
-the dynamics but in what the number is a component *of*. Each biodyn joint transmits a force ``F`` and a moment
-``M_O`` about its centre ``O`` (parent on child, ground axes; :func:`compute_joint_wrenches`); an OpenSim
-coordinate ``c`` moves its child body with a twist per unit ``ċ``: axis ``w`` and velocity ``v_P`` of the child
-origin ``P``. Its generalized force is the power of the joint wrench on that twist,
-``τ_c = w·M_O + F·(v_P + w × (O − P))`` (:func:`project_onto_coordinate`). Evaluated with biodyn's ``F, M_O`` and
-the twists of OpenSim's scaled ``subject01_simbody.osim`` at OpenSim's own IK poses
-(:func:`compute_opensim_coordinate_twists`), it reproduces OpenSim's knee moment to 2.5 / 2.2 N·m RMS (optimal
-accelerations; 2.0 / 1.7 N·m bottom-up, as OpenSim computes it) and the ankle's to 0.5 / 0.4 N·m: the distal force
-systems agree. ``moment_rms_diff_Nm`` adds the three model differences one at a time (knee, optimal, right / left):
+The knee difference (6.1 / 14.9 N·m RMS right / left, 7.3 / 18.7 N·m in stance, 2.8 / 1.9 N·m in swing; 11.3 / 22.7
+with an equal-weight static calibration, see below) is not in the dynamics but in what the number is a component
+*of*. Each biodyn joint transmits a force ``F`` and a moment ``M_O`` about its centre ``O`` (parent on child, ground
+axes; :func:`compute_joint_wrenches`); an OpenSim coordinate ``c`` moves its child body with a twist per unit ``ċ``:
+axis ``w`` and velocity ``v_P`` of the child origin ``P``. Its generalized force is the power of the joint wrench on
+that twist, ``τ_c = w·M_O + F·(v_P + w × (O − P))`` (:func:`project_onto_coordinate`). Evaluated with biodyn's
+``F, M_O`` and the twists of OpenSim's scaled ``subject01_simbody.osim`` at OpenSim's own IK poses
+(:func:`compute_opensim_coordinate_twists`), it reproduces OpenSim's knee moment to 2.7 / 2.3 N·m RMS (optimal
+accelerations) and the ankle's to 0.5 / 0.4 N·m: the distal force systems agree. ``moment_rms_diff_Nm`` adds the
+three model differences one at a time (knee, optimal, right / left):
 
-1. the axis (11.3 / 22.7 → 6.7 / 12.5 N·m) — biodyn's ``rz`` is along the *shank* z axis, OpenSim's ``knee_angle``
-   axis is the femur's z. The calibrated shank frame is turned about its long axis relative to the thigh
-   (``rotation_about_child_long_axis_stance_deg``: −24° right, +10° left; −28° / +15° already in the calibrated
-   standing pose, because the static fit weights the generic positions of the cluster markers like the anatomical
-   landmarks, where OpenSim's marker placer weights the landmarks 1000 : 1), so ``rz`` takes in part of the large
-   stance ab/adduction moment;
-2. the centre (→ 3.5 / 2.7 N·m) — OpenSim's tibia origin is on average 2.3 cm (right) / 3.6 cm (left) from biodyn's
-   knee centre in stance (``joint_centre_offset_stance_mm``; de Leva segment lengths and a spherical knee vs the
-   marker-scaled hinge); in left terminal stance, knee almost straight, biodyn's knee is 3.6 cm anterior:
-   0.78 kN × 3.6 cm ≈ 28 N·m;
-3. OpenSim's moving knee centre (→ 2.5 / 2.2 N·m) — the tibia translates along SimmSplines of ``knee_angle``
+1. the axis (6.1 / 14.9 → 6.1 / 12.6 N·m) — biodyn's ``rz`` is along the *shank* z axis, OpenSim's ``knee_angle``
+   axis is the femur's z; the calibrated shank frame is turned about its long axis relative to the thigh by
+   +3° / −9° in stance (``rotation_about_child_long_axis_stance_deg``), so ``rz`` takes in a little of the large
+   stance ab/adduction moment (with equal calibration weights: −24° / +10°, and this step is 11.3 / 22.7 → 6.7 / 12.5);
+2. the centre (→ 3.8 / 2.9 N·m) — OpenSim's tibia origin is 1–2 cm from biodyn's knee centre in stance
+   (``joint_centre_offset_stance_mm``; de Leva segment lengths and a spherical knee vs the marker-scaled hinge);
+   0.78 kN × 2 cm ≈ 16 N·m at the ground-reaction peaks;
+3. OpenSim's moving knee centre (→ 2.7 / 2.3 N·m) — the tibia translates along SimmSplines of ``knee_angle``
    (≈ 1.3 cm/rad), so its generalized force is the moment about the instantaneous centre of rotation.
 
-The hip keeps 7.5 / 6.6 N·m after the mapping (bottom-up, OpenSim's own method: 5.9 / 4.7 N·m, of which 3.3 / 4.1
-in stance and 8.9 / 5.7 in swing): not explained here. Not the inertial parameters — the thigh is 10.3 kg,
-I_zz 0.21 kg·m² (de Leva) vs 9.0 kg, 0.14 kg·m² (gait2354), but giving biodyn's thighs and shanks gait2354's mass,
-CM and inertia changes the mapped hip difference by < 0.1 N·m (a one-off check); presumably the swing accelerations
-of the two IK solutions, not verified. The left/right asymmetry is not a mirroring error: the chain run
-on the trial mirrored left ↔ right gives the mirrored moments to 1e-5 N·m (``tests/test_gait_18seg.py``); the
-window 0.4–1.6 s holds two left terminal stances (where the offset is largest) and one right.
-``landmark_weighted_calibration``: the same chain with OpenSim's marker-placer weights (1000 : 1, from
-``subject01_Setup_Scale.xml``) on the pelvis, knee and ankle landmarks in the static fit (:func:`weigh_landmarks`):
-the calibrated knees turn +3° / −9° about the shank axis in stance (was −24° / +10°), the knee differences fall to
-6.1 / 14.9 N·m (ankle 2.2 / 2.3, hip 8.8 / 10.0 N·m), IK unchanged (11.8 mm RMS, 33 mm max); mapped on OpenSim's
-coordinates the knee is again 2.7 / 2.3 N·m — what remains is the centre. It is not the built-in set's default
-because it changes the kinematics of every other 18-segment chain (``biodyn reproduce cuadrado``: the RK4 PD
-orientation error at 1 ms goes from 1.5e-6 to 1.004e-5 rad, just over its 1e-5 floor).
+The hip keeps 8.1 / 6.9 N·m after the mapping (bottom-up, OpenSim's own method: 5.8 / 4.7 N·m; with equal calibration
+weights 5.9 / 4.7, of which 3.3 / 4.1 in stance and 8.9 / 5.7 in swing): not explained here. Not the inertial
+parameters — the thigh is 10.3 kg, I_zz 0.21 kg·m² (de Leva) vs 9.0 kg, 0.14 kg·m² (gait2354), but giving biodyn's
+thighs and shanks gait2354's mass, CM and inertia changes the mapped hip difference by < 0.1 N·m (a one-off check);
+presumably the swing accelerations of the two IK solutions, not verified. The left/right asymmetry is not a mirroring
+error: the chain run on the trial mirrored left ↔ right gives the mirrored moments to 1e-5 N·m
+(``tests/test_gait_18seg.py``); the window 0.4–1.6 s holds two left terminal stances (where the offset is largest) and
+one right.
+The built-in ``opensim_gait`` marker set weighs the pelvis, knee and ankle landmarks 1000 : 1 against the cluster
+markers in the static fit, as OpenSim's marker placer does (``subject01_Setup_Scale.xml``; the TOML's
+``calibration_weight``). ``equal_weight_calibration``: the same chain with every marker weighted alike in the static
+fit (the set's previous default): the calibrated shank frames then turn about their long axis by −24° / +10° in stance
+and the knee differences grow to about 11.3 / 22.7 N·m; mapped on OpenSim's coordinates the knee is again ≈ 2.5 N·m —
+the axis part of the difference is the calibration, what remains is the centre.
 ``moment_rms_diff_vs_opensim_parent_axis_Nm``: the comparison with the joint moment along the *parent* segment's z
 axis (the flexion axis of a joint coordinate system; OpenSim's hip, knee and ankle coordinates rotate about
-parent-fixed axes): knee 5.2 / 17.1 N·m — no cure either, the calibrated thigh frames are themselves 11° / 8° from
-OpenSim's femur z axis.
+parent-fixed axes): knee 6.2 / 16.6 N·m (5.2 / 17.1 with equal calibration weights) — no cure either, the calibrated
+thigh frames are themselves turned from OpenSim's femur z axis.
 """
 from __future__ import annotations
 
@@ -424,17 +421,17 @@ def compute_gait_18seg(data=None, /):
     diffs = _flexion_diffs({"optimal": run.inverse_dynamics, "id": bu}, run.time, ref)
     peaks = {f"{osim}_{side}": float(np.abs(ref.get(f"{osim}_{side}_moment")).max())
              for side in ("r", "l") for osim in _FLEXION}
-    # the same chain with OpenSim's marker-placer weights on the landmarks in the static calibration
-    placer = read_ik_task_weights(folder / "gait2354" / "subject01_Setup_Scale.xml")
-    weighted = weigh_landmarks(load_markerset("opensim_gait"), placer)
+    # the same chain with every marker weighted alike in the static calibration (no landmark weights)
+    from dataclasses import replace
+
+    base = load_markerset("opensim_gait")
+    equal = replace(base, markers=tuple(replace(m, calibration_weight=None) for m in base.markers))
     with tempfile.TemporaryDirectory() as tmp:
-        lm_w, run_w = _run_chain(folder, task, markerset=str(write_markerset_toml(Path(tmp) / "landmarks.toml",
-                                                                                  weighted)))
+        lm_w, run_w = _run_chain(folder, task, markerset=str(write_markerset_toml(Path(tmp) / "equal.toml", equal)))
     map_w = compare_on_opensim_coordinates(lm_w.engine, run_w, ref, folder)
     _, in_w, e_w = _ik_window_errors(run_w, task)
-    landmark_variant = {
-        "calibration_weights": {m.name: m.calibration_weight for m in weighted.markers
-                                if m.calibration_weight is not None},
+    equal_variant = {
+        "calibration_weights": "all markers alike (their IK weight)",
         "moment_rms_diff_vs_opensim_Nm": _flexion_diffs({"optimal": run_w.inverse_dynamics}, run_w.time,
                                                         ref)["optimal"],
         "ik_marker_rms_m": float(np.sqrt(np.nanmean(e_w[in_w] ** 2))),
@@ -470,7 +467,9 @@ def compute_gait_18seg(data=None, /):
                  "optimal_residual_moment": bool(ratio["moment_Nm"] <= FLOORS["optimal_over_id_residual"])},
         "filters": run.filters,
         "opensim_coordinate_mapping": mapping,
-        "landmark_weighted_calibration": landmark_variant,
+        "calibration_weights": {m.name: m.calibration_weight for m in lm.markerset.markers
+                                if m.calibration_weight is not None},
+        "equal_weight_calibration": equal_variant,
         "notes": ["Flexion moments are the rz (medio-lateral) components of biodyn's spherical-joint moments in the "
                   "child segment frame; OpenSim's are generalized forces of gait2354's hinge/Euler coordinates on a "
                   "different skeleton — agreement is indicative, not a floor.",
@@ -533,7 +532,7 @@ def _write_report(out, results, idrun, ref):
               "optimal ≤ 10 % of ID", results["pass"]["optimal_residual_force"]],
              ["residual moment RMS [N·m] ID / optimal", f"{r['id']['moment_Nm']:.2f} / {r['optimal']['moment_Nm']:.3f}",
               "optimal ≤ 10 % of ID", results["pass"]["optimal_residual_moment"]]]
-    lw = results["landmark_weighted_calibration"]["moment_rms_diff_vs_opensim_Nm"]
+    lw = results["equal_weight_calibration"]["moment_rms_diff_vs_opensim_Nm"]
     diffs = [[k, v, lw[k], results["opensim_peak_abs_moment_Nm"][k]]
              for k, v in results["moment_rms_diff_vs_opensim_Nm"].items()]
     mapping = results["opensim_coordinate_mapping"]["moment_rms_diff_Nm"]
@@ -544,7 +543,7 @@ def _write_report(out, results, idrun, ref):
         Section("Floors", table_html(rows, header=["quantity", "value", "floor", "pass"])),
         Section("Pelvis residuals", "", [fig2], ["bottom-up ID vs optimal accelerations"]),
         Section("Flexion moments vs OpenSim", table_html(diffs, header=[
-            "coordinate", "RMS diff [N·m]", "RMS diff, landmark-weighted calibration [N·m]",
+            "coordinate", "RMS diff [N·m]", "RMS diff, equal-weight calibration [N·m]",
             "OpenSim peak |M| [N·m]"]), [fig],
                 ["biodyn 18seg (optimal accelerations) vs OpenSim gait2354 ID"]),
         Section("biodyn's joint wrenches on OpenSim's coordinates",
