@@ -120,3 +120,24 @@ def test_tune_pd_on_an_osim_reference_is_refused(dirs, tmp_path, capsys):
         main(["track", "--reference", str(dirs[1]), "--drive", "pd", "--dt", "0.005", "--out", str(tmp_path),
               "--tune-pd", "3"])
     assert exc.value.code == 2 and "needs a Pinocchio model" in capsys.readouterr().err
+
+
+def test_ctc_on_a_biodyn_id_of_gait2354_converges_at_second_order(shared_data, tmp_path):
+    """A real OpenSim model end to end: `biodyn id` (subject01 IK + GRF, engine opensim) then `biodyn track --drive ctc`.
+
+    gait2354's pelvis is a CustomJoint (rotations, then translations) and its knees move their centres: CTC
+    completes and every error maximum falls 4× when dt halves (measured 4.00–4.01), the trapezoidal rule's order.
+    """
+    d = shared_data / "opensim_subject01_walk1"
+    model = d / "gait2354" / "OutputReference" / "subject01_simbody.osim"
+    main(["id", "--model", str(model), "--engine", "opensim", "--coordinates",
+          str(d / "gait2354" / "OutputReference" / "subject01_walk1_ik.mot"), "--grf",
+          str(d / "experimental" / "subject01_walk1_grf.mot"), "--external-loads",
+          str(d / "gait2354" / "subject01_walk1_grf.xml"), "--t0", "0.6", "--t1", "1.0", "--out",
+          str(tmp_path / "id"), "--quiet"])
+    coarse = _track(tmp_path / "id", tmp_path / "ctc_5ms", "ctc", 0.005)[0]
+    fine = _track(tmp_path / "id", tmp_path / "ctc_2.5ms", "ctc", 0.0025)[0]
+    assert coarse["completed"] and fine["completed"] and coarse["model"] == "subject01_simbody"
+    assert coarse["max_position_error_m"] < 1e-4  # measured 5.1e-6 m
+    for k in METRICS:
+        assert coarse[k] / fine[k] == pytest.approx(4.0, rel=0.05), k
