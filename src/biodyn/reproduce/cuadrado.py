@@ -75,16 +75,16 @@ _METRICS = ("max_position_error_m", "max_orientation_error_rad", "max_reaction_f
 
 
 # Gain tuning in Table I's form (:func:`biodyn.simulation.tune_table_i_gains`): torque-ratio groups, and the start
-# of the search — the best table of an offline search of 1 150 runs (Nelder–Mead from Table I and from a damped
-# variant, 4-, 8- and 14-parameter groupings, all plateauing at a worst error/floor ratio of 2.1–2.3; the 14-parameter
-# optimum, log10 x = 0.511 1.898 −2.491 0.419 −2.354 0.008 −3.712 −0.457 −3.354 −0.513 −3.411 −0.484 −3.537 −0.467).
+# of the search — the best table of offline searches (Nelder–Mead from Table I and from a damped variant; 4-, 8- and
+# 14-parameter groupings, 1 150 runs, plateauing at a worst error/floor ratio of 2.1–2.3; then 400 runs of
+# ``tune_pd_table(max_runs=400)`` on the reference of the landmark-weighted calibration: 2.41 → 2.28).
 # The reproduction re-runs the search from it for TUNING_RUNS runs on the run's own reference.
 TUNING_GROUPS = {"trunk": ("pelvis", "torso", "neck", "head"),
                  "arms": tuple(f"{s}_{x}" for x in "rl" for s in ("arm", "forearm", "hand")),
                  **{s: (f"{s}_r", f"{s}_l") for s in ("thigh", "shank", "hindfoot", "forefoot")}}
-TUNING_START_LOG10 = {"lumbar_kp_multiplier": 0.511, "lumbar_kd_multiplier": 1.898,
-                      "trunk": (-2.491, 0.419), "arms": (-2.354, 0.008), "thigh": (-3.712, -0.457),
-                      "shank": (-3.354, -0.513), "hindfoot": (-3.411, -0.484), "forefoot": (-3.537, -0.467)}
+TUNING_START_LOG10 = {"lumbar_kp_multiplier": 0.5776, "lumbar_kd_multiplier": 1.9149,
+                      "trunk": (-2.4695, 0.5456), "arms": (-2.3744, 0.0579), "thigh": (-3.7271, -0.4677),
+                      "shank": (-3.3334, -0.5339), "hindfoot": (-3.4102, -0.5734), "forefoot": (-3.5157, -0.4753)}
 TUNING_RUNS = 40
 
 
