@@ -145,12 +145,6 @@ def test_reproduce_cuadrado_on_subject01_walk1(shared_data, tmp_path):
     assert set(tuned["groups"]) == {"trunk", "arms", "thigh", "shank", "hindfoot", "forefoot"}
     tuned_run = [r for r in runs if r.get("gain_table") == "table_i_tuned" and r["dt_s"] == 0.001]
     assert len(tuned_run) == 1 and tuned_run[0]["max_torque_error_Nm"] == tuned["max_torque_error_Nm"]
-    # the lumbar point-mass bound: no PD gains meet the seed's position and force results together on the
-    # antero-posterior axis at 1 ms, while the tuned table's lumbar errors stay above that bound
-    lb = an["lumbar_pd_bound"]["axes"]
-    assert lb["ap"]["pd_best_ratio"] > 1.0
-    assert max(tuned["max_position_error_m"] / 1e-7, tuned["max_reaction_force_error_N"] / 1e-2) >= \
-        0.95 * max(v["pd_best_ratio"] for v in lb.values())
     # halving the step divides the rule's O(h²) error by about 4 (observed order 1.8 to 2.2 on every metric)
     half = tuned["at_0.5ms"]
     for k in floors:

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import pinocchio as pin
 
 from _simulation_models import free_flyer_chain, pendulum
@@ -49,35 +48,3 @@ def test_error_scale_of_a_rotation_and_translation_is_the_closed_form():
     np.testing.assert_allclose([out["oscillating_rad"], out["oscillating_m"]], [osc, osc], rtol=1e-5)
     np.testing.assert_allclose([out["drift_rad"], out["drift_m"]], [drift, drift], rtol=1e-4)
     assert out["oscillating_segment"] == out["drift_segment"] == "root" and out["dt_s"] == h
-
-
-def test_lumbar_pd_bound_reports_gains_whose_errors_an_independent_integrator_reproduces():
-    from scipy.integrate import solve_ivp
-    from scipy.interpolate import CubicSpline
-
-    from biodyn.reproduce.cuadrado import lumbar_pd_bound
-
-    dt, mass = 0.001, 70.0
-    t = np.arange(1200) * dt
-    force = np.stack([0.02 * np.sin(2 * np.pi * 3.0 * t) * np.exp(-t),
-                      0.01 * np.sin(2 * np.pi * 7.0 * t + 0.3),
-                      0.005 * np.cos(2 * np.pi * 1.5 * t) - 0.005], axis=1)
-    out = lumbar_pd_bound(force, dt, mass)
-    for i, axis in enumerate(("ap", "vertical", "ml")):
-        a = out["axes"][axis]
-        d = CubicSpline(t, force[:, i] / mass)
-        kp, kd = a["kp_N_per_m"], a["kd_Ns_per_m"]
-        sol = solve_ivp(lambda tt, y: [y[1], d(tt) - (kd * y[1] + kp * y[0]) / mass], (t[0], t[-1]), [0.0, 0.0],
-                        t_eval=t, rtol=1e-10, atol=1e-16, method="LSODA")
-        e = sol.y[0]
-        f = kp * sol.y[0] + kd * sol.y[1]
-        assert np.abs(e).max() == pytest.approx(a["max_position_error_m"], rel=0.02)
-        assert np.abs(f).max() == pytest.approx(a["max_force_error_N"], rel=0.02)
-        ratio = max(np.abs(e).max() / 1e-7, np.abs(f).max() / 1e-2)
-        assert ratio == pytest.approx(a["pd_best_ratio"], rel=0.02)
-        # any actuation can do at least as well as the best PD whose force stays under the floor
-        assert a["any_actuation_min_position_m"] <= a["max_position_error_m"] * 1.02 or a["max_force_error_N"] > 1e-2
-    # linear in the disturbance: twice the force error, twice the best PD ratio (the same gains are optimal)
-    twice = lumbar_pd_bound(2 * force, dt, mass)
-    for axis in ("ap", "vertical", "ml"):
-        assert twice["axes"][axis]["pd_best_ratio"] == pytest.approx(2 * out["axes"][axis]["pd_best_ratio"], rel=0.03)

@@ -137,17 +137,6 @@ def _pd_analysis_html(an):
                  + (f" The same table at 0.5 ms (the rule's error ÷ 4): {_errors(tuned['at_0.5ms'])}"
                     f"{' — every floor met' if tuned['at_0.5ms']['met'] else ''}." if tuned.get("at_0.5ms") else "")
                  + "</p>")
-    lb = an.get("lumbar_pd_bound")
-    if lb:
-        ax = lb["axes"]
-        worst = max(ax, key=lambda k: ax[k]["pd_best_ratio"])
-        text += (f"<p>The lumbar actuators alone, as point masses driven by the rule's error (the force of the "
-                 f"c_p = 1e5 run): the best PD gains of any value leave max(error/floor) = "
-                 + ", ".join(f"{k} {v['pd_best_ratio']:.2f}" for k, v in ax.items())
-                 + f" for the pair {lb['floors']['max_position_error_m']:g} m / "
-                 f"{lb['floors']['max_reaction_force_error_N']:g} N; the {worst} axis cannot meet both with a PD, "
-                 f"while an unrestricted actuation could (least position error "
-                 f"{ax[worst]['any_actuation_min_position_m']:.1e} m, linear programme).</p>")
     if rk4:
         text += (f"<p>With RK4 (O(h⁴)) at the same 1 ms step, the same Table I PD and the same reference: "
                  f"{_errors(rk4)}.</p>")

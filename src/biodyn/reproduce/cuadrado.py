@@ -53,8 +53,7 @@ from biodyn.simulation.tuning import SEED_PD_TARGETS
 
 __all__ = ["DATASET", "CTC_GAINS", "FLOORS", "KNOT_SPACING_S", "PD_CONVERGENCE_STEPS", "DAMPED_TABLE_DESCRIPTION",
            "TUNING_GROUPS", "TUNING_START_LOG10", "TUNING_RUNS", "build_reference", "tune_pd_table",
-           "run_experiment", "check_floors", "neck_stability", "trapezoidal_error_scale", "lumbar_pd_bound",
-           "pd_floor_analysis", "run"]
+           "run_experiment", "check_floors", "neck_stability", "trapezoidal_error_scale", "pd_floor_analysis", "run"]
 
 DATASET = "opensim_subject01_walk1"
 CTC_GAINS = (1e-1, 1.0, 1e1, 1e2, 1e3, 1e4, 1e5)
@@ -386,89 +385,14 @@ def trapezoidal_error_scale(engine, reference, /, *, dt: float, t_start: float, 
             "drift_m": float(c12 * span * np.linalg.norm(acc[2] - acc[0]) / (2 * dt))}
 
 
-def lumbar_pd_bound(force_error, dt: float, mass: float, /, *, floors=None,
-                    axes=("ap", "vertical", "ml")) -> dict:
-    """Best PD gains of each lumbar-force actuator against the rule's error, in a point-mass model.
-
-    Parameters
-    ----------
-    force_error : (K, 3) ndarray [N]
-        Lumbar force error of the computed-torque run at c_p = 1e5 (1 ms): that run holds every coordinate on the
-        reference to ~1e-8, so this is the force ``M d(t)`` that cancels the trapezoidal rule's error at the
-        lumbar actuators (pelvis axes).
-    dt : float [s]
-    mass : float [kg]
-        Generalized mass of the lumbar translation with the segment orientations fixed: the whole-body mass.
-    floors : dict, optional
-        ``max_position_error_m`` and ``max_reaction_force_error_N`` (default: the seed's PD results).
-
-    Returns
-    -------
-    dict
-        Per axis: ``pd_best_ratio`` = min over (k_p, k_d) of ``max(max|e|/e*, max|F|/F*)`` with its gains and
-        errors; ``any_actuation_min_position_m`` = the least ``max|e|`` that *any* actuation with ``|F| ≤ F*``
-        could leave (linear programme, not causal: a bound, not a controller).
-
-    Notes
-    -----
-    Model, per axis: ``M ë = M d(t) − F``. A PD actuator ``F = k_p e + k_d ė`` gives
-    ``ë + (k_d/M) ė + (k_p/M) e = d`` (``scipy.signal.lsim``), searched on a 13 × 10 grid of ω = √(k_p/M) ∈ [1e-3, 1e3]
-    rad/s and ζ ∈ [0.03, 1e3], then refined by Nelder–Mead. The linear programme minimises ``t`` subject to
-    ``|e_k| ≤ t``, ``|d_k − (e_{k+1} − 2e_k + e_{k−1})/h²| ≤ F*/M`` and ``e_0 = e_1 = 0``
-    (``scipy.optimize.linprog``, HiGHS). The model leaves out the coupling to the other coordinates.
-    """
-    from scipy import signal, sparse
-    from scipy.optimize import linprog, minimize
-
-    floors = FLOORS["pd_1ms"] if floors is None else floors
-    e_max, f_max = floors["max_position_error_m"], floors["max_reaction_force_error_N"]
-    force_error = np.asarray(force_error, dtype=float)
-    K = force_error.shape[0]
-    t = np.arange(K) * dt
-
-    def pd_errors(x, d):
-        w, z = 10.0 ** x[0], 10.0 ** x[1]
-        _, e, _ = signal.lsim(signal.lti([1.0], [1.0, 2.0 * z * w, w * w]), d, t)
-        f = mass * (w * w * e + 2.0 * z * w * np.gradient(e, t))
-        return max(np.abs(e).max() / e_max, np.abs(f).max() / f_max), float(np.abs(e).max()), float(np.abs(f).max())
-
-    second = sparse.diags([np.ones(K - 2), -2.0 * np.ones(K - 2), np.ones(K - 2)], [0, 1, 2],
-                          shape=(K - 2, K)) / dt ** 2
-    second = sparse.hstack([second, sparse.csr_matrix((K - 2, 1))])
-    box = sparse.hstack([sparse.eye(K), -np.ones((K, 1))])
-    box_neg = sparse.hstack([-sparse.eye(K), -np.ones((K, 1))])
-    a_ub = sparse.vstack([second, -second, box, box_neg]).tocsr()
-    cost = np.zeros(K + 1)
-    cost[-1] = 1.0
-    out = {}
-    for i, axis in enumerate(axes):
-        d = force_error[:, i] / mass
-        grid = min((pd_errors((a, b), d)[0], a, b) for a in np.linspace(-3, 3, 13) for b in np.linspace(-1.5, 3, 10))
-        res = minimize(lambda x: pd_errors(x, d)[0], [grid[1], grid[2]], method="Nelder-Mead",
-                       options={"xatol": 1e-3, "fatol": 1e-4})
-        x = res.x if res.fun <= grid[0] else np.array(grid[1:])
-        ratio, e_pd, f_pd = pd_errors(x, d)
-        w, z = 10.0 ** x[0], 10.0 ** x[1]
-        dd, tol = d[1:-1], f_max / mass
-        lp = linprog(cost, A_ub=a_ub, b_ub=np.concatenate([dd + tol, tol - dd, np.zeros(2 * K)]),
-                     bounds=[(0, 0), (0, 0)] + [(None, None)] * (K - 2) + [(0, None)], method="highs")
-        out[axis] = {"pd_best_ratio": float(ratio), "kp_N_per_m": float(mass * w * w),
-                     "kd_Ns_per_m": float(2.0 * mass * z * w), "max_position_error_m": e_pd,
-                     "max_force_error_N": f_pd,
-                     "any_actuation_min_position_m": float(max(lp.fun, 0.0)) if lp.status == 0 else None}
-    return {"model": "point mass M = whole-body mass per lumbar axis, disturbance = CTC c_p = 1e5 force error / M",
-            "floors": {"max_position_error_m": e_max, "max_reaction_force_error_N": f_max}, "axes": out}
-
-
-def pd_floor_analysis(engine, reference, cycle, records, /, *, tuning=None, ctc_stiff_run=None) -> dict:
+def pd_floor_analysis(engine, reference, cycle, records, /, *, tuning=None) -> dict:
     """Why the PD floors are (not) met with the trapezoidal rule at 1 ms, from the runs and the reference.
 
     Returns the rule's error scale at 1 ms (:func:`trapezoidal_error_scale`), the PD errors at 1, 0.5 and 0.25 ms with
     their observed order ``log2(e(h) / e(h/2))``, the actuation errors of computed-torque control at c_p = 1e5 (the
     price of cancelling the rule's error at 1 ms), the PD errors with RK4 at 1 ms and with the damped variant of
     Table I (trapezoidal rule, 1 ms), all beside the floors; with ``tuning`` (:func:`tune_pd_table`), the best table
-    of Table I's form found for this trial and its errors; with ``ctc_stiff_run`` (the CTC run at c_p = 1e5, 1 ms),
-    the lumbar trade-off of :func:`lumbar_pd_bound`.
+    of Table I's form found for this trial and its errors.
     """
     metrics = tuple(FLOORS["pd_1ms"])
     scale = trapezoidal_error_scale(engine, reference, dt=0.001, t_start=cycle.start_s, t_end=_simulated_end(cycle))
@@ -493,8 +417,6 @@ def pd_floor_analysis(engine, reference, cycle, records, /, *, tuning=None, ctc_
         "pd_rk4_1ms": {k: rk4[0][k] for k in metrics} if rk4 else None,
         "pd_damped_table_trapezoidal_1ms": {"table": DAMPED_TABLE_DESCRIPTION, **{k: damped[0][k] for k in metrics}}
         if damped else None,
-        "lumbar_pd_bound": None if ctc_stiff_run is None else lumbar_pd_bound(
-            ctc_stiff_run.errors.reaction_force_error, 0.001, float(engine.total_mass)),
         "pd_tuned_table_trapezoidal_1ms": None if tuning is None else {
             "met": bool(tuning.success), "message": tuning.message,
             "worst_error_over_floor": float(10.0 ** tuning.objective),
@@ -545,8 +467,7 @@ def run(*, out, data=None, seeds=1, quiet=False):
                     "trial by biodyn.simulation.tune_table_i_gains (pd_floor_analysis.pd_tuned_table_trapezoidal_1ms)",
         "divergence_threshold": {"translation_m": 0.1, "rotation_rad": 0.5},
         "pd_neck_stability": neck_stability(engine),
-        "pd_floor_analysis": pd_floor_analysis(engine, reference, cycle, records, tuning=tuning,
-                                               ctc_stiff_run=runs.get(("bspline", "ctc", 0.001, 1e5, "trapezoidal"))),
+        "pd_floor_analysis": pd_floor_analysis(engine, reference, cycle, records, tuning=tuning),
         "runs": records,
         "floors": floors,
         "total_wall_time_s": float(_time.perf_counter() - t0),
