@@ -103,9 +103,6 @@ def test_the_engine_gap_is_the_integrators_second_order_error(ctc_runs):
         assert ctc_runs[("osim", 0.005)][0][k] / ctc_runs[("osim", 0.0025)][0][k] == pytest.approx(4.0, rel=0.05)
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="drives.absolute_coordinate_map assumes a root block lists translations first; the OpenSim "
-                          "FreeJoint lists rotations first (broadcast (3, nv) into (6, nv)) — fix in drives.py")
 def test_pd_on_an_osim_reference_completes_within_the_convention_band(dirs, tmp_path):
     """PD replays tau_ref at q != q_ref: its meaning differs by convention at first order in the error (0.70–1.07)."""
     rp = _track(dirs[0], tmp_path / "pin", "pd", 0.005)[0]
@@ -141,3 +138,15 @@ def test_ctc_on_a_biodyn_id_of_gait2354_converges_at_second_order(shared_data, t
     assert coarse["max_position_error_m"] < 1e-4  # measured 5.1e-6 m
     for k in METRICS:
         assert coarse[k] / fine[k] == pytest.approx(4.0, rel=0.05), k
+    # gait2354's one-axis knees and ankles have no absolute orientation of their own: the PD acts on its joint
+    # coordinates (biodyn.simulation.command.make_drive) and completes
+    from biodyn.errors import ConfigError
+    from biodyn.simulation.command import make_drive, read_id_reference
+    from biodyn.simulation.drives import absolute_coordinate_map
+
+    eng = read_id_reference(tmp_path / "id").engine
+    with pytest.raises(ConfigError, match="coordinates='joint'"):
+        absolute_coordinate_map(eng, eng.neutral())
+    assert make_drive(eng, "pd").coordinates == "joint"
+    pd = _track(tmp_path / "id", tmp_path / "pd_5ms", "pd", 0.005)[0]
+    assert pd["completed"]

@@ -241,15 +241,18 @@ def absolute_coordinate_map(engine, q, /, *, data=None) -> np.ndarray:
         raise ConfigError(f"engine {getattr(engine, 'name', '?')!r} has no body_jacobian: use "
                           f"PDDrive(coordinates='joint') or an engine with body Jacobians")
     segs, trans = coordinate_segments(engine)
-    i = 0
-    while i < nv:
-        seg = segs[i]
+    for seg in dict.fromkeys(segs):  # each body's coordinates, translations before or after its rotations
         idx = [j for j in range(nv) if segs[j] == seg]
-        jac = np.asarray(engine.body_jacobian(q, seg, reference="local"))
-        rows = jac[3:] if not trans[idx[0]] else np.vstack(
-            [np.asarray(engine.body_jacobian(q, seg, reference="local_world_aligned"))[:3], jac[3:]])
-        Z[idx[0]:idx[0] + len(idx)] = rows[:len(idx)]
-        i = idx[-1] + 1
+        n_rot = int(np.count_nonzero(~trans[idx]))
+        if 0 < n_rot < 3:
+            raise ConfigError(f"body {seg!r} of engine {getattr(engine, 'name', '?')!r} has {n_rot} rotational "
+                              f"coordinate(s): the absolute-orientation PD needs 3 per segment (a spherical or "
+                              f"free joint); use PDDrive(coordinates='joint') for this model")
+        angular = iter(np.asarray(engine.body_jacobian(q, seg, reference="local"))[3:])
+        linear = iter(np.asarray(engine.body_jacobian(q, seg, reference="local_world_aligned"))[:3]
+                      if trans[idx].any() else ())
+        for j in idx:
+            Z[j] = next(linear) if trans[j] else next(angular)
     return Z
 
 
