@@ -132,8 +132,9 @@ def test_opensim_twists_match_the_gait2354_joint_functions(shared_data):
     state = model.initSystem()
     cs = model.getCoordinateSet()
     knee = opensim.CustomJoint.safeDownCast(model.getJointSet().get("knee_r")).getSpatialTransform()
-    order = opensim.StdVectorInt()
-    order.append(0)
+    # derivative order as a Python list: SWIG converts it to std::vector<int> (an opensim.StdVectorInt object can be
+    # refused after other SWIG modules have registered that type, as in the full test session)
+    order = [0]
     for i in range(ik.n_samples):
         for k in range(cs.getSize()):
             cs.get(k).setValue(state, float(ik.get(cs.get(k).getName())[i]), False)
