@@ -8,19 +8,24 @@ coordinate convention the trapezoidal rule integrates in (Pinocchio: quaternions
 velocity; OpenSim: Euler angles, parent-frame ω, ground-frame root velocity). That is an O(h²) difference of the
 trajectories — measured here: 2.0e-7 m at 5 ms, 4.0× less at 2.5 ms — the same order as the tracking errors
 themselves (8.4e-7 m), so the error maxima of the two engines agree to ~1 % (measured 0.3–1.1 %), not to round-off.
+Both runs write report.html; the sagittal angles of its first figure agree between the engines to round-off.
 """
 from __future__ import annotations
 
+import base64
 import json
+import re
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from scipy.spatial.transform import Rotation
 
 from biodyn.cli import main
 from biodyn.dynamics.opensim_engine import OpenSimEngine
 from biodyn.models.osim_build import build_opensim_model, convert_pinocchio_state_to_opensim
 from biodyn.models.segments18 import build_18seg, standing_configuration
+from biodyn.simulation.figures import compute_sagittal_angles
 
 HEIGHT, MASS = 1.75, 70.0
 METRICS = ("max_position_error_m", "max_orientation_error_rad", "max_reaction_force_error_N", "max_torque_error_Nm")
@@ -81,7 +86,42 @@ def test_ctc_on_an_osim_reference_matches_the_pinocchio_run(ctc_runs, dirs):
     dtau = arr["tau"] - arr["tau_ref"]
     assert np.linalg.norm(dtau[:, 3:6], axis=1).max() == pytest.approx(ro["max_reaction_force_error_N"], rel=1e-12)
     assert arr["q"].shape[1] == eng.nq == 57
-    assert (out_p / "report.html").exists() and not (out_o / "report.html").exists()  # figures need Pinocchio
+    for out in (out_p, out_o):  # both engines write the report, figures embedded
+        assert_report_has_three_figures(out / "report.html")
+
+
+def assert_report_has_three_figures(path):
+    """``path`` holds three ``<img>`` whose sources are base64 PNG data URIs that decode to PNG files."""
+    html = path.read_text(encoding="utf-8")
+    uris = re.findall(r'<img[^>]*src="data:image/png;base64,([^"]+)"', html)
+    assert html.count("<img") == 3 and len(uris) == 3
+    assert all(base64.b64decode(u)[:8] == b"\x89PNG\r\n\x1a\n" for u in uris)
+
+
+def test_sagittal_angles_agree_between_the_engines(dirs):
+    """Figure 4's angle series of the same motions in both engines: the fixture's reference and 20 random 3D poses."""
+    from biodyn.simulation.command import read_id_reference
+
+    pin_ref, os_ref = read_id_reference(dirs[0]), read_id_reference(dirs[1])
+    pe, oe = pin_ref.engine, os_ref.engine
+    rng = np.random.default_rng(7)
+    q0 = standing_configuration(pe.spec)
+    q_rand = np.array([pin.integrate(pe.model, q0, rng.uniform(-0.6, 0.6, pe.nv)) for _ in range(20)])
+    q_rand_os = np.array([convert_pinocchio_state_to_opensim(pe.spec, qk)[0] for qk in q_rand])
+    for qp, qo in ((pin_ref.q, os_ref.q), (q_rand, q_rand_os)):
+        ap, ao = compute_sagittal_angles(pe, qp), compute_sagittal_angles(oe, qo)
+        assert set(ap) == {f"{j}_{s}" for j in ("hip", "knee", "ankle") for s in "rl"} == set(ao)
+        for k in ap:
+            np.testing.assert_allclose(ao[k], ap[k], rtol=0, atol=1e-9, err_msg=k)  # measured <= 1.1e-14 deg
+    # and on the Pinocchio model they are the spherical joints' own rotation vectors (the figure's former formula)
+    for k, a in compute_sagittal_angles(pe, q_rand).items():
+        joint, side = k.split("_")
+        seg = {"hip": "thigh", "knee": "shank", "ankle": "hindfoot"}[joint]
+        frame = pe.model.frames[pe.model.getFrameId(f"{seg}_{side}", pin.FrameType.BODY)]
+        iq = pe.model.joints[frame.parentJoint].idx_q
+        expected = np.degrees(Rotation.from_quat(q_rand[:, iq:iq + 4]).as_rotvec()[:, 2])
+        assert np.abs(expected).max() > 5.0  # random poses move every joint
+        np.testing.assert_allclose(a, expected, rtol=0, atol=1e-9, err_msg=k)
 
 
 def test_the_engine_gap_is_the_integrators_second_order_error(ctc_runs):
@@ -148,5 +188,20 @@ def test_ctc_on_a_biodyn_id_of_gait2354_converges_at_second_order(shared_data, t
     with pytest.raises(ConfigError, match="coordinates='joint'"):
         absolute_coordinate_map(eng, eng.neutral())
     assert make_drive(eng, "pd").coordinates == "joint"
+    # the report: three figures; gait2354's knee is one rotation about the femur's z, so its sagittal angle is
+    # knee_angle itself, and the lower-limb errors are the leg segments' (talus included: the ankle's)
+    assert_report_has_three_figures(tmp_path / "ctc_5ms" / "report.html")
+    from biodyn.simulation._segments import find_lower_limb_segments
+
+    q_id = read_id_reference(tmp_path / "id").q
+    angles = compute_sagittal_angles(eng, q_id)
+    for side in "rl":
+        knee = np.degrees(q_id[:, eng.coordinate_names.index(f"knee_angle_{side}")])
+        assert np.ptp(knee) > 10.0  # walking: the knees flex
+        np.testing.assert_allclose(angles[f"knee_{side}"], knee, rtol=0, atol=1e-9)
+    assert find_lower_limb_segments(eng.body_names) == tuple(f"{s}_{side}" for side in "rl"
+                                                             for s in ("femur", "tibia", "talus", "calcn", "toes"))
+    tracked = np.load(tmp_path / "ctc_5ms" / "tracking.npz")
+    assert tracked["torque_error"].shape[1] == 10
     pd = _track(tmp_path / "id", tmp_path / "pd_5ms", "pd", 0.005)[0]
     assert pd["completed"]

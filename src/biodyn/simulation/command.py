@@ -4,14 +4,18 @@ Reads ``DIR/id_arrays.npz`` (``time``, ``q``, ``tau``, ``model``, ``engine``) an
 built-in model's height and mass, or the ``.osim`` file), rebuilds the engine, fits the B-spline reference to ``q``,
 recomputes the model's ID at every integration instant and simulates one drive with the implicit trapezoidal rule
 (or RK4 / semi-implicit Euler, ``--method``). Writes ``OUT/results.json`` (one run record: completion, divergence,
-maximum errors, wall time), ``OUT/tracking.npz`` (time series) and, for the 18-segment model, ``OUT/report.html`` (figures in the form of Cuadrado et al. Figs. 4–8).
+maximum errors, wall time), ``OUT/tracking.npz`` (time series) and ``OUT/report.html`` (figures in the form of
+Cuadrado et al. Figs. 4–8, :mod:`biodyn.simulation.figures`) when the model's legs follow a known naming
+(:mod:`biodyn.simulation._segments`: the 18-segment model's, OpenSim gait23xx's), which also picks the lumbar frame
+and the lower-limb segments of the errors (any other model: every body).
 
 An ``.osim`` model runs on :class:`~biodyn.dynamics.opensim_engine.OpenSimEngine`: the PD gains take its body masses,
 the reaction-force error its root translations (a ``FreeJoint`` lists them after the rotations; the force is then in
-ground axes, Pinocchio's in the pelvis frame), and no report is written (the figures read a Pinocchio model).
+ground axes, Pinocchio's in the pelvis frame); the figures read its body placements.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import time as _time
 from dataclasses import dataclass
@@ -22,6 +26,7 @@ import numpy as np
 from biodyn.errors import ConfigError, InputFileError
 from biodyn.results import write_json
 from biodyn.simulation._backend import find_pinocchio_model
+from biodyn.simulation._segments import find_lower_limb_segments, find_lumbar_frame
 
 __all__ = ["IdReference", "read_id_reference", "make_drive", "track_id_reference"]
 
@@ -153,9 +158,8 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
     drv = make_drive(eng, drive, gain=gain)
     forces = _root_force_slice(eng)
     seg_names = set(getattr(eng, "body_names", ()))
-    lower = tuple(s for s in ("thigh_r", "shank_r", "hindfoot_r", "forefoot_r", "thigh_l", "shank_l", "hindfoot_l",
-                              "forefoot_l") if s in seg_names)
-    lumbar = "torso" if "torso" in seg_names else next(iter(getattr(eng, "body_names", ("torso",))))
+    lower = find_lower_limb_segments(seg_names)
+    lumbar = find_lumbar_frame(getattr(eng, "body_names", ()))
     tuning = None
     if tune_pd_runs:
         from biodyn.simulation import PDDrive, TableIGains, table_i_gains, tune_table_i_gains
@@ -204,8 +208,9 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
              orientation_error=e.orientation_error, segment_names=np.array(e.segment_names),
              reaction_force_error=e.reaction_force_error, torque_error=e.torque_error,
              lower_limb_joints=np.array(e.lower_limb_joints))
-    if on_pinocchio and {"thigh_r", "thigh_l", "torso"} <= seg_names and len(sim.time) > 1:
-        _write_track_report(out / "report.html", eng, run, record)
+    if lower and (on_pinocchio or hasattr(eng, "body_placement")) and len(sim.time) > 1:
+        _write_track_report(out / "report.html", eng, dataclasses.replace(run, errors=e), record,
+                            force_axes="pelvis frame" if on_pinocchio else "ground axes")
     if not quiet:
         state = "completed" if record["completed"] else (
             f"stopped at {100 * record['diverged_at_fraction_of_cycle']:.1f} % ({record['diverged_where']})")
@@ -227,7 +232,7 @@ def _root_force_slice(engine, /) -> slice:
     return slice(idx[0], idx[0] + 3)
 
 
-def _write_track_report(path, engine, run, record, /):
+def _write_track_report(path, engine, run, record, /, *, force_axes):
     from biodyn.report.html import Section, table_html, write_report
     from biodyn.simulation.figures import plot_actuation_errors, plot_position_errors, plot_sagittal_angles
 
@@ -238,7 +243,7 @@ def _write_track_report(path, engine, run, record, /):
     name = f"{record['drive']}, dt = {record['dt_s'] * 1e3:g} ms"
     figs = [plot_sagittal_angles(engine, run, f"{name}: sagittal angles, FDA vs IDA"),
             plot_position_errors(run, f"{name}: FDA − IDA, position level"),
-            plot_actuation_errors(run, f"{name}: FDA − IDA, force/torque level")]
+            plot_actuation_errors(run, f"{name}: FDA − IDA, force/torque level", force_axes=force_axes)]
     write_report(path, title=f"biodyn track — {name}", sections=[
         Section("Run", summary + f"<p>{record['note']}</p>"),
         Section("Figures", "", figs, ["Sagittal hip, knee, ankle angles (seed Fig. 4 form).",
