@@ -80,12 +80,16 @@ class PinocchioTerms:
         ``nv`` names.
     body_names : tuple of str
         Names accepted as ``applied_to`` (Pinocchio frames).
+    engine : PinocchioEngine, optional
+        The engine the model came from (its unit-quaternion check and name are used by
+        :meth:`check_configurations`); default an engine on ``model``.
     """
 
     model: object
     coordinate_names: tuple
     body_names: tuple
     name: str = "pinocchio"
+    engine: object = None
 
     def __post_init__(self):
         pin = _pin()
@@ -95,6 +99,10 @@ class PinocchioTerms:
                 f"model {m.name!r}: 3D inverse dynamics with a base needs a free-flyer as the first joint "
                 f"(found {m.joints[1].shortname() if m.njoints > 1 else 'no joint'}); build the model with the pelvis "
                 "on pin.JointModelFreeFlyer()")
+        from biodyn.dynamics.pinocchio_engine import PinocchioEngine
+
+        if not isinstance(self.engine, PinocchioEngine) or self.engine.model is not m:
+            self.engine = PinocchioEngine(m)
         self.data = m.createData()
         self._pools = {}
         self._joint_of = {}
@@ -138,6 +146,27 @@ class PinocchioTerms:
             raise ModelError(f"no body {body!r} in model {m.name!r}; known bodies: {', '.join(self.body_names)}")
         self._joint_of[body] = j
         return j
+
+    # ------------------------------------------------------------ checks
+    def check_configurations(self, q, /, *, what: str = "q") -> None:
+        """Check a trajectory ``q`` (N, nq): its shape, and unit quaternions in every frame.
+
+        One numpy pass over all frames (the engine's check,
+        :class:`~biodyn.dynamics.pinocchio_engine.PinocchioEngine`, ``|‖quat‖ − 1| ≤ 1e-5``), done once per
+        trajectory at the public entry points, before the per-frame loops, which do not check.
+
+        Raises
+        ------
+        ShapeError
+            ``q`` is not (N, nq).
+        NonUnitQuaternionError
+            Names ``what``, the first frame and joint whose quaternion is off unit length, its norm and the count
+            of such frames.
+        """
+        if q.ndim != 2 or q.shape[1] != self.nq:
+            raise ShapeError(f"{what} must have shape (N, nq)=(N, {self.nq}) for model {self.model.name!r}; "
+                             f"got {q.shape}")
+        self.engine._check_quaternions(q, what)
 
     # ------------------------------------------------------------ kinematics
     def _centroidal_map(self, q, /):
@@ -358,7 +387,7 @@ def make_terms(engine, /, *, base: Sequence[int] | None = None):
         names = tuple(getattr(engine, "coordinate_names", ()) or _pin_coordinate_names(model))
         bodies = tuple(getattr(engine, "body_names", ()) or
                        tuple(f.name for f in model.frames if f.type == _pin().FrameType.BODY))
-        terms = PinocchioTerms(model, names, bodies)
+        terms = PinocchioTerms(model, names, bodies, engine=engine)
         if len(_CACHE) > 16:
             _CACHE.clear()
         _CACHE[id(model)] = (model, engine, terms)

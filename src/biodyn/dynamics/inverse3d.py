@@ -96,12 +96,16 @@ class InverseDynamics3DResult(Result):
 
 
 def _check_kin(terms, q, v, a):
+    """``q`` (N, nq), ``v``, ``a`` (N, nv) as float arrays, shapes checked; Pinocchio: unit quaternions in every
+    frame of ``q`` (one pass over the trajectory, :meth:`PinocchioTerms.check_configurations`)."""
     q, v, a = (np.atleast_2d(np.asarray(x, float)) for x in (q, v, a))
     n = q.shape[0]
     for nm, x, w in (("q", q, terms.nq), ("v", v, terms.nv), ("a", a, terms.nv)):
         if x.shape != (n, w):
             raise ShapeError(f"{nm} must have shape (N, {w}) = ({n}, {w}) for this model, found {x.shape}"
                              + (" (did you pass v for q? nq != nv with a free-flyer)" if nm == "q" else ""))
+    if isinstance(terms, PinocchioTerms):
+        terms.check_configurations(q, what="q")
     return q, v, a
 
 
@@ -200,7 +204,7 @@ def compute_inverse_dynamics_3d(engine, q, v, a, /, *, wrenches: Sequence[Wrench
     engine : Engine or pinocchio.Model
         The model (Pinocchio: first joint a free-flyer = pelvis; other engines: pass ``base``).
     q : (N, nq) ndarray
-        Configurations (Pinocchio: quaternions as ``pin.integrate`` expects).
+        Configurations (Pinocchio: quaternions as ``pin.integrate`` expects, of unit length in every frame).
     v, a : (N, nv) ndarray
         Velocities [m/s, rad/s] and accelerations [m/s², rad/s²] (tangent space, engine convention).
     wrenches : sequence of Wrench, keyword-only
@@ -222,6 +226,12 @@ def compute_inverse_dynamics_3d(engine, q, v, a, /, *, wrenches: Sequence[Wrench
     Returns
     -------
     InverseDynamics3DResult
+
+    Raises
+    ------
+    NonUnitQuaternionError
+        Pinocchio model: a quaternion of ``q`` is off unit length (``|‖quat‖ − 1| > 1e-5``) in some frame; the
+        message names the first frame, the joint and the norm (checked once over the trajectory).
     """
     if method not in _METHODS:
         raise ConfigError(f"method must be one of {', '.join(_METHODS)}, found {method!r}")
@@ -315,7 +325,8 @@ def assign_plates_to_feet(engine, q, plates: Sequence[ForcePlate], /, *, feet: M
     ----------
     engine : Engine or pinocchio.Model
     q : (N, nq) ndarray
-        Configurations at the plates' samples (resample the plates first).
+        Configurations at the plates' samples (resample the plates first); Pinocchio: unit quaternions in every
+        frame (:class:`~biodyn.errors.NonUnitQuaternionError` otherwise).
     plates : sequence of ForcePlate
         Force on the subject, COP and free moment in ground, N samples.
     feet : mapping, keyword-only
@@ -351,7 +362,10 @@ def assign_plates_to_feet(engine, q, plates: Sequence[ForcePlate], /, *, feet: M
     bodies = sorted({b for pair in feet.values() for b in pair})
     if not isinstance(terms, PinocchioTerms) and any(p.name not in override or override[p.name] in feet for p in plates):
         raise ModelError("automatic plate assignment needs body positions (Pinocchio back end); pass override=")
-    pos = terms.body_positions(q, bodies) if bodies and isinstance(terms, PinocchioTerms) else {}
+    pos = {}
+    if bodies and isinstance(terms, PinocchioTerms):
+        terms.check_configurations(q, what="q")
+        pos = terms.body_positions(q, bodies)
 
     def flat(x):
         return x - np.outer(x @ up, up)

@@ -37,6 +37,8 @@ __all__ = ["PinocchioEngine"]
 
 #: Largest accepted |‖quat‖ − 1| of a configuration's quaternions.
 _QUAT_TOL = 1e-5
+#: The same bounds on ‖quat‖² (the batch check compares squared norms: one pass less over the frames).
+_QUAT_SQ_BOUNDS = ((1.0 - _QUAT_TOL) ** 2, (1.0 + _QUAT_TOL) ** 2)
 
 _REFERENCE = {"world": pin.ReferenceFrame.WORLD, "local": pin.ReferenceFrame.LOCAL,
               "local_world_aligned": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED}
@@ -201,10 +203,11 @@ class PinocchioEngine:
         if not self._quat_q.size:
             return
         X = Q[..., self._quat_q]  # (..., k, 4)
-        norm = np.sqrt(np.einsum("...i,...i->...", X, X))
-        bad = np.abs(norm - 1.0) > _QUAT_TOL
+        sq = np.einsum("...i,...i->...", X, X)  # squared norms: |norm - 1| > tol  <=>  norm² outside the bounds
+        bad = (sq < _QUAT_SQ_BOUNDS[0]) | (sq > _QUAT_SQ_BOUNDS[1])
         if not bad.any():
             return
+        norm = np.sqrt(sq)
         if Q.ndim == 1:
             k = int(np.flatnonzero(bad)[0])
             where, found, rest = "", norm[k], ""

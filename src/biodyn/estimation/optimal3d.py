@@ -323,6 +323,8 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
     engine : Engine or pinocchio.Model
         Floating-base model (Pinocchio: first joint a free-flyer).
     q : (N, nq) ndarray
+        Configurations (Pinocchio: unit quaternions in every frame, checked once over the trajectory before the
+        Python or native pass; :class:`~biodyn.errors.NonUnitQuaternionError` names the first bad frame and joint).
     v, a : (N, nv) ndarray
         Velocities and *measured* accelerations ``ã`` (splines or finite differences).
     wrenches : sequence of Wrench, keyword-only
