@@ -5,6 +5,8 @@ convert from what the file declares (TRC ``Units``; MOT/STO ``inDegrees``) and t
 ``read_trc(write_trc(p, ts))`` and ``read_mot(write_mot(p, ts))`` return ``ts``. Files we write open in OpenSim
 (``opensim.TimeSeriesTable``, ``opensim.Storage``, ``opensim.MarkerData``; checked by the tests). :func:`write_mot`
 refuses NaN unless asked (``allow_nan=True``): OpenSim's ``Storage`` silently stops reading a table at its first NaN.
+:func:`write_trc` writes a missing marker as ``NaN`` (OpenSim's TRC readers read it back as missing) and refuses
+what OpenSim would misread (±inf, a marker with only some coordinates NaN).
 
 Formats read
 ------------
@@ -161,7 +163,8 @@ def _fmt(x: float) -> str:
     return "NaN" if math.isnan(x) else format(x, ".15g")
 
 
-def write_trc(path, markers: TimeSeries, /, *, units: str = "mm", first_frame: int = 1) -> Path:
+def write_trc(path, markers: TimeSeries, /, *, units: str = "mm", first_frame: int = 1,
+              allow_nan: bool = True) -> Path:
     """Write markers to a ``.trc`` file that OpenSim reads.
 
     Parameters
@@ -169,16 +172,38 @@ def write_trc(path, markers: TimeSeries, /, *, units: str = "mm", first_frame: i
     path : str or Path
         Output file (parents must exist).
     markers : TimeSeries
-        ``values`` (N, n_markers, 3) [m], lab frame; ``labels`` the marker names.
+        ``values`` (N, n_markers, 3) [m], lab frame; ``labels`` the marker names. A missing marker is NaN in all
+        three coordinates.
     units : {"mm", "cm", "m"}, keyword-only
         Optional. Length unit written to the file (values are scaled from metres). Default is ``"mm"``.
     first_frame : int, keyword-only
         Optional. Number of the first frame in the ``Frame#`` column. Default is 1.
+    allow_nan : bool, keyword-only
+        Optional. Write missing markers as ``NaN`` (read back as missing by :func:`read_trc` and by OpenSim; see
+        Notes). Default is True; False refuses them (a gap-free file for other software).
 
     Returns
     -------
     Path
-        ``path``. Missing samples (NaN) are written as ``NaN``; ``DataRate`` is the mean rate of the time axis.
+        ``path``. ``DataRate`` is the mean rate of the time axis.
+
+    Raises
+    ------
+    DataGapError
+        A marker with ±inf or with one or two NaN coordinates (always), or a missing marker with
+        ``allow_nan=False``; the message names the marker, the frame (``Frame#``), its time and file line, and the fix.
+
+    Notes
+    -----
+    Missing markers (checked with OpenSim 4.6 by the tests): ``NaN`` in the three fields is what OpenSim's own TRC
+    writer puts there (``TRCFileAdapter``; e.g. ``std_walking2_markers.trc``), and both of its TRC readers read it
+    back as missing — ``opensim.TimeSeriesTableVec3`` (``TRCFileAdapter``, the Inverse Kinematics tool's
+    ``MarkersReference``: the marker is left out of that frame's fit) and ``opensim.MarkerData`` (the Scale tool:
+    ``averageFrames`` skips the frame). Blank fields (the Motion Analysis convention, read as missing by
+    :func:`read_trc`) are not written: ``TimeSeriesTableVec3`` refuses a row whose last marker is blank ("Unexpected
+    number of columns"). Refused always: ``inf`` (``TimeSeriesTableVec3`` reads it as NaN, ``MarkerData`` drops the
+    field and shifts the rest of the row), and a marker with only some coordinates NaN (not a missing marker:
+    OpenSim keeps its finite coordinates).
     """
     check_table(markers, writer="write_trc")
     v = np.asarray(markers.values, dtype=float)
@@ -188,10 +213,11 @@ def write_trc(path, markers: TimeSeries, /, *, units: str = "mm", first_frame: i
     bad = [s for s in markers.labels if not s or any(c in s for c in "\t\r\n")]
     if bad:
         raise ShapeError(f"marker names must be non-empty without tabs or line breaks; found {bad!r}")
+    p = Path(path)
+    _check_markers(v, markers, path=p, allow_nan=allow_nan, first_frame=first_frame)
     scale = 1.0 / length_scale(units)
     n, nm, _ = v.shape
     rate = markers.rate_hz if n > 1 else 0.0
-    p = Path(path)
     out = [f"PathFileType\t4\t(X/Y/Z)\t{p.name}",
            "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
            f"{rate:.6f}\t{rate:.6f}\t{n}\t{nm}\t{units}\t{rate:.6f}\t{first_frame}\t{n}",
@@ -202,6 +228,39 @@ def write_trc(path, markers: TimeSeries, /, *, units: str = "mm", first_frame: i
     for i in range(n):
         out.append("\t".join([str(first_frame + i), _fmt(float(markers.time[i]))] + [_fmt(x) for x in flat[i]]))
     return write_bytes(p, ("\n".join(out) + "\n").encode("utf-8"))
+
+
+#: Lines before data row 0 in a file written by :func:`write_trc` (5 header lines and a blank line).
+_TRC_HEADER_LINES = 6
+
+
+def _check_markers(v: np.ndarray, markers: TimeSeries, /, *, path: Path, allow_nan: bool, first_frame: int) -> None:
+    """Raise DataGapError at the first marker sample :func:`write_trc` must not write (see its Notes)."""
+    nan = np.isnan(v)
+    missing = nan.all(axis=2)  # (N, n_markers)
+    inf, partial = np.isinf(v).any(axis=2), nan.any(axis=2) & ~missing
+    bad = inf | partial | (missing if not allow_nan else False)
+    if not bad.any():
+        return
+    rows = np.flatnonzero(bad.any(axis=1))
+    i = int(rows[0])
+    j = int(np.flatnonzero(bad[i])[0])
+    found = ", ".join(_fmt(float(x)) for x in v[i, j])
+    names = [markers.labels[k] for k in np.flatnonzero(bad.any(axis=0))]
+    where = (f"write_trc {path}: marker {markers.labels[j]!r} is ({found}) [m] at row {i} (Frame# {first_frame + i}, "
+             f"t = {markers.time[i]:.6g} s, line {_TRC_HEADER_LINES + 1 + i} of the file); {int(bad.sum())} such "
+             f"sample(s) in {len(rows)} row(s), marker(s) {', '.join(names[:8])}" + (" ..." if len(names) > 8 else ""))
+    if inf[i, j]:
+        raise DataGapError(f"{where}. OpenSim misreads an infinite coordinate (opensim.MarkerData drops the field and "
+                           "shifts the rest of the row; opensim.TimeSeriesTableVec3 reads NaN). Replace it with a "
+                           "finite value, or set the whole marker to NaN (missing) for that frame.")
+    if partial[i, j]:
+        raise DataGapError(f"{where}. A marker is missing when all three coordinates are NaN; OpenSim keeps the finite "
+                           "coordinates of a partly NaN marker. Set the whole marker to NaN (missing) in that frame, "
+                           "or fill the gap (biodyn.signal.gaps.fill_gaps).")
+    raise DataGapError(f"{where}: missing (NaN) with allow_nan=False. Fill the gaps first "
+                       "(biodyn.signal.gaps.fill_gaps(markers, max_gap_frames=...)) or crop to the frames without "
+                       "gaps; or keep allow_nan=True (NaN, read back as missing by biodyn.io.read_trc and OpenSim).")
 
 
 # ------------------------------------------------------------------------------------------------ MOT/STO
