@@ -99,8 +99,34 @@ def test_check_runs_before_the_per_frame_passes(gait, monkeypatch):
         monkeypatch.setattr(PinocchioTerms, meth, reached)
     monkeypatch.setattr(native, "run_optimal_id", reached)
     for entry, run in _ENTRY.items():
+        if entry == "optimal-native":  # the kernel checks in its own frame loop: next test
+            continue
         with pytest.raises(NonUnitQuaternionError, match="^q at frame 3 "):
             run(eng, bad, v, a, W, cov)
+
+
+def test_native_kernel_checks_in_its_frame_loop_and_the_engine_names_the_frame(gait, native_kernel, monkeypatch):
+    """On the native path no separate numpy pass runs on a unit trajectory (the kernel tests the squared norms as
+    it reads the quaternions); on a bad one the kernel reports the frame and the engine's check builds the error."""
+    from biodyn.dynamics.pinocchio_engine import PinocchioEngine
+
+    eng, t, q, v, a, W, cov = gait
+    calls = []
+    original = PinocchioEngine._check_quaternions
+
+    def counted(self, Q, what, *args, **kwargs):
+        calls.append(np.asarray(Q).shape)
+        return original(self, Q, what, *args, **kwargs)
+
+    monkeypatch.setattr(PinocchioEngine, "_check_quaternions", counted)
+    run = _ENTRY["optimal-native"]
+    res = run(eng, q, v, a, W, cov)
+    assert res.diagnostics["kernel"] == "native" and calls == []
+    for frame, factor in ((3, 1.01), (q.shape[0] - 1, 0.99), (0, 1 + 1.2e-5)):
+        with pytest.raises(NonUnitQuaternionError, match=f"^q at frame {frame} "):
+            run(eng, _scaled(q, frame, 3, factor), v, a, W, cov)
+    assert len(calls) == 3
+    run(eng, _scaled(q, 2, 3, 1 + 0.9e-5), v, a, W, cov)  # inside the engine's tolerance: accepted
 
 
 def test_first_bad_frame_and_count_over_several(gait):

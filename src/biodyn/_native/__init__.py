@@ -74,7 +74,7 @@ def _declare(lib):
     lib.biodyn_model_nq.argtypes = lib.biodyn_model_nv.argtypes = [P]
     lib.biodyn_rnea.argtypes = [P, i, P, P, P, P]
     lib.biodyn_optimal_id.restype = i
-    lib.biodyn_optimal_id.argtypes = [P, i, P, P, P, i, P, P, P, i, P, i, P, P, P, P, P, P, P, i]
+    lib.biodyn_optimal_id.argtypes = [P, i, P, P, P, i, P, P, P, i, P, i, P, P, P, P, P, P, P, i, ctypes.c_double]
 
 
 def kernel_status() -> tuple[bool, str]:
@@ -171,7 +171,8 @@ def run_rnea(nm: NativeModel, q, v, a, /) -> np.ndarray:
     return out
 
 
-def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threads: int = 1):
+def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threads: int = 1,
+                   quat_tol: float | None = None):
     """One kernel call over all frames.
 
     Parameters
@@ -186,6 +187,9 @@ def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threa
     cov : (N, 6, 6) or (6, 6) ndarray
         Base covariance :math:`\\Sigma_b`, per frame or for all frames.
     num_threads : int, keyword-only
+    quat_tol : float, keyword-only
+        A frame whose quaternions are off unit length by more than this (default: the engine's
+        ``|‖quat‖ − 1| ≤ 1e-5``) is reported in ``bad_quaternion`` (checked in the frame loop, free).
 
     Returns
     -------
@@ -203,7 +207,11 @@ def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threa
         ``residual_moment_peak_Nm``.
     bad : int
         -1, or the first frame whose 6×6 system is not positive definite.
+    bad_quaternion : int
+        -1, or the first frame with a quaternion off unit length (the other outputs are then not to be used).
     """
+    from biodyn.dynamics.pinocchio_engine import _QUAT_TOL
+
     q, v, a, sigma2, cov = _c(q), _c(v), _c(a), _c(sigma2), _c(cov)
     n = q.shape[0]
     if sigma2.shape not in ((n, nm.nv), (nm.nv,)) or cov.shape not in ((n, 6, 6), (6, 6)):
@@ -216,10 +224,13 @@ def run_optimal_id(nm: NativeModel, q, v, a, loads, sigma2, cov, /, *, num_threa
     st = nm._lib.biodyn_optimal_id(ctypes.c_void_p(nm.handle), n, _ptr(q), _ptr(v), _ptr(a), len(loads),
                                    _ptr(joints), _ptr(fO), _ptr(sigma2), int(sigma2.ndim == 2), _ptr(cov),
                                    int(cov.ndim == 3), _ptr(a_opt), _ptr(tau), _ptr(r0), _ptr(r1), _ptr(ground),
-                                   _ptr(torques), _ptr(st6), int(num_threads))
+                                   _ptr(torques), _ptr(st6), int(num_threads),
+                                   float(_QUAT_TOL if quat_tol is None else quat_tol))
     s = st6.tolist()
     k = max(n, 1)
     stats = {"residual_before_force_rms": math.sqrt(s[0] / k), "residual_before_moment_rms": math.sqrt(s[1] / k),
              "residual_force_rms_N": math.sqrt(s[2] / k), "residual_moment_rms_Nm": math.sqrt(s[3] / k),
              "residual_force_peak_N": s[4], "residual_moment_peak_Nm": s[5]}
-    return a_opt, tau, r0, r1, ground, torques, stats, st - 1
+    if st < 0:
+        return a_opt, tau, r0, r1, ground, torques, stats, -1, -st - 1
+    return a_opt, tau, r0, r1, ground, torques, stats, st - 1, -1

@@ -232,18 +232,22 @@ void biodyn_rnea(void * k, int n, const double * q, const double * v, const doub
 // Outputs: a_opt, tau (n, nv); r_before, r_after (n, 6) base residuals; ground (n, 6) residual after in ground
 // [R0 f; R0 m]; torques (n, nj-1, 3) absolute segment torques in ground; stats (6): sums over frames of
 // |r_before,lin|^2, |r_before,ang|^2, |ground_f|^2, |ground_m|^2, then max |ground_f|, max |ground_m|.
-// Returns 0, or 1 + the first frame whose 6x6 system is not positive definite.
+// Returns 0; or -(1 + the first frame) with a quaternion off unit length by more than quat_tol (NaN included);
+// else 1 + the first frame whose 6x6 system is not positive definite.
 int biodyn_optimal_id(void * k, int n, const double * q, const double * v, const double * a, int L,
                       const int * load_joint, const double * fO, const double * sigma2, int sigma2_per_frame,
                       const double * cov, int cov_per_frame, double * a_opt, double * tau, double * r_before,
-                      double * r_after, double * ground, double * torques, double * stats, int num_threads)
+                      double * r_after, double * ground, double * torques, double * stats, int num_threads,
+                      double quat_tol)
 {
   const Kernel & K = *static_cast<Kernel *>(k);
   const int nv = K.nv, nq = K.nq, nj = K.nj;
-  int bad = n;
+  int bad = n, qbad = n;
+  // unit quaternions: |‖x‖ − 1| ≤ quat_tol, as squared norms (a non-unit one gives finite, wrong dynamics)
+  const double lo2 = (1.0 - quat_tol) * (1.0 - quat_tol), hi2 = (1.0 + quat_tol) * (1.0 + quat_tol);
   double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0, m4 = 0.0, m5 = 0.0;
 #ifdef _OPENMP
-#pragma omp parallel num_threads(num_threads > 0 ? num_threads : 1) reduction(min : bad) \
+#pragma omp parallel num_threads(num_threads > 0 ? num_threads : 1) reduction(min : bad, qbad) \
   reduction(+ : s0, s1, s2, s3) reduction(max : m4, m5)
 #endif
   {
@@ -256,7 +260,14 @@ int biodyn_optimal_id(void * k, int n, const double * q, const double * v, const
     for (int f = 0; f < n; ++f)
     {
       const size_t fv = (size_t)f * nv;
-      rnea(K, W, q + (size_t)f * nq, v + fv, a + fv);
+      const double * qf = q + (size_t)f * nq;
+      for (int j = 1; j < nj; ++j)
+      {
+        const double * x = qf + K.J[j].iq + (j == 1 ? 3 : 0);
+        const double n2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + x[3] * x[3];
+        if (!(n2 >= lo2 && n2 <= hi2)) qbad = std::min(qbad, f);
+      }
+      rnea(K, W, qf, v + fv, a + fv);
       // external loads: f in the base frame, tau_s -= S_s^T f along the support path of the loaded joint
       for (int l = 0; l < L; ++l)
       {
@@ -363,6 +374,7 @@ int biodyn_optimal_id(void * k, int n, const double * q, const double * v, const
   stats[3] = s3;
   stats[4] = m4;
   stats[5] = m5;
+  if (qbad < n) return -(qbad + 1);
   return bad < n ? bad + 1 : 0;
 }
 

@@ -95,16 +95,17 @@ class InverseDynamics3DResult(Result):
         return np.linalg.norm(r[:, :3], axis=1), np.linalg.norm(r[:, 3:], axis=1)
 
 
-def _check_kin(terms, q, v, a):
+def _check_kin(terms, q, v, a, /, *, quaternions: bool = True):
     """``q`` (N, nq), ``v``, ``a`` (N, nv) as float arrays, shapes checked; Pinocchio: unit quaternions in every
-    frame of ``q`` (one pass over the trajectory, :meth:`PinocchioTerms.check_configurations`)."""
+    frame of ``q`` (one pass over the trajectory, :meth:`PinocchioTerms.check_configurations`) unless
+    ``quaternions`` is False (the caller checks them another way: the native kernel checks them in its frame loop)."""
     q, v, a = (np.atleast_2d(np.asarray(x, float)) for x in (q, v, a))
     n = q.shape[0]
     for nm, x, w in (("q", q, terms.nq), ("v", v, terms.nv), ("a", a, terms.nv)):
         if x.shape != (n, w):
             raise ShapeError(f"{nm} must have shape (N, {w}) = ({n}, {w}) for this model, found {x.shape}"
                              + (" (did you pass v for q? nq != nv with a free-flyer)" if nm == "q" else ""))
-    if isinstance(terms, PinocchioTerms):
+    if quaternions and isinstance(terms, PinocchioTerms):
         terms.check_configurations(q, what="q")
     return q, v, a
 

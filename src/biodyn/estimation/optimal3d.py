@@ -49,7 +49,7 @@ import numpy as np
 
 from biodyn.dynamics._multibody import PinocchioTerms, make_terms
 from biodyn.dynamics.inverse3d import InverseDynamics3DResult, _check_kin, _external, _package, wrenches_at_origin
-from biodyn.errors import ConfigError, RankDeficientError, ShapeError
+from biodyn.errors import ConfigError, NonUnitQuaternionError, RankDeficientError, ShapeError
 from biodyn.results import Result
 from biodyn.trial import Wrench
 
@@ -324,7 +324,8 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
         Floating-base model (Pinocchio: first joint a free-flyer).
     q : (N, nq) ndarray
         Configurations (Pinocchio: unit quaternions in every frame, checked once over the trajectory before the
-        Python or native pass; :class:`~biodyn.errors.NonUnitQuaternionError` names the first bad frame and joint).
+        Python pass, or in the native kernel's frame loop; :class:`~biodyn.errors.NonUnitQuaternionError` names the
+        first bad frame and joint).
     v, a : (N, nv) ndarray
         Velocities and *measured* accelerations ``ã`` (splines or finite differences).
     wrenches : sequence of Wrench, keyword-only
@@ -370,13 +371,15 @@ def estimate_optimal_accelerations_3d(engine, q, v, a, /, *, wrenches: Sequence[
     if backend not in ("auto", "native", "python"):
         raise ConfigError(f"backend must be 'auto', 'native' or 'python', found {backend!r}")
     terms = terms or make_terms(engine, base=base)
-    q, v, a = _check_kin(terms, q, v, a)
+    q, v, a = _check_kin(terms, q, v, a, quaternions=False)
     n = q.shape[0]
     time = np.arange(n, dtype=float) if time is None else np.asarray(time, float)
     sig0 = np.array(sigma_a, dtype=float)  # a private copy; one (nv,) row is broadcast (read-only) over the frames
     sig = np.broadcast_to(sig0, (n, terms.nv))
-    loads = wrenches_at_origin(terms, q, wrenches)
     native, why = _native_model(terms, sig0, backend)
+    if native is None and isinstance(terms, PinocchioTerms):
+        terms.check_configurations(q, what="q")  # the native kernel checks the quaternions in its frame loop
+    loads = wrenches_at_origin(terms, q, wrenches)
     if native is not None:
         return _estimate_native(native, terms, q, v, a, loads, sig, sigma_a=sigma_a, time=time,
                                 wrenches=tuple(wrenches), base_covariance=base_covariance,
@@ -432,8 +435,11 @@ def _estimate_native(native, terms, q, v, a, loads, sig, /, *, sigma_a, time, wr
     # one (nv,) / (6, 6) for all frames when they are the same (the kernel then reads them once)
     s2 = sig[0] ** 2 if np.ndim(sigma_a) == 1 else sig**2
     c = cov[0] if base_covariance is not None and np.ndim(base_covariance) == 2 else cov
-    a_opt, tau, r, r_after, ground, torques, stats, bad = run_optimal_id(native, q, v, a, loads, s2, c,
-                                                                         num_threads=num_threads)
+    a_opt, tau, r, r_after, ground, torques, stats, bad, bad_quat = run_optimal_id(native, q, v, a, loads, s2, c,
+                                                                                   num_threads=num_threads)
+    if bad_quat >= 0:  # the engine's check names frame, joint and norm (same tolerance)
+        terms.check_configurations(q, what="q")
+        raise NonUnitQuaternionError(f"q at frame {bad_quat}: a quaternion is off unit length (native kernel)")
     if bad >= 0:
         raise _singular_6x6(bad)
     before = {k: stats.pop(k) for k in ("residual_before_force_rms", "residual_before_moment_rms")}
