@@ -15,7 +15,6 @@ ground axes, Pinocchio's in the pelvis frame); the figures read its body placeme
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import time as _time
 from dataclasses import dataclass
@@ -156,7 +155,6 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
         raise ConfigError(f"--tune-pd needs a Pinocchio model (the built-in 18seg); {idr.model!r} runs on "
                           f"{getattr(eng, 'name', '?')}: run --drive pd without --tune-pd")
     drv = make_drive(eng, drive, gain=gain)
-    forces = _root_force_slice(eng)
     seg_names = set(getattr(eng, "body_names", ()))
     lower = find_lower_limb_segments(seg_names)
     lumbar = find_lumbar_frame(getattr(eng, "body_names", ()))
@@ -172,11 +170,6 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
                        lower_limb_segments=lower or tuple(seg_names))
     wall = _time.perf_counter() - t0
     e = run.errors
-    if forces != slice(0, 3):  # run_tracking takes the Pinocchio free-flyer's 0:3
-        from biodyn.simulation.tracking import compute_tracking_errors
-
-        e = compute_tracking_errors(eng, run.simulation, run.reference, lumbar_frame=lumbar,
-                                    lower_limb_segments=lower or tuple(seg_names), root_force_slice=forces)
     record = {
         "drive": drive, "dt_s": float(dt), "gain": None if drive == "open-loop" else
         float(getattr(drv, "cp", 350.0 if gain is None else gain)),
@@ -209,7 +202,7 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
              reaction_force_error=e.reaction_force_error, torque_error=e.torque_error,
              lower_limb_joints=np.array(e.lower_limb_joints))
     if lower and (on_pinocchio or hasattr(eng, "body_placement")) and len(sim.time) > 1:
-        _write_track_report(out / "report.html", eng, dataclasses.replace(run, errors=e), record,
+        _write_track_report(out / "report.html", eng, run, record,
                             force_axes="pelvis frame" if on_pinocchio else "ground axes")
     if not quiet:
         state = "completed" if record["completed"] else (
@@ -218,18 +211,6 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
               f"{e.max_position_error_m:.3g} m, angle {e.max_orientation_error_rad:.3g} rad, reaction force "
               f"{e.max_reaction_force_error_N:.3g} N, lower-limb torque {e.max_torque_error_Nm:.3g} N·m -> {out}")
     return record
-
-
-def _root_force_slice(engine, /) -> slice:
-    """Components of ``tau`` that are the root's three force actuators: its translational coordinates."""
-    from biodyn.simulation.drives import coordinate_segments
-
-    segs, trans = coordinate_segments(engine)
-    idx = [i for i, s in enumerate(segs) if s == segs[0] and trans[i]]
-    if len(idx) != 3 or idx[-1] - idx[0] != 2:
-        raise ConfigError(f"the root {segs[0]!r} of {getattr(engine, 'name', '?')!r} has translations at {idx}; "
-                          "tracking errors need 3 consecutive root translations (a free-floating root)")
-    return slice(idx[0], idx[0] + 3)
 
 
 def _write_track_report(path, engine, run, record, /, *, force_axes):

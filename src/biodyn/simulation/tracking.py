@@ -20,7 +20,7 @@ from biodyn.simulation.drives import coordinate_segments
 from biodyn.simulation.integrators import DivergenceCriterion, NewtonOptions, SimulationResult, simulate
 from biodyn.simulation.reference import ReferenceSamples, make_trapezoidal_consistent
 
-__all__ = ["TrackingErrors", "TrackingRun", "compute_tracking_errors", "run_tracking"]
+__all__ = ["TrackingErrors", "TrackingRun", "compute_tracking_errors", "find_root_force_slice", "run_tracking"]
 
 LOWER_LIMB_SEGMENTS = tuple(f"{s}_{side}" for side in ("r", "l") for s in ("thigh", "shank", "hindfoot", "forefoot"))
 
@@ -119,10 +119,24 @@ def _geodesic(Ra, Rb):
     return np.arctan2(s, c)
 
 
+def find_root_force_slice(engine, /) -> slice:
+    """Components of ``tau`` that are the root's three force actuators: its three consecutive translations.
+
+    Pinocchio free-flyer: 0:3 (forces in the pelvis frame); OpenSim ``FreeJoint``/``CustomJoint`` roots list the
+    rotations first: 3:6 (forces in ground axes). A root without three consecutive translations (a fixed-base
+    model): 0:3, the first three actuators.
+    """
+    segs, trans = coordinate_segments(engine)
+    idx = [i for i, s in enumerate(segs) if s == segs[0] and trans[i]]
+    if len(idx) == 3 and idx[-1] - idx[0] == 2:
+        return slice(idx[0], idx[0] + 3)
+    return slice(0, 3)
+
+
 def compute_tracking_errors(engine, simulation: SimulationResult, reference: ReferenceSamples, /, *,
                             lumbar_frame: str = "torso", segments: Sequence[str] | None = None,
                             lower_limb_segments: Sequence[str] = LOWER_LIMB_SEGMENTS,
-                            root_force_slice: slice = slice(0, 3)) -> TrackingErrors:
+                            root_force_slice: slice | None = None) -> TrackingErrors:
     """Errors of ``simulation`` against ``reference`` at the simulated instants.
 
     Parameters
@@ -137,8 +151,9 @@ def compute_tracking_errors(engine, simulation: SimulationResult, reference: Ref
         Segments whose orientation is compared; default every body of the engine.
     lower_limb_segments : sequence of str
         Segments whose joint torques are compared (seed: thigh, shank, hindfoot, forefoot of both legs).
-    root_force_slice : slice
-        Components of ``tau`` that are the root forces [N] (Pinocchio free-flyer: 0:3).
+    root_force_slice : slice, optional
+        Components of ``tau`` that are the root forces [N]; default :func:`find_root_force_slice` (Pinocchio
+        free-flyer: 0:3; OpenSim FreeJoint: 3:6).
     """
     K = len(simulation.time)
     if K == 0:
@@ -152,7 +167,7 @@ def compute_tracking_errors(engine, simulation: SimulationResult, reference: Ref
     pos = p_sim - p_ref
     ori = _geodesic(R_ref, R_sim)
     dtau = simulation.tau - reference.tau[:K]
-    force = dtau[:, root_force_slice]
+    force = dtau[:, find_root_force_slice(engine) if root_force_slice is None else root_force_slice]
     lower = [s for s in dict.fromkeys(seg_of) if s in set(lower_limb_segments)]
     if not lower:
         raise ConfigError(f"none of the lower-limb segments {list(lower_limb_segments)} is in the model "
