@@ -11,8 +11,7 @@ importing this package loads neither Pinocchio nor OpenSim.
 """
 from __future__ import annotations
 
-from importlib import import_module
-
+from biodyn._lazy import lazy_attributes
 from biodyn.engines._base import (
     CAPABILITIES,
     Engine,
@@ -76,14 +75,4 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    mod = _LAZY.get(name)
-    if mod is None:
-        raise AttributeError(f"module 'biodyn.engines' has no attribute {name!r}")
-    value = getattr(import_module(f"biodyn.engines.{mod}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals(), __all__)

@@ -4,7 +4,7 @@ Each name is imported from its module on first access.
 """
 from __future__ import annotations
 
-from importlib import import_module
+from biodyn._lazy import lazy_attributes
 
 __all__ = [
     "MeasurementChain",
@@ -22,14 +22,4 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    mod = _LAZY.get(name)
-    if mod is None:
-        raise AttributeError(f"module 'biodyn.estimation' has no attribute {name!r}")
-    value = getattr(import_module(f"biodyn.estimation.{mod}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals(), __all__)

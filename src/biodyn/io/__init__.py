@@ -7,7 +7,7 @@ them, never at ``import biodyn.io`` time; each name below is imported from its m
 """
 from __future__ import annotations
 
-from importlib import import_module
+from biodyn._lazy import lazy_attributes
 
 __all__ = [
     "read_c3d",
@@ -49,14 +49,4 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    mod = _LAZY.get(name)
-    if mod is None:
-        raise AttributeError(f"module 'biodyn.io' has no attribute {name!r}")
-    value = getattr(import_module(f"biodyn.io.{mod}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals(), __all__)

@@ -23,9 +23,8 @@ Module map (private implementation modules; import the names from ``biodyn.pipel
 Each name is imported from its module on first access (``biodyn id`` loads ``_id`` and what it needs, not the
 set-up, batch, tracking and back-end modules).
 """
-from importlib import import_module
-
 from biodyn._deprecation import moved
+from biodyn._lazy import lazy_attributes
 
 #: name -> private module defining it (imported on first access)
 _LAZY = {
@@ -150,14 +149,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    mod = _LAZY.get(name)
-    if mod is None:
-        return _moved(name)  # a deprecated name (with its warning), else AttributeError
-    value = getattr(import_module(f"biodyn.pipeline.{mod}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals(), __all__, missing=_moved)

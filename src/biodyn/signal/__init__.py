@@ -4,7 +4,7 @@ Each name is imported from its module on first access.
 """
 from __future__ import annotations
 
-from importlib import import_module
+from biodyn._lazy import lazy_attributes
 
 __all__ = [
     "filter_butterworth",
@@ -42,14 +42,4 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    mod = _LAZY.get(name)
-    if mod is None:
-        raise AttributeError(f"module 'biodyn.signal' has no attribute {name!r}")
-    value = getattr(import_module(f"biodyn.signal.{mod}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals(), __all__)
