@@ -45,30 +45,35 @@ def test_vicon_files_numbers(results):
             assert res["files"]["FunctionalWalk"]["joint_centre_distance_mm"][s + jc]["median_mm"] < 1.0
 
 
-def test_walk_declared_cgm21_and_the_cgm10_construction(results):
-    """walk.c3d names pyCGM2's CGM2.1 marker set: the floors are on that model (Hara HJC, knee in the ankle-axis
-    tibia, JCS moments); its own centres and tibia are the CGM 1.0 construction with its PROCESSING offsets, which
-    meets every floor, and results.json says both."""
+def test_walk_is_read_as_plug_in_gait_and_its_named_cgm21_beside(results):
+    """walk.c3d names pyCGM2's CGM2.1 marker set, but its PROCESSING carries Plug-in Gait's measurement names: the
+    floors are on CGM 1.0 (Davis HJC, knee in the untorsioned tibia, distal-axes moments), whose centres and tibia
+    are the file's own and which meets every floor; the CGM 2.1 the marker set names is reported beside it (Hara
+    HJC 15-30 mm off the file's LFEP, the ankle-axis tibia > 15 deg off its LTIO/A/L/P), and results.json says why."""
     res, table = results
     w = res["files"]["walk"]
-    assert w["model"]["model"] == "cgm2.1" and res["floors_model"]["walk"] == "cgm2.1"
-    alt = w["model_cgm1.0"]
+    assert w["model"]["model"] == "cgm1.0" and res["floors_model"]["walk"] == "cgm1.0"
+    assert w["model"]["named"] == "cgm2.1" and "LLegLength" in w["model"]["why"]
+    alt = w["other_model"]
+    assert alt["model"]["model"] == "cgm2.1"
     for s in "LR":
-        assert 15.0 < w["joint_centre_distance_mm"][s + "HJC"]["median_mm"] < 30.0  # Hara, not the file's
+        assert 15.0 < alt["joint_centre_distance_mm"][s + "HJC"]["median_mm"] < 30.0  # Hara, not the file's
         for jc in ("HJC", "KJC", "AJC"):
-            assert alt["joint_centre_distance_mm"][s + jc]["median_mm"] < 0.5
-        assert alt["segment_frames_vs_file_deg"][s + "_knee_tibia"]["median_deg"] < 1.0
-        assert w["segment_frames_vs_file_deg"][s + "_knee_tibia"]["median_deg"] > 15.0
+            assert w["joint_centre_distance_mm"][s + jc]["median_mm"] < 0.5
+        assert w["segment_frames_vs_file_deg"][s + "_knee_tibia"]["median_deg"] < 1.0
+        assert alt["segment_frames_vs_file_deg"][s + "_knee_tibia"]["median_deg"] > 15.0
         for j in ("Hip", "Knee", "Ankle"):
-            assert alt["moments"][s][j]["X"]["rms_pct_peak"] < 3.0 and alt["moments"][s][j]["X"]["r"] > 0.99
-            assert alt["angles"][s][j]["X"]["rms"] < 1.0
-            assert _floor(res, "walk", s, j, "sagittal angle")["met"]
-    other = res["floors_with_cgm1.0_where_another_model_is_declared"]
-    assert len(other) == 18 and all(f["met"] for f in other) and res["floors_with_cgm1.0_met"] == 18
+            assert w["moments"][s][j]["X"]["rms_pct_peak"] < 3.0 and w["moments"][s][j]["X"]["r"] > 0.99
+            assert w["angles"][s][j]["X"]["rms"] < 0.5
+    rows = [f for f in res["floors"] if f["file"] == "walk"]
+    assert len(rows) == 18 and all(f["met"] for f in rows)
+    other = res["floors_with_the_other_model"]
+    assert len(other) == 18 and {f["model"] for f in other} == {"cgm2.1"}
+    assert res["floors_with_the_other_model_met"] == sum(f["met"] for f in other)
     assert w["measurements_override"]["values"] == {"MarkerDiameter": 9.5}
     n_bad = res["floors_total"] - res["floors_met"]
     assert n_bad == sum(not f["met"] for f in res["floors"]) and f"floors met: {res['floors_met']} of" in table
-    assert table.count("NOT met") == n_bad
+    assert table.count("NOT met") == n_bad and "walk cgm2.1" in table
 
 
 def test_upper_body_is_said_not_validated(results):

@@ -340,7 +340,7 @@ def clinical_gait_of_c3d(c3d, /, *, static=None, conventions: str = "plug-in-gai
     if missing:
         return None, {"computed": False, "why": "the markers are not the Plug-in Gait lower-body set (missing "
                       f"{', '.join(missing[:6])}{' …' if len(missing) > 6 else ''})"}
-    chosen = declared_cgm_model(trial.subject.marker_sets)
+    chosen = declared_cgm_model(trial.subject.marker_sets, parameters=trial.subject.extra)
     st_trial = None if static is None or Path(static).suffix.lower() != ".c3d" else read_c3d(static)
     ff_info: dict[str, Any]
     if st_trial is None:

@@ -66,6 +66,7 @@ de Leva, P. (1996). Adjustments to Zatsiorsky–Seluyanov's segment inertia para
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 import warnings
 from collections.abc import Mapping
@@ -979,8 +980,14 @@ def build_marker_model(markers, meas: SubjectMeasurements, /, *, hip_method: str
                        methods=methods)
 
 
-def declared_cgm_model(marker_sets, /) -> dict:
-    """The Conventional Gait Model variant a trial says it was labelled for: ``{"model", "why"}``.
+#: Subject measurements as pyCGM2 reads and writes them in Vicon Nexus (``pyCGM2.Nexus.nexusUtils``, its VSTs), and
+#: as Plug-in Gait names them (``PROCESSING`` of a Plug-in Gait trial, :attr:`SubjectMeasurements`).
+_PYCGM2_PARAMETERS = ("LeftLegLength", "RightLegLength", "LeftKneeWidth", "RightKneeWidth")
+_PIG_PARAMETERS = ("LLegLength", "RLegLength", "LKneeWidth", "RKneeWidth")
+
+
+def declared_cgm_model(marker_sets, /, *, parameters: Mapping | None = None) -> dict:
+    """The Conventional Gait Model variant that processed a trial: ``{"model", "why"}`` (and ``"named"``).
 
     Parameters
     ----------
@@ -988,18 +995,30 @@ def declared_cgm_model(marker_sets, /) -> dict:
         The C3D's ``SUBJECTS:MARKER_SETS`` (:attr:`biodyn.trial.SubjectData.marker_sets`). A pyCGM2 marker set
         (``pyCGM2-LowerLimb_CGM21_…`` → ``"cgm2.1"``, ``…CGM11…`` → ``"cgm1.1"``, ``…CGM1_…`` → ``"cgm1.0"``) names
         its model; anything else is Plug-in Gait, ``"cgm1.0"``.
+    parameters : Mapping, optional
+        The subject parameters (the C3D's ``PROCESSING``, :attr:`biodyn.trial.SubjectData.extra`). pyCGM2 reads its
+        measurements from ``LeftLegLength``, ``LeftKneeWidth`` … and writes ``LeftTibialTorsion`` … back; Plug-in
+        Gait's are ``LLegLength``, ``LKneeWidth``, ``LTibialTorsion``. A pyCGM2 marker set whose subject carries
+        only Plug-in Gait's names was not processed by pyCGM2 (it finds no leg length there) but by Plug-in Gait,
+        with the pyCGM2 template for labelling: ``"cgm1.0"``, and ``"named"`` is the variant the marker set names.
     """
-    import re
-
     sets = [str(x) for x in marker_sets]
+    keys = {str(k).replace(" ", "") for k in (parameters or {})}
     for text in sets:
         m = re.search(r"(?<!py)CGM[ _.-]?(\d)[ _.-]?(\d)?", text, flags=re.IGNORECASE)
         if m:
             major, minor = m.group(1), m.group(2) or "0"
             name = f"cgm{major}.{minor}"
-            if name in MODELS:
-                return {"model": name, "why": f"SUBJECTS:MARKER_SETS = {text!r}"}
-            return {"model": "cgm1.0", "why": f"SUBJECTS:MARKER_SETS = {text!r} names {name.upper()}, which biodyn "
-                    "does not implement; its CGM 1.0 (Plug-in Gait) is used"}
+            if name not in MODELS:
+                return {"model": "cgm1.0", "why": f"SUBJECTS:MARKER_SETS = {text!r} names {name.upper()}, which "
+                        "biodyn does not implement; its CGM 1.0 (Plug-in Gait) is used"}
+            pig = sorted(keys.intersection(_PIG_PARAMETERS))
+            if name != "cgm1.0" and pig and not keys.intersection(_PYCGM2_PARAMETERS):
+                return {"model": "cgm1.0", "named": name,
+                        "why": f"SUBJECTS:MARKER_SETS = {text!r} names pyCGM2's {name.upper()}, but the subject's "
+                        f"measurements carry Plug-in Gait's names ({', '.join(pig)}; pyCGM2 reads LeftLegLength, "
+                        "LeftKneeWidth …, which are absent): processed by Plug-in Gait (CGM 1.0), the marker set "
+                        "being its labelling template"}
+            return {"model": name, "why": f"SUBJECTS:MARKER_SETS = {text!r}"}
     return {"model": "cgm1.0", "why": "no pyCGM2 marker set in SUBJECTS:MARKER_SETS"
             + (f" ({', '.join(map(repr, sets))})" if sets else "") + ": Plug-in Gait (CGM 1.0)"}

@@ -4,7 +4,8 @@ Joint centres, angles and moments of biodyn's marker-defined model compared with
 same C3D files.
 
 Data: ``c3d_gait_samples`` (see its PROVENANCE.md): ``btk_PiG/PiG_Motion3_FF.c3d`` (Vicon Nexus, static
-``PiG_Calibration3_FF.c3d``), ``kineticstoolkit/walk.c3d.zip`` (processed by pyCGM2's CGM 2.1, patella variant) and
+``PiG_Calibration3_FF.c3d``), ``kineticstoolkit/walk.c3d.zip`` (Vicon Nexus 2.12; labelled with a pyCGM2 CGM 2.1
+template, processed by Plug-in Gait, see step 3) and
 ``btk_others/FunctionalWalk.c3d`` (Vicon Workstation, static ``FunctionalStatic.c3d``). Their Plug-in Gait outputs
 are points: ``LHipAngles`` (PiG_Motion3_FF: ``LHipAnglesV``) [deg], ``LHipMoment`` [N·mm/kg], ``LHipPower`` [W/kg];
 the joint centres ``LFEP`` (hip: the femur's proximal point), ``LFEO`` (knee: the femur origin), ``LTIO`` (ankle),
@@ -18,10 +19,13 @@ Processing, the same for every file and fixed before looking at the PiG curves:
    static foot offsets from the static trial where there is one (:func:`calibrate_foot_offsets`, as Plug-in Gait
    computes them; flat-foot option as the files declare it, see ``TRIALS``), else (walk.c3d) from ``PROCESSING``.
    Both flat-foot variants of the static offsets are reported.
-3. The Conventional Gait Model variant the file declares (:func:`declared_model`: ``SUBJECTS:MARKER_SETS``; else
-   CGM 1.0 = Plug-in Gait), with the VSK offsets of ``PROCESSING`` (:func:`build_marker_model`: Davis or Hara HJC,
-   offset chord KJC/AJC, PiG frames; where another variant than CGM 1.0 is declared, the CGM 1.0 construction is
-   reported beside it, ``model_cgm1.0``, with its own floors); Plug-in Gait's own
+3. The Conventional Gait Model variant that processed the file (:func:`declared_model`: the pyCGM2 variant
+   ``SUBJECTS:MARKER_SETS`` names when the subject's measurements carry pyCGM2's names, ``LeftLegLength`` …; CGM 1.0
+   = Plug-in Gait otherwise — walk.c3d names pyCGM2's CGM 2.1 template but its ``PROCESSING`` holds Plug-in Gait's
+   ``LLegLength``, ``LTibialTorsion`` … and no pyCGM2 name), with the VSK offsets of ``PROCESSING``
+   (:func:`build_marker_model`: Davis or Hara HJC, offset chord KJC/AJC, PiG frames; the other variant — the one
+   the marker set names, or CGM 1.0 where another is declared — is reported beside it, ``other_model``, with its
+   own floors); Plug-in Gait's own
    segment inertia table, ``inertia="plug-in-gait"``, for the floors — the moments with biodyn's default de Leva
    inertia are reported beside them, ``moments_deleva_inertia``),
    Grood–Suntay angles in Plug-in Gait conventions (:func:`joint_angles`), bottom-up Newton–Euler with the plates
@@ -103,7 +107,8 @@ def declared_model(path, /) -> dict:
     """
     from biodyn.io.c3d import read_c3d
 
-    return declared_cgm_model(read_c3d(path).subject.marker_sets)
+    subject = read_c3d(path).subject
+    return declared_cgm_model(subject.marker_sets, parameters=subject.extra)
 
 
 def _stats(est: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> list[dict]:
@@ -408,14 +413,17 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False) -> dict:
             d14 = analyse_trial(p, static=static, flat_foot=ff, angle_suffix=spec["angle_suffix"])
             r["marker_diameter_14mm"] = {"moments": d14["moments"], "angles": d14["angles"],
                                          "joint_centre_distance_mm": d14["joint_centre_distance_mm"]}
-        if r["model"]["model"] != "cgm1.0":  # the other knee reference, for comparison
-            alt = analyse_trial(p, static=static, flat_foot=ff, angle_suffix=spec["angle_suffix"], model="cgm1.0",
+        # the other variant, for comparison: the one the marker set names where the file was processed by another,
+        # else CGM 1.0 where another is declared
+        alt_model = r["model"].get("named") or ("cgm1.0" if r["model"]["model"] != "cgm1.0" else None)
+        if alt_model is not None:
+            alt = analyse_trial(p, static=static, flat_foot=ff, angle_suffix=spec["angle_suffix"], model=alt_model,
                                 measurements_override=over)
-            r["model_cgm1.0"] = {"moments": alt["moments"], "angles": alt["angles"],
-                                 "moments_vs_pig_lowpass": alt["moments_vs_pig_lowpass"], "model": alt["model"],
-                                 "joint_centre_distance_mm": alt["joint_centre_distance_mm"],
-                                 "segment_frames_vs_file_deg": alt["segment_frames_vs_file_deg"]}
-            other_floors += [{**f, "model": "cgm1.0"} for f in _floors(name, spec, r["model_cgm1.0"])]
+            r["other_model"] = {"moments": alt["moments"], "angles": alt["angles"],
+                                "moments_vs_pig_lowpass": alt["moments_vs_pig_lowpass"], "model": alt["model"],
+                                "joint_centre_distance_mm": alt["joint_centre_distance_mm"],
+                                "segment_frames_vs_file_deg": alt["segment_frames_vs_file_deg"]}
+            other_floors += [{**f, "model": alt_model} for f in _floors(name, spec, r["other_model"])]
         dl = analyse_trial(p, static=static, flat_foot=ff, angle_suffix=spec["angle_suffix"], inertia="deleva",
                            measurements_override=over)
         r["moments_deleva_inertia"] = dl["moments"]
@@ -431,7 +439,7 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False) -> dict:
         "dataset": DATASET,
         "processing": {"marker_filter": f"4th-order zero-lag Butterworth, {CUTOFF_HZ:g} Hz, gaps <= 0.1 s filled",
                        "plates": "linear interpolation to the marker times, not filtered",
-                       "model": "biodyn.models.marker_model, the variant each file declares (files.*.model; "
+                       "model": "biodyn.models.marker_model, the variant that processed each file (files.*.model; "
                                 "CGM 1.0 = Plug-in Gait lower body: Davis HJC, offset chord KJC/AJC; CGM 2.1: Hara "
                                 "HJC, knee in the ankle-axis tibia, JCS moments); Plug-in Gait's inertia table; de "
                                 "Leva's in moments_deleva_inertia",
@@ -445,8 +453,8 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False) -> dict:
         "floors_met": int(sum(f["met"] for f in floors)),
         "floors_total": len(floors),
         "floors_model": {n: f["model"]["model"] for n, f in files.items()},
-        "floors_with_cgm1.0_where_another_model_is_declared": other_floors,
-        "floors_with_cgm1.0_met": int(sum(f["met"] for f in other_floors)),
+        "floors_with_the_other_model": other_floors,
+        "floors_with_the_other_model_met": int(sum(f["met"] for f in other_floors)),
         "files": files,
         "upper_body": _upper_body_inventory(root),
     }
@@ -468,16 +476,17 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False) -> dict:
                              f"{_fmt(dl.get('rms_pct_peak')):>10s} {_fmt(dsh.get('rms_pct_peak')):>8s}")
         lines.append(f"  model {r['model']['model']} ({r['model']['why']}); knee in the "
                      f"{r['model']['knee_tibia'].replace('_', ' ')} frame")
-        if "model_cgm1.0" in r:
-            alt = r["model_cgm1.0"]
+        if "other_model" in r:
+            alt = r["other_model"]
+            tag = f"{name} {alt['model']['model']}"
             for s in ("L", "R"):
                 for j in _JOINTS:
                     m = alt["moments"].get(s, {}).get(j, {}).get("X", {})
                     a = alt["angles"].get(s, {}).get(j, {}).get("X", {})
-                    lines.append(f"{name + ' cgm1.0':16s} {s:4s} {j:6s} {_fmt(m.get('rms_pct_peak')):>11s} "
+                    lines.append(f"{tag:16s} {s:4s} {j:6s} {_fmt(m.get('rms_pct_peak')):>11s} "
                                  f"{_fmt(m.get('r'), 3):>6s} {'':>8s} {_fmt(a.get('rms'), 2):>11s} "
                                  f"{_fmt(a.get('r'), 3):>6s}")
-            lines.append("  cgm1.0 joint centres vs PiG [median mm]: " + ", ".join(
+            lines.append(f"  {alt['model']['model']} joint centres vs PiG [median mm]: " + ", ".join(
                 f"{k} {_fmt(v['median_mm'])}" for k, v in alt["joint_centre_distance_mm"].items()))
         lines.append("  segment axes vs the file's [median deg]: " + ", ".join(
             f"{k} {_fmt(v['median_deg'], 2)}" for k, v in r["segment_frames_vs_file_deg"].items()))
@@ -490,7 +499,7 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False) -> dict:
     lines.append(f"floors met: {results['floors_met']} of {results['floors_total']} (models: "
                  + ", ".join(f"{n} {m}" for n, m in results["floors_model"].items()) + ")")
     if other_floors:
-        lines.append(f"with CGM 1.0 where another model is declared: {results['floors_with_cgm1.0_met']} of "
+        lines.append(f"with the other variant (files.*.other_model): {results['floors_with_the_other_model_met']} of "
                      f"{len(other_floors)} of those files' floors met")
     for f in failed:
         lines.append(f"  NOT met: {f['file']} {f['side']} {f['joint']} {f['quantity']} = {_fmt(f['value'], 3)} "
