@@ -215,3 +215,27 @@ def test_joint_centre_lengths_are_plug_in_gaits(pig_motion):
         assert got["methods"][s]["knee"].startswith("chord")
     assert got["hip_width_m"] == pytest.approx(med("LFEP", "RFEP"), abs=2e-4)
     assert 0.38 < got["thigh_m"]["R"] < 0.40 and 0.15 < got["hip_width_m"] < 0.17  # not the 0.427 m of the height
+
+
+@pytest.mark.data
+def test_static_lengths_are_the_ones_plug_in_gait_wrote(shared_data):
+    """FunctionalStatic.c3d's PROCESSING holds Vicon's own segment lengths: biodyn's thigh, shank, hip width (its
+    PelvisLength) and foot (‖HEE − TOE‖ − marker radius, its FootLength) on the stillest 0.5 s agree to < 0.5 mm;
+    the ankle centres stand 55–70 mm above the floor (z = 0, the plates' surface)."""
+    from biodyn.io.c3d import read_c3d
+    from biodyn.models.marker_model import joint_centre_lengths
+    from biodyn.pipeline._id import _read_markers, select_stillest_window
+
+    path = shared_data / "c3d_gait_samples/btk_others/FunctionalStatic.c3d"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        st = read_c3d(path)
+        p = st.subject.extra
+        got = joint_centre_lengths(select_stillest_window(_read_markers(path)), SubjectMeasurements.from_mapping(p))
+    for s in "LR":
+        assert got["thigh_m"][s] * 1e3 == pytest.approx(float(p[f"{s}FemurLength"]), abs=0.5)
+        assert got["shank_m"][s] * 1e3 == pytest.approx(float(p[f"{s}TibiaLength"]), abs=0.5)
+        assert got["foot_m"][s] * 1e3 == pytest.approx(float(p[f"{s}FootLength"]), abs=0.1)
+        assert 0.055 < got["ankle_height_m"][s] < 0.070
+    assert got["hip_width_m"] * 1e3 == pytest.approx(float(p["PelvisLength"]), abs=0.5)
+    assert all(float(np.max(np.abs(np.asarray(fp.corners)[:, 2]))) < 1e-6 for fp in st.force_plates)

@@ -241,3 +241,36 @@ def test_lengths_from_info_rebuilds_the_runs_model():
     assert lengths_from_info(None) == {} and lengths_from_info({"source": "height", "why": "…"}) == {}
     with pytest.raises(ConfigError, match="hip_width_m"):
         lengths_from_info({k: v for k, v in info.items() if k != "hip_width_m"})
+
+
+def test_measured_feet_set_the_foot_and_the_ankle_height():
+    """A leg's foot_m / ankle_height_m: de Leva's foot scaled to that length (mass kept, CM ∝ length, inertia ∝
+    length²), the heel/toe points at that ankle height; the neck still closes the stature; out-of-range values are
+    one-line errors naming the field."""
+    from biodyn.models.segments18 import LegLengths
+
+    H, M = 1.76, 74.0
+    plain = {"r": LegLengths(0.390, 0.425), "l": LegLengths(0.396, 0.423)}
+    feet = {"r": LegLengths(0.390, 0.425, foot_m=0.2333, ankle_height_m=0.0661),
+            "l": LegLengths(0.396, 0.423, foot_m=0.2400, ankle_height_m=0.0609)}
+    a = segments18_spec(height_m=H, mass_kg=M, leg_lengths=plain)
+    b = segments18_spec(height_m=H, mass_kg=M, leg_lengths=feet)
+    assert b.total_mass == pytest.approx(M, abs=1e-9)
+    L0 = scale_deleva_segments(height_m=H, mass_kg=M, names=("foot",))["foot"].length_m
+    for side in "rl":
+        ma = a.segment(f"hindfoot_{side}").mass + a.segment(f"forefoot_{side}").mass
+        mb = b.segment(f"hindfoot_{side}").mass + b.segment(f"forefoot_{side}").mass
+        assert mb == pytest.approx(ma, rel=1e-12)
+        heel, toe = b.points[f"hindfoot_{side}"]["heel"], b.points[f"forefoot_{side}"]["toe_tip"]
+        mtp = b.points[f"hindfoot_{side}"]["distal"]
+        assert heel[1] == pytest.approx(-feet[side].ankle_height_m, abs=1e-12)
+        assert (mtp[0] + toe[0]) - heel[0] == pytest.approx(feet[side].foot_m, abs=1e-12)
+        assert a.points[f"hindfoot_{side}"]["heel"][1] == pytest.approx(-0.039 * H, abs=1e-12)
+        assert (a.points[f"hindfoot_{side}"]["distal"][0] + a.points[f"forefoot_{side}"]["toe_tip"][0]
+                - a.points[f"hindfoot_{side}"]["heel"][0]) == pytest.approx(L0, abs=1e-12)
+    dn = b.segment("head").joint_offset[1] - a.segment("head").joint_offset[1]
+    assert dn == pytest.approx(0.039 * H - 0.0661, abs=1e-12)  # the right ankle height enters the neck
+    with pytest.raises(ConfigError, match="LegLengths.foot_m must be a foot length"):
+        LegLengths(0.39, 0.42, foot_m=233.0)
+    with pytest.raises(ConfigError, match="LegLengths.ankle_height_m"):
+        LegLengths(0.39, 0.42, ankle_height_m=float("nan"))

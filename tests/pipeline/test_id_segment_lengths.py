@@ -41,6 +41,13 @@ def test_plug_in_gait_trial_gives_the_model_its_joint_centre_lengths(shared_data
         assert shank == pytest.approx(med(s + "FEO", s + "TIO"), abs=5e-4)
     hip = 2 * spec.segment("thigh_r").joint_offset[2]
     assert hip == pytest.approx(med("LFEP", "RFEP"), abs=5e-4)
+    # the feet from the static trial: heel → toe markers less a radius, the ankle centres above the floor
+    assert "the feet from the static trial (PiG_Calibration3_FF.c3d)" in sl["why"]
+    for s, foot, ankle in (("L", 0.2263, 0.0609), ("R", 0.2330, 0.0661)):  # measured on PiG_Calibration3_FF.c3d
+        assert sl["foot_m"][s] == pytest.approx(foot, abs=1e-3) and sl["ankle_height_m"][s] == pytest.approx(
+            ankle, abs=1e-3)
+        side = s.lower()
+        assert -spec.points[f"hindfoot_{side}"]["heel"][1] == pytest.approx(sl["ankle_height_m"][s], abs=1e-12)
     assert spec.total_mass == pytest.approx(74.0, abs=1e-9)
     # the static calibration is placed on that model, its hip/knee/ankle centres held at the marker-defined ones
     # of the static trial (the model's fixed lengths and the static's centres agree to a few mm on this subject)

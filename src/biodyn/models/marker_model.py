@@ -819,11 +819,15 @@ def joint_centres(markers, meas: SubjectMeasurements, /, *, hip_method: str = "d
 
 
 def joint_centre_lengths(markers, meas: SubjectMeasurements, /, *, hip_method: str = "davis",
-                         knee_method: str = "auto", ankle_method: str = "auto") -> dict:
-    """Thigh and shank lengths and hip width from the marker-defined joint centres (medians over the frames).
+                         knee_method: str = "auto", ankle_method: str = "auto", up=None,
+                         floor_m: float = 0.0) -> dict:
+    """Thigh, shank and foot lengths, ankle heights and hip width from the marker-defined model (medians over frames).
 
     The centres are those of :func:`build_marker_model` (hip: :func:`hip_joint_centres`; knee and ankle: the chord
-    construction or the medial-marker midpoints); the static foot offsets are not needed.
+    construction or the medial-marker midpoints); the static foot offsets are not needed. The foot length is
+    ‖HEE − TOE‖ less the marker radius (the heel marker's centre lies a radius behind the heel), as Plug-in Gait
+    computes its ``FootLength`` (the TOE marker on the 2nd metatarsal head leaves out the toes); the ankle height is
+    the ankle centre's height above the floor, ``(AJC · up) − floor_m``, meaningful in a standing (static) trial.
 
     Parameters
     ----------
@@ -833,21 +837,38 @@ def joint_centre_lengths(markers, meas: SubjectMeasurements, /, *, hip_method: s
     meas : SubjectMeasurements
     hip_method, knee_method, ankle_method : str
         As for :func:`build_marker_model`.
+    up : (3,) array_like, optional
+        The lab's vertical. Default: the signed lab axis nearest the pelvis' mean ``Z`` (:func:`pelvis_frame`).
+    floor_m : float
+        The floor's height along ``up`` [m] (0: gait labs calibrate their origin on the floor).
 
     Returns
     -------
     dict
-        ``thigh_m`` and ``shank_m``: side (``"L"``, ``"R"``) → median ‖HJC − KJC‖, ‖KJC − AJC‖ [m];
-        ``hip_width_m``: median ‖LHJC − RHJC‖ [m]; ``methods``: side → knee and ankle method names.
+        ``thigh_m``, ``shank_m``, ``foot_m``, ``ankle_height_m``: side (``"L"``, ``"R"``) → median ‖HJC − KJC‖,
+        ‖KJC − AJC‖, ‖HEE − TOE‖ − radius (NaN without the heel or toe marker), AJC height [m]; ``hip_width_m``: median
+        ‖LHJC − RHJC‖ [m]; ``methods``: side → knee and ankle method names.
     """
     jc, methods = joint_centres(markers, meas, hip_method=hip_method, knee_method=knee_method,
                                 ankle_method=ankle_method)
+    if up is None:
+        z = np.nanmean(pelvis_frame(markers)[1][..., 2], axis=0)
+        up = np.where(np.arange(3) == np.argmax(np.abs(z)), np.sign(z), 0.0)
+    u = np.asarray(up, float) / np.linalg.norm(up)
 
     def med(a: str, b: str) -> float:
         return float(np.nanmedian(np.linalg.norm(jc[a] - jc[b], axis=1)))
 
+    def foot(s: str) -> float:
+        hee, toe = _maybe(markers, [f"{s}HEE"]), _maybe(markers, [f"{s}TOE"])
+        if hee is None or toe is None or not np.isfinite(hee - toe).all(axis=1).any():
+            return math.nan
+        return float(np.nanmedian(np.linalg.norm(toe - hee, axis=1))) - meas.marker_diameter_m / 2
+
     return {"thigh_m": {s: med(f"{s}HJC", f"{s}KJC") for s in SIDES},
             "shank_m": {s: med(f"{s}KJC", f"{s}AJC") for s in SIDES},
+            "foot_m": {s: foot(s) for s in SIDES},
+            "ankle_height_m": {s: float(np.nanmedian(jc[f"{s}AJC"] @ u)) - floor_m for s in SIDES},
             "hip_width_m": med("LHJC", "RHJC"), "methods": methods}
 
 

@@ -303,16 +303,24 @@ class LegLengths:
         Hip joint centre → knee joint centre [m].
     shank_m : float
         Knee joint centre → ankle joint centre [m].
+    foot_m : float or None
+        Foot length (heel → toe markers of a static trial) [m]: de Leva's foot scaled to it; None: from the stature.
+    ankle_height_m : float or None
+        Ankle joint centre above the floor (static trial) [m]; None: ``Geometry.ankle_height_ratio`` × stature.
     """
 
     thigh_m: float
     shank_m: float
+    foot_m: float | None = None
+    ankle_height_m: float | None = None
 
     def __post_init__(self):
-        for name, v in (("thigh_m", self.thigh_m), ("shank_m", self.shank_m)):
-            if not (math.isfinite(v) and 0.1 < v < 0.8):
-                raise ConfigError(f"LegLengths.{name} must be a joint-centre distance in metres in (0.1, 0.8); "
-                                  f"got {v!r}")
+        for name, v, lo, hi, what in (("thigh_m", self.thigh_m, 0.1, 0.8, "a joint-centre distance"),
+                                      ("shank_m", self.shank_m, 0.1, 0.8, "a joint-centre distance"),
+                                      ("foot_m", self.foot_m, 0.08, 0.4, "a foot length"),
+                                      ("ankle_height_m", self.ankle_height_m, 0.02, 0.2, "an ankle height")):
+            if v is not None and not (math.isfinite(v) and lo < v < hi):
+                raise ConfigError(f"LegLengths.{name} must be {what} in metres in ({lo:g}, {hi:g}); got {v!r}")
 
 
 def lengths_from_info(segment_lengths: Mapping | None, /) -> dict:
@@ -333,8 +341,10 @@ def lengths_from_info(segment_lengths: Mapping | None, /) -> dict:
     if not segment_lengths or segment_lengths.get("source") == "height":
         return {}
     try:
+        extra = {k: segment_lengths[k] for k in ("foot_m", "ankle_height_m") if segment_lengths.get(k)}
         return {"leg_lengths": {s.lower(): LegLengths(float(segment_lengths["thigh_m"][s]),
-                                                      float(segment_lengths["shank_m"][s])) for s in "LR"},
+                                                      float(segment_lengths["shank_m"][s]),
+                                                      **{k: float(v[s]) for k, v in extra.items()}) for s in "LR"},
                 "hip_width_m": float(segment_lengths["hip_width_m"])}
     except (KeyError, TypeError) as exc:
         raise ConfigError(f"info.segment_lengths must hold thigh_m and shank_m per side (L, R) and hip_width_m [m]; "
@@ -366,8 +376,9 @@ def segments18_spec(*, height_m: float, mass_kg: float, sex: str = "male",
         Thigh (hip → knee centre) and shank (knee → ankle centre) lengths per leg, e.g. measured from the
         marker-defined joint centres (:func:`biodyn.models.marker_model.joint_centre_lengths`). Given: those
         lengths, and de Leva's thigh and shank scaled to them and to the body mass (mass = fraction × ``mass_kg``,
-        CM = fraction × length, principal moments ∝ length²); the neck still closes the stature (with the right
-        leg). Not with ``measurements``.
+        CM = fraction × length, principal moments ∝ length²); likewise the foot and the ankle height where a leg
+        gives ``foot_m`` / ``ankle_height_m`` (else from the stature); the neck still closes the stature (with the
+        right leg). Not with ``measurements``.
     hip_width_m : float, optional
         Distance between the hip joint centres [m]; default ``geometry.hip_width_ratio × height_m``.
     geometry : Geometry
@@ -414,8 +425,10 @@ def segments18_spec(*, height_m: float, mass_kg: float, sex: str = "male",
     legs = {}
     for i, side in enumerate(SIDES):
         if leg_lengths is not None:
-            legs[side] = dict(L_th=float(leg_lengths[side].thigh_m), L_sh=float(leg_lengths[side].shank_m),
-                              L_f=dl["foot"].length_m, h_a=g.ankle_height_ratio * H)
+            ll = leg_lengths[side]
+            legs[side] = dict(L_th=float(ll.thigh_m), L_sh=float(ll.shank_m),
+                              L_f=dl["foot"].length_m if ll.foot_m is None else float(ll.foot_m),
+                              h_a=g.ankle_height_ratio * H if ll.ankle_height_m is None else float(ll.ankle_height_m))
         elif measurements is None:
             legs[side] = dict(L_th=dl["thigh"].length_m, L_sh=dl["shank_2"].length_m, L_f=dl["foot"].length_m,
                               h_a=g.ankle_height_ratio * H)
@@ -480,6 +493,7 @@ def segments18_spec(*, height_m: float, mass_kg: float, sex: str = "male",
             th, sh, ft = dl["thigh"], dl["shank_2"], dl["foot"]
             if leg_lengths is not None:  # de Leva's fractions applied to the measured lengths
                 th, sh = _at_length(th, L_th), _at_length(sh, L_sh)
+                ft = ft if leg_lengths[side].foot_m is None else _at_length(ft, L_f)
             thigh = along_y(th)
             shank = along_y(sh)
             # foot: long axis x; sag → y, trans → z, long → x

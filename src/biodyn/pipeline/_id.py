@@ -144,7 +144,9 @@ def load_model(model: str, /, *, engine: str | None = None, height_m: float | No
     width when the motion trial (else the static trial) is a ``.c3d`` with the Plug-in Gait lower-body markers and
     ``PROCESSING`` measurements: then they are the marker-defined joint centres' distances
     (:func:`~biodyn.models.marker_model.joint_centre_lengths`), with de Leva's thigh and shank inertia scaled to
-    them; ``info["segment_lengths"]`` says which, and why (absent for a non-C3D trial). The static calibration
+    them; with such a static ``.c3d``, also the feet (``‖HEE−TOE‖`` − marker radius, de Leva's foot scaled to it)
+    and the ankle heights (the ankle centres above the floor); ``info["segment_lengths"]`` says which, and why
+    (absent for a non-C3D trial). The static calibration
     places the markers on that model; with such a model and a Plug-in Gait ``.c3d`` static, its static pose is
     fitted with the model's hip, knee and ankle centres held at the static's marker-defined ones (fixed virtual
     markers, not used by the IK), ``info["calibration_joint_centres"]`` giving the remaining distances [m].
@@ -191,9 +193,18 @@ def load_model(model: str, /, *, engine: str | None = None, height_m: float | No
     from biodyn.engines import build_18seg
 
     lengths, lengths_info = _marker_defined_lengths(markers, static=False, mass_kg=mass_kg)
-    if lengths is None and static is not None:
-        lengths, static_info = _marker_defined_lengths(static, static=True, mass_kg=mass_kg)
-        lengths_info = static_info if static_info is not None else lengths_info
+    if static is not None:  # the feet (and, without the motion trial's, the legs) from the standing trial
+        st_lengths, static_info = _marker_defined_lengths(static, static=True, mass_kg=mass_kg)
+        if lengths is None:
+            lengths, lengths_info = st_lengths, static_info if static_info is not None else lengths_info
+        elif st_lengths is not None and lengths_info is not None and static_info is not None:
+            lengths = ({k: replace(v, foot_m=st_lengths[0][k].foot_m, ankle_height_m=st_lengths[0][k].ankle_height_m)
+                        for k, v in lengths[0].items()}, lengths[1])
+            lengths_info.update({k: static_info[k] for k in ("foot_m", "ankle_height_m") if k in static_info})
+            st_name = Path(str(getattr(static, "meta", {}).get("source", static))).name
+            lengths_info["why"] += f"; the feet from the static trial ({st_name}): " + (
+                "foot = ‖HEE−TOE‖ − marker radius (Plug-in Gait's FootLength; de Leva's foot scaled to it), ankle "
+                "height = the ankle centre above the floor")
     eng = build_18seg(height_m=float(height_m), mass_kg=float(mass_kg),
                       **({} if lengths is None else {"leg_lengths": lengths[0], "hip_width_m": lengths[1]}))
     info: dict[str, Any] = {"height_m": float(height_m), "mass_kg": float(mass_kg)}
@@ -305,7 +316,9 @@ def _marker_defined_lengths(source, /, *, static: bool, mass_kg: float | None = 
         mk = _read_markers(source)  # as the IK reads them: Vicon subject prefixes stripped
         mk = select_stillest_window(mk) if static else mk
         got = joint_centre_lengths(mk, meas)
-        legs = {s.lower(): LegLengths(got["thigh_m"][s], got["shank_m"][s]) for s in ("L", "R")}
+        feet = {s: {k: got[k][s] for k in ("foot_m", "ankle_height_m") if static and np.isfinite(got[k][s])}
+                for s in ("L", "R")}  # a standing trial's feet: heel → toe, ankle centre above the floor
+        legs = {s.lower(): LegLengths(got["thigh_m"][s], got["shank_m"][s], **feet[s]) for s in ("L", "R")}
         if not 0.05 < got["hip_width_m"] < 0.5:
             raise ConfigError(f"hip centres {got['hip_width_m']:.3f} m apart")
     except BiodynError as exc:
@@ -315,8 +328,12 @@ def _marker_defined_lengths(source, /, *, static: bool, mass_kg: float | None = 
         "source": "marker-defined joint centres",
         "why": f"{name} ({'static trial, stillest 0.5 s' if static else 'motion trial'}) has the Plug-in Gait "
                "lower-body markers and PROCESSING measurements: thigh = ‖HJC−KJC‖, shank = ‖KJC−AJC‖ (median), de "
-               "Leva's thigh and shank inertia scaled to them and the mass",
+               "Leva's thigh and shank inertia scaled to them and the mass"
+               + ("; foot = ‖HEE−TOE‖ − marker radius (Plug-in Gait's FootLength; de Leva's foot scaled to it), "
+                  "ankle height = the ankle centre above the floor" if static else ""),
         "thigh_m": {s: got["thigh_m"][s] for s in ("L", "R")}, "shank_m": {s: got["shank_m"][s] for s in ("L", "R")},
+        **{k: {s: feet[s][k] for s in ("L", "R")} for k in ("foot_m", "ankle_height_m")
+           if all(k in feet[s] for s in ("L", "R"))},
         "hip_width_m": got["hip_width_m"], "methods": got["methods"]}
 
 
