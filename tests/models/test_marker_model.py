@@ -129,7 +129,10 @@ def test_joint_centres_are_plug_in_gaits(pig_motion):
 
 @pytest.mark.data
 def test_static_flat_foot_plantar_flexion_matches_vicons(shared_data):
-    """FunctionalStatic.c3d with the flat-foot option gives the plantar-flexion offsets Vicon wrote (12.71°, 12.89°)."""
+    """FunctionalStatic.c3d with the flat-foot option gives the static offsets Vicon wrote: plantar flexion (12.71°,
+    12.89°) and rotation (−0.094°, 0.337°; this file writes both in degrees) to 0.02°, its hip centres at its own
+    LFEP/RFEP: its SACR is (0, 0, 0) with a positive residual, a gap, not a marker at the lab origin (read as one it
+    put the hip centres 118 mm off and the right plantar flexion 0.2° off)."""
     from biodyn.io.c3d import read_c3d
 
     with warnings.catch_warnings():
@@ -138,8 +141,12 @@ def test_static_flat_foot_plantar_flexion_matches_vicons(shared_data):
         static = read_c3d(shared_data / "c3d_gait_samples/btk_others/FunctionalStatic.c3d")
         meas = SubjectMeasurements.from_mapping(walk.subject.extra)
     offs = calibrate_foot_offsets(static.markers, meas, flat_foot=True)
+    hjc = hip_joint_centres(static.markers, meas)
     for s in "LR":
-        assert offs[s].plantar_flexion_rad == pytest.approx(meas.static_plantar_flexion_rad[s], abs=0.005)
+        assert offs[s].plantar_flexion_rad == pytest.approx(meas.static_plantar_flexion_rad[s], abs=math.radians(0.02))
+        assert math.degrees(offs[s].rotation_offset_rad) == pytest.approx(float(walk.subject.extra[f"{s}StaticRotOff"]),
+                                                                          abs=0.02)
+        assert np.nanmax(np.linalg.norm(hjc[s] - static.markers.get(f"{s}FEP"), axis=1)) < 1e-4
 
 
 def test_measurements_from_toml(tmp_path):
@@ -239,3 +246,104 @@ def test_static_lengths_are_the_ones_plug_in_gait_wrote(shared_data):
         assert 0.055 < got["ankle_height_m"][s] < 0.070
     assert got["hip_width_m"] * 1e3 == pytest.approx(float(p["PelvisLength"]), abs=0.5)
     assert all(float(np.max(np.abs(np.asarray(fp.corners)[:, 2]))) < 1e-6 for fp in st.force_plates)
+
+
+# ----------------------------------------------------------------------------------------- upper body
+_UB_LEFT = {"C7": (-0.08, 0.0, 1.45), "T10": (-0.10, 0.0, 1.22), "CLAV": (0.08, 0.0, 1.40), "STRN": (0.10, 0.0, 1.25),
+            "LSHO": (0.0, 0.19, 1.42), "LELB": (-0.02, 0.23, 1.12), "LWRA": (0.04, 0.25, 0.88),
+            "LWRB": (-0.02, 0.25, 0.88)}
+
+
+def _upper_body_markers(shift=(0.0, 0.0, 0.0), yaw=0.0):
+    """A standing subject's Plug-in Gait upper body (lab x forward, y left, z up); the right side mirrors the left."""
+    pts = dict(_UB_LEFT)
+    for k, v in _UB_LEFT.items():
+        if k.startswith("L"):
+            pts["R" + k[1:]] = (v[0], -v[1], v[2])
+    c, s = math.cos(yaw), math.sin(yaw)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    v = (np.array(list(pts.values())) @ Rz.T + np.asarray(shift))[None]
+    return TimeSeries(np.zeros(1), v, labels=tuple(pts), unit="m", frame="lab")
+
+
+UB = {"LShoulderOffset": 45.0, "RShoulderOffset": 45.0, "LElbowWidth": 70.0, "RElbowWidth": 70.0,
+      "LWristWidth": 40.0, "RWristWidth": 40.0, "LHandThickness": 25.0, "RHandThickness": 25.0}
+
+
+def test_upper_body_measurements_read_plug_in_gait_and_pycgm2_names_or_say_what_is_missing():
+    """PiG (LShoulderOffset) and pyCGM2 (LeftShoulderOffset) names [mm] → m; a missing one: one-line error naming it,
+    or with priors=True the template's prior, flagged in ``source``."""
+    from biodyn.models.marker_model import UPPER_BODY_PRIORS_MM, upper_body_measurements
+
+    ub = upper_body_measurements({**UB, "MarkerDiameter": 9.5})
+    assert ub["L"]["ShoulderOffset"] == pytest.approx(0.045) and ub["R"]["WristWidth"] == pytest.approx(0.040)
+    assert ub["marker_diameter_m"] == pytest.approx(0.0095) and set(ub["source"].values()) == {"PROCESSING"}
+    py = upper_body_measurements({k.replace("L", "Left", 1) if k.startswith("L") else k.replace("R", "Right", 1): v
+                                  for k, v in UB.items()})
+    assert py["L"] == ub["L"] and py["R"] == ub["R"]
+    with pytest.raises(ConfigError, match="upper-body measurement LElbowWidth is missing"):
+        upper_body_measurements({k: v for k, v in UB.items() if k != "LElbowWidth"})
+    pr = upper_body_measurements({}, priors=True)
+    assert pr["L"]["ElbowWidth"] == pytest.approx(UPPER_BODY_PRIORS_MM["ElbowWidth"] * 1e-3)
+    assert set(pr["source"].values()) == {"template prior"} and pr["marker_diameter_m"] == pytest.approx(0.014)
+
+
+def test_upper_body_centres_satisfy_plug_in_gaits_construction():
+    """Shoulder: |SJC − SHO| = ShoulderOffset + r, right angle OT–SJC–SHO, below the marker; elbow: |EJC − ELB| =
+    ElbowWidth/2 + r, right angle SJC–EJC–ELB, medial to ELB, ⟂ to the arm's plane (SJC, ELB, MWP); wrist:
+    |WJC − MWP| = WristWidth/2 + r, ⟂ to WRB − WRA and EJC − MWP, medial to the dorsal wrist markers."""
+    from biodyn.models.marker_model import thorax_frame, upper_body_joint_centres, upper_body_measurements
+
+    mk = _upper_body_markers()
+    ub = upper_body_measurements(UB)
+    r = 0.007
+    jc = upper_body_joint_centres(mk, ub)
+    ot, R = thorax_frame(mk)
+    np.testing.assert_allclose(ot[0], np.array(_UB_LEFT["CLAV"]) - r * R[0, :, 0], atol=1e-15)
+    np.testing.assert_allclose(R[0].T @ R[0], np.eye(3), atol=1e-12)
+    assert R[0, 0, 0] > 0.9 and R[0, 1, 1] > 0.9 and R[0, 2, 2] > 0.9  # X forward, Y left, Z up
+    for s, S in (("L", 1.0), ("R", -1.0)):
+        g = {k: mk.get(k)[0] for k in mk.labels}
+        sjc, ejc, wjc, mwp = (jc[s + k][0] for k in ("SJC", "EJC", "WJC", "MWP"))
+        sho, elb, wra, wrb = g[s + "SHO"], g[s + "ELB"], g[s + "WRA"], g[s + "WRB"]
+        assert np.linalg.norm(sjc - sho) == pytest.approx(0.045 + r, abs=1e-12)
+        assert np.dot(ot[0] - sjc, sho - sjc) == pytest.approx(0.0, abs=1e-12)
+        assert sjc[2] < sho[2] - 0.04
+        assert np.linalg.norm(ejc - elb) == pytest.approx(0.035 + r, abs=1e-12)
+        assert np.dot(sjc - ejc, elb - ejc) == pytest.approx(0.0, abs=1e-12)
+        assert S * (elb[1] - ejc[1]) > 0.035  # medial: towards the midline
+        n = np.cross(mwp - elb, sjc - elb)
+        assert abs(np.dot(ejc - elb, n / np.linalg.norm(n))) > 0.9 * (0.035 + r)  # mostly across the arm's plane
+        assert np.linalg.norm(wjc - mwp) == pytest.approx(0.020 + r, abs=1e-12)
+        assert np.dot(wjc - mwp, wrb - wra) == pytest.approx(0.0, abs=1e-12)
+        assert np.dot(wjc - mwp, ejc - mwp) == pytest.approx(0.0, abs=1e-12)
+        assert S * (mwp[1] - wjc[1]) > 0.02
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(-3.0, 3.0), st.floats(-2.0, 2.0), st.floats(-2.0, 2.0))
+def test_upper_body_centres_mirror_and_move_with_the_subject(yaw, dx, dy):
+    """Metamorphic: the same subject turned about the vertical and moved gives the centres turned and moved; the
+    mirror image (y → −y, L ↔ R) gives the mirrored centres (the sides' signs S)."""
+    from biodyn.models.marker_model import upper_body_joint_centres, upper_body_measurements
+
+    ub = upper_body_measurements(UB)
+    base = upper_body_joint_centres(_upper_body_markers(), ub)
+    moved = upper_body_joint_centres(_upper_body_markers(shift=(dx, dy, 0.0), yaw=yaw), ub)
+    c, s = math.cos(yaw), math.sin(yaw)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    for k in ("LSJC", "REJC", "LWJC", "RSJC"):
+        np.testing.assert_allclose(moved[k][0], Rz @ base[k][0] + [dx, dy, 0.0], atol=1e-12)
+    for k in ("SJC", "EJC", "WJC"):
+        np.testing.assert_allclose(base["R" + k][0], base["L" + k][0] * [1.0, -1.0, 1.0], atol=1e-12)
+
+
+def test_upper_body_centres_name_a_missing_marker():
+    from biodyn.errors import MissingChannelError
+    from biodyn.models.marker_model import upper_body_joint_centres, upper_body_measurements
+
+    mk = _upper_body_markers()
+    keep = [i for i, n in enumerate(mk.labels) if n != "RWRB"]
+    mk2 = TimeSeries(mk.time, mk.values[:, keep], labels=tuple(mk.labels[i] for i in keep), unit="m", frame="lab")
+    with pytest.raises(MissingChannelError, match="RWRB"):
+        upper_body_joint_centres(mk2, upper_body_measurements(UB))

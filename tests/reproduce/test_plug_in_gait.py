@@ -82,6 +82,8 @@ def test_upper_body_is_said_not_validated(results):
     res, table = results
     ub = res["upper_body"]
     assert ub["validated"] is False and "FunctionalWalk.c3d" in ub["why"]
-    assert ub["files"]["btk_others/FunctionalWalk.c3d"]["markers"] and not \
-        ub["files"]["btk_others/FunctionalWalk.c3d"]["pig_outputs"]
+    fw = ub["files"]["btk_others/FunctionalWalk.c3d"]
+    assert len(fw["markers"]) == 12 and not fw["pig_outputs"]
+    assert fw["markers_with_data"] == [] and "hold no data for them" in ub["why"]  # labelled, never seen
+    assert "synthetic geometry only" in ub["why"]
     assert "upper body (shoulder/elbow/wrist centres): NOT validated" in table

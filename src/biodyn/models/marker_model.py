@@ -80,15 +80,17 @@ from biodyn.anthropometry.deleva import deleva_table
 from biodyn.errors import BiodynWarning, ConfigError, MissingChannelError
 
 __all__ = [
+    "FootOffsets",
     "INERTIA_TABLES",
     "MEDIAL_NAMES",
     "MODELS",
+    "MarkerModel",
     "PIG_INERTIA",
     "SIDES",
-    "FootOffsets",
-    "MarkerModel",
     "SegmentFrames",
     "SubjectMeasurements",
+    "UPPER_BODY_MARKERS",
+    "UPPER_BODY_PRIORS_MM",
     "build_marker_model",
     "calibrate_foot_offsets",
     "chord_joint_centre",
@@ -101,6 +103,9 @@ __all__ = [
     "offset_chord_joint_centre",
     "pelvis_frame",
     "segment_inertia",
+    "thorax_frame",
+    "upper_body_joint_centres",
+    "upper_body_measurements",
 ]
 
 SIDES = ("L", "R")
@@ -380,10 +385,21 @@ def offset_chord_joint_centre(wand, proximal, lateral, delta: float, offset_rad:
     return out
 
 
+def _marker(markers, name: str) -> np.ndarray:
+    """(N, 3) samples of a marker [m], NaN where it is exactly at the lab origin.
+
+    A gap as Vicon writes one in some files (FunctionalStatic.c3d's SACR: (0, 0, 0) with a positive residual);
+    :func:`biodyn.kinematics.lab_frame.read_markers` reads it so too.
+    """
+    x = np.asarray(markers.get(name), float)
+    zero = np.all(x == 0.0, axis=-1)
+    return np.where(zero[..., None], np.nan, x) if zero.any() else x
+
+
 def _get(markers, names, *, what: str) -> np.ndarray:
     for n in names:
         if n in markers.labels:
-            return markers.get(n)
+            return _marker(markers, n)
     raise MissingChannelError(f"{markers.meta.get('source', 'the trial')}: no marker {' / '.join(names)} ({what}); "
                               "the Plug-in Gait lower-body marker set is needed (rename the markers or use the "
                               "height-scaled model)")
@@ -392,7 +408,7 @@ def _get(markers, names, *, what: str) -> np.ndarray:
 def _maybe(markers, names) -> np.ndarray | None:
     for n in names:
         if n in markers.labels:
-            x = markers.get(n)
+            x = _marker(markers, n)
             return x if np.isfinite(x).all(axis=1).mean() > 0.9 else None
     return None
 
@@ -425,8 +441,9 @@ def hip_joint_centres(markers, meas: SubjectMeasurements, /, *, method: str = "d
     method : {"davis", "hara", "harrington"}
     """
     o, R, sacr = pelvis_frame(markers)
+    asis = _marker(markers, "LASI") - _marker(markers, "RASI")
     inter_asis_mm = (meas.inter_asis_m if math.isfinite(meas.inter_asis_m)
-                     else float(np.nanmean(np.linalg.norm(markers.get("LASI") - markers.get("RASI"), axis=1)))) * 1e3
+                     else float(np.nanmean(np.linalg.norm(asis, axis=1)))) * 1e3
     out = {}
     for s, S in (("L", 1.0), ("R", -1.0)):
         if method == "davis":
@@ -870,6 +887,125 @@ def joint_centre_lengths(markers, meas: SubjectMeasurements, /, *, hip_method: s
             "foot_m": {s: foot(s) for s in SIDES},
             "ankle_height_m": {s: float(np.nanmedian(jc[f"{s}AJC"] @ u)) - floor_m for s in SIDES},
             "hip_width_m": med("LHJC", "RHJC"), "methods": methods}
+
+
+# ----------------------------------------------------------------------------------------- upper body
+#: Plug-in Gait's upper-body markers used for the shoulder, elbow and wrist centres (``{s}`` = L or R).
+UPPER_BODY_MARKERS = ("C7", "T10", "CLAV", "STRN", "{s}SHO", "{s}ELB", "{s}WRA", "{s}WRB")
+#: Plug-in Gait's upper-body subject measurements (``PROCESSING``/VSK names without the side letter, mm) → the
+#: priors of pyCGM2's full-body CGM 1 VST template (``pyCGM2-FullBody_CGM1_medial.vst``: ``LeftShoulderOffset``
+#: 50, ``LeftElbowWidth`` 80, ``LeftWristWidth`` 40, ``LeftHandThickness`` 30 mm), used only when asked for.
+UPPER_BODY_PRIORS_MM = {"ShoulderOffset": 50.0, "ElbowWidth": 80.0, "WristWidth": 40.0, "HandThickness": 30.0}
+
+
+def upper_body_measurements(values: Mapping, /, *, priors: bool = False) -> dict:
+    """Plug-in Gait's upper-body measurements [m] per side, from ``PROCESSING``/VSK names, and where they came from.
+
+    Parameters
+    ----------
+    values : Mapping
+        ``LShoulderOffset``, ``RElbowWidth``, ``LWristWidth``, ``RHandThickness`` … [mm] (pyCGM2's
+        ``LeftShoulderOffset`` … accepted), ``MarkerDiameter`` [mm].
+    priors : bool
+        A missing value takes the template prior (:data:`UPPER_BODY_PRIORS_MM`) instead of raising.
+
+    Returns
+    -------
+    dict
+        ``"L"``, ``"R"`` → ``{"ShoulderOffset": m, "ElbowWidth": m, "WristWidth": m, "HandThickness": m}``;
+        ``"marker_diameter_m"``; ``"source"``: name → ``"PROCESSING"`` or ``"template prior"``.
+
+    Raises
+    ------
+    ConfigError
+        A measurement missing or not positive (and ``priors`` false), naming it.
+    """
+    v = {str(k).replace(" ", ""): x for k, x in values.items()}
+    out: dict[str, Any] = {"source": {}}
+    for s, side in (("L", "Left"), ("R", "Right")):
+        out[s] = {}
+        for key, prior in UPPER_BODY_PRIORS_MM.items():
+            x = v.get(s + key, v.get(side + key))
+            try:
+                x = float(np.asarray(x, float).ravel()[0]) if x is not None else math.nan
+            except (TypeError, ValueError, IndexError):
+                x = math.nan
+            if not (math.isfinite(x) and x > 0):
+                if not priors:
+                    raise ConfigError(f"the Plug-in Gait upper-body measurement {s}{key} is missing or not positive "
+                                      f"(found {v.get(s + key)!r}); give it in PROCESSING or the subject TOML (mm)")
+                x, src = prior, "template prior"
+            else:
+                src = "PROCESSING"
+            out[s][key] = x * 1e-3
+            out["source"][s + key] = src
+    md = v.get("MarkerDiameter")
+    md = float(np.asarray(md, float).ravel()[0]) if md is not None else math.nan
+    out["marker_diameter_m"] = md * 1e-3 if math.isfinite(md) and md > 0 else DEFAULT_MARKER_DIAMETER_M
+    return out
+
+
+def thorax_frame(markers, /, *, marker_diameter_m: float = DEFAULT_MARKER_DIAMETER_M
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Plug-in Gait's thorax: origin ``OT`` (N, 3) [m] and rotation (N, 3, 3), in this module's axes.
+
+    As Plug-in Gait (pyCGM2's CGM 1.0) builds it: ``midTop = (CLAV + C7)/2``, ``midBottom = (STRN + T10)/2``,
+    ``midFront = (STRN + CLAV)/2``; PiG's ``Z = unit(midBottom − midTop)`` (down), ``Y = unit(Z × (midFront −
+    midTop))`` (right), ``X = Y × Z`` (anterior); ``OT = CLAV − (marker radius) X``. Returned with ``X`` anterior,
+    ``Y`` left, ``Z`` up (``Y``, ``Z`` of PiG negated), as the other segments of this module.
+    """
+    clav, c7 = _get(markers, ["CLAV"], what="clavicle"), _get(markers, ["C7"], what="7th cervical vertebra")
+    strn, t10 = _get(markers, ["STRN"], what="sternum"), _get(markers, ["T10"], what="10th thoracic vertebra")
+    top, bottom, front = 0.5 * (clav + c7), 0.5 * (strn + t10), 0.5 * (strn + clav)
+    z_pig = _unit(bottom - top)
+    y_pig = _unit(np.cross(z_pig, front - top))
+    x = np.cross(y_pig, z_pig)
+    return clav - 0.5 * marker_diameter_m * x, np.stack([x, -y_pig, -z_pig], axis=-1)
+
+
+def upper_body_joint_centres(markers, ub: Mapping, /) -> dict:
+    """Plug-in Gait's shoulder, elbow and wrist joint centres (``"LSJC"``, ``"REJC"``, ``"LWJC"`` … → (N, 3) [m]).
+
+    As Plug-in Gait (pyCGM2's CGM 1.0, Vicon's chord construction) computes them, ``r`` the marker radius, ``S`` =
+    −1 left, +1 right, ``X`` the thorax's anterior axis (:func:`thorax_frame`, origin ``OT``):
+
+    * shoulder: the chord construction (:func:`chord_joint_centre`) from ``SHO`` towards ``OT`` at ``ShoulderOffset
+      + r`` from ``SHO``, in the plane of ``OT − SHO`` and ``(SHO − OT) × X`` (the centre below the marker);
+    * elbow: the virtual wand ``CVM = ELB + 50 mm · S · unit((MWP − ELB) × (SJC − ELB))`` (``MWP = (WRA + WRB)/2``),
+      the chord from ``ELB`` towards ``SJC`` at ``(ElbowWidth + 2r)/2``, opposite the wand;
+    * wrist: ``WJC = MWP + S (WristWidth + 2r)/2 · unit((WRB − WRA) × (EJC − MWP))``.
+
+    Also ``"OT"`` (the thorax origin) and ``"LMWP"``/``"RMWP"``.
+
+    Parameters
+    ----------
+    markers : TimeSeries
+        (N, M, 3) [m], lab frame, with :data:`UPPER_BODY_MARKERS`.
+    ub : Mapping
+        :func:`upper_body_measurements`.
+
+    Raises
+    ------
+    MissingChannelError
+        An upper-body marker missing, naming it.
+    """
+    r = 0.5 * float(ub["marker_diameter_m"])
+    ot, R = thorax_frame(markers, marker_diameter_m=2 * r)
+    x = R[..., 0]
+    out = {"OT": ot}
+    for s, S in (("L", -1.0), ("R", 1.0)):
+        sho = _get(markers, [f"{s}SHO"], what=f"{s} shoulder")
+        elb = _get(markers, [f"{s}ELB"], what=f"{s} elbow")
+        wra = _get(markers, [f"{s}WRA"], what=f"{s} wrist (radial)")
+        wrb = _get(markers, [f"{s}WRB"], what=f"{s} wrist (ulnar)")
+        wand = np.cross(sho - ot, x)  # pyCGM2's VWM − SHO; the left centre lies on its side, the right opposite
+        sjc = chord_joint_centre(sho + S * wand, ot, sho, ub[s]["ShoulderOffset"] + r)
+        mwp = 0.5 * (wra + wrb)
+        cvm = elb + 0.05 * S * _unit(np.cross(mwp - elb, sjc - elb))
+        ejc = chord_joint_centre(cvm, sjc, elb, 0.5 * ub[s]["ElbowWidth"] + r)
+        wjc = mwp + S * (0.5 * ub[s]["WristWidth"] + r) * _unit(np.cross(wrb - wra, ejc - mwp))
+        out.update({f"{s}SJC": sjc, f"{s}EJC": ejc, f"{s}WJC": wjc, f"{s}MWP": mwp})
+    return out
 
 
 # ----------------------------------------------------------------------------------------- the model

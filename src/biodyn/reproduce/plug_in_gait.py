@@ -54,7 +54,7 @@ import numpy as np
 
 from biodyn.datasets import dataset_path
 from biodyn.errors import DataNotFoundError, ResampledWarning
-from biodyn.models.marker_model import declared_cgm_model
+from biodyn.models.marker_model import UPPER_BODY_MARKERS, UPPER_BODY_PRIORS_MM, declared_cgm_model
 from biodyn.results import write_json
 
 __all__ = ["CUTOFF_HZ", "FLOORS", "TRIALS", "analyse_trial", "run"]
@@ -75,7 +75,7 @@ TRIALS: dict[str, dict[str, Any]] = {
              "marker_diameter_14mm)"},
     "FunctionalWalk": {"path": "btk_others/FunctionalWalk.c3d", "static": "btk_others/FunctionalStatic.c3d",
                        "flat_foot": True, "flat_foot_reason": "its PROCESSING StaticPlantFlex (12.71°, 12.89°) is "
-                       "the flat-foot static offset (12.71°, 13.09°), not the other (11.87°, 10.31°)",
+                       "the flat-foot static offset (12.70°, 12.88°), not the other (11.85°, 10.10°)",
                        "angle_suffix": "", "moment_reference": "lowpass", "moment_r_floor": 0.85},
 }
 FLOORS = {"moment_rms_pct_peak": 10.0, "angle_rms_deg": 5.0}
@@ -338,39 +338,51 @@ def _floors(name: str, spec: dict, r: dict) -> list[dict]:
     return rows
 
 
-_UB_MARKERS = ("LSHO", "RSHO", "LELB", "RELB", "LWRA", "LWRB", "RWRA", "RWRB", "LFIN", "RFIN", "C7", "CLAV")
+_UB_MARKERS = tuple(m.format(s=s) for m in UPPER_BODY_MARKERS for s in ("L", "R") if "{s}" in m or s == "L")
 _UB_OUTPUTS = ("LShoulderAngles", "RShoulderAngles", "LElbowAngles", "RElbowAngles", "LWristAngles", "RWristAngles",
                "LHUO", "RHUO", "LRAO", "RRAO", "LHNO", "RHNO", "LSJC", "RSJC", "LEJC", "REJC", "LWJC", "RWJC")
-_UB_PROCESSING = ("LShoulderOffset", "RShoulderOffset", "LElbowWidth", "RElbowWidth", "LWristWidth", "RWristWidth",
-                  "LHandThickness", "RHandThickness")
+_UB_PROCESSING = tuple(f"{s}{k}" for k in UPPER_BODY_PRIORS_MM for s in ("L", "R"))
 
 
 def _upper_body_inventory(root: Path) -> dict:
-    """Which C3D of the data set has Plug-in Gait's upper-body markers.
+    """Which C3D of the data set has Plug-in Gait's upper-body markers with data, its outputs and measurements.
 
-    Its upper-body outputs (shoulder/elbow/ wrist angles or centres, humerus/radius/hand origins) and its upper-body
-    subject measurements.
+    Per file: the upper-body labels (``markers``), those seen in more than half of the frames (``markers_with_data``),
+    its upper-body outputs (shoulder/elbow/wrist angles or centres, humerus/radius/hand origins) and subject
+    measurements. The centres (:func:`~biodyn.models.marker_model.upper_body_joint_centres`) are validated against a
+    file only when it has the whole marker set with data and Plug-in Gait's outputs.
     """
     import ezc3d
 
     files = {}
     for f in sorted(root.rglob("*.c3d")):
         try:
-            p = ezc3d.c3d(str(f))["parameters"]
+            c = ezc3d.c3d(str(f))
         except RuntimeError:
             continue
+        p = c["parameters"]
         labels = [str(x).strip() for x in p["POINT"]["LABELS"]["value"]]
         proc = [k.replace(" ", "") for k in p.get("PROCESSING", {}) if k != "__METADATA__"]
-        files[str(f.relative_to(root))] = {"markers": [m for m in _UB_MARKERS if m in labels],
+        pts, res = c["data"]["points"], c["data"]["meta_points"]["residuals"]
+        seen = {m: float(np.mean((res[0, labels.index(m)] >= 0) & np.any(pts[:3, labels.index(m)] != 0, axis=0)))
+                for m in _UB_MARKERS if m in labels}
+        files[str(f.relative_to(root))] = {"markers": list(seen), "markers_seen_fraction": seen,
+                                           "markers_with_data": [m for m, v in seen.items() if v > 0.5],
                                            "pig_outputs": [o for o in _UB_OUTPUTS if o in labels],
                                            "measurements": [m for m in _UB_PROCESSING if m in proc]}
-    usable = [k for k, v in files.items() if v["markers"] and v["pig_outputs"] and v["measurements"]]
-    with_markers = [k for k, v in files.items() if v["markers"]]
+    usable = [k for k, v in files.items() if len(v["markers_with_data"]) == len(_UB_MARKERS) and v["pig_outputs"]]
+    labelled = [k for k, v in files.items() if v["markers"] and not any(v["markers_seen_fraction"].values())]
+    partial = [f"{k} ({', '.join(v['markers'])} in {100 * min(v['markers_seen_fraction'].values()):.0f}–"
+               f"{100 * max(v['markers_seen_fraction'].values()):.0f} % of the frames)"
+               for k, v in files.items() if any(v["markers_seen_fraction"].values()) and k not in usable]
     why = "" if usable else (
-        "no C3D in the data set has Plug-in Gait's upper-body outputs (shoulder, elbow, wrist angles or centres, "
-        "humerus/radius/hand origins) with its upper-body measurements (ShoulderOffset, ElbowWidth, WristWidth, "
-        "HandThickness)" + (f"; {', '.join(with_markers)} have upper-body markers but no such output"
-                            if with_markers else "") + ": the upper-body joint centres are not validated")
+        "no C3D in the data set has Plug-in Gait's upper-body markers (" + " ".join(_UB_MARKERS) + ") with data "
+        "together with its upper-body outputs (shoulder, elbow, wrist angles or centres, humerus/radius/hand "
+        "origins)" + (f"; {', '.join(labelled)} label them but hold no data for them (seen in 0 % of the frames)"
+                      if labelled else "")
+        + (f"; {'; '.join(partial)} have only part of the set" if partial else "")
+        + ": the upper-body joint centres (biodyn.models.marker_model.upper_body_joint_centres) are checked on "
+          "synthetic geometry only (tests/models/test_marker_model.py)")
     return {"validated": bool(usable), "files": files, "why": why}
 
 
