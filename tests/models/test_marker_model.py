@@ -147,6 +147,8 @@ def test_static_flat_foot_plantar_flexion_matches_vicons(shared_data):
         assert math.degrees(offs[s].rotation_offset_rad) == pytest.approx(float(walk.subject.extra[f"{s}StaticRotOff"]),
                                                                           abs=0.02)
         assert np.nanmax(np.linalg.norm(hjc[s] - static.markers.get(f"{s}FEP"), axis=1)) < 1e-4
+        # its StaticRotOff is read in degrees as its StaticPlantFlex is: the offsets the static trial gives
+        assert meas.static_rotation_offset_rad[s] == pytest.approx(offs[s].rotation_offset_rad, abs=math.radians(0.02))
 
 
 def test_measurements_from_toml(tmp_path):

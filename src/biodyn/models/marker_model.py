@@ -179,7 +179,9 @@ class SubjectMeasurements:
         ``MarkerDiameter`` [mm].
 
         Angles: Plug-in Gait stores radians; a value with ``|x| > π`` cannot be a radian offset of a foot and is
-        read as degrees (FunctionalWalk.c3d stores ``LStaticPlantFlex = 12.7``), with a warning.
+        read as degrees (FunctionalWalk.c3d stores ``LStaticPlantFlex = 12.7``), with a warning; that side's
+        ``StaticRotOff`` is then read as degrees too (FunctionalWalk.c3d's −0.094, 0.337 are the degrees its
+        static trial gives).
 
         Raises
         ------
@@ -206,6 +208,7 @@ class SubjectMeasurements:
         mass = num("Bodymass")
         height = num("Height", required=False)
         kw: dict = {"mass_kg": mass, "height_m": height * 1e-3 if height > 3 else height}
+        degrees_sides = set()  # sides whose StaticPlantFlex is in degrees: their StaticRotOff is too
         for attr, key in _PIG_KEYS.items():
             d = {}
             for s in SIDES:
@@ -215,6 +218,12 @@ class SubjectMeasurements:
                 if angle and math.isfinite(x) and abs(x) > math.pi:
                     warnings.warn(f"{source}: {s}{key} = {x:g} is not a plausible angle in radians; read as degrees",
                                   BiodynWarning, stacklevel=2)
+                    x = math.radians(x)
+                    if key == "StaticPlantFlex":
+                        degrees_sides.add(s)
+                elif key == "StaticRotOff" and s in degrees_sides and math.isfinite(x):
+                    warnings.warn(f"{source}: {s}StaticRotOff = {x:g} read as degrees, as {s}StaticPlantFlex is "
+                                  "(the two static offsets are written together)", BiodynWarning, stacklevel=2)
                     x = math.radians(x)
                 d[s] = x if angle else x * 1e-3
             kw[attr] = d
