@@ -354,7 +354,7 @@ def _upper_body_inventory(root: Path) -> dict:
     """
     import ezc3d
 
-    files = {}
+    files: dict[str, dict[str, Any]] = {}
     for f in sorted(root.rglob("*.c3d")):
         try:
             c = ezc3d.c3d(str(f))
