@@ -176,7 +176,8 @@ def test_walk_knee_kinetics_are_in_the_untorsioned_tibia_as_plug_in_gait_writes_
         untors = np.einsum("nji,nj->ni", seg[f"{s}_tibia_untorsioned"].rotation, f)
         ankle_axis = np.einsum("nji,nj->ni", seg[f"{s}_tibia"].rotation, f)
         e = np.einsum("nji,nj->ni", jcs_axes(seg[f"{s}_femur"].rotation, seg[f"{s}_tibia"].rotation, joint="knee"), f)
-        jcs = np.stack([-e[:, 1], e[:, 0], e[:, 2]], axis=1)  # pyCGM2's knee force on the JCS: −e2, e1, e3
+        # pyCGM2's knee force on the JCS (its e2 = e3 × e1 = −biodyn's): X = −F·e2 (pyCGM2), Y = F·e1, Z = F·e3
+        jcs = np.stack([e[:, 1], e[:, 0], e[:, 2]], axis=1)
         assert rms_pct(untors).max() < 2.0, (s, rms_pct(untors))  # measured 1.2 % (L), 0.7 % (R)
         # the medio-lateral component (Y) tells the frames apart: measured 54/84 % (ankle axis), 49/26 % (JCS)
         assert rms_pct(ankle_axis)[1] > 20.0 and rms_pct(jcs)[1] > 15.0, (rms_pct(ankle_axis), rms_pct(jcs))

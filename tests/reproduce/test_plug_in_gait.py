@@ -65,6 +65,11 @@ def test_walk_is_read_as_plug_in_gait_and_its_named_cgm21_beside(results):
         for j in ("Hip", "Knee", "Ankle"):
             assert w["moments"][s][j]["X"]["rms_pct_peak"] < 3.0 and w["moments"][s][j]["X"]["r"] > 0.99
             assert w["angles"][s][j]["X"]["rms"] < 0.5
+    for s in "LR":  # the file's knee force is in the untorsioned tibia's axes, not the ankle-axis tibia's or JCS
+        kf = w["knee_force_axes_vs_file"][s]
+        assert max(kf["tibia_untorsioned"][c]["rms_pct_peak"] for c in "XYZ") < 2.0
+        assert kf["tibia_ankle_axis"]["Y"]["rms_pct_peak"] > 20.0 and kf["jcs_pycgm2"]["Y"]["rms_pct_peak"] > 15.0
+    assert "the file's knee force vs biodyn's on" in table
     rows = [f for f in res["floors"] if f["file"] == "walk"]
     assert len(rows) == 18 and all(f["met"] for f in rows)
     other = res["floors_with_the_other_model"]

@@ -54,6 +54,7 @@ import numpy as np
 
 from biodyn.datasets import dataset_path
 from biodyn.errors import DataNotFoundError, ResampledWarning
+from biodyn.kinematics.jcs import jcs_axes
 from biodyn.models.marker_model import UPPER_BODY_MARKERS, UPPER_BODY_PRIORS_MM, declared_cgm_model
 from biodyn.results import write_json
 
@@ -246,6 +247,7 @@ def analyse_trial(path, /, *, static=None, flat_foot: bool = False, angle_suffix
             same_load[s] = mine == (np.linalg.norm(g, axis=1) * meas.mass_kg > 20.0)
         else:
             same_load[s] = np.ones(mine.shape, bool)
+    res["knee_force_axes_vs_file"] = _knee_force_axes(cg, outputs, sel, same_load)
     for s in ("L", "R"):
         for key in ("angles", "moments", "moments_vs_pig_lowpass", "powers", "powers_vs_pig_lowpass"):
             res[key][s] = {}
@@ -285,6 +287,36 @@ def analyse_trial(path, /, *, static=None, flat_foot: bool = False, angle_suffix
     res["measured_frames"] = {s: int(cg.measured[s].sum()) for s in cg.measured}
     res["frames_plate_assignment_differs_from_pig"] = {s: int((~same_load[s]).sum()) for s in same_load}
     return res
+
+
+def _knee_force_axes(cg, outputs, sel, same_load) -> dict:
+    """In which axes the file's tool wrote its knee force (``{s}KneeForce`` [N/kg]).
+
+    biodyn's knee force per kg (the force on the tibia at the knee, lab) on three candidate axes: the untorsioned
+    tibia (Plug-in Gait, pyCGM2's CGM 1.0: the knee's distal segment ``Shank Proximal``), the ankle-axis tibia
+    (pyCGM2 from CGM 1.1 on: ``Shank``) and pyCGM2's JCS projection (CGM 2.1's default; X = −F·e2 with its
+    ``e2 = e3 × e1``, Y = F·e1, Z = F·e3): per side, axes and component (X, Y, Z), the RMS difference [% of the
+    file's peak] and r over the frames both load the foot with more than 1 N/kg.
+    """
+    seg = cg.model.segments
+    mass = cg.model.measurements.mass_kg
+    out: dict[str, Any] = {}
+    for s in ("L", "R"):
+        name = f"{s}KneeForce"
+        if name not in outputs:
+            continue
+        ref = outputs[name][sel]
+        f = cg.loads[s + "Knee"].force / mass
+        ok = (cg.measured[s] & same_load[s] & np.isfinite(ref).all(axis=1) & (np.linalg.norm(ref, axis=1) > 1.0)
+              & (np.linalg.norm(f, axis=1) > 1.0))
+        e = np.einsum("nji,nj->ni", jcs_axes(seg[f"{s}_femur"].rotation, seg[f"{s}_tibia"].rotation, joint="knee"),
+                      f)
+        cands = {"tibia_untorsioned": np.einsum("nji,nj->ni", seg[f"{s}_tibia_untorsioned"].rotation, f),
+                 "tibia_ankle_axis": np.einsum("nji,nj->ni", seg[f"{s}_tibia"].rotation, f),
+                 "jcs_pycgm2": np.stack([e[:, 1], e[:, 0], e[:, 2]], axis=1)}
+        out[s] = {k: dict(zip(_COMPONENTS, ({"rms_pct_peak": st["rms_pct_peak"], "r": st["r"]}
+                                            for st in _stats(v, ref, ok)))) for k, v in cands.items()}
+    return out
 
 
 def _figures(cg, outputs, sel, same_load, angle_suffix, directory, name, model) -> list:
@@ -500,6 +532,11 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False) -> dict:
                                  f"{_fmt(a.get('r'), 3):>6s}")
             lines.append(f"  {alt['model']['model']} joint centres vs PiG [median mm]: " + ", ".join(
                 f"{k} {_fmt(v['median_mm'])}" for k, v in alt["joint_centre_distance_mm"].items()))
+        kf = r.get("knee_force_axes_vs_file", {})
+        if kf:
+            lines.append("  the file's knee force vs biodyn's on [RMS % peak, X/Y/Z]: " + "; ".join(
+                f"{s} " + ", ".join(f"{k} " + "/".join(_fmt(v[c]["rms_pct_peak"]) for c in _COMPONENTS)
+                                    for k, v in kf[s].items()) for s in kf))
         lines.append("  segment axes vs the file's [median deg]: " + ", ".join(
             f"{k} {_fmt(v['median_deg'], 2)}" for k, v in r["segment_frames_vs_file_deg"].items()))
         lines.append("  joint centres vs PiG [median mm]: " + ", ".join(
