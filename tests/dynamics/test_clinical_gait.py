@@ -130,3 +130,34 @@ def test_isb_ankle_moments_are_the_same_vector_in_the_calcaneus_frame(pig, share
     assert any("calcaneus frame" in n for n in b.notes)
     c = compute_clinical_gait(pig, conventions="isb")
     assert any("needs a neutral (static) trial" in n for n in c.notes)
+
+
+@pytest.mark.data
+def test_isb_femur_and_tibia_from_medial_markers_when_the_trial_has_them(pig):
+    """ISB (Wu et al. 2002) with medial knee and ankle markers: the knee/ankle centres are the epicondyles'/malleoli's
+    midpoints, said in the notes. Metamorphic: medial markers placed as the mirror images of KNE/ANK through the
+    file's own PiG centres (LFEO, LTIO) give the same centres (< 0.5 mm) and ISB angles within 0.5° of the ISB angles
+    of the chord construction; without them the notes say the axes are Plug-in Gait's."""
+    from dataclasses import replace
+
+    from biodyn.timeseries import TimeSeries
+
+    m = pig.markers
+    add = {f"{s}KNEin": 2 * m.get(f"{s}FEO") - m.get(f"{s}KNE") for s in "LR"}
+    add.update({f"{s}ANKin": 2 * m.get(f"{s}TIO") - m.get(f"{s}ANK") for s in "LR"})
+    mk = TimeSeries(m.time, np.concatenate([m.values, np.stack(list(add.values()), axis=1)], axis=1),
+                    labels=tuple(m.labels) + tuple(add), unit=m.unit, frame=m.frame, meta=m.meta)
+    with_medial = compute_clinical_gait(replace(pig, markers=mk), conventions="isb", inertia="plug-in-gait")
+    chord = compute_clinical_gait(pig, conventions="isb", inertia="plug-in-gait")
+    assert with_medial.model.methods["L"] == {"knee": "medial", "ankle": "medial"}
+    assert chord.model.methods["L"]["knee"].startswith("chord")
+    assert any("ISB femur: Wu et al. (2002)'s, from the epicondyles (LKNEin, RKNEin" in n for n in with_medial.notes)
+    assert any("ISB tibia: no medial ankle marker" in n for n in chord.notes)
+    assert np.array_equal(with_medial.frames, chord.frames)
+    for s in "LR":
+        for j in ("KJC", "AJC"):
+            d = np.linalg.norm(with_medial.model.joint_centres[s + j] - chord.model.joint_centres[s + j], axis=1)
+            assert np.nanmax(d) < 5e-4, (s, j, np.nanmax(d))
+        for j in ("Hip", "Knee", "Ankle"):
+            a, b = with_medial.angles[f"{s}{j}Angles"], chord.angles[f"{s}{j}Angles"]
+            assert np.nanmax(np.abs(a - b)) < 0.5, (s, j, np.nanmax(np.abs(a - b), axis=0))

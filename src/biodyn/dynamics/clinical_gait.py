@@ -34,6 +34,7 @@ from biodyn.io.c3d import read_c3d, resample_force_plate
 from biodyn.kinematics.gait_cycles import gait_events, normalise_strides, stride_statistics
 from biodyn.kinematics.jcs import joint_angles
 from biodyn.models.marker_model import (
+    MEDIAL_NAMES,
     SubjectMeasurements,
     build_marker_model,
     calibrate_foot_offsets,
@@ -150,10 +151,22 @@ class ClinicalGait:
         return out
 
 
-def _pig_markers(markers):
+def _medial_names(markers) -> dict:
+    """Joint ("knee", "ankle") → side → the medial marker seen in every frame (epicondyle, malleolus), if any."""
+    out: dict = {}
+    for joint, names in MEDIAL_NAMES.items():
+        for s in ("L", "R"):
+            seen = [n.format(s=s) for n in names if n.format(s=s) in markers.labels
+                    and np.isfinite(markers.get(n.format(s=s))).all(axis=1).all()]
+            if seen:
+                out.setdefault(joint, {})[s] = seen[0]
+    return out
+
+
+def _pig_markers(markers, extra=()):
     keep = []
     for lb in markers.labels:
-        pig = (lb[:1] in ("L", "R") and lb[1:] in PIG_MARKERS) or lb == "SACR"
+        pig = (lb[:1] in ("L", "R") and lb[1:] in PIG_MARKERS) or lb == "SACR" or lb in extra
         if pig and np.isfinite(markers.get(lb)).all(axis=1).mean() > 0.5:  # seen in fewer frames: not used
             keep.append(lb)
     if not keep:
@@ -179,7 +192,9 @@ def compute_clinical_gait(trial, /, *, static=None, measurements=None, conventio
         Overrides ``PROCESSING``.
     conventions : {"plug-in-gait", "isb"}
         ``"isb"`` with ``static``: the ankle's distal frame is Wu et al.'s calcaneus frame
-        (:func:`~biodyn.models.marker_model.isb_foot_offsets`).
+        (:func:`~biodyn.models.marker_model.isb_foot_offsets`); with a medial knee (ankle) marker on both sides
+        in every frame (``LKNEin`` …, :data:`~biodyn.models.marker_model.MEDIAL_NAMES`), Wu et al.'s femur (tibia):
+        the knee (ankle) centre at the epicondyles' (malleoli's) midpoint, the lateral axis along their line.
     moment_frame : {"distal", "proximal", "jcs"}, optional
         Default: the model's (``"jcs"`` for ``"cgm2.1"``, pyCGM2's CGM 2.1 setting; else ``"distal"``, Plug-in
         Gait's).
@@ -212,7 +227,11 @@ def compute_clinical_gait(trial, /, *, static=None, measurements=None, conventio
         raise MissingChannelError(f"{trial.source}: no markers")
     source = trial.source or "the trial"
     notes = []
-    mk = fill_gaps(_pig_markers(trial.markers), max_gap_s=max_gap_s, edges="keep", warn=False)
+    # ISB (Wu et al. 2002): the femur from the epicondyles, the tibia from the malleoli, where both sides have them
+    medial = _medial_names(trial.markers) if conventions == "isb" else {}
+    methods = {f"{j}_method": "medial" if len(medial.get(j, {})) == 2 else "auto" for j in ("knee", "ankle")}
+    extra = [n for j in medial for s, n in medial[j].items() if methods[f"{j}_method"] == "medial"]
+    mk = fill_gaps(_pig_markers(trial.markers, extra), max_gap_s=max_gap_s, edges="keep", warn=False)
     ok = np.isfinite(mk.values).all(axis=(1, 2))
     idx = np.flatnonzero(ok)
     if idx.size < 10 or not ok[idx[0]:idx[-1] + 1].all():
@@ -251,15 +270,25 @@ def compute_clinical_gait(trial, /, *, static=None, measurements=None, conventio
         moment_frame = "jcs" if model == "cgm2.1" else "distal"
     isb_foot = None
     if conventions == "isb":
+        for j, (seg_name, what) in {"knee": ("femur", "epicondyles"), "ankle": ("tibia", "malleoli")}.items():
+            if methods[f"{j}_method"] == "medial":
+                notes.append(f"ISB {seg_name}: Wu et al. (2002)'s, from the {what} ({', '.join(medial[j].values())} "
+                             f"with the lateral markers): the {j} centre is their midpoint")
+            else:
+                notes.append(f"ISB {seg_name}: no medial {j} marker on both sides in every frame; the {what}' line "
+                             f"is Plug-in Gait's chord construction (same axes as Plug-in Gait's)")
         if static is not None:
-            isb_foot = isb_foot_offsets(getattr(static, "markers", static), meas,
-                                        hip_method="hara" if model == "cgm2.1" else "davis")
+            st_mk = getattr(static, "markers", static)
+            st_medial = _medial_names(st_mk)
+            st_ok = all(methods[f"{j}_method"] != "medial" or len(st_medial.get(j, {})) == 2 for j in ("knee", "ankle"))
+            isb_foot = isb_foot_offsets(st_mk, meas, hip_method="hara" if model == "cgm2.1" else "davis",
+                                        **(methods if st_ok else {}))
             notes.append("ISB ankle: the foot is Wu et al. (2002)'s calcaneus frame, the tibia's frame in the static "
                          "trial (ankle angles 0 in that posture) carried by the foot markers")
         else:
             notes.append("ISB ankle: Wu et al.'s calcaneus frame needs a neutral (static) trial; without one the "
                          "Plug-in Gait anatomical foot (its static offsets) is used with ISB's signs and sequence")
-    marker_model = build_marker_model(mf, meas, inertia=inertia, model=model, isb_foot=isb_foot)
+    marker_model = build_marker_model(mf, meas, inertia=inertia, model=model, isb_foot=isb_foot, **methods)
     notes.append(f"model {marker_model.methods['model']}: knee angles and moments in the "
                  f"{marker_model.methods['knee_tibia'].replace('_', ' ')} frame, hip joint centres by "
                  f"{marker_model.methods['hip']}, moments in the {moment_frame} frame")
