@@ -66,6 +66,7 @@ de Leva, P. (1996). Adjustments to Zatsiorsky–Seluyanov's segment inertia para
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 import warnings
 from collections.abc import Mapping
@@ -79,15 +80,17 @@ from biodyn.anthropometry.deleva import deleva_table
 from biodyn.errors import BiodynWarning, ConfigError, MissingChannelError
 
 __all__ = [
+    "FootOffsets",
     "INERTIA_TABLES",
     "MEDIAL_NAMES",
     "MODELS",
+    "MarkerModel",
     "PIG_INERTIA",
     "SIDES",
-    "FootOffsets",
-    "MarkerModel",
     "SegmentFrames",
     "SubjectMeasurements",
+    "UPPER_BODY_MARKERS",
+    "UPPER_BODY_PRIORS_MM",
     "build_marker_model",
     "calibrate_foot_offsets",
     "chord_joint_centre",
@@ -100,6 +103,9 @@ __all__ = [
     "offset_chord_joint_centre",
     "pelvis_frame",
     "segment_inertia",
+    "thorax_frame",
+    "upper_body_joint_centres",
+    "upper_body_measurements",
 ]
 
 SIDES = ("L", "R")
@@ -173,7 +179,9 @@ class SubjectMeasurements:
         ``MarkerDiameter`` [mm].
 
         Angles: Plug-in Gait stores radians; a value with ``|x| > π`` cannot be a radian offset of a foot and is
-        read as degrees (FunctionalWalk.c3d stores ``LStaticPlantFlex = 12.7``), with a warning.
+        read as degrees (FunctionalWalk.c3d stores ``LStaticPlantFlex = 12.7``), with a warning; that side's
+        ``StaticRotOff`` is then read as degrees too (FunctionalWalk.c3d's −0.094, 0.337 are the degrees its
+        static trial gives).
 
         Raises
         ------
@@ -200,6 +208,7 @@ class SubjectMeasurements:
         mass = num("Bodymass")
         height = num("Height", required=False)
         kw: dict = {"mass_kg": mass, "height_m": height * 1e-3 if height > 3 else height}
+        degrees_sides = set()  # sides whose StaticPlantFlex is in degrees: their StaticRotOff is too
         for attr, key in _PIG_KEYS.items():
             d = {}
             for s in SIDES:
@@ -209,6 +218,12 @@ class SubjectMeasurements:
                 if angle and math.isfinite(x) and abs(x) > math.pi:
                     warnings.warn(f"{source}: {s}{key} = {x:g} is not a plausible angle in radians; read as degrees",
                                   BiodynWarning, stacklevel=2)
+                    x = math.radians(x)
+                    if key == "StaticPlantFlex":
+                        degrees_sides.add(s)
+                elif key == "StaticRotOff" and s in degrees_sides and math.isfinite(x):
+                    warnings.warn(f"{source}: {s}StaticRotOff = {x:g} read as degrees, as {s}StaticPlantFlex is "
+                                  "(the two static offsets are written together)", BiodynWarning, stacklevel=2)
                     x = math.radians(x)
                 d[s] = x if angle else x * 1e-3
             kw[attr] = d
@@ -379,10 +394,21 @@ def offset_chord_joint_centre(wand, proximal, lateral, delta: float, offset_rad:
     return out
 
 
+def _marker(markers, name: str) -> np.ndarray:
+    """(N, 3) samples of a marker [m], NaN where it is exactly at the lab origin.
+
+    A gap as Vicon writes one in some files (FunctionalStatic.c3d's SACR: (0, 0, 0) with a positive residual);
+    :func:`biodyn.kinematics.lab_frame.read_markers` reads it so too.
+    """
+    x = np.asarray(markers.get(name), float)
+    zero = np.all(x == 0.0, axis=-1)
+    return np.where(zero[..., None], np.nan, x) if zero.any() else x
+
+
 def _get(markers, names, *, what: str) -> np.ndarray:
     for n in names:
         if n in markers.labels:
-            return markers.get(n)
+            return _marker(markers, n)
     raise MissingChannelError(f"{markers.meta.get('source', 'the trial')}: no marker {' / '.join(names)} ({what}); "
                               "the Plug-in Gait lower-body marker set is needed (rename the markers or use the "
                               "height-scaled model)")
@@ -391,7 +417,7 @@ def _get(markers, names, *, what: str) -> np.ndarray:
 def _maybe(markers, names) -> np.ndarray | None:
     for n in names:
         if n in markers.labels:
-            x = markers.get(n)
+            x = _marker(markers, n)
             return x if np.isfinite(x).all(axis=1).mean() > 0.9 else None
     return None
 
@@ -424,8 +450,9 @@ def hip_joint_centres(markers, meas: SubjectMeasurements, /, *, method: str = "d
     method : {"davis", "hara", "harrington"}
     """
     o, R, sacr = pelvis_frame(markers)
+    asis = _marker(markers, "LASI") - _marker(markers, "RASI")
     inter_asis_mm = (meas.inter_asis_m if math.isfinite(meas.inter_asis_m)
-                     else float(np.nanmean(np.linalg.norm(markers.get("LASI") - markers.get("RASI"), axis=1)))) * 1e3
+                     else float(np.nanmean(np.linalg.norm(asis, axis=1)))) * 1e3
     out = {}
     for s, S in (("L", 1.0), ("R", -1.0)):
         if method == "davis":
@@ -818,11 +845,15 @@ def joint_centres(markers, meas: SubjectMeasurements, /, *, hip_method: str = "d
 
 
 def joint_centre_lengths(markers, meas: SubjectMeasurements, /, *, hip_method: str = "davis",
-                         knee_method: str = "auto", ankle_method: str = "auto") -> dict:
-    """Thigh and shank lengths and hip width from the marker-defined joint centres (medians over the frames).
+                         knee_method: str = "auto", ankle_method: str = "auto", up=None,
+                         floor_m: float = 0.0) -> dict:
+    """Thigh, shank and foot lengths, ankle heights and hip width from the marker-defined model (medians over frames).
 
     The centres are those of :func:`build_marker_model` (hip: :func:`hip_joint_centres`; knee and ankle: the chord
-    construction or the medial-marker midpoints); the static foot offsets are not needed.
+    construction or the medial-marker midpoints); the static foot offsets are not needed. The foot length is
+    ‖HEE − TOE‖ less the marker radius (the heel marker's centre lies a radius behind the heel), as Plug-in Gait
+    computes its ``FootLength`` (the TOE marker on the 2nd metatarsal head leaves out the toes); the ankle height is
+    the ankle centre's height above the floor, ``(AJC · up) − floor_m``, meaningful in a standing (static) trial.
 
     Parameters
     ----------
@@ -832,22 +863,158 @@ def joint_centre_lengths(markers, meas: SubjectMeasurements, /, *, hip_method: s
     meas : SubjectMeasurements
     hip_method, knee_method, ankle_method : str
         As for :func:`build_marker_model`.
+    up : (3,) array_like, optional
+        The lab's vertical. Default: the signed lab axis nearest the pelvis' mean ``Z`` (:func:`pelvis_frame`).
+    floor_m : float
+        The floor's height along ``up`` [m] (0: gait labs calibrate their origin on the floor).
 
     Returns
     -------
     dict
-        ``thigh_m`` and ``shank_m``: side (``"L"``, ``"R"``) → median ‖HJC − KJC‖, ‖KJC − AJC‖ [m];
-        ``hip_width_m``: median ‖LHJC − RHJC‖ [m]; ``methods``: side → knee and ankle method names.
+        ``thigh_m``, ``shank_m``, ``foot_m``, ``ankle_height_m``: side (``"L"``, ``"R"``) → median ‖HJC − KJC‖,
+        ‖KJC − AJC‖, ‖HEE − TOE‖ − radius (NaN without the heel or toe marker), AJC height [m]; ``hip_width_m``: median
+        ‖LHJC − RHJC‖ [m]; ``methods``: side → knee and ankle method names.
     """
     jc, methods = joint_centres(markers, meas, hip_method=hip_method, knee_method=knee_method,
                                 ankle_method=ankle_method)
+    if up is None:
+        z = np.nanmean(pelvis_frame(markers)[1][..., 2], axis=0)
+        up = np.where(np.arange(3) == np.argmax(np.abs(z)), np.sign(z), 0.0)
+    u = np.asarray(up, float) / np.linalg.norm(up)
 
     def med(a: str, b: str) -> float:
         return float(np.nanmedian(np.linalg.norm(jc[a] - jc[b], axis=1)))
 
+    def foot(s: str) -> float:
+        hee, toe = _maybe(markers, [f"{s}HEE"]), _maybe(markers, [f"{s}TOE"])
+        if hee is None or toe is None or not np.isfinite(hee - toe).all(axis=1).any():
+            return math.nan
+        return float(np.nanmedian(np.linalg.norm(toe - hee, axis=1))) - meas.marker_diameter_m / 2
+
     return {"thigh_m": {s: med(f"{s}HJC", f"{s}KJC") for s in SIDES},
             "shank_m": {s: med(f"{s}KJC", f"{s}AJC") for s in SIDES},
+            "foot_m": {s: foot(s) for s in SIDES},
+            "ankle_height_m": {s: float(np.nanmedian(jc[f"{s}AJC"] @ u)) - floor_m for s in SIDES},
             "hip_width_m": med("LHJC", "RHJC"), "methods": methods}
+
+
+# ----------------------------------------------------------------------------------------- upper body
+#: Plug-in Gait's upper-body markers used for the shoulder, elbow and wrist centres (``{s}`` = L or R).
+UPPER_BODY_MARKERS = ("C7", "T10", "CLAV", "STRN", "{s}SHO", "{s}ELB", "{s}WRA", "{s}WRB")
+#: Plug-in Gait's upper-body subject measurements (``PROCESSING``/VSK names without the side letter, mm) → the
+#: priors of pyCGM2's full-body CGM 1 VST template (``pyCGM2-FullBody_CGM1_medial.vst``: ``LeftShoulderOffset``
+#: 50, ``LeftElbowWidth`` 80, ``LeftWristWidth`` 40, ``LeftHandThickness`` 30 mm), used only when asked for.
+UPPER_BODY_PRIORS_MM = {"ShoulderOffset": 50.0, "ElbowWidth": 80.0, "WristWidth": 40.0, "HandThickness": 30.0}
+
+
+def upper_body_measurements(values: Mapping, /, *, priors: bool = False) -> dict:
+    """Plug-in Gait's upper-body measurements [m] per side, from ``PROCESSING``/VSK names, and where they came from.
+
+    Parameters
+    ----------
+    values : Mapping
+        ``LShoulderOffset``, ``RElbowWidth``, ``LWristWidth``, ``RHandThickness`` … [mm] (pyCGM2's
+        ``LeftShoulderOffset`` … accepted), ``MarkerDiameter`` [mm].
+    priors : bool
+        A missing value takes the template prior (:data:`UPPER_BODY_PRIORS_MM`) instead of raising.
+
+    Returns
+    -------
+    dict
+        ``"L"``, ``"R"`` → ``{"ShoulderOffset": m, "ElbowWidth": m, "WristWidth": m, "HandThickness": m}``;
+        ``"marker_diameter_m"``; ``"source"``: name → ``"PROCESSING"`` or ``"template prior"``.
+
+    Raises
+    ------
+    ConfigError
+        A measurement missing or not positive (and ``priors`` false), naming it.
+    """
+    v = {str(k).replace(" ", ""): x for k, x in values.items()}
+    out: dict[str, Any] = {"source": {}}
+    for s, side in (("L", "Left"), ("R", "Right")):
+        out[s] = {}
+        for key, prior in UPPER_BODY_PRIORS_MM.items():
+            x = v.get(s + key, v.get(side + key))
+            try:
+                x = float(np.asarray(x, float).ravel()[0]) if x is not None else math.nan
+            except (TypeError, ValueError, IndexError):
+                x = math.nan
+            if not (math.isfinite(x) and x > 0):
+                if not priors:
+                    raise ConfigError(f"the Plug-in Gait upper-body measurement {s}{key} is missing or not positive "
+                                      f"(found {v.get(s + key)!r}); give it in PROCESSING or the subject TOML (mm)")
+                x, src = prior, "template prior"
+            else:
+                src = "PROCESSING"
+            out[s][key] = x * 1e-3
+            out["source"][s + key] = src
+    md = v.get("MarkerDiameter")
+    md = float(np.asarray(md, float).ravel()[0]) if md is not None else math.nan
+    out["marker_diameter_m"] = md * 1e-3 if math.isfinite(md) and md > 0 else DEFAULT_MARKER_DIAMETER_M
+    return out
+
+
+def thorax_frame(markers, /, *, marker_diameter_m: float = DEFAULT_MARKER_DIAMETER_M
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Plug-in Gait's thorax: origin ``OT`` (N, 3) [m] and rotation (N, 3, 3), in this module's axes.
+
+    As Plug-in Gait (pyCGM2's CGM 1.0) builds it: ``midTop = (CLAV + C7)/2``, ``midBottom = (STRN + T10)/2``,
+    ``midFront = (STRN + CLAV)/2``; PiG's ``Z = unit(midBottom − midTop)`` (down), ``Y = unit(Z × (midFront −
+    midTop))`` (right), ``X = Y × Z`` (anterior); ``OT = CLAV − (marker radius) X``. Returned with ``X`` anterior,
+    ``Y`` left, ``Z`` up (``Y``, ``Z`` of PiG negated), as the other segments of this module.
+    """
+    clav, c7 = _get(markers, ["CLAV"], what="clavicle"), _get(markers, ["C7"], what="7th cervical vertebra")
+    strn, t10 = _get(markers, ["STRN"], what="sternum"), _get(markers, ["T10"], what="10th thoracic vertebra")
+    top, bottom, front = 0.5 * (clav + c7), 0.5 * (strn + t10), 0.5 * (strn + clav)
+    z_pig = _unit(bottom - top)
+    y_pig = _unit(np.cross(z_pig, front - top))
+    x = np.cross(y_pig, z_pig)
+    return clav - 0.5 * marker_diameter_m * x, np.stack([x, -y_pig, -z_pig], axis=-1)
+
+
+def upper_body_joint_centres(markers, ub: Mapping, /) -> dict:
+    """Plug-in Gait's shoulder, elbow and wrist joint centres (``"LSJC"``, ``"REJC"``, ``"LWJC"`` … → (N, 3) [m]).
+
+    As Plug-in Gait (pyCGM2's CGM 1.0, Vicon's chord construction) computes them, ``r`` the marker radius, ``S`` =
+    −1 left, +1 right, ``X`` the thorax's anterior axis (:func:`thorax_frame`, origin ``OT``):
+
+    * shoulder: the chord construction (:func:`chord_joint_centre`) from ``SHO`` towards ``OT`` at ``ShoulderOffset
+      + r`` from ``SHO``, in the plane of ``OT − SHO`` and ``(SHO − OT) × X`` (the centre below the marker);
+    * elbow: the virtual wand ``CVM = ELB + 50 mm · S · unit((MWP − ELB) × (SJC − ELB))`` (``MWP = (WRA + WRB)/2``),
+      the chord from ``ELB`` towards ``SJC`` at ``(ElbowWidth + 2r)/2``, opposite the wand;
+    * wrist: ``WJC = MWP + S (WristWidth + 2r)/2 · unit((WRB − WRA) × (EJC − MWP))``.
+
+    Also ``"OT"`` (the thorax origin) and ``"LMWP"``/``"RMWP"``.
+
+    Parameters
+    ----------
+    markers : TimeSeries
+        (N, M, 3) [m], lab frame, with :data:`UPPER_BODY_MARKERS`.
+    ub : Mapping
+        :func:`upper_body_measurements`.
+
+    Raises
+    ------
+    MissingChannelError
+        An upper-body marker missing, naming it.
+    """
+    r = 0.5 * float(ub["marker_diameter_m"])
+    ot, R = thorax_frame(markers, marker_diameter_m=2 * r)
+    x = R[..., 0]
+    out = {"OT": ot}
+    for s, S in (("L", -1.0), ("R", 1.0)):
+        sho = _get(markers, [f"{s}SHO"], what=f"{s} shoulder")
+        elb = _get(markers, [f"{s}ELB"], what=f"{s} elbow")
+        wra = _get(markers, [f"{s}WRA"], what=f"{s} wrist (radial)")
+        wrb = _get(markers, [f"{s}WRB"], what=f"{s} wrist (ulnar)")
+        wand = np.cross(sho - ot, x)  # pyCGM2's VWM − SHO; the left centre lies on its side, the right opposite
+        sjc = chord_joint_centre(sho + S * wand, ot, sho, ub[s]["ShoulderOffset"] + r)
+        mwp = 0.5 * (wra + wrb)
+        cvm = elb + 0.05 * S * _unit(np.cross(mwp - elb, sjc - elb))
+        ejc = chord_joint_centre(cvm, sjc, elb, 0.5 * ub[s]["ElbowWidth"] + r)
+        wjc = mwp + S * (0.5 * ub[s]["WristWidth"] + r) * _unit(np.cross(wrb - wra, ejc - mwp))
+        out.update({f"{s}SJC": sjc, f"{s}EJC": ejc, f"{s}WJC": wjc, f"{s}MWP": mwp})
+    return out
 
 
 # ----------------------------------------------------------------------------------------- the model
@@ -979,8 +1146,14 @@ def build_marker_model(markers, meas: SubjectMeasurements, /, *, hip_method: str
                        methods=methods)
 
 
-def declared_cgm_model(marker_sets, /) -> dict:
-    """The Conventional Gait Model variant a trial says it was labelled for: ``{"model", "why"}``.
+#: Subject measurements as pyCGM2 reads and writes them in Vicon Nexus (``pyCGM2.Nexus.nexusUtils``, its VSTs), and
+#: as Plug-in Gait names them (``PROCESSING`` of a Plug-in Gait trial, :attr:`SubjectMeasurements`).
+_PYCGM2_PARAMETERS = ("LeftLegLength", "RightLegLength", "LeftKneeWidth", "RightKneeWidth")
+_PIG_PARAMETERS = ("LLegLength", "RLegLength", "LKneeWidth", "RKneeWidth")
+
+
+def declared_cgm_model(marker_sets, /, *, parameters: Mapping | None = None) -> dict:
+    """The Conventional Gait Model variant that processed a trial: ``{"model", "why"}`` (and ``"named"``).
 
     Parameters
     ----------
@@ -988,18 +1161,30 @@ def declared_cgm_model(marker_sets, /) -> dict:
         The C3D's ``SUBJECTS:MARKER_SETS`` (:attr:`biodyn.trial.SubjectData.marker_sets`). A pyCGM2 marker set
         (``pyCGM2-LowerLimb_CGM21_…`` → ``"cgm2.1"``, ``…CGM11…`` → ``"cgm1.1"``, ``…CGM1_…`` → ``"cgm1.0"``) names
         its model; anything else is Plug-in Gait, ``"cgm1.0"``.
+    parameters : Mapping, optional
+        The subject parameters (the C3D's ``PROCESSING``, :attr:`biodyn.trial.SubjectData.extra`). pyCGM2 reads its
+        measurements from ``LeftLegLength``, ``LeftKneeWidth`` … and writes ``LeftTibialTorsion`` … back; Plug-in
+        Gait's are ``LLegLength``, ``LKneeWidth``, ``LTibialTorsion``. A pyCGM2 marker set whose subject carries
+        only Plug-in Gait's names was not processed by pyCGM2 (it finds no leg length there) but by Plug-in Gait,
+        with the pyCGM2 template for labelling: ``"cgm1.0"``, and ``"named"`` is the variant the marker set names.
     """
-    import re
-
     sets = [str(x) for x in marker_sets]
+    keys = {str(k).replace(" ", "") for k in (parameters or {})}
     for text in sets:
         m = re.search(r"(?<!py)CGM[ _.-]?(\d)[ _.-]?(\d)?", text, flags=re.IGNORECASE)
         if m:
             major, minor = m.group(1), m.group(2) or "0"
             name = f"cgm{major}.{minor}"
-            if name in MODELS:
-                return {"model": name, "why": f"SUBJECTS:MARKER_SETS = {text!r}"}
-            return {"model": "cgm1.0", "why": f"SUBJECTS:MARKER_SETS = {text!r} names {name.upper()}, which biodyn "
-                    "does not implement; its CGM 1.0 (Plug-in Gait) is used"}
+            if name not in MODELS:
+                return {"model": "cgm1.0", "why": f"SUBJECTS:MARKER_SETS = {text!r} names {name.upper()}, which "
+                        "biodyn does not implement; its CGM 1.0 (Plug-in Gait) is used"}
+            pig = sorted(keys.intersection(_PIG_PARAMETERS))
+            if name != "cgm1.0" and pig and not keys.intersection(_PYCGM2_PARAMETERS):
+                return {"model": "cgm1.0", "named": name,
+                        "why": f"SUBJECTS:MARKER_SETS = {text!r} names pyCGM2's {name.upper()}, but the subject's "
+                        f"measurements carry Plug-in Gait's names ({', '.join(pig)}; pyCGM2 reads LeftLegLength, "
+                        "LeftKneeWidth …, which are absent): processed by Plug-in Gait (CGM 1.0), the marker set "
+                        "being its labelling template"}
+            return {"model": name, "why": f"SUBJECTS:MARKER_SETS = {text!r}"}
     return {"model": "cgm1.0", "why": "no pyCGM2 marker set in SUBJECTS:MARKER_SETS"
             + (f" ({', '.join(map(repr, sets))})" if sets else "") + ": Plug-in Gait (CGM 1.0)"}

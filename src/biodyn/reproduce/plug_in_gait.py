@@ -4,7 +4,8 @@ Joint centres, angles and moments of biodyn's marker-defined model compared with
 same C3D files.
 
 Data: ``c3d_gait_samples`` (see its PROVENANCE.md): ``btk_PiG/PiG_Motion3_FF.c3d`` (Vicon Nexus, static
-``PiG_Calibration3_FF.c3d``), ``kineticstoolkit/walk.c3d.zip`` (processed by pyCGM2's CGM 2.1, patella variant) and
+``PiG_Calibration3_FF.c3d``), ``kineticstoolkit/walk.c3d.zip`` (Vicon Nexus 2.12; labelled with a pyCGM2 CGM 2.1
+template, processed by Plug-in Gait, see step 3) and
 ``btk_others/FunctionalWalk.c3d`` (Vicon Workstation, static ``FunctionalStatic.c3d``). Their Plug-in Gait outputs
 are points: ``LHipAngles`` (PiG_Motion3_FF: ``LHipAnglesV``) [deg], ``LHipMoment`` [N·mm/kg], ``LHipPower`` [W/kg];
 the joint centres ``LFEP`` (hip: the femur's proximal point), ``LFEO`` (knee: the femur origin), ``LTIO`` (ankle),
@@ -18,10 +19,13 @@ Processing, the same for every file and fixed before looking at the PiG curves:
    static foot offsets from the static trial where there is one (:func:`calibrate_foot_offsets`, as Plug-in Gait
    computes them; flat-foot option as the files declare it, see ``TRIALS``), else (walk.c3d) from ``PROCESSING``.
    Both flat-foot variants of the static offsets are reported.
-3. The Conventional Gait Model variant the file declares (:func:`declared_model`: ``SUBJECTS:MARKER_SETS``; else
-   CGM 1.0 = Plug-in Gait), with the VSK offsets of ``PROCESSING`` (:func:`build_marker_model`: Davis or Hara HJC,
-   offset chord KJC/AJC, PiG frames; where another variant than CGM 1.0 is declared, the CGM 1.0 construction is
-   reported beside it, ``model_cgm1.0``, with its own floors); Plug-in Gait's own
+3. The Conventional Gait Model variant that processed the file (:func:`declared_model`: the pyCGM2 variant
+   ``SUBJECTS:MARKER_SETS`` names when the subject's measurements carry pyCGM2's names, ``LeftLegLength`` …; CGM 1.0
+   = Plug-in Gait otherwise — walk.c3d names pyCGM2's CGM 2.1 template but its ``PROCESSING`` holds Plug-in Gait's
+   ``LLegLength``, ``LTibialTorsion`` … and no pyCGM2 name), with the VSK offsets of ``PROCESSING``
+   (:func:`build_marker_model`: Davis or Hara HJC, offset chord KJC/AJC, PiG frames; the other variant — the one
+   the marker set names, or CGM 1.0 where another is declared — is reported beside it, ``other_model``, with its
+   own floors); Plug-in Gait's own
    segment inertia table, ``inertia="plug-in-gait"``, for the floors — the moments with biodyn's default de Leva
    inertia are reported beside them, ``moments_deleva_inertia``),
    Grood–Suntay angles in Plug-in Gait conventions (:func:`joint_angles`), bottom-up Newton–Euler with the plates
@@ -50,7 +54,8 @@ import numpy as np
 
 from biodyn.datasets import dataset_path
 from biodyn.errors import DataNotFoundError, ResampledWarning
-from biodyn.models.marker_model import declared_cgm_model
+from biodyn.kinematics.jcs import jcs_axes
+from biodyn.models.marker_model import UPPER_BODY_MARKERS, UPPER_BODY_PRIORS_MM, declared_cgm_model
 from biodyn.results import write_json
 
 __all__ = ["CUTOFF_HZ", "FLOORS", "TRIALS", "analyse_trial", "run"]
@@ -71,7 +76,7 @@ TRIALS: dict[str, dict[str, Any]] = {
              "marker_diameter_14mm)"},
     "FunctionalWalk": {"path": "btk_others/FunctionalWalk.c3d", "static": "btk_others/FunctionalStatic.c3d",
                        "flat_foot": True, "flat_foot_reason": "its PROCESSING StaticPlantFlex (12.71°, 12.89°) is "
-                       "the flat-foot static offset (12.71°, 13.09°), not the other (11.87°, 10.31°)",
+                       "the flat-foot static offset (12.70°, 12.88°), not the other (11.85°, 10.10°)",
                        "angle_suffix": "", "moment_reference": "lowpass", "moment_r_floor": 0.85},
 }
 FLOORS = {"moment_rms_pct_peak": 10.0, "angle_rms_deg": 5.0}
@@ -103,7 +108,8 @@ def declared_model(path, /) -> dict:
     """
     from biodyn.io.c3d import read_c3d
 
-    return declared_cgm_model(read_c3d(path).subject.marker_sets)
+    subject = read_c3d(path).subject
+    return declared_cgm_model(subject.marker_sets, parameters=subject.extra)
 
 
 def _stats(est: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> list[dict]:
@@ -241,6 +247,7 @@ def analyse_trial(path, /, *, static=None, flat_foot: bool = False, angle_suffix
             same_load[s] = mine == (np.linalg.norm(g, axis=1) * meas.mass_kg > 20.0)
         else:
             same_load[s] = np.ones(mine.shape, bool)
+    res["knee_force_axes_vs_file"] = _knee_force_axes(cg, outputs, sel, same_load)
     for s in ("L", "R"):
         for key in ("angles", "moments", "moments_vs_pig_lowpass", "powers", "powers_vs_pig_lowpass"):
             res[key][s] = {}
@@ -280,6 +287,36 @@ def analyse_trial(path, /, *, static=None, flat_foot: bool = False, angle_suffix
     res["measured_frames"] = {s: int(cg.measured[s].sum()) for s in cg.measured}
     res["frames_plate_assignment_differs_from_pig"] = {s: int((~same_load[s]).sum()) for s in same_load}
     return res
+
+
+def _knee_force_axes(cg, outputs, sel, same_load) -> dict:
+    """In which axes the file's tool wrote its knee force (``{s}KneeForce`` [N/kg]).
+
+    biodyn's knee force per kg (the force on the tibia at the knee, lab) on three candidate axes: the untorsioned
+    tibia (Plug-in Gait, pyCGM2's CGM 1.0: the knee's distal segment ``Shank Proximal``), the ankle-axis tibia
+    (pyCGM2 from CGM 1.1 on: ``Shank``) and pyCGM2's JCS projection (CGM 2.1's default; X = −F·e2 with its
+    ``e2 = e3 × e1``, Y = F·e1, Z = F·e3): per side, axes and component (X, Y, Z), the RMS difference [% of the
+    file's peak] and r over the frames both load the foot with more than 1 N/kg.
+    """
+    seg = cg.model.segments
+    mass = cg.model.measurements.mass_kg
+    out: dict[str, Any] = {}
+    for s in ("L", "R"):
+        name = f"{s}KneeForce"
+        if name not in outputs:
+            continue
+        ref = outputs[name][sel]
+        f = cg.loads[s + "Knee"].force / mass
+        ok = (cg.measured[s] & same_load[s] & np.isfinite(ref).all(axis=1) & (np.linalg.norm(ref, axis=1) > 1.0)
+              & (np.linalg.norm(f, axis=1) > 1.0))
+        e = np.einsum("nji,nj->ni", jcs_axes(seg[f"{s}_femur"].rotation, seg[f"{s}_tibia"].rotation, joint="knee"),
+                      f)
+        cands = {"tibia_untorsioned": np.einsum("nji,nj->ni", seg[f"{s}_tibia_untorsioned"].rotation, f),
+                 "tibia_ankle_axis": np.einsum("nji,nj->ni", seg[f"{s}_tibia"].rotation, f),
+                 "jcs_pycgm2": np.stack([e[:, 1], e[:, 0], e[:, 2]], axis=1)}
+        out[s] = {k: dict(zip(_COMPONENTS, ({"rms_pct_peak": st["rms_pct_peak"], "r": st["r"]}
+                                            for st in _stats(v, ref, ok)))) for k, v in cands.items()}
+    return out
 
 
 def _figures(cg, outputs, sel, same_load, angle_suffix, directory, name, model) -> list:
@@ -333,39 +370,51 @@ def _floors(name: str, spec: dict, r: dict) -> list[dict]:
     return rows
 
 
-_UB_MARKERS = ("LSHO", "RSHO", "LELB", "RELB", "LWRA", "LWRB", "RWRA", "RWRB", "LFIN", "RFIN", "C7", "CLAV")
+_UB_MARKERS = tuple(m.format(s=s) for m in UPPER_BODY_MARKERS for s in ("L", "R") if "{s}" in m or s == "L")
 _UB_OUTPUTS = ("LShoulderAngles", "RShoulderAngles", "LElbowAngles", "RElbowAngles", "LWristAngles", "RWristAngles",
                "LHUO", "RHUO", "LRAO", "RRAO", "LHNO", "RHNO", "LSJC", "RSJC", "LEJC", "REJC", "LWJC", "RWJC")
-_UB_PROCESSING = ("LShoulderOffset", "RShoulderOffset", "LElbowWidth", "RElbowWidth", "LWristWidth", "RWristWidth",
-                  "LHandThickness", "RHandThickness")
+_UB_PROCESSING = tuple(f"{s}{k}" for k in UPPER_BODY_PRIORS_MM for s in ("L", "R"))
 
 
 def _upper_body_inventory(root: Path) -> dict:
-    """Which C3D of the data set has Plug-in Gait's upper-body markers.
+    """Which C3D of the data set has Plug-in Gait's upper-body markers with data, its outputs and measurements.
 
-    Its upper-body outputs (shoulder/elbow/ wrist angles or centres, humerus/radius/hand origins) and its upper-body
-    subject measurements.
+    Per file: the upper-body labels (``markers``), those seen in more than half of the frames (``markers_with_data``),
+    its upper-body outputs (shoulder/elbow/wrist angles or centres, humerus/radius/hand origins) and subject
+    measurements. The centres (:func:`~biodyn.models.marker_model.upper_body_joint_centres`) are validated against a
+    file only when it has the whole marker set with data and Plug-in Gait's outputs.
     """
     import ezc3d
 
-    files = {}
+    files: dict[str, dict[str, Any]] = {}
     for f in sorted(root.rglob("*.c3d")):
         try:
-            p = ezc3d.c3d(str(f))["parameters"]
+            c = ezc3d.c3d(str(f))
         except RuntimeError:
             continue
+        p = c["parameters"]
         labels = [str(x).strip() for x in p["POINT"]["LABELS"]["value"]]
         proc = [k.replace(" ", "") for k in p.get("PROCESSING", {}) if k != "__METADATA__"]
-        files[str(f.relative_to(root))] = {"markers": [m for m in _UB_MARKERS if m in labels],
+        pts, res = c["data"]["points"], c["data"]["meta_points"]["residuals"]
+        seen = {m: float(np.mean((res[0, labels.index(m)] >= 0) & np.any(pts[:3, labels.index(m)] != 0, axis=0)))
+                for m in _UB_MARKERS if m in labels}
+        files[str(f.relative_to(root))] = {"markers": list(seen), "markers_seen_fraction": seen,
+                                           "markers_with_data": [m for m, v in seen.items() if v > 0.5],
                                            "pig_outputs": [o for o in _UB_OUTPUTS if o in labels],
                                            "measurements": [m for m in _UB_PROCESSING if m in proc]}
-    usable = [k for k, v in files.items() if v["markers"] and v["pig_outputs"] and v["measurements"]]
-    with_markers = [k for k, v in files.items() if v["markers"]]
+    usable = [k for k, v in files.items() if len(v["markers_with_data"]) == len(_UB_MARKERS) and v["pig_outputs"]]
+    labelled = [k for k, v in files.items() if v["markers"] and not any(v["markers_seen_fraction"].values())]
+    partial = [f"{k} ({', '.join(v['markers'])} in {100 * min(v['markers_seen_fraction'].values()):.0f}–"
+               f"{100 * max(v['markers_seen_fraction'].values()):.0f} % of the frames)"
+               for k, v in files.items() if any(v["markers_seen_fraction"].values()) and k not in usable]
     why = "" if usable else (
-        "no C3D in the data set has Plug-in Gait's upper-body outputs (shoulder, elbow, wrist angles or centres, "
-        "humerus/radius/hand origins) with its upper-body measurements (ShoulderOffset, ElbowWidth, WristWidth, "
-        "HandThickness)" + (f"; {', '.join(with_markers)} have upper-body markers but no such output"
-                            if with_markers else "") + ": the upper-body joint centres are not validated")
+        "no C3D in the data set has Plug-in Gait's upper-body markers (" + " ".join(_UB_MARKERS) + ") with data "
+        "together with its upper-body outputs (shoulder, elbow, wrist angles or centres, humerus/radius/hand "
+        "origins)" + (f"; {', '.join(labelled)} label them but hold no data for them (seen in 0 % of the frames)"
+                      if labelled else "")
+        + (f"; {'; '.join(partial)} have only part of the set" if partial else "")
+        + ": the upper-body joint centres (biodyn.models.marker_model.upper_body_joint_centres) are checked on "
+          "synthetic geometry only (tests/models/test_marker_model.py)")
     return {"validated": bool(usable), "files": files, "why": why}
 
 
@@ -408,14 +457,17 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False) -> dict:
             d14 = analyse_trial(p, static=static, flat_foot=ff, angle_suffix=spec["angle_suffix"])
             r["marker_diameter_14mm"] = {"moments": d14["moments"], "angles": d14["angles"],
                                          "joint_centre_distance_mm": d14["joint_centre_distance_mm"]}
-        if r["model"]["model"] != "cgm1.0":  # the other knee reference, for comparison
-            alt = analyse_trial(p, static=static, flat_foot=ff, angle_suffix=spec["angle_suffix"], model="cgm1.0",
+        # the other variant, for comparison: the one the marker set names where the file was processed by another,
+        # else CGM 1.0 where another is declared
+        alt_model = r["model"].get("named") or ("cgm1.0" if r["model"]["model"] != "cgm1.0" else None)
+        if alt_model is not None:
+            alt = analyse_trial(p, static=static, flat_foot=ff, angle_suffix=spec["angle_suffix"], model=alt_model,
                                 measurements_override=over)
-            r["model_cgm1.0"] = {"moments": alt["moments"], "angles": alt["angles"],
-                                 "moments_vs_pig_lowpass": alt["moments_vs_pig_lowpass"], "model": alt["model"],
-                                 "joint_centre_distance_mm": alt["joint_centre_distance_mm"],
-                                 "segment_frames_vs_file_deg": alt["segment_frames_vs_file_deg"]}
-            other_floors += [{**f, "model": "cgm1.0"} for f in _floors(name, spec, r["model_cgm1.0"])]
+            r["other_model"] = {"moments": alt["moments"], "angles": alt["angles"],
+                                "moments_vs_pig_lowpass": alt["moments_vs_pig_lowpass"], "model": alt["model"],
+                                "joint_centre_distance_mm": alt["joint_centre_distance_mm"],
+                                "segment_frames_vs_file_deg": alt["segment_frames_vs_file_deg"]}
+            other_floors += [{**f, "model": alt_model} for f in _floors(name, spec, r["other_model"])]
         dl = analyse_trial(p, static=static, flat_foot=ff, angle_suffix=spec["angle_suffix"], inertia="deleva",
                            measurements_override=over)
         r["moments_deleva_inertia"] = dl["moments"]
@@ -431,7 +483,7 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False) -> dict:
         "dataset": DATASET,
         "processing": {"marker_filter": f"4th-order zero-lag Butterworth, {CUTOFF_HZ:g} Hz, gaps <= 0.1 s filled",
                        "plates": "linear interpolation to the marker times, not filtered",
-                       "model": "biodyn.models.marker_model, the variant each file declares (files.*.model; "
+                       "model": "biodyn.models.marker_model, the variant that processed each file (files.*.model; "
                                 "CGM 1.0 = Plug-in Gait lower body: Davis HJC, offset chord KJC/AJC; CGM 2.1: Hara "
                                 "HJC, knee in the ankle-axis tibia, JCS moments); Plug-in Gait's inertia table; de "
                                 "Leva's in moments_deleva_inertia",
@@ -445,8 +497,8 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False) -> dict:
         "floors_met": int(sum(f["met"] for f in floors)),
         "floors_total": len(floors),
         "floors_model": {n: f["model"]["model"] for n, f in files.items()},
-        "floors_with_cgm1.0_where_another_model_is_declared": other_floors,
-        "floors_with_cgm1.0_met": int(sum(f["met"] for f in other_floors)),
+        "floors_with_the_other_model": other_floors,
+        "floors_with_the_other_model_met": int(sum(f["met"] for f in other_floors)),
         "files": files,
         "upper_body": _upper_body_inventory(root),
     }
@@ -468,17 +520,23 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False) -> dict:
                              f"{_fmt(dl.get('rms_pct_peak')):>10s} {_fmt(dsh.get('rms_pct_peak')):>8s}")
         lines.append(f"  model {r['model']['model']} ({r['model']['why']}); knee in the "
                      f"{r['model']['knee_tibia'].replace('_', ' ')} frame")
-        if "model_cgm1.0" in r:
-            alt = r["model_cgm1.0"]
+        if "other_model" in r:
+            alt = r["other_model"]
+            tag = f"{name} {alt['model']['model']}"
             for s in ("L", "R"):
                 for j in _JOINTS:
                     m = alt["moments"].get(s, {}).get(j, {}).get("X", {})
                     a = alt["angles"].get(s, {}).get(j, {}).get("X", {})
-                    lines.append(f"{name + ' cgm1.0':16s} {s:4s} {j:6s} {_fmt(m.get('rms_pct_peak')):>11s} "
+                    lines.append(f"{tag:16s} {s:4s} {j:6s} {_fmt(m.get('rms_pct_peak')):>11s} "
                                  f"{_fmt(m.get('r'), 3):>6s} {'':>8s} {_fmt(a.get('rms'), 2):>11s} "
                                  f"{_fmt(a.get('r'), 3):>6s}")
-            lines.append("  cgm1.0 joint centres vs PiG [median mm]: " + ", ".join(
+            lines.append(f"  {alt['model']['model']} joint centres vs PiG [median mm]: " + ", ".join(
                 f"{k} {_fmt(v['median_mm'])}" for k, v in alt["joint_centre_distance_mm"].items()))
+        kf = r.get("knee_force_axes_vs_file", {})
+        if kf:
+            lines.append("  the file's knee force vs biodyn's on [RMS % peak, X/Y/Z]: " + "; ".join(
+                f"{s} " + ", ".join(f"{k} " + "/".join(_fmt(v[c]["rms_pct_peak"]) for c in _COMPONENTS)
+                                    for k, v in kf[s].items()) for s in kf))
         lines.append("  segment axes vs the file's [median deg]: " + ", ".join(
             f"{k} {_fmt(v['median_deg'], 2)}" for k, v in r["segment_frames_vs_file_deg"].items()))
         lines.append("  joint centres vs PiG [median mm]: " + ", ".join(
@@ -490,7 +548,7 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False) -> dict:
     lines.append(f"floors met: {results['floors_met']} of {results['floors_total']} (models: "
                  + ", ".join(f"{n} {m}" for n, m in results["floors_model"].items()) + ")")
     if other_floors:
-        lines.append(f"with CGM 1.0 where another model is declared: {results['floors_with_cgm1.0_met']} of "
+        lines.append(f"with the other variant (files.*.other_model): {results['floors_with_the_other_model_met']} of "
                      f"{len(other_floors)} of those files' floors met")
     for f in failed:
         lines.append(f"  NOT met: {f['file']} {f['side']} {f['joint']} {f['quantity']} = {_fmt(f['value'], 3)} "
