@@ -5,6 +5,7 @@ commands so that ``biodyn --help`` is instant.
 """
 from __future__ import annotations
 
+import gc
 import importlib
 import os
 import pkgutil
@@ -25,6 +26,9 @@ try:  # typer ≥ 0.20 coerces every option through a pydantic TypeAdapter, buil
 except ImportError:  # pragma: no cover  # an older typer: click's own light types, nothing to replace
     _typer_runtime_param = None  # type: ignore[assignment]
     _TyperParameter = None  # type: ignore[assignment,misc]
+
+#: Young-generation threshold of the cyclic garbage collector while a command runs (:func:`main`; Python's is 700).
+_GC_YOUNG_THRESHOLD = 100_000
 
 #: Command-line values converted without typer's pydantic path (:class:`_PlainValues`): an integer, a decimal number.
 _PLAIN_INT = re.compile(r"-?[0-9]{1,18}")
@@ -702,10 +706,17 @@ def main(argv: List[str] | None = None) -> None:
     Unless ``OPENBLAS_NUM_THREADS`` is set, the command runs with one OpenBLAS thread: its matrices are small
     (nv ≤ 57), where BLAS threads spin instead of working (set the variable to override; NumPy reads it when it
     loads, which ``import biodyn.cli`` does not do).
+
+    While the command runs (restored after), the cyclic garbage collector's young generation is collected every
+    :data:`_GC_YOUNG_THRESHOLD` net new container objects instead of Python's 700: a command's imports and arrays
+    make few reference cycles, so the frequent passes cost start-up time and free almost nothing; long commands
+    still collect.
     """
     import warnings
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    gc_thresholds = gc.get_threshold()
+    gc.set_threshold(_GC_YOUNG_THRESHOLD, *gc_thresholds[1:])
 
     printer = _WarningPrinter()
     try:
@@ -744,6 +755,7 @@ def main(argv: List[str] | None = None) -> None:
                    "BIODYN_TRACEBACK=1 prints the traceback)", err=True)
         sys.exit(1)
     finally:
+        gc.set_threshold(*gc_thresholds)
         printer.summary()
 
 

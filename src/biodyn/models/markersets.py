@@ -47,7 +47,6 @@ import math
 import tomllib
 from dataclasses import dataclass, replace
 from functools import cached_property
-from importlib import resources
 from pathlib import Path
 from typing import Iterable, Sequence, cast
 
@@ -296,7 +295,8 @@ def _marker_from_table(name: str, t, /, *, path) -> Marker:
 
 
 def _builtin_path(name: str) -> Path:
-    return Path(str(resources.files("biodyn") / "data" / "markersets" / f"{name}.toml"))
+    # the package folder of biodyn (what importlib.resources.files("biodyn") gives, without loading its zip readers)
+    return Path(__file__).parent.parent / "data" / "markersets" / f"{name}.toml"
 
 
 def read_markerset_toml(path, /) -> MarkerSet:

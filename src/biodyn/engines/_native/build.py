@@ -17,7 +17,6 @@ Exit status of the command: 0 when built (or up to date); on failure 1 under ``C
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
 import platform
 import shutil
@@ -26,6 +25,11 @@ import sys
 import sysconfig
 import tempfile
 from pathlib import Path
+
+try:  # CPython's built-in SHA-256: the same digest as hashlib's, without loading OpenSSL (≈ 4 ms at every start)
+    from _sha256 import sha256 as _sha256
+except ImportError:  # pragma: no cover  # another interpreter, or a CPython built without it
+    from hashlib import sha256 as _sha256
 
 __all__ = ["build_kernel", "compile_kernel", "eigen_include_dir", "find_compiler", "kernel_variants", "main",
            "source_hash", "KERNEL_SOURCE", "KERNEL_LIBRARY", "KERNEL_LIBRARY_V3"]
@@ -39,7 +43,7 @@ _DEFINES = ("NDEBUG", "EIGEN_NO_DEBUG")
 
 def source_hash(source: Path = KERNEL_SOURCE) -> str:
     """SHA-256 (hex, 16 characters) of ``kernel.cpp``."""
-    return hashlib.sha256(Path(source).read_bytes()).hexdigest()[:16]
+    return _sha256(Path(source).read_bytes()).hexdigest()[:16]
 
 
 def kernel_variants() -> list[tuple[str | None, str]]:
