@@ -113,3 +113,37 @@ def test_built_in_set_weighs_the_landmarks_as_opensims_marker_placer(shared_data
     placer = read_ik_task_weights(shared_data / "opensim_subject01_walk1" / "gait2354" / "subject01_Setup_Scale.xml")
     assert weigh_landmarks(_equal(built_in), placer) == built_in
     assert built_in == _landmarks_weighted(built_in)
+
+
+def test_native_pose_fit_equals_the_python_iterations(shared_data, subject01):
+    """The native kernel's fit (the default on the 18-segment model) and the Python Levenberg–Marquardt iterations
+    minimise the same cost from the same start. OpenSim's subject01 static trial (averaged, the built-in set with its
+    calibration weights): the same pose to 1e-5 (rad / m; measured 4.2e-6 rad, on the upper neck, which only the
+    1e-4 prior holds: the Python iterations stop there on their step test), the same residuals to 1e-7 m (measured
+    2.1e-8 m, on a head marker), and the
+    native cost is not above the Python one (measured 8e-15 below), in fewer iterations (26 against 57)."""
+    from biodyn.io import read_trc
+    from biodyn.models.calibration import _with_calibration_weights, fit_pose_to_markers
+
+    trial = read_trc(shared_data / "opensim_subject01_walk1" / "experimental" / "subject01_static.trc")
+    ms = load_markerset("opensim_gait").for_height(1.8034)
+    sub, cols = ms.match(trial.labels, ignore_unknown=True)
+    meas = np.nanmean(trial.values[:, cols], axis=0)
+    keep = np.all(np.isfinite(meas), axis=1)
+    sub = _with_calibration_weights(sub.subset([n for n, k in zip(sub.names, keep) if k]))
+    meas = meas[keep]
+    fits = {b: fit_pose_to_markers(subject01, sub, meas, backend=b) for b in ("native", "python")}
+    assert fits["native"].success and fits["python"].success
+    assert fits["native"].iterations < fits["python"].iterations  # Newton with the exact Hessian
+    dq = subject01.difference(fits["python"].q, fits["native"].q)
+    assert np.abs(dq).max() < 1e-5, np.abs(dq).max()
+    np.testing.assert_allclose(fits["native"].residuals_m, fits["python"].residuals_m, rtol=0, atol=1e-7)
+
+    def cost(q):
+        p = subject01.point_positions(q, list(sub.segments), sub.positions)
+        d = subject01.difference(subject01.neutral(), q)[6:]
+        return float(np.sum(sub.weights[:, None] * (p - meas) ** 2) + 1e-4 * d @ d)
+
+    assert cost(fits["native"].q) <= cost(fits["python"].q)
+    with pytest.raises(Exception, match="backend must be"):
+        fit_pose_to_markers(subject01, sub, meas, backend="fortran")

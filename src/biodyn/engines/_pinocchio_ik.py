@@ -162,6 +162,21 @@ class MarkerKinematics:
             raise ConfigError(f"backend='native': the native kernel does not apply ({why}); use backend='auto'")
         return nm
 
+    def solve_native(self, nm, Y, weights, prior, q_start, /, *, max_iter: int, max_iter_first: int, tol: float,
+                     min_markers: int):
+        """All frames ``Y`` (N, M, 3) [m] by the native kernel ``nm`` (:meth:`native_model`): see
+        :func:`biodyn.engines._native.run_ik` (``prior`` (nv,) the prior weights λ, its square roots go to the kernel).
+
+        Returns
+        -------
+        Q, iterations, errors, cost, covariance
+            As :func:`~biodyn.engines._native.run_ik`.
+        """
+        from biodyn.engines._native import run_ik
+
+        return run_ik(nm, self.joint, self.local, weights, Y, np.sqrt(prior), q_start, max_iter=max_iter,
+                      max_iter_first=max_iter_first, tol=tol, min_markers=min_markers)
+
     # configuration space of the model, unchecked (inner loop)
     def neutral(self) -> np.ndarray:
         return pin.neutral(self.model)

@@ -288,14 +288,12 @@ def solve_ik(engine, markers: TimeSeries, marker_set, /, *, weights: Mapping | N
     k0 = int(solvable[0]) if solvable.size else n
     nm = mk.native_model(prior, backend)
     if nm is not None and k0 < n:
-        from biodyn.engines._native import run_ik
-
         Q[:k0] = q
         q_start = mk.initial_guess(Y[k0], q) if q0 is None else q
         cov = np.full((n, nv, nv), np.nan)
-        Q[k0:], iters[k0:], errs[k0:], costs[k0:], cov[k0:] = run_ik(
-            nm, mk.joint, mk.local, w, Y[k0:], np.sqrt(prior), q_start, max_iter=max_iter,
-            max_iter_first=max_iter_first, tol=tol, min_markers=max(int(min_markers), 1))
+        Q[k0:], iters[k0:], errs[k0:], costs[k0:], cov[k0:] = mk.solve_native(
+            nm, Y[k0:], w, prior, q_start, max_iter=max_iter, max_iter_first=max_iter_first, tol=tol,
+            min_markers=max(int(min_markers), 1))
     else:
         first = True
         for k in progress_bar(range(n), description="inverse kinematics", quiet=quiet):

@@ -24,13 +24,14 @@ Method (:func:`calibrate_markerset`)
 """
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from biodyn._rotations import align_point_sets, matrix_to_quaternion, quaternion_to_matrix
-from biodyn.errors import BiodynWarning, ConfigError, ShapeError, UnitsError
+from biodyn.errors import BiodynWarning, ConfigError, ModelError, ShapeError, UnitsError
 from biodyn.io.units import detect_length_unit
 from biodyn.models.markersets import MarkerSet
 
@@ -102,7 +103,7 @@ def _initial_root(engine, ms: MarkerSet, meas: np.ndarray) -> np.ndarray:
 
 
 def fit_pose_to_markers(engine, markerset: MarkerSet, positions, /, *, q0=None, prior_weight: float = 1e-4,
-                        max_iter: int = 100, tol: float = 1e-10) -> PoseFit:
+                        max_iter: int = 100, tol: float = 1e-10, backend: str = "auto") -> PoseFit:
     """Configuration of ``engine`` whose markers best match measured ``positions`` (one frame).
 
     Parameters
@@ -121,6 +122,11 @@ def fit_pose_to_markers(engine, markerset: MarkerSet, positions, /, *, q0=None, 
     max_iter : int
     tol : float
         Stop when the step norm is below ``tol``.
+    backend : {"auto", "native", "python"}, keyword-only
+        ``"auto"``: the native kernel's Newton iterations (:func:`_fit_native`) for the models it handles (a
+        free-flyer root and spherical joints: the 18-segment model), else the Python iterations of the Notes;
+        ``"native"`` raises :class:`~biodyn.errors.ConfigError` where the kernel does not apply; ``"python"``: the
+        Notes' iterations always. Both minimise the same cost from the same start.
 
     Returns
     -------
@@ -128,7 +134,8 @@ def fit_pose_to_markers(engine, markerset: MarkerSet, positions, /, *, q0=None, 
 
     Notes
     -----
-    With ``r(q) = W^{1/2} (p(q) − m)`` (3M,), ``J = W^{1/2} ∂p/∂v`` from the point Jacobians and ``d`` the rotation
+    The Python iterations (``backend="python"``, and ``"auto"`` where the native kernel does not apply): with
+    ``r(q) = W^{1/2} (p(q) − m)`` (3M,), ``J = W^{1/2} ∂p/∂v`` from the point Jacobians and ``d`` the rotation
     vectors of the joints (relative to identity), each iteration solves
 
     ``(Jᵀ J + λ P + μ I) δ = −(Jᵀ r + λ Pᵀ d)``,  ``q ← integrate(q, δ)``,
@@ -155,6 +162,13 @@ def fit_pose_to_markers(engine, markerset: MarkerSet, positions, /, *, q0=None, 
     P[:6] = 0.0
     q_id = engine.neutral()
     q = _initial_root(engine, markerset, meas) if q0 is None else np.asarray(q0, dtype=float).copy()
+    if backend not in ("auto", "native", "python"):
+        raise ConfigError(f"backend must be 'auto', 'native' or 'python', found {backend!r}")
+    if backend != "python":
+        native = _fit_native(engine, markerset, meas, q, prior_weight * P, max_iter=max_iter, tol=tol,
+                             backend=backend)
+        if native is not None:
+            return native
 
     def cost_of(qq):
         p = engine.point_positions(qq, bodies, local)
@@ -188,6 +202,37 @@ def fit_pose_to_markers(engine, markerset: MarkerSet, positions, /, *, q0=None, 
             break
     res = np.linalg.norm(engine.point_positions(q, bodies, local) - meas, axis=1)
     return PoseFit(q, res, float(np.sqrt(np.mean(res ** 2))), it, success, msg)
+
+
+def _fit_native(engine, markerset: MarkerSet, meas: np.ndarray, q: np.ndarray, prior: np.ndarray, /, *,
+                max_iter: int, tol: float, backend: str) -> PoseFit | None:
+    """:func:`fit_pose_to_markers` by the native kernel's inverse kinematics, or None where it does not apply.
+
+    The same cost ``Σ w_k ‖p_k(q) − m_k‖² + λ ‖P d‖²`` (the kernel's prior rows ``√λ d`` on the joints), minimised
+    by the kernel's Newton iterations with the exact Hessian (:func:`biodyn.kinematics.ik.solve_ik`'s algorithm, in
+    C++) from the same start, until the largest step component is below ``tol / √nv`` (so the step norm is below
+    ``tol``). Applies to the models the kernel handles (:meth:`MarkerKinematics.native_model
+    <biodyn.engines._pinocchio_ik.MarkerKinematics.native_model>`: a free-flyer root and spherical joints).
+    """
+    table = {nm: (seg, pos) for nm, seg, pos in zip(markerset.names, markerset.segments, markerset.positions)}
+    try:
+        mk = engine.marker_kinematics(table, markerset.names)
+    except ModelError:  # an engine without biodyn's marker kinematics: the Python iterations
+        if backend == "native":
+            raise ConfigError(f"backend='native': engine {engine.name!r} has no marker kinematics for the native "
+                              "kernel; use backend='auto'") from None
+        return None
+    nm = mk.native_model(prior, backend)  # raises for backend="native" where the kernel does not apply
+    if nm is None:
+        return None
+    Q, iters, err, _, _ = mk.solve_native(nm, meas[None], np.asarray(markerset.weights, float), prior, q,
+                                          max_iter=max_iter, max_iter_first=max_iter,
+                                          tol=tol / math.sqrt(engine.nv), min_markers=1)
+    it = int(iters[0])
+    success = it < max_iter
+    res = err[0]
+    return PoseFit(Q[0], res, float(np.sqrt(np.mean(res ** 2))), it, success,
+                   "step below tolerance" if success else "maximum iterations reached")
 
 
 def _trial_frames(trial, labels, frames):
