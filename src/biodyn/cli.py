@@ -710,7 +710,9 @@ def main(argv: List[str] | None = None) -> None:
     While the command runs (restored after), the cyclic garbage collector's young generation is collected every
     :data:`_GC_YOUNG_THRESHOLD` net new container objects instead of Python's 700: a command's imports and arrays
     make few reference cycles, so the frequent passes cost start-up time and free almost nothing; long commands
-    still collect.
+    still collect. Called as the program (``argv`` None: the process ends after the command), the objects left at
+    the end are frozen (:func:`gc.freeze`): the interpreter's exit then skips its full collections of every module,
+    array and class, which free nothing a process that ends needs freed (every file biodyn writes is closed by then).
     """
     import warnings
 
@@ -757,6 +759,8 @@ def main(argv: List[str] | None = None) -> None:
     finally:
         gc.set_threshold(*gc_thresholds)
         printer.summary()
+        if argv is None:  # the program's own command line: the process ends now
+            gc.freeze()
 
 
 if __name__ == "__main__":  # pragma: no cover
