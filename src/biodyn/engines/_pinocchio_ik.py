@@ -164,8 +164,10 @@ class MarkerKinematics:
 
     def solve_native(self, nm, Y, weights, prior, q_start, /, *, max_iter: int, max_iter_first: int, tol: float,
                      min_markers: int):
-        """All frames ``Y`` (N, M, 3) [m] by the native kernel ``nm`` (:meth:`native_model`): see
-        :func:`biodyn.engines._native.run_ik` (``prior`` (nv,) the prior weights λ, its square roots go to the kernel).
+        """Inverse kinematics of all frames ``Y`` (N, M, 3) [m] by the native kernel ``nm`` (:meth:`native_model`).
+
+        See :func:`biodyn.engines._native.run_ik`; ``prior`` (nv,) holds the prior weights λ (their square roots go to
+        the kernel).
 
         Returns
         -------

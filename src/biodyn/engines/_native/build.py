@@ -27,7 +27,7 @@ import tempfile
 from pathlib import Path
 
 try:  # CPython's built-in SHA-256: the same digest as hashlib's, without loading OpenSSL (≈ 4 ms at every start)
-    from _sha256 import sha256 as _sha256
+    from _sha256 import sha256 as _sha256  # type: ignore[import-not-found]  # no stub: a private CPython module
 except ImportError:  # pragma: no cover  # another interpreter, or a CPython built without it
     from hashlib import sha256 as _sha256
 
