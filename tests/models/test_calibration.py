@@ -147,3 +147,48 @@ def test_native_pose_fit_equals_the_python_iterations(shared_data, subject01):
     assert cost(fits["native"].q) <= cost(fits["python"].q)
     with pytest.raises(Exception, match="backend must be"):
         fit_pose_to_markers(subject01, sub, meas, backend="fortran")
+
+
+@pytest.mark.slow
+def test_native_pose_fit_converges_where_the_python_iterations_stop_at_their_limit(shared_data, monkeypatch,
+                                                                                   tmp_path):
+    """BTK's FunctionalStatic.c3d as ``biodyn id`` fits it (the 18-segment model with its marker-defined lengths, the
+    Plug-in Gait joint centres as fixed markers): the Python iterations stop at their 100-iteration limit above the
+    minimum (measured cost 0.0500083 against 0.0500044, the left hip 1° off about its long axis); the native fit
+    (the default) reaches the minimum, the pose the Python iterations also reach when let run (1524 iterations)."""
+    import biodyn.models.calibration as calibration
+    from biodyn.pipeline import run_id
+
+    folder = shared_data / "c3d_gait_samples" / "btk_others"
+    seen = []
+    fit = calibration.fit_pose_to_markers
+
+    class Seen(Exception):
+        pass
+
+    def spy(engine, markerset, positions, **kw):  # the static fit's inputs; the rest of the run is not needed
+        seen.append((engine, markerset, np.asarray(positions, float), kw))
+        raise Seen
+
+    monkeypatch.setattr(calibration, "fit_pose_to_markers", spy)
+    with pytest.raises(Seen):
+        run_id(model="18seg", markers=folder / "FunctionalWalk.c3d", static=folder / "FunctionalStatic.c3d",
+               method="bottom-up", out=tmp_path, quiet=True)
+    assert len(seen) == 1
+    eng, ms, meas, kw = seen[0]
+
+    def cost(q):
+        p = eng.point_positions(q, list(ms.segments), ms.positions)
+        d = eng.difference(eng.neutral(), q)[6:]
+        return float(np.sum(ms.weights[:, None] * (p - meas) ** 2) + kw.get("prior_weight", 1e-4) * d @ d)
+
+    native = fit(eng, ms, meas, **kw)
+    short = fit(eng, ms, meas, backend="python", **kw)
+    long = fit(eng, ms, meas, backend="python", **{**kw, "max_iter": 3000})
+    assert native.success and native.iterations < 50
+    assert not short.success and short.message == "maximum iterations reached"
+    assert long.success
+    assert cost(native.q) < cost(short.q) - 1e-6  # measured 3.9e-6 lower
+    assert cost(native.q) <= cost(long.q) * (1 + 1e-12)
+    assert np.abs(eng.difference(long.q, native.q)).max() < 1e-6  # measured 5e-9
+    assert np.abs(eng.difference(short.q, native.q)).max() > 0.01  # measured 0.0172 rad (hip_l_ry)
