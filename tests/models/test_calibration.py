@@ -113,3 +113,82 @@ def test_built_in_set_weighs_the_landmarks_as_opensims_marker_placer(shared_data
     placer = read_ik_task_weights(shared_data / "opensim_subject01_walk1" / "gait2354" / "subject01_Setup_Scale.xml")
     assert weigh_landmarks(_equal(built_in), placer) == built_in
     assert built_in == _landmarks_weighted(built_in)
+
+
+def test_native_pose_fit_equals_the_python_iterations(shared_data, subject01):
+    """The native kernel's fit (the default on the 18-segment model) and the Python Levenberg–Marquardt iterations
+    minimise the same cost from the same start. OpenSim's subject01 static trial (averaged, the built-in set with its
+    calibration weights): the same pose to 1e-5 (rad / m; measured 4.2e-6 rad, on the upper neck, which only the
+    1e-4 prior holds: the Python iterations stop there on their step test), the same residuals to 1e-7 m (measured
+    2.1e-8 m, on a head marker), and the
+    native cost is not above the Python one (measured 8e-15 below), in fewer iterations (26 against 57)."""
+    from biodyn.io import read_trc
+    from biodyn.models.calibration import _with_calibration_weights, fit_pose_to_markers
+
+    trial = read_trc(shared_data / "opensim_subject01_walk1" / "experimental" / "subject01_static.trc")
+    ms = load_markerset("opensim_gait").for_height(1.8034)
+    sub, cols = ms.match(trial.labels, ignore_unknown=True)
+    meas = np.nanmean(trial.values[:, cols], axis=0)
+    keep = np.all(np.isfinite(meas), axis=1)
+    sub = _with_calibration_weights(sub.subset([n for n, k in zip(sub.names, keep) if k]))
+    meas = meas[keep]
+    fits = {b: fit_pose_to_markers(subject01, sub, meas, backend=b) for b in ("native", "python")}
+    assert fits["native"].success and fits["python"].success
+    assert fits["native"].iterations < fits["python"].iterations  # Newton with the exact Hessian
+    dq = subject01.difference(fits["python"].q, fits["native"].q)
+    assert np.abs(dq).max() < 1e-5, np.abs(dq).max()
+    np.testing.assert_allclose(fits["native"].residuals_m, fits["python"].residuals_m, rtol=0, atol=1e-7)
+
+    def cost(q):
+        p = subject01.point_positions(q, list(sub.segments), sub.positions)
+        d = subject01.difference(subject01.neutral(), q)[6:]
+        return float(np.sum(sub.weights[:, None] * (p - meas) ** 2) + 1e-4 * d @ d)
+
+    assert cost(fits["native"].q) <= cost(fits["python"].q)
+    with pytest.raises(Exception, match="backend must be"):
+        fit_pose_to_markers(subject01, sub, meas, backend="fortran")
+
+
+@pytest.mark.slow
+def test_native_pose_fit_converges_where_the_python_iterations_stop_at_their_limit(shared_data, monkeypatch,
+                                                                                   tmp_path):
+    """BTK's FunctionalStatic.c3d as ``biodyn id`` fits it (the 18-segment model with its marker-defined lengths, the
+    Plug-in Gait joint centres as fixed markers): the Python iterations stop at their 100-iteration limit above the
+    minimum (measured cost 0.0500083 against 0.0500044, the left hip 1° off about its long axis); the native fit
+    (the default) reaches the minimum, the pose the Python iterations also reach when let run (1524 iterations)."""
+    import biodyn.models.calibration as calibration
+    from biodyn.pipeline import run_id
+
+    folder = shared_data / "c3d_gait_samples" / "btk_others"
+    seen = []
+    fit = calibration.fit_pose_to_markers
+
+    class Seen(Exception):
+        pass
+
+    def spy(engine, markerset, positions, **kw):  # the static fit's inputs; the rest of the run is not needed
+        seen.append((engine, markerset, np.asarray(positions, float), kw))
+        raise Seen
+
+    monkeypatch.setattr(calibration, "fit_pose_to_markers", spy)
+    with pytest.raises(Seen):
+        run_id(model="18seg", markers=folder / "FunctionalWalk.c3d", static=folder / "FunctionalStatic.c3d",
+               method="bottom-up", out=tmp_path, quiet=True)
+    assert len(seen) == 1
+    eng, ms, meas, kw = seen[0]
+
+    def cost(q):
+        p = eng.point_positions(q, list(ms.segments), ms.positions)
+        d = eng.difference(eng.neutral(), q)[6:]
+        return float(np.sum(ms.weights[:, None] * (p - meas) ** 2) + kw.get("prior_weight", 1e-4) * d @ d)
+
+    native = fit(eng, ms, meas, **kw)
+    short = fit(eng, ms, meas, backend="python", **kw)
+    long = fit(eng, ms, meas, backend="python", **{**kw, "max_iter": 3000})
+    assert native.success and native.iterations < 50
+    assert not short.success and short.message == "maximum iterations reached"
+    assert long.success
+    assert cost(native.q) < cost(short.q) - 1e-6  # measured 3.9e-6 lower
+    assert cost(native.q) <= cost(long.q) * (1 + 1e-12)
+    assert np.abs(eng.difference(long.q, native.q)).max() < 1e-6  # measured 5e-9
+    assert np.abs(eng.difference(short.q, native.q)).max() > 0.01  # measured 0.0172 rad (hip_l_ry)
