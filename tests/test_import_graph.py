@@ -32,7 +32,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 #: clinical and speed work moved imports to module level), 191 with `biodyn ocp-track`'s import of
 #: biodyn.simulation.ocp inside the command (it loads Crocoddyl and Pinocchio; `biodyn --help` must not). May only go
 #: down.
-FUNCTION_LEVEL_RATCHET = 191
+FUNCTION_LEVEL_RATCHET = 190
 
 
 @dataclass(frozen=True)
