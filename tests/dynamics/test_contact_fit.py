@@ -19,7 +19,7 @@ import pytest
 from biodyn.dynamics.contact import ContactModel, ContactParameters, Floor, make_foot_contact_model
 from biodyn.dynamics.contact_fit import (COP_LOAD_BW, compute_contact_fit_report, evaluate_contact_model,
                                          fit_contact_model, read_contact_reference)
-from biodyn.errors import InputFileError
+from biodyn.errors import ConfigError, InputFileError
 
 pytestmark = pytest.mark.data
 GAIT = "opensim_subject01_walk1"
@@ -65,25 +65,40 @@ def test_fit_meets_the_vertical_mediolateral_and_cop_floors(report):
         assert report["cop_frames"][side] > 80  # two stances per foot, 60 Hz
 
 
+#: the gait layout of ``biodyn reproduce contact-gait`` (biodyn.pipeline._contact_track.GAIT_FIT_OPTIONS)
+GAIT_OPTIONS = {"metatarsal_body": "hindfoot", "toe_sphere": True, "belt_range_m_s": 0.1, "per_sphere_friction": True,
+                "dissipation_bounds": (1.5, 5.0), "force_scales_bw": (0.045, 0.10, 0.05)}
+
+
 @pytest.fixture(scope="module")
 def fit_hindfoot(reference):
-    """The metatarsal-head spheres on the hindfoot, a toe sphere, the belt speed fitted with the spheres."""
-    f = fit_contact_model(reference.decimated(3), metatarsal_body="hindfoot", toe_sphere=True, belt_range_m_s=0.1)
+    """The metatarsal-head spheres on the hindfoot, a toe sphere, the belt speed fitted with the spheres, μ and v_t
+    per sphere (:data:`GAIT_OPTIONS`), on every third frame; evaluated on every frame."""
+    f = fit_contact_model(reference.decimated(3), **GAIT_OPTIONS)
     return f, compute_contact_fit_report(evaluate_contact_model(f.contact, reference, keep_belt=True))["contact_fit"]
 
 
+def test_gait_options_are_the_reproductions():
+    from biodyn.pipeline._contact_track import GAIT_FIT_OPTIONS
+
+    assert GAIT_FIT_OPTIONS == GAIT_OPTIONS
+
+
 @pytest.mark.slow
-def test_hindfoot_metatarsals_and_fitted_belt_meet_the_anteroposterior_floor_on_the_right_foot(fit_hindfoot,
-                                                                                                 reference):
-    # measured: right x 4.27 / y 6.46 / z 4.31 % BW, COP 1.76 cm; left 5.36 / 9.48 / 4.49, COP 2.62 cm; belt
-    # −1.167 m/s (the foot-point estimate −1.135): the AP RMS was 8.15 / 6.63 with the spheres on the forefoot
+def test_hindfoot_layout_with_fitted_belt_meets_every_floor_on_both_feet(fit_hindfoot, reference):
+    """Issue 13 part 2, all floors on both feet. Measured (load ~8): right x 3.23 / y 7.06 / z 4.14 % BW, COP 1.74 cm;
+    left x 4.34 / y 9.33 / z 4.56 % BW, COP 2.82 cm; belt −1.172 m/s (the foot-point estimate −1.135). The AP RMS was
+    8.15 / 6.63 with the metatarsal spheres on the forefoot (the default layout, ``fit`` above): its loaded sole point
+    slides forward on the belt in push-off (the forefoot frame turns about the MTP centre, ~1.8 cm above the sole),
+    while the hindfoot rolls about the metatarsal heads; one μ, v_t per foot: 4.34 / 5.39 (the left push-off force,
+    up to 138 N at a near-zero apparent slip, and the braking at 2–3 cm/s cannot share one friction curve)."""
     fit, rep = fit_hindfoot
     g = rep["grf_rms_pct_bw"]
-    assert g["right"]["x"] <= FLOORS["x"]
-    assert g["left"]["x"] < 6.0
     for side in ("right", "left"):
+        assert g[side]["x"] <= FLOORS["x"]
         assert g[side]["y"] <= FLOORS["y"] and g[side]["z"] <= FLOORS["z"]
         assert rep["cop_rms_m"][side] <= FLOORS["cop_m"]
+        assert rep["cop_frames"][side] > 80
     # one belt for both feet, moved within its bounds, carried by the model and the report
     u0 = reference.floor.velocity[0]
     du = fit.optimizer["joint"]["belt_offset_m_s"]
@@ -91,26 +106,19 @@ def test_hindfoot_metatarsals_and_fitted_belt_meet_the_anteroposterior_floor_on_
     assert fit.contact.floor.velocity[0] == pytest.approx(rep["belt_velocity_m_s"][0], abs=1e-12)
     assert -1.19 < fit.contact.floor.velocity[0] < u0 - 0.015
     assert {s.body for s in fit.contact.spheres if s.name.startswith("met")} == {"hindfoot_r", "hindfoot_l"}
+    # friction per sphere, within its bounds; one dissipation and viscous coefficient per foot
+    par = [s.parameters for s in fit.contact.spheres]
+    assert len({p.dynamic_friction for p in par}) > 2
+    assert all(0.05 <= p.dynamic_friction <= 1.5 and 1e-3 <= p.transition_velocity <= 1.0 for p in par)
+    assert all(1.5 <= p.dissipation <= 5.0 for p in par)
+    for side in ("_r", "_l"):
+        assert len({(p.dissipation, p.viscous_friction) for s, p in zip(fit.contact.spheres, par)
+                    if s.name.endswith(side)}) == 1
 
 
-@pytest.mark.xfail(strict=True, reason="antero-posterior friction along the measured kinematics, left foot: with "
-                   "the metatarsal-head spheres on the forefoot the loaded sole point slides forward relative to the "
-                   "belt in push-off (+1 to +3 cm/s, proportional to the hindfoot's heel-rise angular velocity: the "
-                   "forefoot frame turns about the MTP centre, ~1.8 cm above the sole) while the measured force is "
-                   "propulsive, so no velocity-based law reproduces it (AP 8.15 / 6.63 % BW, μ at its lower bound; "
-                   "belt shifted ±8 cm/s: 8.0–8.6 / 6.1–7.9; toe spheres added: 8.16 / 6.58). On the hindfoot "
-                   "(which rolls about the metatarsal heads) the same sole point slides backwards in push-off: "
-                   "with a toe sphere and the belt speed fitted jointly (−1.167 m/s) the right foot meets the floor "
-                   "(4.27) but the left stays at 5.36 % BW (per-foot belt speeds: 3.98 / 5.32; Stribeck excess "
-                   "fitted: 4.00 / 5.48; centre bounds widened: 3.89 / 5.45 with the left COP 3.08 cm). A "
-                   "load-proportional bristle (stick) law, F_x = −σ Σ f_n z, z the slip integrated since "
-                   "touch-down, fitted along the same kinematics: 6.13 (right) / 3.87 (left) % BW — it needs a "
-                   "friction state, not implemented")
-@pytest.mark.slow
-def test_fit_meets_the_anteroposterior_floor(fit_hindfoot):
-    rep = fit_hindfoot[1]
-    for side in ("right", "left"):
-        assert rep["grf_rms_pct_bw"][side]["x"] <= FLOORS["x"]
+def test_force_scales_are_checked():
+    with pytest.raises(ConfigError, match="force_scales_bw must be three positive fractions"):
+        fit_contact_model(None, force_scales_bw=(0.05, 0.1))  # type: ignore[arg-type]
 
 
 @pytest.mark.slow
@@ -201,6 +209,41 @@ def test_fit_recovers_a_known_contact_model(reference):
     for side in ("right", "left"):
         assert max(rep["grf_rms_pct_bw"][side].values()) < 0.5
         assert rep["cop_rms_m"][side] < 0.002
+
+
+@pytest.mark.slow
+def test_fit_recovers_a_known_contact_model_with_friction_per_sphere(reference):
+    """As above, the truth's Coulomb μ and transition velocity differing between the spheres (heel 0.9 / 1 cm/s to
+    toe 0.3 / 10 cm/s), fitted with ``per_sphere_friction``: the reactions come back to < 0.5 % BW."""
+    from dataclasses import replace
+
+    from biodyn.dynamics.contact import body_motion, compute_center_of_pressure
+    from biodyn.dynamics.contact_fit import compute_foot_reactions
+
+    ref = reference.decimated(6)
+    start = fit_contact_model(ref, max_nfev=1)
+    mus, vts = [0.9, 0.7, 0.5, 0.3], [0.01, 0.02, 0.05, 0.1]
+    base = ContactParameters(stiffness=3e6, dissipation=1.0, viscous_friction=0.2)
+    true = ContactModel(tuple(replace(s, parameters=replace(base, static_friction=mus[i % 4],
+                                                            dynamic_friction=mus[i % 4], transition_velocity=vts[i % 4]))
+                              for i, s in enumerate(start.contact.spheres)), floor=ref.floor)
+    motion = body_motion(ref.engine, ref.q, ref.v, true.bodies)
+    reac = compute_foot_reactions(true, motion, ref.feet)
+    force = {s: reac[s][0] for s in ref.feet}
+    cop = {s: compute_center_of_pressure(reac[s][0], reac[s][1], np.zeros(3), floor=ref.floor)[0] for s in ref.feet}
+    for s in ref.feet:
+        cop[s][~(force[s][:, 1] > 20.0)] = np.nan
+    synthetic = replace(ref, force=force, cop=cop)
+    par0 = ContactParameters(stiffness=1e6, dissipation=0.5, static_friction=0.6, dynamic_friction=0.6,
+                             viscous_friction=0.5, transition_velocity=0.05)
+    init = ContactModel(tuple(replace(s, center=tuple(np.array(s.center) + [0.01, 0.002, -0.005]), parameters=par0)
+                              for s in true.spheres), floor=ref.floor)
+    fit = fit_contact_model(synthetic, initial=init, per_sphere_stiffness=False, per_sphere_friction=True,
+                            max_nfev=100)
+    assert len({s.parameters.dynamic_friction for s in fit.contact.spheres}) == len(true.spheres)
+    rep = compute_contact_fit_report(fit)["contact_fit"]
+    for side in ("right", "left"):
+        assert max(rep["grf_rms_pct_bw"][side].values()) < 0.5
 
 
 def test_missing_reference_names_the_file(tmp_path):

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from biodyn.dynamics.contact_fit import fit_contact_model, read_contact_reference
-from biodyn.pipeline._contact_track import SIMULATION_DISSIPATION_BOUNDS, simulate_contact_gait
+from biodyn.pipeline._contact_track import GAIT_FIT_OPTIONS, simulate_contact_gait
 from biodyn.pipeline._id import run_id
 from biodyn.results import write_json
 
@@ -119,10 +119,10 @@ def _contact_case(folder, *, quiet=True) -> dict:
         run_id(model="18seg", markers=exp / "subject01_walk1.trc", static=exp / "subject01_static.trc",
                grf=exp / "subject01_walk1_grf.mot", height_m=1.8034, mass_kg=72.6, method="bottom-up", out=idd,
                quiet=True)
-        fitted = fit_contact_model(read_contact_reference(idd).decimated(3),
-                                   dissipation_bounds=SIMULATION_DISSIPATION_BOUNDS)
+        fitted = fit_contact_model(read_contact_reference(idd).decimated(3), **GAIT_FIT_OPTIONS)
         c0 = time.process_time()
-        res, _, _ = simulate_contact_gait(idd, fitted.contact, dt=DT)
+        res, _, _ = simulate_contact_gait(idd, fitted.contact, dt=DT,
+                                          keep_belt=GAIT_FIT_OPTIONS.get("belt_range_m_s", 0.0) > 0)
         cpu = time.process_time() - c0
     sim = res.run.simulation
     assert sim is not None  # a contact-tracking run always carries its simulation

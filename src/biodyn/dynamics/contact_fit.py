@@ -305,38 +305,51 @@ class ContactFit:
 
 _SHARED = ("log10_stiffness", "dissipation", "friction", "log10_transition_velocity", "viscous_friction")
 _SHARED_BOUNDS = ((4.0, 8.0), (0.05, 5.0), (0.05, 1.5), (-3.0, 0.0), (0.0, 5.0))
+#: the unknowns of :data:`_SHARED` that ``per_sphere_friction`` moves into each sphere's block
+_FRICTION_KEYS = ("friction", "log10_transition_velocity")
 
 
-def _pack(spheres, per_sphere):
-    """x = per sphere (centre, radius[, log10 E]), then [log10 E (one per foot)], c, μ, log10 v_t, μ_v."""
-    p = spheres[0].parameters
-    x = [v for s in spheres for v in (*s.center, s.radius) + ((np.log10(s.parameters.stiffness),) if per_sphere
-                                                              else ())]
-    x += ([] if per_sphere else [np.log10(p.stiffness)]) + [p.dissipation, p.dynamic_friction,
-                                                             np.log10(p.transition_velocity), p.viscous_friction]
+def _layout(per_sphere, per_sphere_friction):
+    """(keys fitted per sphere after its centre and radius, keys fitted once per foot), names of :data:`_SHARED`."""
+    own = (("log10_stiffness",) if per_sphere else ()) + (_FRICTION_KEYS if per_sphere_friction else ())
+    return own, tuple(k for k in _SHARED if k not in own)
+
+
+def _value(p: ContactParameters, key):
+    return {"log10_stiffness": np.log10(p.stiffness), "dissipation": p.dissipation, "friction": p.dynamic_friction,
+            "log10_transition_velocity": np.log10(p.transition_velocity),
+            "viscous_friction": p.viscous_friction}[key]
+
+
+def _pack(spheres, per_sphere, per_sphere_friction=False):
+    """x = per sphere (centre, radius[, log10 E][, μ, log10 v_t]), then the per-foot keys of :func:`_layout`."""
+    own, shared = _layout(per_sphere, per_sphere_friction)
+    x = [v for s in spheres for v in (*s.center, s.radius, *(_value(s.parameters, k) for k in own))]
+    x += [_value(spheres[0].parameters, k) for k in shared]
     return np.array(x, float)
 
 
-def _shared_bounds(per_sphere, dissipation_bounds=None):
-    b = list(_SHARED_BOUNDS)
-    if dissipation_bounds is not None:
-        b[1] = (float(dissipation_bounds[0]), float(dissipation_bounds[1]))
-    return tuple(b[1:] if per_sphere else b)
+def _bounds_of(key, dissipation_bounds=None):
+    if key == "dissipation" and dissipation_bounds is not None:
+        return float(dissipation_bounds[0]), float(dissipation_bounds[1])
+    return _SHARED_BOUNDS[_SHARED.index(key)]
 
 
-def _unpack(x, template, per_sphere):
+def _unpack(x, template, per_sphere, per_sphere_friction=False):
+    own, shared = _layout(per_sphere, per_sphere_friction)
     m = len(template)
-    k = 5 if per_sphere else 4
-    shared = x[k * m:]
-    if per_sphere:
-        lE, (c, mu, lvt, uv) = None, shared
-    else:
-        lE, c, mu, lvt, uv = shared
-    par = replace(template[0].parameters, dissipation=float(c), static_friction=float(mu), dynamic_friction=float(mu),
-                  transition_velocity=float(10**lvt), viscous_friction=float(uv))
-    return tuple(ContactSphere(s.name, s.body, tuple(x[k * i:k * i + 3]), float(x[k * i + 3]),
-                               replace(par, stiffness=float(10 ** (x[k * i + 4] if per_sphere else lE))))
-                 for i, s in enumerate(template))
+    k = 4 + len(own)
+    foot = dict(zip(shared, x[k * m:]))
+    out = []
+    for i, s in enumerate(template):
+        v = foot | dict(zip(own, x[k * i + 4:k * i + k]))
+        par = replace(template[0].parameters, stiffness=float(10 ** v["log10_stiffness"]),
+                      dissipation=float(v["dissipation"]), static_friction=float(v["friction"]),
+                      dynamic_friction=float(v["friction"]),
+                      transition_velocity=float(10 ** v["log10_transition_velocity"]),
+                      viscous_friction=float(v["viscous_friction"]))
+        out.append(ContactSphere(s.name, s.body, tuple(x[k * i:k * i + 3]), float(x[k * i + 3]), par))
+    return tuple(out)
 
 
 def _initial_heights(ref, motion, spheres, stance, n):
@@ -368,7 +381,8 @@ def fit_contact_model(ref: ContactReference, /, *, initial: ContactModel | None 
                       friction_law: str = "smooth", per_sphere_stiffness: bool = True,
                       dissipation_bounds: tuple | None = None, belt_range_m_s: float = 0.0,
                       stribeck: bool = False, metatarsal_body: str = "forefoot",
-                      toe_sphere: bool = False) -> ContactFit:
+                      toe_sphere: bool = False, per_sphere_friction: bool = False,
+                      force_scales_bw=tuple(_FORCE_SCALE)) -> ContactFit:
     """Fit sphere centres, radii, stiffness, damping and friction to the trial (module docstring).
 
     Parameters
@@ -411,6 +425,14 @@ def fit_contact_model(ref: ContactReference, /, *, initial: ContactModel | None 
         hindfoot's backwards — the direction a friction law needs for a propulsive force.
     toe_sphere : bool
         Without ``initial``: add a sphere under the toes.
+    per_sphere_friction : bool
+        Fit the Coulomb coefficient ``μ`` and the transition velocity ``v_t`` of each sphere (the sole regions
+        under the heel, the mid-foot, the metatarsal heads and the toes), within the same bounds as the per-foot
+        values (``μ`` 0.05–1.5, ``v_t`` 1 mm/s – 1 m/s); ``c`` and ``μ_v`` stay one per foot. Default: one ``μ``,
+        ``v_t`` per foot.
+    force_scales_bw : (3,) floats
+        Fractions of body weight dividing the force residuals ``(ΔF_x, ΔF_y, ΔF_z)`` (module docstring); default the
+        issue's floors (0.05, 0.10, 0.05). A smaller value weighs that component more.
 
     Returns
     -------
@@ -419,6 +441,10 @@ def fit_contact_model(ref: ContactReference, /, *, initial: ContactModel | None 
     from scipy.optimize import least_squares
     from scipy.sparse import lil_matrix
 
+    fscale = np.asarray(force_scales_bw, float)
+    if fscale.shape != (3,) or not np.all(fscale > 0):
+        raise ConfigError(f"fit_contact_model: force_scales_bw must be three positive fractions of body weight "
+                          f"(x, y, z); got {force_scales_bw!r}")
     eng = ref.engine
     n = np.asarray(ref.floor.normal)
     if initial is None:
@@ -440,10 +466,10 @@ def fit_contact_model(ref: ContactReference, /, *, initial: ContactModel | None 
 
     def unpack(x, sph):
         if not stribeck:
-            return _unpack(x, sph, per_sphere_stiffness)
+            return _unpack(x, sph, per_sphere_stiffness, per_sphere_friction)
         return tuple(replace(s, parameters=replace(s.parameters, static_friction=s.parameters.dynamic_friction
                                                    + float(x[-1])))
-                     for s in _unpack(x[:-1], sph, per_sphere_stiffness))
+                     for s in _unpack(x[:-1], sph, per_sphere_stiffness, per_sphere_friction))
 
     blocks = []
     for side, feet in ref.feet.items():
@@ -455,15 +481,16 @@ def fit_contact_model(ref: ContactReference, /, *, initial: ContactModel | None 
         stance = Fm @ n > STANCE_N
         sub = {b: tuple(x[meas] for x in motion[b]) for b in feet if b in motion}
         sph = _initial_heights(ref, sub, sph, stance, n)
-        x0 = np.append(_pack(sph, per_sphere_stiffness), [0.1] * stribeck)
+        x0 = np.append(_pack(sph, per_sphere_stiffness, per_sphere_friction), [0.1] * stribeck)
+        own, shared = _layout(per_sphere_stiffness, per_sphere_friction)
         rng = np.asarray(centre_range_m, float)
         lo_list: list[float] = []
         hi_list: list[float] = []
         for s in sph:
-            lo_list += [*(np.array(s.center) - rng), radius_bounds_m[0]] + [_SHARED_BOUNDS[0][0]] * per_sphere_stiffness
-            hi_list += [*(np.array(s.center) + rng), radius_bounds_m[1]] + [_SHARED_BOUNDS[0][1]] * per_sphere_stiffness
-        lo_list += [b[0] for b in _shared_bounds(per_sphere_stiffness, dissipation_bounds)]
-        hi_list += [b[1] for b in _shared_bounds(per_sphere_stiffness, dissipation_bounds)]
+            lo_list += [*(np.array(s.center) - rng), radius_bounds_m[0]] + [_bounds_of(k)[0] for k in own]
+            hi_list += [*(np.array(s.center) + rng), radius_bounds_m[1]] + [_bounds_of(k)[1] for k in own]
+        lo_list += [_bounds_of(k, dissipation_bounds)[0] for k in shared]
+        hi_list += [_bounds_of(k, dissipation_bounds)[1] for k in shared]
         lo_list += [0.0] * stribeck
         hi_list += [1.0] * stribeck
         lo, hi = np.array(lo_list), np.array(hi_list)
@@ -473,7 +500,7 @@ def fit_contact_model(ref: ContactReference, /, *, initial: ContactModel | None 
         def residuals(x, floor, sub=sub, sph=sph, Fm=Fm, stance=stance, cop_m=cop_m, side=side, feet=feet):
             cm = ContactModel(unpack(x, sph), floor=floor, friction_law=friction_law)
             F, M0 = compute_foot_reactions(cm, sub, {side: feet})[side]
-            rF = (F - Fm) / (_FORCE_SCALE * bw)
+            rF = (F - Fm) / (fscale * bw)
             Mc = M0 - np.cross(cop_m, F)  # model moment about the measured COP
             Mh = Mc - np.outer(Mc @ n, n)
             rM = np.where(stance[:, None], Mh, 0.0) / (_COP_SCALE_M * bw)

@@ -13,6 +13,7 @@ trapezoidal rule and the QP controller, and writes ``OUT/results.json`` (the ``t
 from __future__ import annotations
 
 import time as _time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +34,8 @@ from biodyn.simulation.contact_tracking import (
 )
 from biodyn.simulation.reference import fit_tracking_reference
 
-__all__ = ["TRACKING_FRICTION", "DRIVE_DEFAULTS", "SIMULATION_DISSIPATION_BOUNDS", "simulate_contact_gait",
+__all__ = ["TRACKING_FRICTION", "DRIVE_DEFAULTS", "SIMULATION_DISSIPATION_BOUNDS", "GAIT_FIT_OPTIONS",
+           "simulate_contact_gait",
            "track_with_contact", "contact_tracking_figures"]
 
 #: Friction of the forward simulation (OpenSim/Falisse et al. 2019 values, a transition velocity of 5 cm/s): the
@@ -47,10 +49,18 @@ DRIVE_DEFAULTS: dict[str, Any] = {"cp": 400.0, "base_cp": 200.0, "residual_scale
 #: Hunt–Crossley dissipation bounds [s/m] of a contact fit meant for forward simulation: along measured kinematics
 #: ``c`` is weakly identified (the left foot's goes to the default lower bound 0.05) and an under-damped foot bounces.
 SIMULATION_DISSIPATION_BOUNDS = (1.5, 5.0)
+#: :func:`~biodyn.dynamics.contact_fit.fit_contact_model` options of ``biodyn reproduce contact-gait`` (and the contact
+#: part of ``biodyn bench track``), the gait layout of issue 13: the metatarsal-head spheres on the hindfoot (which
+#: rolls about them in heel rise) and a toe sphere on the forefoot, one belt speed fitted for both feet within
+#: ±0.1 m/s of the foot-point estimate, μ and v_t fitted per sphere (sole region), the dissipation bounded for
+#: forward simulation, and the antero-posterior force residual weighted by 0.045 BW instead of the floor's 0.05.
+GAIT_FIT_OPTIONS: dict[str, Any] = {"metatarsal_body": "hindfoot", "toe_sphere": True, "belt_range_m_s": 0.1,
+                                    "per_sphere_friction": True, "dissipation_bounds": SIMULATION_DISSIPATION_BOUNDS,
+                                    "force_scales_bw": (0.045, 0.10, 0.05)}
 
 
 def simulate_contact_gait(reference_dir, contact: ContactModel, /, *, dt: float = 1e-3, friction=None,
-                          drive_options=None, t_start=None, t_end=None, progress=None
+                          drive_options=None, t_start=None, t_end=None, progress=None, keep_belt: bool = False
                           ) -> tuple[ContactTrackingResult, Any, dict]:
     """Track the gait cycle of a ``biodyn id --model 18seg`` folder with ``contact`` supplying the ground reactions.
 
@@ -60,6 +70,9 @@ def simulate_contact_gait(reference_dir, contact: ContactModel, /, *, dt: float 
     contact : ContactModel
         Its floor is replaced by the reference's (height from the measured COP, belt velocity).
     dt : float [s]
+    keep_belt : bool
+        Keep the belt velocity of ``contact``'s floor (a model fitted with ``belt_range_m_s`` on this trial) instead of
+        the reference's foot-point estimate; the floor's height and normal are still the reference's.
     friction : dict, optional
         :func:`~biodyn.simulation.contact_tracking.with_friction` arguments; default :data:`TRACKING_FRICTION`;
         ``{}`` keeps the model's own friction.
@@ -78,7 +91,8 @@ def simulate_contact_gait(reference_dir, contact: ContactModel, /, *, dt: float 
     """
     ref = read_contact_reference(reference_dir)
     fr = dict(TRACKING_FRICTION if friction is None else friction)
-    cm = contact.with_floor(ref.floor)
+    floor = replace(ref.floor, velocity=tuple(contact.floor.velocity)) if keep_belt else ref.floor
+    cm = contact.with_floor(floor)
     if fr:
         cm = with_friction(cm, **fr)
     opts = dict(DRIVE_DEFAULTS if drive_options is None else drive_options)

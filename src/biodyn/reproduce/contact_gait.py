@@ -32,7 +32,7 @@ from biodyn.dynamics.contact_fit import (
     read_contact_reference,
 )
 from biodyn.pipeline._contact_track import (
-    SIMULATION_DISSIPATION_BOUNDS,
+    GAIT_FIT_OPTIONS,
     _residual_peaks,
     contact_tracking_figures,
     simulate_contact_gait,
@@ -51,12 +51,8 @@ FLOORS = {"contact_fit.grf_rms_pct_bw.y": 10.0, "contact_fit.grf_rms_pct_bw.x": 
           "tracking.max_position_error_m": 0.02, "tracking.max_orientation_error_rad": float(np.radians(3.0)),
           "tracking.residual_force_rms_pct_bw": 5.0, "tracking.residual_moment_rms_Nm": 10.0,
           "tracking.grf_rms_pct_bw.y": 10.0}
-DISSIPATION_BOUNDS = SIMULATION_DISSIPATION_BOUNDS
-#: belt speed fitted with the spheres within ± this of the foot-point estimate [m/s]; 0: the estimate. The fit with
-#: the metatarsal spheres on the hindfoot and a fitted belt meets the AP floor on the right foot only (see
-#: tests/dynamics/test_contact_fit.py), and its model, tracked with the drive tuned on the default layout, misses
-#: tracking floors: the reproduction keeps the default layout and the measured belt.
-BELT_RANGE_M_S = 0.0
+#: the contact fit's options (:data:`~biodyn.pipeline._contact_track.GAIT_FIT_OPTIONS`)
+FIT_OPTIONS = GAIT_FIT_OPTIONS
 
 
 def _floors(cf, tr) -> dict:
@@ -88,12 +84,12 @@ def compute_contact_gait(data=None, /, *, workdir, every: int = 3, quiet: bool =
            grf=exp / "subject01_walk1_grf.mot", height_m=1.8034, mass_kg=72.6, method="bottom-up", out=idd,
            quiet=True)
     ref = read_contact_reference(idd)
-    fitted = fit_contact_model(ref.decimated(every), dissipation_bounds=DISSIPATION_BOUNDS,
-                               belt_range_m_s=BELT_RANGE_M_S)
-    fit = evaluate_contact_model(fitted.contact, ref, keep_belt=BELT_RANGE_M_S > 0)
+    fitted = fit_contact_model(ref.decimated(every), **FIT_OPTIONS)
+    keep_belt = FIT_OPTIONS.get("belt_range_m_s", 0.0) > 0
+    fit = evaluate_contact_model(fitted.contact, ref, keep_belt=keep_belt)
     cf = compute_contact_fit_report(fit)["contact_fit"]
     write_contact_model_toml(Path(workdir) / "contact_model.toml", fitted.contact)
-    res, _, info = simulate_contact_gait(idd, fitted.contact, dt=1e-3)
+    res, _, info = simulate_contact_gait(idd, fitted.contact, dt=1e-3, keep_belt=keep_belt)
     s = res.summary
     tracking = {k: s[k] for k in ("completed", "max_position_error_m", "max_orientation_error_rad",
                                   "residual_force_rms_pct_bw", "residual_moment_rms_Nm", "grf_rms_pct_bw",
@@ -103,8 +99,8 @@ def compute_contact_gait(data=None, /, *, workdir, every: int = 3, quiet: bool =
         "contact_fit": {"grf_rms_pct_bw": cf["grf_rms_pct_bw"], "cop_rms_m": cf["cop_rms_m"]},
         "tracking": tracking,
         "contact_fit_details": {k: v for k, v in cf.items() if k not in ("grf_rms_pct_bw", "cop_rms_m")}
-        | {"fitted_on_every_nth_frame": every, "dissipation_bounds_s_m": list(DISSIPATION_BOUNDS),
-           "belt_range_m_s": BELT_RANGE_M_S},
+        | {"fitted_on_every_nth_frame": every,
+           "fit_options": {k: list(v) if isinstance(v, tuple) else v for k, v in FIT_OPTIONS.items()}},
         "tracking_details": {k: v for k, v in s.items() if k not in tracking} | info
         | {"residual_peaks": _residual_peaks(res)},
     }
