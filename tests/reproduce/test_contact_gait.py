@@ -1,11 +1,11 @@
 """``biodyn reproduce contact-gait`` on subject01_walk1 (issue 13 parts 2–4): the results.json keys of the issue and
-the floors of parts 2 and 3 (the contact fit's antero-posterior floor is the strict xfail of
-``tests/dynamics/test_contact_fit.py``).
+every floor of parts 2 and 3.
 
-One module-scoped run (≈ 25 s CPU: ``biodyn id``, the contact fit on every third frame, 1233 trapezoidal steps).
-Measured: fit GRF RMS right x 8.15 / y 6.29 / z 3.89, left 6.66 / 9.27 / 4.42 % BW, COP 1.40 / 2.97 cm; tracking
-completed, lumbar point 1.80 cm, largest segment angle 2.07° (hand_l), residual force 4.62 % BW RMS, residual
-moment 9.79 N·m RMS, GRF vs measured (both feet) x 6.5 / y 9.6 / z 2.8 % BW RMS.
+One module-scoped run (≈ 60 s CPU: ``biodyn id``, the contact fit on every third frame with the gait layout —
+metatarsal spheres on the hindfoot, a toe sphere, the belt speed fitted, friction per sphere — and 1233 trapezoidal
+steps on the fitted belt). Measured (load ~11): fit GRF RMS right x 3.23 / y 7.06 / z 4.14, left 4.34 / 9.33 / 4.56
+% BW, COP 1.74 / 2.82 cm; tracking completed, lumbar point 1.77 cm, largest segment angle 2.01° (head), residual force
+1.52 % BW RMS, residual moment 4.70 N·m RMS, GRF vs measured (both feet) x 5.7 / y 9.2 / z 2.9 % BW RMS.
 """
 from __future__ import annotations
 
@@ -62,7 +62,23 @@ def test_tracking_with_contact_meets_the_vertical_grf_floor(results):
     assert results["tracking"]["grf_rms_pct_bw"]["y"] <= 10.0
 
 
-def test_floors_record_says_what_is_not_met(results):
-    unmet = {k for k, f in results["floors"].items() if not f["met"]}
-    assert results["floors_met"] is False
-    assert unmet == {"contact_fit.grf_rms_pct_bw.x (right)", "contact_fit.grf_rms_pct_bw.x (left)"}
+def test_contact_fit_meets_the_anteroposterior_floor(results):
+    cf = results["contact_fit"]
+    for side in ("right", "left"):
+        assert cf["grf_rms_pct_bw"][side]["x"] <= 5.0
+
+
+def test_floors_record_says_every_floor_is_met(results):
+    floors = results["floors"]
+    assert len(floors) == 8 + 6  # per foot x, y, z, COP; tracking: completed, 4 kinematic/residual, vertical GRF
+    assert all(f["met"] is True for f in floors.values())
+    assert results["floors_met"] is True
+    # the recorded values are the reported ones
+    assert floors["contact_fit.grf_rms_pct_bw.x (left)"]["value"] == results["contact_fit"]["grf_rms_pct_bw"]["left"]["x"]
+    assert floors["tracking.grf_rms_pct_bw.y"]["value"] == results["tracking"]["grf_rms_pct_bw"]["y"]
+
+
+def test_tracking_runs_on_the_fitted_belt(results):
+    belt = results["tracking_details"]["floor"]["belt_velocity_m_s"]
+    assert belt == results["contact_fit_details"]["belt_velocity_m_s"]
+    assert -1.19 < belt[0] < -1.15  # fitted; the foot-point estimate is −1.135 m/s

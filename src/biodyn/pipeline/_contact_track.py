@@ -39,12 +39,30 @@ __all__ = ["TRACKING_FRICTION", "DRIVE_DEFAULTS", "SIMULATION_DISSIPATION_BOUNDS
            "track_with_contact", "contact_tracking_figures"]
 
 #: Friction of the forward simulation (OpenSim/Falisse et al. 2019 values, a transition velocity of 5 cm/s): the
-#: friction fitted along the measured kinematics is not identified (the AP floor of the fit is not met, see
-#: :mod:`biodyn.dynamics.contact_fit`) and a near-frictionless foot cannot carry the braking and propulsive forces.
+#: friction fitted along the measured kinematics regresses the horizontal force on the *apparent* slip of the sole
+#: points (a few cm/s of marker and soft-tissue error on a foot that is stuck to the belt), and its fitted values
+#: (μ down to 0.05 with a viscous term, v_t up to 1 m/s on some spheres) would let a simulated foot skate: the
+#: forward simulation uses a real shoe–floor friction instead.
 TRACKING_FRICTION = {"static": 0.8, "dynamic": 0.8, "viscous": 0.5, "transition_velocity": 0.05}
 #: Controller settings of ``biodyn track --contact`` and ``biodyn reproduce contact-gait``.
-#: Chosen on subject01_walk1 by a small search (pelvis gain and residual scales) against issue 13's floors.
-DRIVE_DEFAULTS: dict[str, Any] = {"cp": 400.0, "base_cp": 200.0, "residual_scale_N": 18.0, "residual_scale_Nm": 2.5,
+#: Chosen on subject01_walk1 with the :data:`GAIT_FIT_OPTIONS` model (fitted belt kept) by a one-at-a-time search
+#: against issue 13's part-3 floors, each setting varied around the previous one, 1 ms trapezoidal, whole cycle:
+#:
+#: - the residual scales set the residuals' price: σ_F 18 → 14 → 12 → 10 → 8 → 6 N took the residual force RMS from
+#:   5.2 to 3.4, 2.6, 2.0, 1.2, 0.9 % BW while the lumbar point (1.7–1.8 cm) and the largest segment angle (2.9 →
+#:   1.9–2.0°) did not degrade — the ground carries the body once the residuals cost more than the tracking error;
+#:   σ_M 2.5 → 2.0 → 1.5 N·m: residual moment RMS 8.7 → 6.9 → 4.7 N·m. σ_F 8 (not 6): 6 gains no floor margin and
+#:   raises the vertical GRF error (9.21 → 9.38 % BW) and the lumbar error;
+#: - ``base_cp`` 100 / 150 / 200 / 400 [1/s²]: lumbar 2.18 / 1.81 / 1.77 / 1.95 cm, vertical GRF 9.46 / 9.25 / 9.21
+#:   / 10.98 % BW; ``cp`` 600 instead of 400: lumbar 2.24 cm, vertical GRF 9.63 % BW;
+#: - ``foot_weight`` 0 (no feet task): vertical GRF 20.6 % BW (the load does not pass from foot to foot as measured);
+#:   200 instead of 100: vertical GRF 9.09 but the segment angle 2.53° and lumbar 1.91 cm;
+#:   ``foot_compliance_m_per_N`` 2e-5 / 4e-5 / 5e-5 / 8e-5: vertical GRF 11.9 / 9.7 / 9.4 / 9.7 (at σ_F 18 or 14)
+#:   with larger kinematic errors at 5e-5 and 8e-5.
+#:
+#: (The previous settings, σ 18 N / 2.5 N·m, had been chosen the same way for the default layout: metatarsal
+#: spheres on the forefoot, measured belt.) The reproduction's own numbers are in its results.json.
+DRIVE_DEFAULTS: dict[str, Any] = {"cp": 400.0, "base_cp": 200.0, "residual_scale_N": 8.0, "residual_scale_Nm": 1.5,
                                   "foot_weight": 100.0, "foot_compliance_m_per_N": 4e-5}
 #: Hunt–Crossley dissipation bounds [s/m] of a contact fit meant for forward simulation: along measured kinematics
 #: ``c`` is weakly identified (the left foot's goes to the default lower bound 0.05) and an under-damped foot bounces.

@@ -4,10 +4,14 @@ Chain (all on ``opensim_subject01_walk1``, 72.6 kg, 1.8034 m):
 
 1. ``biodyn id --model 18seg`` (markers, static calibration, bottom-up ID) → the reference folder;
 2. the contact spheres fitted to its measured ground reactions (:func:`~biodyn.dynamics.contact_fit.fit_contact_model`
-   on every third frame, dissipation bounded to 1.5–5 s/m so that the simulation does not bounce) and evaluated on
-   every frame → ``contact_fit`` (GRF RMS in % BW per foot and axis, COP RMS);
+   on every third frame with :data:`~biodyn.pipeline._contact_track.GAIT_FIT_OPTIONS`: heel and mid-foot spheres and
+   the metatarsal-head spheres on the hindfoot, a toe sphere on the forefoot, one belt speed fitted for both feet,
+   Coulomb μ and transition velocity per sphere, dissipation bounded to 1.5–5 s/m so that the simulation does not
+   bounce) and evaluated on every frame with the fitted belt → ``contact_fit`` (GRF RMS in % BW per foot and axis,
+   COP RMS);
 3. forward simulation of the right gait cycle (heel strike to heel strike), implicit trapezoidal rule at 1 ms, the
-   contact model supplying the ground reactions (friction :data:`~biodyn.pipeline._contact_track.TRACKING_FRICTION`),
+   contact model supplying the ground reactions on the fitted belt (friction
+   :data:`~biodyn.pipeline._contact_track.TRACKING_FRICTION`),
    the joint torques and the penalised pelvis residuals from the per-step QP of
    :class:`~biodyn.simulation.contact_tracking.ContactQPDrive` → ``tracking``.
 
