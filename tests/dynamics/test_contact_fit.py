@@ -224,9 +224,9 @@ def test_fit_recovers_a_known_contact_model_with_friction_per_sphere(reference):
     start = fit_contact_model(ref, max_nfev=1)
     mus, vts = [0.9, 0.7, 0.5, 0.3], [0.01, 0.02, 0.05, 0.1]
     base = ContactParameters(stiffness=3e6, dissipation=1.0, viscous_friction=0.2)
-    true = ContactModel(tuple(replace(s, parameters=replace(base, static_friction=mus[i % 4],
-                                                            dynamic_friction=mus[i % 4], transition_velocity=vts[i % 4]))
-                              for i, s in enumerate(start.contact.spheres)), floor=ref.floor)
+    par = [replace(base, static_friction=mus[i % 4], dynamic_friction=mus[i % 4], transition_velocity=vts[i % 4])
+           for i in range(len(start.contact.spheres))]
+    true = ContactModel(tuple(replace(s, parameters=p) for s, p in zip(start.contact.spheres, par)), floor=ref.floor)
     motion = body_motion(ref.engine, ref.q, ref.v, true.bodies)
     reac = compute_foot_reactions(true, motion, ref.feet)
     force = {s: reac[s][0] for s in ref.feet}

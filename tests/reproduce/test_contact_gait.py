@@ -74,7 +74,8 @@ def test_floors_record_says_every_floor_is_met(results):
     assert all(f["met"] is True for f in floors.values())
     assert results["floors_met"] is True
     # the recorded values are the reported ones
-    assert floors["contact_fit.grf_rms_pct_bw.x (left)"]["value"] == results["contact_fit"]["grf_rms_pct_bw"]["left"]["x"]
+    left_x = results["contact_fit"]["grf_rms_pct_bw"]["left"]["x"]
+    assert floors["contact_fit.grf_rms_pct_bw.x (left)"]["value"] == left_x
     assert floors["tracking.grf_rms_pct_bw.y"]["value"] == results["tracking"]["grf_rms_pct_bw"]["y"]
 
 

@@ -5,18 +5,18 @@ reactions, by bounded least squares (``scipy.optimize.least_squares``).
 
 Per foot (the hindfoot and forefoot bodies of one side, fitted independently) the unknowns are each sphere's centre
 (body frame), radius and stiffness ``E`` (log-scaled; optionally one per foot), and the foot's Hunt–Crossley
-dissipation ``c``, Coulomb
-friction ``μ`` (= static = dynamic: no Stribeck peak is fitted), transition velocity ``v_t`` (log-scaled) — one per
-sphere with ``per_sphere_friction`` — and viscous friction ``μ_v``; the floor (its height from the measured centres of pressure) and the belt velocity (from the foot
-points in mid-stance, :func:`~biodyn.dynamics.contact.estimate_belt_velocity`) are measured, not fitted — unless
+dissipation ``c``, Coulomb friction ``μ`` (= static = dynamic: no Stribeck peak is fitted), transition velocity
+``v_t`` (log-scaled) — ``μ`` and ``v_t`` one per sphere with ``per_sphere_friction`` — and viscous friction ``μ_v``;
+the floor (its height from the measured centres of pressure) and the belt velocity (from the foot points in
+mid-stance, :func:`~biodyn.dynamics.contact.estimate_belt_velocity`) are measured, not fitted — unless
 ``belt_range_m_s`` is given: then one belt-speed offset, shared by both feet, is fitted with the spheres of both feet
 in one problem.
 
 Residuals at every frame, scaled by the issue's floors: the model's foot force minus the measured one,
-``ΔF_x / (0.05 BW)``, ``ΔF_y / (0.10 BW)``, ``ΔF_z / (0.05 BW)`` (the fractions: ``force_scales_bw``), and where the foot is in stance (measured
-``F_y > STANCE_N``) the horizontal components of the model's moment about the *measured* COP divided by
-``0.03 m · BW`` (= ``F_y ΔCOP`` for matching forces: the COP error weighted by the load, smooth where the model's
-force vanishes).
+``ΔF_x / (0.05 BW)``, ``ΔF_y / (0.10 BW)``, ``ΔF_z / (0.05 BW)`` (the fractions: ``force_scales_bw``), and where
+the foot is in stance (measured ``F_y > STANCE_N``) the horizontal components of the model's moment about the
+*measured* COP divided by ``0.03 m · BW`` (= ``F_y ΔCOP`` for matching forces: the COP error weighted by the load,
+smooth where the model's force vanishes).
 
 Only the frames where a foot's reaction is measured enter its fit and report (:attr:`ContactReference.measured`: from
 its first to its last loaded frame — an overground foot may stand off the plates outside).
