@@ -195,18 +195,25 @@ def contact_tracking_figures(res: ContactTrackingResult, /, *, title: str = "") 
     return figs
 
 
-def track_with_contact(*, reference, contact_file, out, dt: float = 1e-3, quiet: bool = False) -> dict:
-    """The ``biodyn track --reference DIR --contact FILE`` command; returns the record written to results.json."""
+def track_with_contact(*, reference, contact_file, out, dt: float = 1e-3, quiet: bool = False,
+                       keep_belt: bool = False) -> dict:
+    """The ``biodyn track --reference DIR --contact FILE`` command; returns the record written to results.json.
+
+    ``keep_belt``: track on the contact file's belt velocity (a model fitted with its belt on this trial, as
+    ``biodyn reproduce contact-gait`` writes it) instead of the reference's foot-point estimate
+    (:func:`simulate_contact_gait`).
+    """
     if not dt > 0:
         raise ConfigError(f"--dt must be > 0 s; got {dt}")
     contact = read_contact_model_toml(contact_file)
     w0 = _time.perf_counter()
     with progress_counter(description="integration with contact, trapezoidal (steps)", total=None,
                           quiet=quiet) as update:
-        res, ref, info = simulate_contact_gait(reference, contact, dt=dt, progress=update)
+        res, ref, info = simulate_contact_gait(reference, contact, dt=dt, progress=update, keep_belt=keep_belt)
     s = res.summary
     record = {"drive": "contact-qp", "dt_s": float(dt), "method": "trapezoidal", "reference_directory": str(reference),
-              "contact_model": str(contact_file), **info, "tracking": s, "residual_peaks": _residual_peaks(res),
+              "contact_model": str(contact_file), "belt": "the contact file's" if keep_belt else "the reference's",
+              **info, "tracking": s, "residual_peaks": _residual_peaks(res),
               "wall_time_s": float(_time.perf_counter() - w0)}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
