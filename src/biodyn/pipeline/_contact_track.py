@@ -56,7 +56,8 @@ TRACKING_FRICTION = {"static": 0.8, "dynamic": 0.8, "viscous": 0.5, "transition_
 #: - ``base_cp`` 100 / 150 / 200 / 400 [1/s²]: lumbar 2.18 / 1.81 / 1.77 / 1.95 cm, vertical GRF 9.46 / 9.25 / 9.21
 #:   / 10.98 % BW; ``cp`` 600 instead of 400: lumbar 2.24 cm, vertical GRF 9.63 % BW;
 #: - ``foot_weight`` 0 (no feet task): vertical GRF 20.6 % BW (the load does not pass from foot to foot as measured);
-#:   200 instead of 100: vertical GRF 9.09 but the segment angle 2.53° and lumbar 1.91 cm;
+#:   150 / 200 instead of 100: vertical GRF 9.11 / 9.09 instead of 9.21 % BW, but the segment angle 2.30 / 2.53°
+#:   instead of 2.01° (lumbar 1.77 / 1.91 cm);
 #:   ``foot_compliance_m_per_N`` 2e-5 / 4e-5 / 5e-5 / 8e-5: vertical GRF 11.9 / 9.7 / 9.4 / 9.7 (at σ_F 18 or 14)
 #:   with larger kinematic errors at 5e-5 and 8e-5.
 #:
