@@ -48,14 +48,16 @@ TRACKING_FRICTION = {"static": 0.8, "dynamic": 0.8, "viscous": 0.5, "transition_
 #: Chosen on subject01_walk1 with the :data:`GAIT_FIT_OPTIONS` model (fitted belt kept) by a one-at-a-time search
 #: against issue 13's part-3 floors, each setting varied around the previous one, 1 ms trapezoidal, whole cycle:
 #:
-#: - the residual scales set the residuals' price: σ_F 18 → 14 → 12 → 10 → 8 → 6 N took the residual force RMS from
-#:   5.2 to 3.4, 2.6, 2.0, 1.2, 0.9 % BW while the lumbar point (1.7–1.8 cm) and the largest segment angle (2.9 →
-#:   1.9–2.0°) did not degrade — the ground carries the body once the residuals cost more than the tracking error;
-#:   σ_M 2.5 → 2.0 → 1.5 N·m: residual moment RMS 8.7 → 6.9 → 4.7 N·m. σ_F 8 (not 6): 6 gains no floor margin and
-#:   raises the vertical GRF error (9.21 → 9.38 % BW) and the lumbar error;
+#: - the residual scales set the residuals' price: σ_F 18 → 14 → 12 → 10 → 8 → 6 N (σ_M 2.5; 2.0 at 10 N,
+#:   1.5 at 6 N) took the residual force RMS from 5.2 to 3.4, 2.6, 2.0, 1.2, 0.9 % BW while the lumbar point
+#:   (1.7–1.8 cm) and the largest segment angle (2.9 → 1.9–2.0°) did not degrade — the ground carries the body once
+#:   the residuals cost more than the tracking error; σ_M 2.5 → 2.0 → 1.5 N·m (σ_F 8): residual moment RMS
+#:   9.1 → 6.9 → 4.7 N·m. σ_F 8 (not 6): 6 gains no floor margin and raises the vertical GRF error (9.21 → 9.38 %
+#:   BW) and the lumbar error;
 #: - ``base_cp`` 100 / 150 / 200 / 400 [1/s²]: lumbar 2.18 / 1.81 / 1.77 / 1.95 cm, vertical GRF 9.46 / 9.25 / 9.21
 #:   / 10.98 % BW; ``cp`` 600 instead of 400: lumbar 2.24 cm, vertical GRF 9.63 % BW;
-#: - ``foot_weight`` 0 (no feet task): vertical GRF 20.6 % BW (the load does not pass from foot to foot as measured);
+#: - ``foot_weight`` 0 (no feet task, σ_F 18): vertical GRF 20.6 % BW (the load does not pass from foot to foot
+#:   as measured);
 #:   150 / 200 instead of 100: vertical GRF 9.11 / 9.09 instead of 9.21 % BW, but the segment angle 2.30 / 2.53°
 #:   instead of 2.01° (lumbar 1.77 / 1.91 cm);
 #:   ``foot_compliance_m_per_N`` 2e-5 / 4e-5 / 5e-5 / 8e-5: vertical GRF 11.9 / 9.7 / 9.4 / 9.7 (at σ_F 18 or 14)
