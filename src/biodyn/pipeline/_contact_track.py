@@ -13,6 +13,7 @@ trapezoidal rule and the QP controller, and writes ``OUT/results.json`` (the ``t
 from __future__ import annotations
 
 import time as _time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -33,24 +34,54 @@ from biodyn.simulation.contact_tracking import (
 )
 from biodyn.simulation.reference import fit_tracking_reference
 
-__all__ = ["TRACKING_FRICTION", "DRIVE_DEFAULTS", "SIMULATION_DISSIPATION_BOUNDS", "simulate_contact_gait",
+__all__ = ["TRACKING_FRICTION", "DRIVE_DEFAULTS", "SIMULATION_DISSIPATION_BOUNDS", "GAIT_FIT_OPTIONS",
+           "simulate_contact_gait",
            "track_with_contact", "contact_tracking_figures"]
 
 #: Friction of the forward simulation (OpenSim/Falisse et al. 2019 values, a transition velocity of 5 cm/s): the
-#: friction fitted along the measured kinematics is not identified (the AP floor of the fit is not met, see
-#: :mod:`biodyn.dynamics.contact_fit`) and a near-frictionless foot cannot carry the braking and propulsive forces.
+#: friction fitted along the measured kinematics regresses the horizontal force on the *apparent* slip of the sole
+#: points (a few cm/s of marker and soft-tissue error on a foot that is stuck to the belt), and its fitted values
+#: (μ down to 0.05 with a viscous term, v_t up to 1 m/s on some spheres) would let a simulated foot skate: the
+#: forward simulation uses a real shoe–floor friction instead.
 TRACKING_FRICTION = {"static": 0.8, "dynamic": 0.8, "viscous": 0.5, "transition_velocity": 0.05}
 #: Controller settings of ``biodyn track --contact`` and ``biodyn reproduce contact-gait``.
-#: Chosen on subject01_walk1 by a small search (pelvis gain and residual scales) against issue 13's floors.
-DRIVE_DEFAULTS: dict[str, Any] = {"cp": 400.0, "base_cp": 200.0, "residual_scale_N": 18.0, "residual_scale_Nm": 2.5,
+#: Chosen on subject01_walk1 with the :data:`GAIT_FIT_OPTIONS` model (fitted belt kept) by a one-at-a-time search
+#: against issue 13's part-3 floors, each setting varied around the previous one, 1 ms trapezoidal, whole cycle:
+#:
+#: - the residual scales set the residuals' price: σ_F 18 → 14 → 12 → 10 → 8 → 6 N (σ_M 2.5; 2.0 at 10 N,
+#:   1.5 at 6 N) took the residual force RMS from 5.2 to 3.4, 2.6, 2.0, 1.2, 0.9 % BW while the lumbar point
+#:   (1.7–1.8 cm) and the largest segment angle (2.9 → 1.9–2.0°) did not degrade — the ground carries the body once
+#:   the residuals cost more than the tracking error; σ_M 2.5 → 2.0 → 1.5 N·m (σ_F 8): residual moment RMS
+#:   9.1 → 6.9 → 4.7 N·m. σ_F 8 (not 6): 6 gains no floor margin and raises the vertical GRF error (9.21 → 9.38 %
+#:   BW) and the lumbar error;
+#: - ``base_cp`` 100 / 150 / 200 / 400 [1/s²]: lumbar 2.18 / 1.81 / 1.77 / 1.95 cm, vertical GRF 9.46 / 9.25 / 9.21
+#:   / 10.98 % BW; ``cp`` 600 instead of 400: lumbar 2.24 cm, vertical GRF 9.63 % BW;
+#: - ``foot_weight`` 0 (no feet task, σ_F 18): vertical GRF 20.6 % BW (the load does not pass from foot to foot
+#:   as measured);
+#:   150 / 200 instead of 100: vertical GRF 9.11 / 9.09 instead of 9.21 % BW, but the segment angle 2.30 / 2.53°
+#:   instead of 2.01° (lumbar 1.77 / 1.91 cm);
+#:   ``foot_compliance_m_per_N`` 2e-5 / 4e-5 / 5e-5 / 8e-5: vertical GRF 11.9 / 9.7 / 9.4 / 9.7 (at σ_F 18 or 14)
+#:   with larger kinematic errors at 5e-5 and 8e-5.
+#:
+#: (The previous settings, σ 18 N / 2.5 N·m, had been chosen the same way for the default layout: metatarsal
+#: spheres on the forefoot, measured belt.) The reproduction's own numbers are in its results.json.
+DRIVE_DEFAULTS: dict[str, Any] = {"cp": 400.0, "base_cp": 200.0, "residual_scale_N": 8.0, "residual_scale_Nm": 1.5,
                                   "foot_weight": 100.0, "foot_compliance_m_per_N": 4e-5}
 #: Hunt–Crossley dissipation bounds [s/m] of a contact fit meant for forward simulation: along measured kinematics
 #: ``c`` is weakly identified (the left foot's goes to the default lower bound 0.05) and an under-damped foot bounces.
 SIMULATION_DISSIPATION_BOUNDS = (1.5, 5.0)
+#: :func:`~biodyn.dynamics.contact_fit.fit_contact_model` options of ``biodyn reproduce contact-gait`` (and the contact
+#: part of ``biodyn bench track``), the gait layout of issue 13: the metatarsal-head spheres on the hindfoot (which
+#: rolls about them in heel rise) and a toe sphere on the forefoot, one belt speed fitted for both feet within
+#: ±0.1 m/s of the foot-point estimate, μ and v_t fitted per sphere (sole region), the dissipation bounded for
+#: forward simulation, and the antero-posterior force residual weighted by 0.045 BW instead of the floor's 0.05.
+GAIT_FIT_OPTIONS: dict[str, Any] = {"metatarsal_body": "hindfoot", "toe_sphere": True, "belt_range_m_s": 0.1,
+                                    "per_sphere_friction": True, "dissipation_bounds": SIMULATION_DISSIPATION_BOUNDS,
+                                    "force_scales_bw": (0.045, 0.10, 0.05)}
 
 
 def simulate_contact_gait(reference_dir, contact: ContactModel, /, *, dt: float = 1e-3, friction=None,
-                          drive_options=None, t_start=None, t_end=None, progress=None
+                          drive_options=None, t_start=None, t_end=None, progress=None, keep_belt: bool = False
                           ) -> tuple[ContactTrackingResult, Any, dict]:
     """Track the gait cycle of a ``biodyn id --model 18seg`` folder with ``contact`` supplying the ground reactions.
 
@@ -60,6 +91,9 @@ def simulate_contact_gait(reference_dir, contact: ContactModel, /, *, dt: float 
     contact : ContactModel
         Its floor is replaced by the reference's (height from the measured COP, belt velocity).
     dt : float [s]
+    keep_belt : bool
+        Keep the belt velocity of ``contact``'s floor (a model fitted with ``belt_range_m_s`` on this trial) instead of
+        the reference's foot-point estimate; the floor's height and normal are still the reference's.
     friction : dict, optional
         :func:`~biodyn.simulation.contact_tracking.with_friction` arguments; default :data:`TRACKING_FRICTION`;
         ``{}`` keeps the model's own friction.
@@ -78,7 +112,8 @@ def simulate_contact_gait(reference_dir, contact: ContactModel, /, *, dt: float 
     """
     ref = read_contact_reference(reference_dir)
     fr = dict(TRACKING_FRICTION if friction is None else friction)
-    cm = contact.with_floor(ref.floor)
+    floor = replace(ref.floor, velocity=tuple(contact.floor.velocity)) if keep_belt else ref.floor
+    cm = contact.with_floor(floor)
     if fr:
         cm = with_friction(cm, **fr)
     opts = dict(DRIVE_DEFAULTS if drive_options is None else drive_options)
@@ -163,18 +198,25 @@ def contact_tracking_figures(res: ContactTrackingResult, /, *, title: str = "") 
     return figs
 
 
-def track_with_contact(*, reference, contact_file, out, dt: float = 1e-3, quiet: bool = False) -> dict:
-    """The ``biodyn track --reference DIR --contact FILE`` command; returns the record written to results.json."""
+def track_with_contact(*, reference, contact_file, out, dt: float = 1e-3, quiet: bool = False,
+                       keep_belt: bool = False) -> dict:
+    """The ``biodyn track --reference DIR --contact FILE`` command; returns the record written to results.json.
+
+    ``keep_belt``: track on the contact file's belt velocity (a model fitted with its belt on this trial, as
+    ``biodyn reproduce contact-gait`` writes it) instead of the reference's foot-point estimate
+    (:func:`simulate_contact_gait`).
+    """
     if not dt > 0:
         raise ConfigError(f"--dt must be > 0 s; got {dt}")
     contact = read_contact_model_toml(contact_file)
     w0 = _time.perf_counter()
     with progress_counter(description="integration with contact, trapezoidal (steps)", total=None,
                           quiet=quiet) as update:
-        res, ref, info = simulate_contact_gait(reference, contact, dt=dt, progress=update)
+        res, ref, info = simulate_contact_gait(reference, contact, dt=dt, progress=update, keep_belt=keep_belt)
     s = res.summary
     record = {"drive": "contact-qp", "dt_s": float(dt), "method": "trapezoidal", "reference_directory": str(reference),
-              "contact_model": str(contact_file), **info, "tracking": s, "residual_peaks": _residual_peaks(res),
+              "contact_model": str(contact_file), "belt": "the contact file's" if keep_belt else "the reference's",
+              **info, "tracking": s, "residual_peaks": _residual_peaks(res),
               "wall_time_s": float(_time.perf_counter() - w0)}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
