@@ -30,10 +30,7 @@ CROSS_CUTTING = {
 
 # top-level tests still to move into the folder of the module they test (the pipeline's are in tests/pipeline/);
 # listed so that this check passes before that move and names what is still to move
-PENDING = {
-    "test_inverse3d.py", "test_native_kernel.py", "test_opensim_coordinates.py", "test_planar_segments.py",
-    "test_trajectory_quaternions.py",
-}
+PENDING: set[str] = set()
 
 
 def _module_names(package: Path) -> set[str]:

@@ -7,7 +7,7 @@ accelerations (Pinocchio's conventions, in the base frame), the external loads `
 accelerations (see
 :func:`biodyn.estimation.optimal3d.estimate_optimal_accelerations_3d`). It applies to Pinocchio models whose first
 joint is a free-flyer and all others spherical (the 18-segment model), copied from the ``pinocchio.Model``
-(parents, joint placements, inertias, gravity, armature; ``tests/test_native_kernel.py`` checks its RNEA against
+(parents, joint placements, inertias, gravity, armature; ``tests/engines/test_native_kernel.py`` checks its RNEA against
 ``pin.rnea``); anything else uses the Python path.
 
 Nothing is loaded at import time; :func:`kernel_status` says whether the library is usable and why not.
