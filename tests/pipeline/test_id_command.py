@@ -222,3 +222,61 @@ def test_model_ops_turn_the_lab_into_the_model_axes_per_kind():
     assert osim.ops.ik_output("OUT", "walk.trc") == Path("OUT") / "ik.mot" and lm.ops.ik_output("OUT", "x") is None
     with pytest.raises(ConfigError, match=r"kind 'planar' has no ID stages; known kinds: 18seg, osim"):
         LoadedModel(None, "planar", "p").ops
+
+
+def test_id_setup_resolves_the_options_of_run_id(tmp_path):
+    """The set-up of `biodyn id`: a .c3d trial is its own force file, the coordinate filter defaults to a 6 Hz
+    Butterworth, and a missing --model/--out or a .trc without --grf is refused naming the option."""
+    from biodyn.pipeline import IdSetup, id_setup
+
+    s = id_setup(model="18seg", markers="walk.c3d", out=tmp_path, filter_method=None, cutoff_hz=None,
+                 time_range=(0.5, 1.5), method="optimal")
+    assert isinstance(s, IdSetup)
+    assert (s.grf, s.filter_method, s.cutoff_hz, s.time_range, s.method) == ("walk.c3d", "butterworth", 6.0,
+                                                                             (0.5, 1.5), "optimal")
+    assert s.gen_force_file == "inverse_dynamics.sto" and s.opensim_setup is None
+    grf = id_setup(model="18seg", markers="walk.c3d", grf="plates.mot", out=tmp_path).grf
+    assert grf == "plates.mot"
+    with pytest.raises(ConfigError, match="missing option --model and --out"):
+        id_setup(markers="walk.c3d")
+    with pytest.raises(ConfigError, match="--grf is required"):
+        id_setup(model="18seg", markers="walk.trc", out=tmp_path)
+
+
+def test_the_model_kind_comes_from_the_model_name_in_one_place(tmp_path):
+    """`--model` names its kind once (`_model_ops_for`): an .osim file, 18seg, planar; anything else is refused with
+    the known names, before any file is read."""
+    from biodyn.pipeline import id_setup, run_id_setup
+    from biodyn.pipeline._id import _model_ops_for
+
+    assert [_model_ops_for(m).engine_name for m in ("x.osim", "18seg", "planar")] == ["opensim", "pinocchio",
+                                                                                      "planar"]
+    with pytest.raises(ConfigError, match=r"unknown model 'spider': give an \.osim file or a built-in name"):
+        run_id_setup(id_setup(model="spider", grf=tmp_path / "none.mot", out=tmp_path))
+
+
+def test_reload_model_rebuilds_the_run_model_from_its_record(tmp_path):
+    """A run's model from its results.json info: the 18-segment model with the run's mass and thigh/shank lengths
+    (the marker-defined ones when the run had them); what cannot be rebuilt is refused naming the file."""
+    from biodyn.engines import build_18seg
+    from biodyn.errors import InputFileError
+    from biodyn.pipeline import reload_model
+
+    lengths = {"source": "marker-defined joint centres", "thigh_m": {"L": 0.41, "R": 0.42},
+               "shank_m": {"L": 0.39, "R": 0.395}, "hip_width_m": 0.17}
+    lm = reload_model("18seg", {"height_m": 1.76, "mass_kg": 74.0, "segment_lengths": lengths})
+    assert lm.kind == "18seg" and lm.engine.spec.total_mass == pytest.approx(74.0, abs=1e-9)
+    assert -lm.engine.spec.segment("shank_r").joint_offset[1] == pytest.approx(0.42, abs=1e-12)
+    assert -lm.engine.spec.segment("hindfoot_l").joint_offset[1] == pytest.approx(0.39, abs=1e-12)
+    plain = build_18seg(height_m=1.76, mass_kg=74.0)
+    same = reload_model("18seg", {"height_m": 1.76, "mass_kg": 74.0}).engine
+    q = plain.neutral()
+    np.testing.assert_array_equal(same.inverse_dynamics(q, np.zeros(plain.nv), np.zeros(plain.nv)),
+                                  plain.inverse_dynamics(q, np.zeros(plain.nv), np.zeros(plain.nv)))
+    res = tmp_path / "results.json"
+    with pytest.raises(InputFileError, match="results.json.*lacks height_m/mass_kg"):
+        reload_model("18seg", {"height_m": 1.76}, source=res)
+    with pytest.raises(InputFileError, match="cannot rebuild model 'planar'"):
+        reload_model("planar", {"height_m": 1.76, "mass_kg": 74.0}, source=res)
+    with pytest.raises(InputFileError, match="gone.osim.*model file not found"):
+        reload_model("gone", {"file": str(tmp_path / "gone.osim")}, source=res)

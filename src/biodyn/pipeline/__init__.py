@@ -1,8 +1,9 @@
 """The biodyn pipeline: read → prepare → kinematics → dynamics/estimation → tracking → report, one trial at a time.
 
 One pipeline serves every command: ``biodyn run`` (:func:`run_pipeline` on a set-up), ``biodyn batch``
-(:func:`run_batch`, the same run per trial on Dask), ``biodyn id`` (:func:`run_id`: the read, kinematics and
-dynamics stages of :func:`run_inverse_dynamics`, written by :func:`write_id_outputs`) and ``biodyn track``
+(:func:`run_batch`, the same run per trial on Dask), ``biodyn id`` (:func:`run_id`: its options resolved into an
+:class:`IdSetup` by :func:`id_setup`, run by :func:`run_id_setup` — the read, kinematics and dynamics stages of
+:func:`run_inverse_dynamics`, written by :func:`write_id_outputs`) and ``biodyn track``
 (:func:`track_id_reference`: the tracking stage on a ``biodyn id`` directory). The stages are plain functions of the
 previous stage's output; a model back end (``model.kind``: ``planar`` — the sagittal chain of Cahouët et al. 2002,
 ``gait18`` — the 18-segment 3D model, ``osim`` — any OpenSim model, on the OpenSim engine) implements kinematics,
@@ -82,6 +83,10 @@ _LAZY = {
     "rotate_markers": "_id",
     "rotate_wrenches": "_id",
     "run_id": "_id",
+    "IdSetup": "_id",
+    "id_setup": "_id",
+    "run_id_setup": "_id",
+    "reload_model": "_id",
     "run_inverse_dynamics": "_id",
     "run_planar_id": "_id",
     "select_stillest_window": "_id",
@@ -141,7 +146,8 @@ __all__ = [
     # the 3D stages of biodyn id (and of the gait18 back end), biodyn track
     "LoadedModel", "IdInputs", "IdKinematics", "IdRun", "load_model", "read_id_inputs", "choose_id_window",
     "analysis_instants", "compute_id_kinematics", "compute_id_dynamics", "run_inverse_dynamics", "write_id_outputs",
-    "run_id", "run_planar_id", "select_stillest_window", "estimate_height_from_static", "read_ground_reactions",
+    "run_id", "IdSetup", "id_setup", "run_id_setup", "reload_model", "run_planar_id", "select_stillest_window",
+    "estimate_height_from_static", "read_ground_reactions",
     "lab_to_model_rotation", "detect_lab_up", "orient_reactions_upward", "rotate_markers", "rotate_wrenches",
     "resample_wrenches", "analysis_window", "wrenches_to_plates", "DEFAULT_FORCE_RESOLUTION_N",
     "DEFAULT_MOMENT_RESOLUTION_NM", "IK_RMS_WARN_M", "IdReference", "read_id_reference", "track_id_reference",

@@ -15,7 +15,8 @@ Stages (each a function, so scripts can run any prefix):
    (``top-down``, ``bottom-up``, ``corrected`` = seed 1's double-support correction then bottom-up; Pinocchio models)
    or :func:`~biodyn.estimation.optimal3d.estimate_optimal_accelerations_3d` (``optimal``, ISO-GUM weights).
    :func:`run_inverse_dynamics` runs stages 2–4; the ``gait18`` back end of ``biodyn run`` calls the same three.
-5. :func:`write_id_outputs` — in ``DIR``:
+5. :func:`write_id_outputs` — in ``DIR`` (:func:`run_id` = :func:`run_id_setup` of :func:`id_setup`: the options
+   resolved into an :class:`IdSetup`, then load → stages 2–4 → outputs, each step done by the model's kind):
 
    * ``inverse_dynamics.sto`` — generalized forces, OpenSim's column names ``<coordinate>_moment`` /
      ``<coordinate>_force`` (SI, ``inDegrees=no``);
@@ -69,7 +70,7 @@ from biodyn.kinematics.lab_frame import (
 from biodyn.kinematics.lab_frame import read_markers as _read_markers_file
 from biodyn.models.marker_model import SubjectMeasurements, joint_centre_lengths, joint_centres
 from biodyn.models.markersets import Marker
-from biodyn.models.segments18 import LegLengths
+from biodyn.models.segments18 import LegLengths, lengths_from_info
 from biodyn.results import Result, write_json
 from biodyn.timeseries import TimeSeries
 from biodyn.trial import ForcePlate, Wrench
@@ -99,6 +100,10 @@ __all__ = [
     "run_inverse_dynamics",
     "write_id_outputs",
     "run_id",
+    "IdSetup",
+    "id_setup",
+    "run_id_setup",
+    "reload_model",
     "run_planar_id",
     "DEFAULT_FORCE_RESOLUTION_N",
     "DEFAULT_MOMENT_RESOLUTION_NM",
@@ -1122,9 +1127,10 @@ class _ModelOps:
     """What the 3D ID stages do for one kind of :class:`LoadedModel` (:attr:`LoadedModel.ops`).
 
     The stage functions (:func:`read_id_inputs`, :func:`compute_id_kinematics`, :func:`compute_id_dynamics`,
-    :func:`run_id`) call these methods instead of asking which model they have: :class:`_BuiltinModelOps` for the
-    built-in ``18seg`` (Pinocchio, markers through :func:`biodyn.kinematics.ik.solve_ik`), :class:`_OsimModelOps` for
-    an ``.osim`` file (OpenSim engine, OpenSim's own IK and ID processing).
+    :func:`run_id_setup`, :func:`reload_model`) call these methods instead of asking which model they have:
+    :class:`_BuiltinModelOps` for the built-in ``18seg`` (Pinocchio, markers through
+    :func:`biodyn.kinematics.ik.solve_ik`), :class:`_OsimModelOps` for an ``.osim`` file (OpenSim engine, OpenSim's
+    own IK and ID processing), :class:`_PlanarModelOps` for ``planar`` (:func:`run_planar_id`, no 3D stages).
     """
 
     #: ``engine`` of results.json and id_arrays.npz.
@@ -1156,6 +1162,27 @@ class _ModelOps:
     def ik_output(self, out, markers, /):
         """Where :func:`run_id` keeps the IK result of ``markers`` in ``out`` (None: not written)."""
         return None
+
+    def load_arguments(self, setup: "IdSetup", /) -> dict:
+        """:func:`load_model`'s keywords that come from the trial (subject, lab vertical, markers) for ``setup``."""
+        return {"height_m": setup.height_m, "mass_kg": setup.mass_kg, "lab_rotation": None, "markers": None}
+
+    def run_id(self, setup: "IdSetup", /, *, quiet: bool) -> dict:
+        """:func:`run_id_setup` for this kind: the 3D stages and their outputs (and this kind's own)."""
+        res, lm, run = _run_id_stages(setup, self.load_arguments(setup), quiet=quiet)
+        res = self.write_own_outputs(setup, res, quiet=quiet)
+        if not quiet:
+            _print_id_summary(res, lm, run, setup.out)
+        return res
+
+    def write_own_outputs(self, setup: "IdSetup", res: dict, /, *, quiet: bool) -> dict:
+        """Outputs this kind adds to ``setup.out`` after :func:`write_id_outputs` (default: none); the results."""
+        return res
+
+    def rebuild(self, model: str, info: dict, /, *, source) -> LoadedModel:
+        """The model of a ``biodyn id`` run, from ``id_arrays.npz``'s ``model`` and ``results.json``'s ``info``."""
+        raise InputFileError(source, f"cannot rebuild model {model!r}: expected the built-in '18seg' or info.file = "
+                                     "an .osim path")
 
 
 class _BuiltinModelOps(_ModelOps):
@@ -1241,6 +1268,49 @@ class _BuiltinModelOps(_ModelOps):
         if idr.residual_force_ground is not None:
             _residual_against_weight(idr, lm.info["mass_kg"] * float(np.linalg.norm(lm.engine.gravity)), info)
 
+    def load_arguments(self, setup, /):
+        s = setup
+        height_m, mass_kg = s.height_m, s.mass_kg
+        c3d = next((f for f in (s.markers, s.grf) if f is not None and str(f).lower().endswith(".c3d")), None)
+        if (height_m is None or mass_kg is None) and c3d is not None:
+            subj = _read_c3d(c3d).subject
+            height_m = subj.height_m if height_m is None and np.isfinite(subj.height_m) else height_m
+            mass_kg = subj.mass_kg if mass_kg is None and np.isfinite(subj.mass_kg) else mass_kg
+        if height_m is None and s.static is not None:
+            height_m = estimate_height_from_static(s.static)
+        if height_m is None or mass_kg is None:  # load_model refuses, naming --height and --mass
+            return {"height_m": height_m, "mass_kg": mass_kg}
+        mk = _read_markers(s.markers) if s.markers is not None else None
+        R = lab_to_model_rotation(detect_lab_up(markers=mk, wrenches=read_ground_reactions(
+            s.grf, external_loads=s.external_loads)))
+        return {"height_m": height_m, "mass_kg": mass_kg, "lab_rotation": R, "markers": mk}
+
+    def write_own_outputs(self, setup, res, /, *, quiet):
+        if setup.markers is None or not str(setup.markers).lower().endswith(".c3d"):
+            return res
+        from biodyn.pipeline._clinical import write_clinical_outputs
+
+        out = Path(setup.out)
+        res["clinical_gait"] = write_clinical_outputs(setup.markers, out, static=setup.static,
+                                                      **(setup.clinical or {}))
+        res["files"] = sorted(p.name for p in out.iterdir() if p.name != "results.json") + ["results.json"]
+        write_json(out / "results.json", res)
+        if not quiet:
+            cgr = res["clinical_gait"]
+            print(f"  Plug-in Gait joint angles/moments/powers ({cgr['model']}, {cgr['conventions']} conventions, "
+                  f"moments in the {cgr['moment_frame']} frame): {', '.join(cgr['files'])}" if cgr["computed"]
+                  else f"  no Plug-in Gait joint angles/moments/powers: {cgr['why']}")
+        return res
+
+    def rebuild(self, model, info, /, *, source):
+        if "height_m" not in info or "mass_kg" not in info:
+            raise InputFileError(source, "info lacks height_m/mass_kg needed to rebuild the 18-segment model")
+        from biodyn.engines import build_18seg
+
+        eng = build_18seg(height_m=float(info["height_m"]), mass_kg=float(info["mass_kg"]),
+                          **lengths_from_info(info.get("segment_lengths")))  # the run's thighs/shanks
+        return LoadedModel(eng, "18seg", "18seg", info=dict(info))
+
 
 class _OsimModelOps(_ModelOps):
     """An ``.osim`` model on the OpenSim engine: data in OpenSim's ground, OpenSim's IK tool and ID processing."""
@@ -1283,9 +1353,62 @@ class _OsimModelOps(_ModelOps):
     def ik_output(self, out, markers, /):
         return Path(out) / "ik.mot" if markers is not None else None
 
+    def rebuild(self, model, info, /, *, source):
+        if not str(info.get("file", "")).endswith(".osim"):
+            return super().rebuild(model, info, source=source)
+        return load_model(str(info["file"]), engine="opensim")
 
-#: :attr:`LoadedModel.kind` -> what the stages do for it.
-_MODEL_OPS: dict[str, _ModelOps] = {"18seg": _BuiltinModelOps(), "osim": _OsimModelOps()}
+
+class _PlanarModelOps(_ModelOps):
+    """``--model planar``: the sagittal chain of the planar back end (:func:`run_planar_id`), no 3D stages."""
+
+    engine_name = "planar"
+
+    def run_id(self, setup, /, *, quiet):
+        s = setup
+        return run_planar_id(grf=s.grf, method=s.method, out=s.out, markers=s.markers, height_m=s.height_m,
+                             mass_kg=s.mass_kg, time_range=s.time_range, quiet=quiet, uncertainty=s.uncertainty)
+
+
+#: :attr:`LoadedModel.kind` -> what the stages do for it (``planar``: :func:`run_id` only, no LoadedModel).
+_MODEL_OPS: dict[str, _ModelOps] = {"18seg": _BuiltinModelOps(), "osim": _OsimModelOps(),
+                                    "planar": _PlanarModelOps()}
+
+
+def _model_ops_for(model: str, /) -> _ModelOps:
+    """What the stages do for the model a ``--model`` value names: an ``.osim`` file, ``18seg`` or ``planar``."""
+    ops = _MODEL_OPS["osim"] if str(model).endswith(".osim") else _MODEL_OPS.get(str(model))
+    if ops is None:
+        raise ConfigError(f"unknown model {model!r}: give an .osim file or a built-in name ('18seg', 'planar')")
+    return ops
+
+
+def reload_model(model: str, info: dict, /, *, source="results.json") -> LoadedModel:
+    """The model of a ``biodyn id`` run, rebuilt as the run built it.
+
+    Parameters
+    ----------
+    model : str
+        ``id_arrays.npz``'s ``model``: ``18seg``, or the ``.osim`` file's stem.
+    info : dict
+        ``results.json``'s ``info``: the built-in model's ``height_m`` [m], ``mass_kg`` [kg] and
+        ``segment_lengths``; an ``.osim`` model's ``file``.
+    source : path or str, keyword-only
+        The file ``info`` comes from, for the messages.
+
+    Returns
+    -------
+    LoadedModel
+        Without a marker set (tracking and contact fits need the engine only).
+
+    Raises
+    ------
+    InputFileError
+        ``info`` lacks what the model needs (naming it), or the run's model cannot be rebuilt (``planar``).
+    """
+    kind = "osim" if str(info.get("file", "")).endswith(".osim") else model
+    ops = _MODEL_OPS.get(kind, _ModelOps())
+    return ops.rebuild(model, info, source=source)
 
 
 def compute_id_kinematics(inputs: IdInputs, /, *, filter_method: str = "butterworth", cutoff_hz: float = 6.0,
@@ -1595,7 +1718,6 @@ def write_id_outputs(run: IdRun, out, /, *, gen_force_file: str = "inverse_dynam
     return json.loads((out / "results.json").read_text())
 
 
-@_reading_each_file_once()  # the markers and ground reactions serve the lab vertical and the stages
 def run_id(*, model: str | None = None, grf=None, method: str = "bottom-up", out=None, markers=None,
            coordinates=None, external_loads=None, engine: str | None = None, height_m: float | None = None,
            mass_kg: float | None = None, static=None, markerset: str = "auto",
@@ -1664,12 +1786,102 @@ def run_id(*, model: str | None = None, grf=None, method: str = "bottom-up", out
     dict
         The results, as written to ``OUT/results.json``.
     """
+    return run_id_setup(id_setup(model=model, grf=grf, method=method, out=out, markers=markers,
+                                 coordinates=coordinates, external_loads=external_loads, engine=engine,
+                                 height_m=height_m, mass_kg=mass_kg, static=static, markerset=markerset,
+                                 filter_method=filter_method, cutoff_hz=cutoff_hz, rate_hz=rate_hz,
+                                 time_range=time_range, grf_cutoff_hz=grf_cutoff_hz, smoothing=smoothing, setup=setup,
+                                 angle_unit=angle_unit, couplers=couplers, speeds=speeds, ik_setup=ik_setup,
+                                 uncertainty=uncertainty, clinical=clinical), quiet=quiet)
+
+
+@dataclass(frozen=True)
+class IdSetup:
+    """The set-up of one ``biodyn id`` run: every option resolved (given, from an OpenSim ID setup, or defaulted).
+
+    Built by :func:`id_setup` from :func:`run_id`'s keywords (the command line's options) and run by
+    :func:`run_id_setup`; the fields are :func:`run_id`'s keywords of the same names, after resolution.
+
+    Attributes
+    ----------
+    model : str
+        An ``.osim`` file, ``18seg`` or ``planar``.
+    grf : path
+        Ground reactions (a ``.c3d`` ``markers`` file when none was given).
+    out : Path
+        Output directory.
+    method : str
+        ``top-down``, ``bottom-up``, ``optimal`` or ``corrected``.
+    filter_method : str
+        Coordinate processing, ``butterworth`` (default), ``bspline``, ``ssa`` or ``none``.
+    cutoff_hz : float
+        Coordinate low-pass cut-off [Hz] (default 6, or an OpenSim setup's; unused when ``filter_method`` is
+        ``none``).
+    gen_force_file : str
+        Name of the generalized-force file (an OpenSim setup's ``output_gen_force_file``).
+    opensim_setup : dict or None
+        What was read from an OpenSim ID setup (``results.json`` ``info.setup``); None without one.
+    markers, coordinates, external_loads, engine, height_m, mass_kg, static, markerset, rate_hz, time_range, \
+grf_cutoff_hz, smoothing, ik_setup, angle_unit, couplers, speeds, uncertainty, clinical
+        As given to :func:`run_id`.
+    """
+
+    model: str
+    grf: Any
+    out: Path
+    method: str = "bottom-up"
+    markers: Any = None
+    coordinates: Any = None
+    external_loads: Any = None
+    engine: str | None = None
+    height_m: float | None = None
+    mass_kg: float | None = None
+    static: Any = None
+    markerset: str = "auto"
+    filter_method: str = "butterworth"
+    cutoff_hz: float = 6.0
+    rate_hz: float | None = None
+    time_range: Any = None
+    grf_cutoff_hz: float | None = None
+    smoothing: float = 0.0
+    ik_setup: Any = None
+    angle_unit: str | None = None
+    couplers: str = "model"
+    speeds: str = "spline"
+    uncertainty: str = "lab"
+    clinical: dict | None = None
+    gen_force_file: str = "inverse_dynamics.sto"
+    opensim_setup: dict | None = None
+
+
+def id_setup(*, model: str | None = None, grf=None, method: str = "bottom-up", out=None, markers=None,
+             coordinates=None, external_loads=None, engine: str | None = None, height_m: float | None = None,
+             mass_kg: float | None = None, static=None, markerset: str = "auto",
+             filter_method: str | None = "butterworth", cutoff_hz: float | None = 6.0, rate_hz: float | None = None,
+             time_range=None, grf_cutoff_hz: float | None = None, smoothing: float = 0.0, setup=None,
+             angle_unit: str | None = None, couplers: str = "model", speeds: str = "spline", ik_setup=None,
+             uncertainty: str = "lab", clinical: dict | None = None) -> IdSetup:
+    """The :class:`IdSetup` of :func:`run_id`'s keywords (same names and meaning; ``quiet`` is not part of it).
+
+    ``setup`` (an OpenSim InverseDynamicsTool setup) fills what is not given; without it ``model`` and ``out`` are
+    required, and ``grf`` defaults to a ``.c3d`` ``markers`` file (its force plates). ``filter_method`` /
+    ``cutoff_hz`` None: ``butterworth`` at 6 Hz, or what ``setup`` says.
+
+    Returns
+    -------
+    IdSetup
+
+    Raises
+    ------
+    ConfigError
+        A required option is missing (naming it), or ``setup`` leaves one unassigned.
+    """
     gen_force_file, setup_info = "inverse_dynamics.sto", None
     if setup is not None:
         model, grf, out, coordinates, external_loads, filter_method, cutoff_hz, time_range, gen_force_file, \
             setup_info = _from_setup(setup, model=model, grf=grf, out=out, coordinates=coordinates, markers=markers,
-                        external_loads=external_loads, filter_method=filter_method, cutoff_hz=cutoff_hz,
-                        time_range=time_range)
+                                     external_loads=external_loads, filter_method=filter_method,
+                                     cutoff_hz=cutoff_hz, time_range=time_range)
     else:
         if model is None or out is None:
             missing = " and ".join(o for o, v in (("--model", model), ("--out", out)) if v is None)
@@ -1681,62 +1893,65 @@ def run_id(*, model: str | None = None, grf=None, method: str = "bottom-up", out
                 raise ConfigError("--grf is required when --markers is not a .c3d (a .trc holds no forces): give the "
                                   "ground reactions, a .mot/.sto with --external-loads or a .c3d with force plates")
             grf = markers
-    filter_method = "butterworth" if filter_method is None else filter_method
-    cutoff_hz = 6.0 if cutoff_hz is None else cutoff_hz
-    if model == "planar":
-        return run_planar_id(grf=grf, method=method, out=out, markers=markers, height_m=height_m, mass_kg=mass_kg,
-                             time_range=time_range, quiet=quiet, uncertainty=uncertainty)
-    R = None
-    if not str(model).endswith(".osim"):
-        if model != "18seg":
-            load_model(model, engine=engine)  # raises the error that names the known models
-        c3d = next((f for f in (markers, grf) if f is not None and str(f).lower().endswith(".c3d")), None)
-        if (height_m is None or mass_kg is None) and c3d is not None:
-            subj = _read_c3d(c3d).subject
-            height_m = subj.height_m if height_m is None and np.isfinite(subj.height_m) else height_m
-            mass_kg = subj.mass_kg if mass_kg is None and np.isfinite(subj.mass_kg) else mass_kg
-        if height_m is None and static is not None:
-            height_m = estimate_height_from_static(static)
-        if height_m is None or mass_kg is None:
-            load_model(model, engine=engine)  # raises: the built-in model needs height and mass
-        mk = _read_markers(markers) if markers is not None else None
-        R = lab_to_model_rotation(detect_lab_up(markers=mk, wrenches=read_ground_reactions(
-            grf, external_loads=external_loads)))
-    lm = load_model(model, engine=engine, height_m=height_m, mass_kg=mass_kg, static=static, markerset=markerset,
-                    lab_rotation=R, markers=mk if not str(model).endswith(".osim") else None)
-    run = run_inverse_dynamics(lm, grf=grf, method=method, markers=markers, coordinates=coordinates,
-                               external_loads=external_loads, filter_method=filter_method, cutoff_hz=cutoff_hz,
-                               rate_hz=rate_hz, time_range=time_range, grf_cutoff_hz=grf_cutoff_hz,
-                               smoothing=smoothing, quiet=quiet, angle_unit=angle_unit, couplers=couplers,
-                               speeds=speeds, ik_setup=ik_setup, uncertainty=uncertainty,
-                               ik_output=lm.ops.ik_output(out, markers))
-    if setup_info is not None:
-        run = replace(run, info=dict(run.info, setup=setup_info))
-    res = write_id_outputs(run, out, gen_force_file=gen_force_file)
-    if model == "18seg" and markers is not None and str(markers).lower().endswith(".c3d"):
-        from biodyn.pipeline._clinical import write_clinical_outputs
+    assert model is not None and out is not None  # required above, or given by the setup (_from_setup)
+    return IdSetup(model=str(model), grf=grf, out=out, method=method, markers=markers, coordinates=coordinates,
+                   external_loads=external_loads, engine=engine, height_m=height_m, mass_kg=mass_kg, static=static,
+                   markerset=markerset, filter_method="butterworth" if filter_method is None else filter_method,
+                   cutoff_hz=6.0 if cutoff_hz is None else cutoff_hz, rate_hz=rate_hz, time_range=time_range,
+                   grf_cutoff_hz=grf_cutoff_hz, smoothing=smoothing, ik_setup=ik_setup, angle_unit=angle_unit,
+                   couplers=couplers, speeds=speeds, uncertainty=uncertainty, clinical=clinical,
+                   gen_force_file=gen_force_file, opensim_setup=setup_info)
 
-        res["clinical_gait"] = write_clinical_outputs(markers, out, static=static, **(clinical or {}))
-        res["files"] = sorted(p.name for p in Path(out).iterdir() if p.name != "results.json") + ["results.json"]
-        write_json(Path(out) / "results.json", res)
-        if not quiet:
-            cgr = res["clinical_gait"]
-            print(f"  Plug-in Gait joint angles/moments/powers ({cgr['model']}, {cgr['conventions']} conventions, "
-                  f"moments in the {cgr['moment_frame']} frame): {', '.join(cgr['files'])}" if cgr["computed"]
-                  else f"  no Plug-in Gait joint angles/moments/powers: {cgr['why']}")
-    if not quiet:
-        r, p = res["residual_rms"], res["residual_peak"]
-        info = res.get("info", {})
-        if info.get("markerset_choice"):
-            print(f"  marker set {info['markerset']}: {info['markerset_choice']}")
-        if info.get("segment_lengths"):
-            print(f"  segment lengths: {info['segment_lengths']['source']}: {info['segment_lengths']['why']}")
-        if isinstance(info.get("window"), dict) and info["window"].get("chosen"):
-            print(f"  window {res['time_range_s'][0]:.3f}-{res['time_range_s'][1]:.3f} s: {info['window']['chosen']}")
-        print(f"biodyn id: {method} on {lm.name} ({run.engine}), {run.time.size} frames -> {out}\n"
-              f"  pelvis residual RMS {r['force_N']:.1f} N, {r['moment_Nm']:.1f} N·m; "
-              f"peak {p['force_N']:.1f} N, {p['moment_Nm']:.1f} N·m")
-    return res
+
+@_reading_each_file_once()  # the markers and ground reactions serve the lab vertical and the stages
+def run_id_setup(setup: IdSetup, /, *, quiet: bool = False) -> dict:
+    """Run one ``biodyn id`` set-up: the stages of its model's kind, outputs written; returns the results dict.
+
+    The model's kind (:func:`_model_ops_for`: an ``.osim`` file, ``18seg``, ``planar``) does the reading before
+    the model is built (a built-in model's subject and lab vertical), the stages and the outputs of its own (the
+    Plug-in Gait outputs of ``18seg`` on a ``.c3d``); no stage asks which model it has.
+
+    Parameters
+    ----------
+    setup : IdSetup
+        From :func:`id_setup`.
+    quiet : bool, keyword-only
+        No progress output and no summary lines.
+
+    Returns
+    -------
+    dict
+        The results, as written to ``OUT/results.json``.
+    """
+    return _model_ops_for(setup.model).run_id(setup, quiet=quiet)
+
+
+def _run_id_stages(s: IdSetup, load: dict, /, *, quiet: bool) -> tuple[dict, LoadedModel, IdRun]:
+    """The 3D stages of one set-up: the model (``load``: :func:`load_model`'s trial keywords), ID, outputs."""
+    lm = load_model(s.model, engine=s.engine, static=s.static, markerset=s.markerset, **load)
+    run = run_inverse_dynamics(lm, grf=s.grf, method=s.method, markers=s.markers, coordinates=s.coordinates,
+                               external_loads=s.external_loads, filter_method=s.filter_method, cutoff_hz=s.cutoff_hz,
+                               rate_hz=s.rate_hz, time_range=s.time_range, grf_cutoff_hz=s.grf_cutoff_hz,
+                               smoothing=s.smoothing, quiet=quiet, angle_unit=s.angle_unit, couplers=s.couplers,
+                               speeds=s.speeds, ik_setup=s.ik_setup, uncertainty=s.uncertainty,
+                               ik_output=lm.ops.ik_output(s.out, s.markers))
+    if s.opensim_setup is not None:
+        run = replace(run, info=dict(run.info, setup=s.opensim_setup))
+    return write_id_outputs(run, s.out, gen_force_file=s.gen_force_file), lm, run
+
+
+def _print_id_summary(res: dict, lm: LoadedModel, run: IdRun, out, /) -> None:
+    r, p = res["residual_rms"], res["residual_peak"]
+    info = res.get("info", {})
+    if info.get("markerset_choice"):
+        print(f"  marker set {info['markerset']}: {info['markerset_choice']}")
+    if info.get("segment_lengths"):
+        print(f"  segment lengths: {info['segment_lengths']['source']}: {info['segment_lengths']['why']}")
+    if isinstance(info.get("window"), dict) and info["window"].get("chosen"):
+        print(f"  window {res['time_range_s'][0]:.3f}-{res['time_range_s'][1]:.3f} s: {info['window']['chosen']}")
+    print(f"biodyn id: {run.method} on {lm.name} ({run.engine}), {run.time.size} frames -> {out}\n"
+          f"  pelvis residual RMS {r['force_N']:.1f} N, {r['moment_Nm']:.1f} N·m; "
+          f"peak {p['force_N']:.1f} N, {p['moment_Nm']:.1f} N·m")
 
 
 def _from_setup(setup, *, model, grf, out, coordinates, markers, external_loads, filter_method, cutoff_hz,

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from biodyn.errors import ConfigError, InputFileError
-from biodyn.models.segments18 import lengths_from_info
+from biodyn.pipeline._id import reload_model
 from biodyn.pipeline._tracking import make_drive
 from biodyn.progress import progress_counter
 from biodyn.results import write_json
@@ -74,21 +74,7 @@ def read_id_reference(directory, /) -> IdReference:
             raise InputFileError(npz, f"lacks the array {key!r}; found {sorted(arrays.files)}")
     info = json.loads(res.read_text(encoding="utf-8")).get("info", {})
     model = str(arrays["model"])
-    engine: Any
-    if model == "18seg":
-        if "height_m" not in info or "mass_kg" not in info:
-            raise InputFileError(res, "info lacks height_m/mass_kg needed to rebuild the 18-segment model")
-        from biodyn.engines import build_18seg
-
-        engine = build_18seg(height_m=float(info["height_m"]), mass_kg=float(info["mass_kg"]),
-                             **lengths_from_info(info.get("segment_lengths")))  # the run's thighs/shanks
-    elif "file" in info and str(info["file"]).endswith(".osim"):
-        from biodyn.engines import OpenSimEngine
-
-        engine = OpenSimEngine(Path(info["file"]))
-    else:
-        raise InputFileError(res, f"cannot rebuild model {model!r}: expected the built-in '18seg' or info.file = "
-                                  f"an .osim path")
+    engine = reload_model(model, info, source=res).engine  # as the run built it
     t = np.asarray(arrays["time"], dtype=float)
     q = np.asarray(arrays["q"], dtype=float)
     if q.shape != (t.size, engine.nq):
