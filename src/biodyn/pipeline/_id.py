@@ -1821,8 +1821,9 @@ class IdSetup:
         Name of the generalized-force file (an OpenSim setup's ``output_gen_force_file``).
     opensim_setup : dict or None
         What was read from an OpenSim ID setup (``results.json`` ``info.setup``); None without one.
-    markers, coordinates, external_loads, engine, height_m, mass_kg, static, markerset, rate_hz, time_range, \
-grf_cutoff_hz, smoothing, ik_setup, angle_unit, couplers, speeds, uncertainty, clinical
+    markers, coordinates, external_loads, engine, height_m, mass_kg, static, markerset, rate_hz : optional
+        As given to :func:`run_id`.
+    time_range, grf_cutoff_hz, smoothing, ik_setup, angle_unit, couplers, speeds, uncertainty, clinical : optional
         As given to :func:`run_id`.
     """
 
@@ -1866,6 +1867,15 @@ def id_setup(*, model: str | None = None, grf=None, method: str = "bottom-up", o
     ``setup`` (an OpenSim InverseDynamicsTool setup) fills what is not given; without it ``model`` and ``out`` are
     required, and ``grf`` defaults to a ``.c3d`` ``markers`` file (its force plates). ``filter_method`` /
     ``cutoff_hz`` None: ``butterworth`` at 6 Hz, or what ``setup`` says.
+
+    Parameters
+    ----------
+    model, grf, method, out, markers, coordinates, external_loads, engine, height_m, mass_kg : keyword-only
+        As in :func:`run_id`.
+    static, markerset, filter_method, cutoff_hz, rate_hz, time_range, grf_cutoff_hz, smoothing : keyword-only
+        As in :func:`run_id`.
+    setup, angle_unit, couplers, speeds, ik_setup, uncertainty, clinical : keyword-only
+        As in :func:`run_id`.
 
     Returns
     -------
