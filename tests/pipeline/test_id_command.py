@@ -280,3 +280,29 @@ def test_reload_model_rebuilds_the_run_model_from_its_record(tmp_path):
         reload_model("planar", {"height_m": 1.76, "mass_kg": 74.0}, source=res)
     with pytest.raises(InputFileError, match="gone.osim.*model file not found"):
         reload_model("gone", {"file": str(tmp_path / "gone.osim")}, source=res)
+
+
+def test_each_model_kind_refuses_the_options_it_would_ignore(tmp_path):
+    """An option the model does not read, given away from its default, is refused naming the option, the model and
+    why, before any file is read; the same option at its default says nothing."""
+    from biodyn.pipeline import id_setup, run_id_setup
+    from biodyn.pipeline._id import _model_ops_for
+
+    common = {"markers": tmp_path / "walk.trc", "grf": tmp_path / "walk.mot", "out": tmp_path / "out"}
+    refused = [("18seg", {"ik_setup": "ik.xml"}, r"--ik-setup ik\.xml is not read by --model 18seg \(OpenSim's IK"),
+               ("18seg", {"couplers": "file"}, r"--couplers file is not read by --model 18seg"),
+               ("m.osim", {"height_m": 1.8}, r"--height 1\.8 is not read by --model m\.osim \(an \.osim model is "
+                                             r"used as scaled.*\): drop --height"),
+               ("m.osim", {"rate_hz": 100.0}, r"--rate 100\.0 is not read by --model m\.osim"),
+               ("planar", {"cutoff_hz": 9.0}, r"--cutoff 9\.0 is not read by --model planar \(the planar back end "
+                                              r"low-passes"),
+               ("planar", {"static": "static.trc"}, r"--static static\.trc is not read by --model planar"),
+               ("planar", {"clinical": {"conventions": "isb"}}, r"the Plug-in Gait options .* not read by --model "
+                                                                r"planar")]
+    for model, option, message in refused:
+        with pytest.raises(ConfigError, match=message):
+            run_id_setup(id_setup(model=model, **common, **option))
+    for model in ("18seg", "m.osim", "planar"):  # every option at its default: accepted
+        _model_ops_for(model).check_setup(id_setup(model=model, **common, cutoff_hz=6.0, couplers="model",
+                                                   speeds="spline", smoothing=0.0, markerset="auto"))
+    _model_ops_for("planar").check_setup(id_setup(model="planar", **common, height_m=1.8, mass_kg=70.0))

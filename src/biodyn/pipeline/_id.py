@@ -1135,6 +1135,10 @@ class _ModelOps:
 
     #: ``engine`` of results.json and id_arrays.npz.
     engine_name = ""
+    #: The :class:`IdSetup` fields this kind reads; :meth:`check_setup` refuses any other set away from its default.
+    reads: frozenset = frozenset()
+    #: Why this kind does not read a field (the message of :meth:`check_setup`).
+    unread_because: dict = {}
     #: The optimal method may add the q, v uncertainty propagated through the dynamics to its weights.
     propagates_kinematic_uncertainty = False
 
@@ -1163,6 +1167,17 @@ class _ModelOps:
         """Where :func:`run_id` keeps the IK result of ``markers`` in ``out`` (None: not written)."""
         return None
 
+    def check_setup(self, setup: "IdSetup", /) -> None:
+        """Refuse an option of ``setup`` this kind does not read (it would be silently ignored), naming the fix."""
+        default = IdSetup(model=setup.model, grf=None, out=Path("."))
+        for name in _ID_OPTIONS:
+            value = getattr(setup, name)
+            if name in self.reads or value == getattr(default, name):
+                continue
+            why = self.unread_because.get(name, "it does not use it")
+            given = _ID_OPTIONS[name] + ("" if isinstance(value, dict) else f" {value}")
+            raise ConfigError(f"{given} is not read by --model {setup.model} ({why}): drop {_ID_OPTIONS[name]}")
+
     def load_arguments(self, setup: "IdSetup", /) -> dict:
         """:func:`load_model`'s keywords that come from the trial (subject, lab vertical, markers) for ``setup``."""
         return {"height_m": setup.height_m, "mass_kg": setup.mass_kg, "lab_rotation": None, "markers": None}
@@ -1190,6 +1205,15 @@ class _BuiltinModelOps(_ModelOps):
 
     engine_name = "pinocchio"
     propagates_kinematic_uncertainty = True
+    reads = frozenset({"markers", "coordinates", "external_loads", "engine", "height_m", "mass_kg", "static",
+                       "markerset", "filter_method", "cutoff_hz", "rate_hz", "grf_cutoff_hz", "smoothing",
+                       "angle_unit", "clinical"})
+    unread_because = {
+        "ik_setup": "OpenSim's IK tool runs for an .osim model only; the built-in model's IK weights every marker "
+                    "of its marker set",
+        "couplers": "the built-in model has no coupled coordinates",
+        "speeds": "the built-in model's speeds are the derivatives of the smoothed coordinates",
+    }
 
     def to_model_axes(self, lm, markers, raw, /, *, lab_up):
         if markers is not None and not isinstance(markers, TimeSeries):
@@ -1316,6 +1340,17 @@ class _OsimModelOps(_ModelOps):
     """An ``.osim`` model on the OpenSim engine: data in OpenSim's ground, OpenSim's IK tool and ID processing."""
 
     engine_name = "opensim"
+    reads = frozenset({"markers", "coordinates", "external_loads", "engine", "filter_method", "cutoff_hz",
+                       "grf_cutoff_hz", "ik_setup", "angle_unit", "couplers", "speeds"})
+    unread_because = {
+        "height_m": "an .osim model is used as scaled (scale it in OpenSim first)",
+        "mass_kg": "an .osim model is used as scaled (scale it in OpenSim first)",
+        "static": "an .osim model's markers are its own (place them with OpenSim's Scale tool)",
+        "markerset": "an .osim model's markers are its own MarkerSet",
+        "rate_hz": "OpenSim's ID processing keeps the coordinates' own instants",
+        "smoothing": "it is the bspline filter's, and an .osim model is filtered by OpenSim's ID processing",
+        "clinical": "the Plug-in Gait outputs are the built-in 18seg model's",
+    }
 
     def to_model_axes(self, lm, markers, raw, /, *, lab_up):
         return markers, raw, None, False  # OpenSim data are taken in the model's ground
@@ -1363,6 +1398,24 @@ class _PlanarModelOps(_ModelOps):
     """``--model planar``: the sagittal chain of the planar back end (:func:`run_planar_id`), no 3D stages."""
 
     engine_name = "planar"
+    reads = frozenset({"markers", "height_m", "mass_kg"})
+    unread_because = {
+        "coordinates": "the planar chain's angles come from its ankle, hip, shoulder and wrist markers (--markers)",
+        "filter_method": "the planar back end low-passes markers at 6 Hz and forces at 9 Hz (Cahouët et al.)",
+        "cutoff_hz": "the planar back end low-passes markers at 6 Hz and forces at 9 Hz (Cahouët et al.)",
+        "grf_cutoff_hz": "the planar back end low-passes the forces at 9 Hz (Cahouët et al.)",
+        "rate_hz": "the planar chain is analysed at the markers' rate",
+        "smoothing": "the planar back end low-passes markers at 6 Hz (Cahouët et al.)",
+        "external_loads": "the planar chain stands with its feet on the plate, whose wrench the --grf file gives",
+        "engine": "the planar chain is built in",
+        "static": "the planar chain is scaled from --height and --mass",
+        "markerset": "the planar chain reads the ankle, hip, shoulder and wrist markers",
+        "ik_setup": "OpenSim's IK tool runs for an .osim model only",
+        "angle_unit": "it is the unit of an .osim model's coordinates file",
+        "couplers": "the planar chain has no coupled coordinates",
+        "speeds": "the planar chain's speeds are centred differences of its angles",
+        "clinical": "the Plug-in Gait outputs are the built-in 18seg model's",
+    }
 
     def run_id(self, setup, /, *, quiet):
         s = setup
@@ -1381,6 +1434,15 @@ def _model_ops_for(model: str, /) -> _ModelOps:
     if ops is None:
         raise ConfigError(f"unknown model {model!r}: give an .osim file or a built-in name ('18seg', 'planar')")
     return ops
+
+
+#: :class:`IdSetup` field -> the ``biodyn id`` option that sets it (the ones a model kind may not read).
+_ID_OPTIONS = {"markers": "--markers", "coordinates": "--coordinates", "external_loads": "--external-loads",
+               "engine": "--engine", "height_m": "--height", "mass_kg": "--mass", "static": "--static",
+               "markerset": "--markerset", "filter_method": "--filter", "cutoff_hz": "--cutoff", "rate_hz": "--rate",
+               "grf_cutoff_hz": "--grf-cutoff", "smoothing": "--smoothing", "ik_setup": "--ik-setup",
+               "angle_unit": "--angle-unit", "couplers": "--couplers", "speeds": "--speeds",
+               "clinical": "the Plug-in Gait options (--conventions, --moment-frame, --inertia, --flat-foot)"}
 
 
 def reload_model(model: str, info: dict, /, *, source="results.json") -> LoadedModel:
@@ -1917,8 +1979,9 @@ def id_setup(*, model: str | None = None, grf=None, method: str = "bottom-up", o
 def run_id_setup(setup: IdSetup, /, *, quiet: bool = False) -> dict:
     """Run one ``biodyn id`` set-up: the stages of its model's kind, outputs written; returns the results dict.
 
-    The model's kind (:func:`_model_ops_for`: an ``.osim`` file, ``18seg``, ``planar``) does the reading before
-    the model is built (a built-in model's subject and lab vertical), the stages and the outputs of its own (the
+    The model's kind (:func:`_model_ops_for`: an ``.osim`` file, ``18seg``, ``planar``) declares the options it
+    reads and refuses any other given away from its default (which it would ignore), does the reading before the
+    model is built (a built-in model's subject and lab vertical), the stages and the outputs of its own (the
     Plug-in Gait outputs of ``18seg`` on a ``.c3d``); no stage asks which model it has.
 
     Parameters
@@ -1933,7 +1996,9 @@ def run_id_setup(setup: IdSetup, /, *, quiet: bool = False) -> dict:
     dict
         The results, as written to ``OUT/results.json``.
     """
-    return _model_ops_for(setup.model).run_id(setup, quiet=quiet)
+    ops = _model_ops_for(setup.model)
+    ops.check_setup(setup)
+    return ops.run_id(setup, quiet=quiet)
 
 
 def _run_id_stages(s: IdSetup, load: dict, /, *, quiet: bool) -> tuple[dict, LoadedModel, IdRun]:
