@@ -1423,14 +1423,16 @@ class _PlanarModelOps(_ModelOps):
                              mass_kg=s.mass_kg, time_range=s.time_range, quiet=quiet, uncertainty=s.uncertainty)
 
 
-#: :attr:`LoadedModel.kind` -> what the stages do for it (``planar``: :func:`run_id` only, no LoadedModel).
-_MODEL_OPS: dict[str, _ModelOps] = {"18seg": _BuiltinModelOps(), "osim": _OsimModelOps(),
-                                    "planar": _PlanarModelOps()}
+#: :attr:`LoadedModel.kind` -> what the stages do for it.
+_MODEL_OPS: dict[str, _ModelOps] = {"18seg": _BuiltinModelOps(), "osim": _OsimModelOps()}
+#: ``--model planar`` (:func:`run_id` only: no :class:`LoadedModel` of this kind).
+_PLANAR_OPS = _PlanarModelOps()
 
 
 def _model_ops_for(model: str, /) -> _ModelOps:
     """What the stages do for the model a ``--model`` value names: an ``.osim`` file, ``18seg`` or ``planar``."""
-    ops = _MODEL_OPS["osim"] if str(model).endswith(".osim") else _MODEL_OPS.get(str(model))
+    ops = _MODEL_OPS["osim"] if str(model).endswith(".osim") else (
+        _PLANAR_OPS if str(model) == "planar" else _MODEL_OPS.get(str(model)))
     if ops is None:
         raise ConfigError(f"unknown model {model!r}: give an .osim file or a built-in name ('18seg', 'planar')")
     return ops
