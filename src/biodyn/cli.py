@@ -313,6 +313,9 @@ def track(
                                                                    "torques from a per-step QP, the pelvis "
                                                                    "actuators are penalised residuals (replaces "
                                                                    "--drive)."),
+    belt: str = typer.Option("contact", "--belt", help="--contact on a treadmill: the belt velocity of the contact "
+                                                        "file (contact: the one `biodyn fit-contact` fitted on this "
+                                                        "trial) or the reference's foot-point estimate (reference)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bars or messages."),
 ):
     """Forward-dynamics tracking of a measured motion (Cuadrado et al.): errors against the ID reference."""
@@ -325,9 +328,11 @@ def track(
             raise ConfigError("--contact runs its own QP controller with the trapezoidal rule: drop --drive, "
                               "--method and --tune-pd")
         _check_positive("--dt", dt, "s")
+        _check_choice("--belt", belt, ("contact", "reference"))
         from biodyn.pipeline._contact_track import track_with_contact
 
-        track_with_contact(reference=reference, contact_file=contact, out=out, dt=dt, quiet=quiet)
+        track_with_contact(reference=reference, contact_file=contact, out=out, dt=dt, quiet=quiet,
+                           keep_belt=belt == "contact")
         return
     if drive is None:
         raise ConfigError("biodyn track needs --drive (open-loop, pd or ctc), or --contact FILE (a contact model)")
@@ -575,6 +580,10 @@ def fit_contact(
                                                                          "dissipation [s/m] (1.5: a foot that does not "
                                                                          "bounce in `biodyn track --contact`; 0.05 for "
                                                                          "the fit alone)."),
+    layout: str = typer.Option("gait", "--layout", help="gait: metatarsal-head spheres on the hindfoot, a toe "
+                                                         "sphere, the belt speed and per-sphere friction fitted (the "
+                                                         "layout of `biodyn reproduce contact-gait`); plain: heel, "
+                                                         "hindfoot and forefoot spheres on the measured belt."),
     quiet: bool = typer.Option(False, "--quiet", help="No messages."),
 ):
     """Fit the foot–ground contact spheres (positions, radii, stiffness, damping, friction) to a trial.
@@ -592,14 +601,18 @@ def fit_contact(
         read_contact_reference,
         write_contact_fit,
     )
+    from biodyn.pipeline._contact_track import GAIT_FIT_OPTIONS
 
     if not (0.0 < min_dissipation < 5.0):
         raise ConfigError(f"--min-dissipation must be in (0, 5) s/m (the upper bound of the fit is 5); found "
                           f"{min_dissipation}")
+    _check_choice("--layout", layout, ("gait", "plain"))
+    options: dict = dict(GAIT_FIT_OPTIONS) if layout == "gait" else {}
+    options["dissipation_bounds"] = (min_dissipation, 5.0)
     ref = read_contact_reference(reference)
-    fitted = fit_contact_model(ref.decimated(every) if every > 1 else ref, max_nfev=max_evaluations,
-                               dissipation_bounds=(min_dissipation, 5.0))
-    res = write_contact_fit(evaluate_contact_model(fitted.contact, ref), out)
+    fitted = fit_contact_model(ref.decimated(every) if every > 1 else ref, max_nfev=max_evaluations, **options)
+    res = write_contact_fit(evaluate_contact_model(fitted.contact, ref,
+                                                   keep_belt=options.get("belt_range_m_s", 0.0) > 0), out)
     if not quiet:
         g = res["contact_fit"]["grf_rms_pct_bw"]
         c = res["contact_fit"]["cop_rms_m"]
