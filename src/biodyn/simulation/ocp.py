@@ -229,10 +229,13 @@ class TangentState(crocoddyl.StateAbstract):
 class _Dynamics:
     """``f(q, v, τ) = FD(q, v, τ + τ_c)`` with per-foot contact, and the feet's ground reactions (ground axes)."""
 
-    def __init__(self, engine, contact: ContactModel, feet: dict, /):
+    def __init__(self, engine, contact: ContactModel, feet: dict, /, *, extra=None):
         self.engine = engine
         self.nv = int(engine.nv)
-        self.all = ContactDynamics(contact, engine)
+        #: an extra generalized force ``τ_e(q, v)`` (a device; ``generalized_forces`` and
+        #: ``generalized_force_derivatives`` as :class:`ContactDynamics`), included in :attr:`all`; ``None``: none
+        self.extra = extra
+        self.all = ContactDynamics(contact, engine) if extra is None else _ContactWithExtra(contact, engine, extra)
         self.sides = tuple(feet)
         self.per_side = {}
         for side, bodies in feet.items():
@@ -267,6 +270,24 @@ class _Dynamics:
             Fq[:, 3:6] += -R @ _skew(t)
             out[s] = (R @ t, Fq, R @ dv[s][:3])
         return out
+
+
+class _ContactWithExtra(ContactDynamics):
+    """The contact's generalized force plus an extra one, ``τ_c(q, v) + τ_e(q, v)`` [N, N·m], and their derivatives."""
+
+    def __init__(self, contact: ContactModel, engine, extra, /):
+        super().__init__(contact, engine)
+        self.extra = extra
+
+    def generalized_forces(self, q, v, /) -> np.ndarray:
+        """``τ_c + τ_e`` (nv,)."""
+        return super().generalized_forces(q, v) + self.extra.generalized_forces(q, v)
+
+    def generalized_force_derivatives(self, q, v, /) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(τ_c + τ_e, ∂/∂q, ∂/∂v)`` (``∂/∂q`` on the manifold)."""
+        t, dq, dv = super().generalized_force_derivatives(q, v)
+        te, eq, ev = self.extra.generalized_force_derivatives(q, v)
+        return t + te, dq + eq, dv + ev
 
 
 def _skew(p):
@@ -562,8 +583,13 @@ class TrapezoidalContactModel(crocoddyl.ActionModelAbstract):
         _, _, q1, v1, delta = c[:5]
         contact = {s: cd.generalized_force_derivatives(q, v) for s, cd in self.dyn.per_side.items()}
         tc = sum(c[0] for c in contact.values())
+        tcq = sum(c[1] for c in contact.values())
+        tcv = sum(c[2] for c in contact.values())
+        if self.dyn.extra is not None:  # a device's generalized force (prediction)
+            te, teq, tev = self.dyn.extra.generalized_force_derivatives(q, v)
+            tc, tcq, tcv = tc + te, tcq + teq, tcv + tev
         aq, av, minv = self.engine.aba_derivatives(q, v, tau + tc)
-        f0 = (aq + minv @ sum(c[1] for c in contact.values()), av + minv @ sum(c[2] for c in contact.values()), minv)
+        f0 = (aq + minv @ tcq, av + minv @ tcv, minv)
         try:
             data.Fx, data.Fu, jac = self.step_derivatives(q, v, tau, u, q1, v1, delta, f0)
         except np.linalg.LinAlgError:  # a singular step Jacobian (a failed step's state): no linearization
@@ -674,7 +700,7 @@ def _sqrt_weights(engine, weights: OCPWeights, bw: float, h: float, T: float):
 
 def build_tracking_problem(ref: ContactReference, contact: ContactModel, /, *, t0: float | None = None,
                            t1: float | None = None, weights: OCPWeights = OCPWeights(),
-                           options: OCPOptions = OCPOptions()) -> OCPProblem:
+                           options: OCPOptions = OCPOptions(), extra_force=None) -> OCPProblem:
     """Build the tracking OCP of the window ``[t0, t1]`` (default: the first gait cycle of the right foot).
 
     Parameters
@@ -686,6 +712,10 @@ def build_tracking_problem(ref: ContactReference, contact: ContactModel, /, *, t
     t0, t1 : float [s], keyword-only
     weights : OCPWeights, keyword-only
     options : OCPOptions, keyword-only
+    extra_force : object, keyword-only, optional
+        An extra generalized force ``τ_e(q, v)`` acting with the contact (a device, :mod:`biodyn.simulation.orthosis`):
+        ``generalized_forces(q, v)`` (nv,) [N, N·m] and ``generalized_force_derivatives(q, v)`` ``(τ_e, ∂τ_e/∂q,
+        ∂τ_e/∂v)``. It enters the dynamics, their derivatives and the reference actuation (``ID − τ_c − τ_e``).
 
     Returns
     -------
@@ -707,7 +737,7 @@ def build_tracking_problem(ref: ContactReference, contact: ContactModel, /, *, t
     time = t0 + h * np.arange(N + 1)
     spline = fit_tracking_reference(engine, ref.time, ref.q)
     smp = spline.sample(time)
-    dyn = _Dynamics(engine, contact, ref.feet)
+    dyn = _Dynamics(engine, contact, ref.feet, extra=extra_force)
     tau_c = np.array([dyn.all.generalized_forces(q, v) for q, v in zip(smp.q, smp.v)])
     smp = ReferenceSamples(time=smp.time, q=smp.q, v=smp.v, a=smp.a, tau=smp.tau - tau_c)
     grf_ref = {s: np.column_stack([np.interp(time, ref.time, ref.force[s][:, i]) for i in range(3)])
