@@ -30,9 +30,9 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 #: everywhere; 204 with biodyn.results imported inside `biodyn inspect` again (it loads NumPy, and `import biodyn.cli`
 #: must not, so that `main` can set OPENBLAS_NUM_THREADS first); 190 after the 2026-12-23 merges (the contact,
 #: clinical and speed work moved imports to module level), 191 with `biodyn ocp-track`'s import of
-#: biodyn.simulation.ocp inside the command (it loads Crocoddyl and Pinocchio; `biodyn --help` must not). May only go
-#: down.
-FUNCTION_LEVEL_RATCHET = 191
+#: biodyn.simulation.ocp inside the command (it loads Crocoddyl and Pinocchio; `biodyn --help` must not), 192 with
+#: `biodyn predict`'s import of biodyn.simulation.predict (the same reason). May only go down.
+FUNCTION_LEVEL_RATCHET = 192
 
 
 @dataclass(frozen=True)

@@ -663,6 +663,63 @@ def ocp_track(
         raise BiodynError(f"the OCP solution is not finite ({res['info']['message']}); try a smaller --dt")
 
 
+@app.command("predict")
+def predict(
+    reference: Path = typer.Option(..., "--reference", help="Output folder of `biodyn id --model 18seg` "
+                                                            "(as for `biodyn ocp-track`)."),
+    change: Path = typer.Option(..., "--change", help="Change file (TOML): [tracking] factor, and a [torque_bound] "
+                                                      "and/or an [orthosis] table (keys: biodyn.simulation.predict)."),
+    out: Path = typer.Option(..., "--out", help="Output folder (created): results.json, prediction_arrays.npz, "
+                                                "report.html, tracking/."),
+    contact: Optional[Path] = typer.Option(None, "--contact", help="Contact model (TOML of `biodyn fit-contact`); "
+                                                                   "default: fitted to the reference first."),
+    dt: float = typer.Option(1.0 / 60.0, "--dt", help="Node spacing [s] (the cycle is divided evenly)."),
+    max_iter: int = typer.Option(60, "--max-iter", help="Solver iterations (count) of the tracking solve and of "
+                                                        "each stage of the prediction."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress or messages."),
+):
+    """Predict the gait cycle with a change: a bounded joint torque (a weak muscle group) and/or a knee orthosis.
+
+    Solves the tracking OCP of the reference's first right-foot cycle, then the same problem with the change and
+    the weakened tracking cost, warm-started from the tracking solution; prints the cost and the dynamic gap at
+    every solver iteration; writes the predicted motion, torques, the device's torque and power, and a report.
+    """
+    _check_files(("--reference", Path(reference) / "id_arrays.npz", "the id_arrays.npz of a `biodyn id` output "
+                                                                      "folder"),
+                 ("--change", change, "a change TOML ([tracking] factor = 0.1, ...)"),
+                 ("--contact", contact, "a contact model TOML of `biodyn fit-contact`"))
+    _check_positive("--dt", dt, "s")
+    if max_iter < 1:
+        raise ConfigError(f"--max-iter must be a count >= 1; found {max_iter}")
+    from biodyn.simulation import predict as _predict  # loads Crocoddyl and Pinocchio (the OCP's OCPOptions too)
+
+    def report(row):
+        if not quiet:
+            stage = "tracking" if not row.get("stages") else f"prediction {row['stage']}/{row['stages']}"
+            typer.echo(f"{stage}: iter {row['iter']:3d}  cost {row['cost']:.5e}  max gap {row['ffeas']:.2e}  step "
+                       f"{row['step']:.3f}  {row['time_s']:.1f} s")
+
+    res = _predict.predict_from_folder(reference, change, contact=contact, out=out,
+                                       options=_predict.OCPOptions(dt=dt, max_iter=max_iter), progress=report)
+    p = res["prediction"]
+    if not quiet:
+        parts = [f"{res['info']['message']}", f"knee ({p['knee_coordinate']}) peak torque "
+                 f"{p['knee_peak_torque_Nm']:.1f} N·m (tracking {p['tracking_knee_peak_torque_Nm']:.1f})",
+                 f"knee angle RMS change {p['knee_angle_rms_change_deg']:.2f} deg"]
+        if "bound_Nm" in p:
+            parts.append(f"bound {p['bound_Nm']:.1f} N·m, violation {p['bound_violation_Nm']:.2g} N·m")
+        if p.get("orthosis_peak_torque_Nm") is not None:
+            parts.append(f"orthosis peak torque {p['orthosis_peak_torque_Nm']:.1f} N·m, work "
+                         f"{p['orthosis_energy']['work_J']:.2f} J")
+        typer.echo("biodyn predict: " + "; ".join(parts) + f" -> {out}")
+    if not p["feasible"]:
+        raise BiodynError(f"the prediction is not a solution (max gap {p['max_gap']:.1e}, cost {p['cost']:.3g}); "
+                          f"results written to {out} for inspection — try more --max-iter or a milder change")
+    if "bound_respected" in p and not p["bound_respected"]:
+        raise BiodynError(f"the prediction exceeds the torque bound by {p['bound_violation_Nm']:.2g} N·m (more than 1 "
+                          f"%); results written to {out} — try more --max-iter")
+
+
 @app.command("convert")
 def convert(
     c3d: Path = typer.Argument(..., help="The C3D trial (markers and force plates)."),

@@ -294,17 +294,25 @@ def warm_start_from_solution(pb: OCPProblem, sol: OCPSolution, /, *, bound: tupl
 
 
 def _lock_angle(ref: ContactReference, spec: OrthosisSpec, engine, t0: float, t1: float) -> tuple[float, float]:
-    """``(θ₀ [rad], t_strike [s])``: the spec's angle, or the measured knee angle at that foot's first strike."""
+    """``(θ₀ [rad], t_strike [s])``: the spec's angle, or the measured knee angle at that foot's strike.
+
+    The strike (vertical GRF rising through ``STANCE_N``) that starts the foot's first stance in the window: the last
+    one before ``t0`` when the foot is loaded at ``t0``, else the first one in ``[t0, t1]``.
+    """
     if spec.lock_angle_deg is not None:
         return float(spec.lock_angle_deg) * _DEG, float("nan")
     fy = ref.force[spec.side] @ np.asarray(ref.floor.normal)
     t = ref.time
-    for k in range(1, t.size):
-        if t0 - 1e-9 <= t[k] <= t1 and fy[k - 1] <= STANCE_N < fy[k]:
-            th = knee_flexion_angle(engine, ref.q[k], joint=spec.knee, axis=spec.axis)[0]
-            return th, float(t[k])
-    raise ConfigError(f"orthosis lock_angle_deg = \"strike\": no strike of foot {spec.side!r} (vertical GRF rising "
-                      f"through {STANCE_N} N) in [{t0:.3f}, {t1:.3f}] s; give lock_angle_deg as a number [deg]")
+    rising = [k for k in range(1, t.size) if fy[k - 1] <= STANCE_N < fy[k]]
+    loaded = float(np.interp(t0, t, fy)) > STANCE_N
+    pick = [k for k in rising if t[k] <= t0 + 1e-9] if loaded else [k for k in rising if t0 - 1e-9 <= t[k] <= t1]
+    if not pick:
+        raise ConfigError(f"orthosis lock_angle_deg = \"strike\": no strike of foot {spec.side!r} (vertical GRF "
+                          f"rising through {STANCE_N} N) for the window [{t0:.3f}, {t1:.3f}] s; give "
+                          "lock_angle_deg as a number [deg]")
+    k = pick[-1] if loaded else pick[0]
+    th = knee_flexion_angle(engine, ref.q[k], joint=spec.knee, axis=spec.axis)[0]
+    return th, float(t[k])
 
 
 def _flexion(engine, Q, joint, axis="z"):
