@@ -12,8 +12,11 @@ Chain:
    capture interval, warm-started from the inverse dynamics of the trapezoidal step, solved by Crocoddyl's FDDP;
 4. the checks: tracking and GRF RMS, residual force RMS, the dynamics defect recomputed from the solution, and the
    optimal actuation re-simulated with biodyn's trapezoidal rule on the OCP grid and on a 4× finer grid;
-5. prediction (issue 14 part 2a): the same problem with the right knee's flexion torque (``knee_r_rz``) bounded at
-   30 % of its ID peak (BoxFDDP) and the joint tracking weight divided by 10.
+5. prediction (issue 14 part 2, :mod:`biodyn.simulation.predict`), each warm-started from the tracking solution with
+   the tracking weights × 0.1: (a) ``weak_knee``, the right knee's flexion torque (``knee_r_rz``) bounded at 30 % of
+   its ID peak (a quadratic barrier, weight continuation); (b) ``orthosis``, the KAFO of ``ORTHOSIS_TOML`` (written
+   to ``OUT/orthosis_change.toml`` and read back); (c) ``weak_knee_with_orthosis``, both. Each writes its folder
+   (``results.json``, ``prediction_arrays.npz``, ``report.html``).
 
 Floors (part 1): ``ocp.tracking_rms_deg_max`` ≤ 3, ``ocp.pelvis_rms_m`` ≤ 0.02, ``ocp.grf_rms_pct_bw.y`` ≤ 10,
 ``ocp.residual_force_rms_pct_bw`` ≤ 2, ``ocp.dynamics_defect_max`` ≤ 1e-6, ``ocp.solve_time_s`` ≤ 600; each is
@@ -27,14 +30,13 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from biodyn.datasets import dataset_path
 from biodyn.dynamics.contact import write_contact_model_toml
 from biodyn.dynamics.contact_fit import fit_contact_model, read_contact_reference
 from biodyn.errors import BiodynError, SimulationDivergedError
 from biodyn.results import write_json
-from biodyn.simulation.ocp import OCPOptions, OCPWeights, track_gait_cycle
+from biodyn.simulation.ocp import OCPOptions, track_gait_cycle
+from biodyn.simulation.predict import PredictionChange, TorqueBound, predict_gait_cycle, read_change_toml
 
 DATASET = "opensim_subject01_walk1"
 HEIGHT_M, MASS_KG = 1.8034, 72.6
@@ -42,6 +44,22 @@ FLOORS = {"tracking_rms_deg_max": 3.0, "pelvis_rms_m": 0.02, "grf_rms_pct_bw.y":
           "residual_force_rms_pct_bw": 2.0, "dynamics_defect_max": 1e-6, "solve_time_s": 600.0}
 WEAK_KNEE = "knee_r_rz"
 WEAK_FRACTION = 0.3
+WEAK_TRACKING = 0.1  # the weakened tracking cost of the predictions (coordinate, velocity and GRF weights × 0.1)
+PREDICT_ITER = 20  # FDDP iterations per stage of a prediction (the bound's continuation has 3 stages)
+#: The KAFO of part 2b, on the right leg: a stance lock at the knee angle of the right foot strike, 1 kg on the shank.
+ORTHOSIS_TOML = """# biodyn predict change file: a stance-control knee-ankle-foot orthosis on the right leg
+[tracking]
+factor = 0.1                  # [1] the weakened tracking cost
+
+[orthosis]
+side = "r"
+stiffness_Nm_per_rad = 300.0  # [N·m/rad] stance lock
+damping_Nms_per_rad = 3.0     # [N·m·s/rad]
+lock_angle_deg = "strike"     # the measured right knee angle at the right foot strike
+contact_threshold_N = 50.0    # [N] right-foot normal contact force at half engagement
+switch_width_N = 20.0         # [N]
+mass_kg = 1.0                 # [kg] added to the right shank at its centre of mass
+"""
 
 
 def _reference(folder: Path, out: Path):
@@ -72,39 +90,33 @@ def compute_ocp_gait(data=None, /, *, out: Path, progress=None, max_iter: int = 
     track = track_gait_cycle(ref, contact, out=out / "tracking", options=opts, progress=progress)
     m = track["ocp"]
     results = {"ocp": m, "resimulation": track["resimulation"], "floors": _floors(m), "info": track["info"]}
-    # prediction (a): a weak right knee, weakened tracking
-    sol = track["solution"]
-    names = list(ref.engine.coordinate_names)
-    i = names.index(WEAK_KNEE)
-    peak_id = float(np.abs(sol.problem.reference.tau[:, i]).max())
-    bound = WEAK_FRACTION * peak_id
-    orthosis = {"implemented": False,
-                "note": "issue 14 part 2b (the KAFO described in TOML) is not implemented in this version"}
-    t_weak = time.perf_counter()
-    try:
-        weak = track_gait_cycle(ref, contact, out=out / "weak_knee", weights=OCPWeights(joint=0.1),
-                                options=replace(opts, torque_bounds={WEAK_KNEE: (-bound, bound)}), progress=progress)
-    except SimulationDivergedError as exc:  # the bounded problem has steps with no solution: reported, not hidden
-        results["prediction"] = {
-            "weak_knee": {"solve_time_s": time.perf_counter() - t_weak, "coordinate": WEAK_KNEE, "feasible": False,
-                          "converged": False, "bound_Nm": bound, "id_peak_torque_Nm": peak_id,
-                          "tracking_knee_peak_torque_Nm": float(np.abs(sol.tau[:, i]).max()),
-                          "knee_peak_torque_Nm": None, "knee_angle_rms_change_deg": None, "failure": str(exc)},
-            "orthosis": orthosis}
-        return results
-    ws = weak["solution"]
-    feasible = bool(ws.diagnostics["cost"] < 1e29 and ws.diagnostics["ffeas"] <= 1e-6)
-    e = np.array([ref.engine.difference(a, b) for a, b in zip(sol.q, ws.q)])[:, i]
-    results["prediction"] = {
-        "weak_knee": {"solve_time_s": weak["ocp"]["solve_time_s"], "coordinate": WEAK_KNEE, "feasible": feasible,
-                      "converged": weak["ocp"]["converged"],
-                      "bound_Nm": bound, "id_peak_torque_Nm": peak_id,
-                      "knee_peak_torque_Nm": float(np.abs(ws.tau[:, i]).max()),
-                      "tracking_knee_peak_torque_Nm": float(np.abs(sol.tau[:, i]).max()),
-                      "knee_angle_rms_change_deg": float(np.sqrt(np.mean(e**2)) * 180 / np.pi),
-                      "ocp": weak["ocp"]},
-        "orthosis": orthosis}
+    results["prediction"] = _predictions(ref, contact, track["solution"], out, opts, progress)
     return results
+
+
+def _predictions(ref, contact, sol, out: Path, opts: OCPOptions, progress) -> dict:
+    """Part 2: (a) the weak knee, (b) the orthosis (from its TOML file, written to OUT), (c) both."""
+    (out / "orthosis_change.toml").write_text(ORTHOSIS_TOML)
+    orth = read_change_toml(out / "orthosis_change.toml").orthosis
+    weak = TorqueBound(WEAK_KNEE, fraction_of_id_peak=WEAK_FRACTION)
+    cases = {"weak_knee": PredictionChange(WEAK_TRACKING, WEAK_TRACKING, bound=weak, source="weak knee"),
+             "orthosis": PredictionChange(WEAK_TRACKING, WEAK_TRACKING, orthosis=orth,
+                                          source=str(out / "orthosis_change.toml")),
+             "weak_knee_with_orthosis": PredictionChange(WEAK_TRACKING, WEAK_TRACKING, bound=weak, orthosis=orth,
+                                                         source="weak knee + " + str(out / "orthosis_change.toml"))}
+    res = {}
+    for name, change in cases.items():
+        t = time.perf_counter()
+        try:
+            p = predict_gait_cycle(ref, contact, change, tracking=sol, options=replace(opts, max_iter=PREDICT_ITER),
+                                   progress=progress, out=out / name)
+        except SimulationDivergedError as exc:  # a prediction that fails is reported with the reason, not hidden
+            res[name] = {"solve_time_s": time.perf_counter() - t, "feasible": False, "converged": False,
+                         "knee_peak_torque_Nm": None, "knee_angle_rms_change_deg": None,
+                         "orthosis_peak_torque_Nm": None, "failure": str(exc)}
+            continue
+        res[name] = dict(p["prediction"], ocp=p["ocp"])
+    return res
 
 
 def run(*, out, data=None, seeds=1, quiet=False):
@@ -114,8 +126,9 @@ def run(*, out, data=None, seeds=1, quiet=False):
 
     def report(row):
         if not quiet:
-            print(f"iter {row['iter']:3d}  cost {row['cost']:.5e}  max gap {row['ffeas']:.2e}  step {row['step']:.3f}"
-                  f"  {row['time_s']:.1f} s", flush=True)
+            stage = f"prediction stage {row['stage']}/{row['stages']}: " if row.get("stages") else ""
+            print(f"{stage}iter {row['iter']:3d}  cost {row['cost']:.5e}  max gap {row['ffeas']:.2e}  step "
+                  f"{row['step']:.3f}  {row['time_s']:.1f} s", flush=True)
 
     results = compute_ocp_gait(data, out=out, progress=report)
     results["seeds_unused"] = int(seeds)
@@ -127,4 +140,13 @@ def run(*, out, data=None, seeds=1, quiet=False):
               f"{m['tracking_rms_deg_max']:.2f} deg, pelvis {100 * m['pelvis_rms_m']:.2f} cm, GRF y "
               f"{m['grf_rms_pct_bw']['y']:.1f} % BW, residual force {m['residual_force_rms_pct_bw']:.2f} % BW, defect "
               f"{m['dynamics_defect_max']:.1e}; floors not met: {bad or 'none'} -> {out / 'results.json'}")
+        for name, p in results["prediction"].items():
+            if p.get("knee_peak_torque_Nm") is None:
+                print(f"ocp-gait prediction {name}: FAILED ({p.get('failure')})")
+                continue
+            orth = p.get("orthosis_peak_torque_Nm")
+            print(f"ocp-gait prediction {name}: {p['solve_time_s']:.0f} s, feasible {p['feasible']}, knee peak torque "
+                  f"{p['knee_peak_torque_Nm']:.1f} N·m (tracking {p['tracking_knee_peak_torque_Nm']:.1f}), knee angle "
+                  f"RMS change {p['knee_angle_rms_change_deg']:.2f} deg"
+                  + (f", orthosis peak torque {orth:.1f} N·m" if orth is not None else ""))
     return results
