@@ -57,6 +57,7 @@ from __future__ import annotations
 import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import crocoddyl  # type: ignore[import-untyped]
 import numpy as np
@@ -354,7 +355,7 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     tp = tracking.problem
     opts = options or tp.options
     t0, t1 = float(tp.time[0]), float(tp.time[-1])
-    engine = ref.engine
+    engine: Any = ref.engine
     names = list(engine.coordinate_names)
     orth = change.orthosis
     device = None
@@ -385,7 +386,7 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
             raise ConfigError(f"{change.source}: [torque_bound] coordinate {b.coordinate!r} is a pelvis residual "
                               "actuator; bound a joint coordinate")
         peak_id = float(np.abs(tp.reference.tau[:, idx]).max())
-        limit = float(b.limit_Nm) if b.limit_Nm is not None else float(b.fraction_of_id_peak) * peak_id
+        limit = float(b.limit_Nm) if b.limit_Nm is not None else float(b.fraction_of_id_peak or 0.0) * peak_id
     models = [_BoundedStep(m, idx, limit) if not m.terminal else m for m in pb.models]
     x0, xs, us = warm_start_from_solution(pb, tracking, bound=None if idx is None else (idx, limit))
     for m, mo in zip(models, pb.models):
