@@ -348,7 +348,15 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     Returns
     -------
     dict
-        ``prediction`` (the figures), ``ocp`` (:func:`~biodyn.simulation.ocp.compute_ocp_metrics` of the
+        ``prediction``: ``solve_time_s`` (wall clock of all stages), ``knee_coordinate`` (the bound's coordinate, or
+        the orthosis knee's flexion coordinate), ``knee_peak_torque_Nm`` (peak ``|τ|`` of the body's actuation on it
+        over the nodes), ``tracking_knee_peak_torque_Nm``, ``knee_angle_rms_change_deg`` and
+        ``knee_angle_max_change_deg`` (the knee's flexion angle, prediction − tracking solution),
+        ``other_joint_torque_rms_change_Nm`` (per joint, RMS over the nodes of ``|Δτ|`` of its coordinates),
+        ``feasible`` (finite, gaps ≤ 1e-6), ``converged``, ``max_gap``; with a bound ``bound_Nm``,
+        ``bounded_peak_torque_Nm`` (nodes 1..N), ``bound_violation_Nm``, ``bound_respected`` (≤ 1 % of the bound);
+        with an orthosis ``orthosis_peak_torque_Nm``, ``orthosis_peak_power_W``, ``orthosis_energy``
+        (:func:`~biodyn.simulation.orthosis.device_energy`), ``orthosis_lock_angle_deg``. ``ocp`` (:func:`~biodyn.simulation.ocp.compute_ocp_metrics` of the
         prediction: its tracking of the measured motion), ``info``, ``solution`` (:class:`OCPSolution`),
         ``tracking`` (the baseline), ``device`` (per-node arrays or None).
     """
@@ -512,7 +520,7 @@ def predict_from_folder(reference, change, /, *, contact=None, out=None, options
                              weights=weights, options=options,
                              progress=None if progress is None else (lambda r: progress(dict(r, stage=0, stages=0))))
     res = predict_gait_cycle(ref, model, ch, tracking=track["solution"], weights=weights, options=options,
-                             progress=progress, out=out)
+                             progress=progress)
     res["tracking_ocp"] = track["ocp"]
     if out is not None:
         write_prediction_results(res, out)
