@@ -356,8 +356,9 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         ``feasible`` (finite, gaps ≤ 1e-6), ``converged``, ``max_gap``; with a bound ``bound_Nm``,
         ``bounded_peak_torque_Nm`` (nodes 1..N), ``bound_violation_Nm``, ``bound_respected`` (≤ 1 % of the bound);
         with an orthosis ``orthosis_peak_torque_Nm``, ``orthosis_peak_power_W``, ``orthosis_energy``
-        (:func:`~biodyn.simulation.orthosis.device_energy`), ``orthosis_lock_angle_deg``. ``ocp`` (:func:`~biodyn.simulation.ocp.compute_ocp_metrics` of the
-        prediction: its tracking of the measured motion), ``info``, ``solution`` (:class:`OCPSolution`),
+        (:func:`~biodyn.simulation.orthosis.device_energy`), ``orthosis_lock_angle_deg``. ``ocp``
+        (:func:`~biodyn.simulation.ocp.compute_ocp_metrics` of the prediction: its tracking of the measured motion),
+        ``info``, ``solution`` (:class:`OCPSolution`),
         ``tracking`` (the baseline), ``device`` (per-node arrays or None).
     """
     tp = tracking.problem
