@@ -259,16 +259,22 @@ class _BoundedStep(TrapezoidalContactModel):
         return np.append(r, w * ex), np.vstack([Rx, np.zeros((1, Rx.shape[1]))]), np.vstack([Ru, ru])
 
 
-def warm_start_from_solution(pb: OCPProblem, sol: OCPSolution, /, *, bound: tuple | None = None):
+def warm_start_from_solution(pb: OCPProblem, sol: OCPSolution, /, *, bound: tuple | None = None,
+                             same_dynamics: bool = False):
     """The motion of ``sol`` with the actuation that produces it under ``pb``'s dynamics: ``(x0, xs, us)``.
 
-    The accelerations of ``sol`` are kept: ``a_0 = f(x_0)`` of ``sol``, ``a_{k+1} = 2 (v_{k+1} − v_k)/h − a_k``
-    (the trapezoidal rule), and ``τ_{k+1} = ID(q_{k+1}, v_{k+1}, a_{k+1}) − τ_c − τ_e`` on ``pb``'s engine with its
-    contact and device (``τ_0`` likewise, then ``x_0``'s actuation). Each step of the result solves ``pb``'s
-    transcription up to ``sol``'s own defect; with no change of the dynamics it is ``sol``. ``bound`` ``(index,
-    limit)`` clips ``τ_0`` (the fixed initial node), the one actuation the barrier does not reach.
+    With ``same_dynamics`` (no device, no added mass): ``sol``'s own states and controls. Otherwise node by node
+    from ``x_0`` (``τ_0 = ID(q_0, v_0, a_0) − τ_c − τ_e`` with ``sol``'s ``a_0``): the end velocity is ``sol``'s
+    ``v_{k+1}``, the end configuration the step's own ``q_{k+1} = integrate(q_k, h/2 (v_k + v_{k+1}))``, the end
+    acceleration ``a_{k+1} = 2 (v_{k+1} − v_k)/h − f(x_k)`` with ``f`` the changed dynamics at the node's actual
+    state, and ``τ_{k+1} = ID(q_{k+1}, v_{k+1}, a_{k+1}) − τ_c − τ_e`` on ``pb``'s engine. Each step of the result
+    then solves ``pb``'s transcription to round-off at the intended root (every Newton iteration starts on it: a
+    perturbation of the actuation by 1e-7 N·m was measured to make the stiff contact step of node 15 of the gait
+    cycle fail from that start). ``bound`` ``(index, limit)`` clips ``τ_0`` (the fixed initial node), the one
+    actuation the barrier does not reach.
     """
     eng = pb.engine
+    ops = eng.ops()
     h = pb.h
     allf = pb.dynamics.all
     src = sol.problem.dynamics.all
@@ -277,20 +283,30 @@ def warm_start_from_solution(pb: OCPProblem, sol: OCPSolution, /, *, bound: tupl
         raise ConfigError(f"the tracking solution has {len(Q)} nodes, the prediction problem {len(pb.time)}; solve "
                           "both with the same window and dt")
     with _single_threaded_blas():
+        if same_dynamics:
+            xs = [np.concatenate([q, v, t]) for q, v, t in zip(Q, V, sol.tau)]
+            us = [t.copy() for t in sol.tau[1:]]
+            if bound is not None:
+                xs[0][eng.nq + eng.nv + bound[0]] = np.clip(xs[0][eng.nq + eng.nv + bound[0]], -bound[1], bound[1])
+            for k in range(len(Q) - 1):
+                pb.models[k].v_guess = V[k + 1].copy()
+            return xs[0], xs, us
         a = src.forward_dynamics(Q[0], V[0], sol.tau[0])
         t0 = eng.inverse_dynamics(Q[0], V[0], a) - allf.generalized_forces(Q[0], V[0])
         if bound is not None:
             t0[bound[0]] = np.clip(t0[bound[0]], -bound[1], bound[1])
-            a = allf.forward_dynamics(Q[0], V[0], t0)
         xs = [np.concatenate([Q[0], V[0], t0])]
         us = []
+        q, tau = Q[0], t0
         for k in range(len(Q) - 1):
-            a1 = 2.0 * (V[k + 1] - V[k]) / h - a
-            u = eng.inverse_dynamics(Q[k + 1], V[k + 1], a1) - allf.generalized_forces(Q[k + 1], V[k + 1])
+            f0 = allf.forward_dynamics(q, V[k], tau)
+            q1 = ops.integrate(q, 0.5 * h * (V[k] + V[k + 1]))
+            a1 = 2.0 * (V[k + 1] - V[k]) / h - f0
+            u = eng.inverse_dynamics(q1, V[k + 1], a1) - allf.generalized_forces(q1, V[k + 1])
             us.append(u)
-            xs.append(np.concatenate([Q[k + 1], V[k + 1], u]))
+            xs.append(np.concatenate([q1, V[k + 1], u]))
             pb.models[k].v_guess = V[k + 1].copy()
-            a = a1
+            q, tau = q1, u
     return xs[0], xs, us
 
 
@@ -397,7 +413,8 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         peak_id = float(np.abs(tp.reference.tau[:, idx]).max())
         limit = float(b.limit_Nm) if b.limit_Nm is not None else float(b.fraction_of_id_peak or 0.0) * peak_id
     models = [_BoundedStep(m, idx, limit) if not m.terminal else m for m in pb.models]
-    x0, xs, us = warm_start_from_solution(pb, tracking, bound=None if idx is None else (idx, limit))
+    x0, xs, us = warm_start_from_solution(pb, tracking, bound=None if idx is None else (idx, limit),
+                                          same_dynamics=orth is None)
     for m, mo in zip(models, pb.models):
         m.v_guess = mo.v_guess
     pb.models = models
