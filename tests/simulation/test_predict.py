@@ -136,7 +136,7 @@ def test_an_active_bound_is_met_and_changes_the_motion(trial):
     i = list(ref.engine.coordinate_names).index("knee_r_rz")
     peak = float(np.abs(sol.tau[:, i]).max())
     res = predict_gait_cycle(ref, contact, PredictionChange(0.1, 0.1, TorqueBound("knee_r_rz", 0.4 * peak)),
-                             tracking=sol, options=OCPOptions(dt=OPTS.dt, max_iter=15))
+                             tracking=sol, options=OCPOptions(dt=OPTS.dt, max_iter=8))
     pr = res["prediction"]
     assert pr["feasible"] and pr["bound_respected"]
     assert pr["bounded_peak_torque_Nm"] <= 0.4 * peak * 1.01  # nodes 1..N; node 0 is the fixed initial state

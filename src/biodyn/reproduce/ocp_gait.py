@@ -36,7 +36,7 @@ from biodyn.dynamics.contact_fit import fit_contact_model, read_contact_referenc
 from biodyn.errors import BiodynError, SimulationDivergedError
 from biodyn.results import write_json
 from biodyn.simulation.ocp import OCPOptions, track_gait_cycle
-from biodyn.simulation.predict import PredictionChange, TorqueBound, predict_gait_cycle, read_change_toml
+from biodyn.simulation.predict import BOUND_WEIGHTS, PredictionChange, TorqueBound, predict_gait_cycle, read_change_toml
 
 DATASET = "opensim_subject01_walk1"
 HEIGHT_M, MASS_KG = 1.8034, 72.6
@@ -45,7 +45,7 @@ FLOORS = {"tracking_rms_deg_max": 3.0, "pelvis_rms_m": 0.02, "grf_rms_pct_bw.y":
 WEAK_KNEE = "knee_r_rz"
 WEAK_FRACTION = 0.3
 WEAK_TRACKING = 0.1  # the weakened tracking cost of the predictions (coordinate, velocity and GRF weights × 0.1)
-PREDICT_ITER = 20  # FDDP iterations per stage of a prediction (the bound's continuation has 3 stages)
+PREDICT_ITER = 10  # FDDP iterations per stage of a prediction (the bound's continuation has 6 stages)
 #: The KAFO of part 2b, on the right leg: a stance lock at the knee angle of the right foot strike, 1 kg on the shank.
 ORTHOSIS_TOML = """# biodyn predict change file: a stance-control knee-ankle-foot orthosis on the right leg
 [tracking]
@@ -99,16 +99,17 @@ def _predictions(ref, contact, sol, out: Path, opts: OCPOptions, progress) -> di
     (out / "orthosis_change.toml").write_text(ORTHOSIS_TOML)
     orth = read_change_toml(out / "orthosis_change.toml").orthosis
     weak = TorqueBound(WEAK_KNEE, fraction_of_id_peak=WEAK_FRACTION)
-    cases = {"weak_knee": PredictionChange(WEAK_TRACKING, WEAK_TRACKING, bound=weak, source="weak knee"),
-             "orthosis": PredictionChange(WEAK_TRACKING, WEAK_TRACKING, orthosis=orth,
+    cases = {"orthosis": PredictionChange(WEAK_TRACKING, WEAK_TRACKING, orthosis=orth,
                                           source=str(out / "orthosis_change.toml")),
+             "weak_knee": PredictionChange(WEAK_TRACKING, WEAK_TRACKING, bound=weak, source="weak knee"),
              "weak_knee_with_orthosis": PredictionChange(WEAK_TRACKING, WEAK_TRACKING, bound=weak, orthosis=orth,
                                                          source="weak knee + " + str(out / "orthosis_change.toml"))}
     res = {}
     for name, change in cases.items():
         t = time.perf_counter()
         try:
-            p = predict_gait_cycle(ref, contact, change, tracking=sol, options=replace(opts, max_iter=PREDICT_ITER),
+            n = PREDICT_ITER if change.bound is not None else PREDICT_ITER * len(BOUND_WEIGHTS)
+            p = predict_gait_cycle(ref, contact, change, tracking=sol, options=replace(opts, max_iter=n),
                                    progress=progress, out=out / name)
         except SimulationDivergedError as exc:  # a prediction that fails is reported with the reason, not hidden
             res[name] = {"solve_time_s": time.perf_counter() - t, "feasible": False, "converged": False,
