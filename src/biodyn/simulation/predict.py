@@ -488,6 +488,8 @@ def _prediction_figures(sol, tracking, change, device, idx, limit, peak_id, lock
             "other_joint_torque_rms_change_Nm": other,
             "converged": bool(sol.converged), "iterations": int(sol.iterations),
             "max_gap": float(sol.diagnostics["ffeas"]), "cost": float(sol.diagnostics["cost"]),
+            "newton_failures": int(sol.diagnostics.get("newton_failures", 0)),
+            "cost_history": [float(r["cost"]) for r in sol.history],
             "tracking_factor": change.tracking_factor, "grf_factor": change.grf_factor}
     feasible = bool(sol.success and sol.diagnostics["cost"] < 1e29 and sol.diagnostics["ffeas"] <= 1e-6)
     if idx is not None:
