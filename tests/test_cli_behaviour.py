@@ -178,9 +178,9 @@ def test_every_option_has_help_with_unit_and_no_jargon():
             if hint in (int, float) or set(typing.get_args(hint)) in ({int, type(None)}, {float, type(None)}):
                 n_numbers += 1
                 assert any(u in text for u in _UNITS), (name, p.name, text)
-    assert n_numbers == 26  # id: height, mass, cutoff, smoothing, grf-cutoff, rate, t0, t1; track: dt, gain,
+    assert n_numbers == 28  # id: height, mass, cutoff, smoothing, grf-cutoff, rate, t0, t1; track: dt, gain,
     # knot-spacing, tune-pd; reproduce: seeds; batch: workers; convert: t0, t1; fit-contact: every, max-evaluations,
-    # min-dissipation; ocp-track: t0, t1, dt, max-iter, periodic; predict: dt, max-iter
+    # min-dissipation; ocp-track: t0, t1, dt, max-iter, periodic; predict: t0, t1, dt, max-iter
 
 
 def test_help_of_id_names_units():

@@ -673,6 +673,10 @@ def predict(
                                                 "report.html, tracking/."),
     contact: Optional[Path] = typer.Option(None, "--contact", help="Contact model (TOML of `biodyn fit-contact`); "
                                                                    "default: fitted to the reference first."),
+    t0: Optional[float] = typer.Option(None, "--t0", help="Start of the window [s] (default: the first right foot "
+                                                          "strike)."),
+    t1: Optional[float] = typer.Option(None, "--t1", help="End of the window [s] (default: the next right foot "
+                                                          "strike)."),
     dt: float = typer.Option(1.0 / 60.0, "--dt", help="Node spacing [s] (the cycle is divided evenly)."),
     max_iter: int = typer.Option(60, "--max-iter", help="Solver iterations (count) of the tracking solve and of "
                                                         "each stage of the prediction."),
@@ -700,7 +704,8 @@ def predict(
                        f"{row['step']:.3f}  {row['time_s']:.1f} s")
 
     res = _predict.predict_from_folder(reference, change, contact=contact, out=out,
-                                       options=_predict.OCPOptions(dt=dt, max_iter=max_iter), progress=report)
+                                       options=_predict.OCPOptions(dt=dt, max_iter=max_iter), progress=report,
+                                       t0=t0, t1=t1)
     p = res["prediction"]
     if not quiet:
         parts = [f"{res['info']['message']}", f"knee ({p['knee_coordinate']}) peak torque "
