@@ -22,7 +22,10 @@ gets 20, the Newton iteration fails, the step's state is NaN, and its linearizat
    the line search is a rollout of the dynamics with some actuation, so no step is forced to a torque it cannot
    solve with; a trial whose step has no root is rejected by its cost, not by an error.
 
-The bound is then met to the barrier's residual violation (reported as ``bound_violation_Nm``).
+The bound is then met to the barrier's residual violation (reported as ``bound_violation_Nm``). When no trial
+step can be solved (the implicit contact step's Newton iteration fails for every line-search trial, counted in
+``newton_failures``), the solver stays at the tracking solution and the result says so: ``bound_respected`` false,
+and ``biodyn predict`` exits 1.
 
 Outputs (:func:`write_prediction_results`): ``results.json`` (the ``prediction`` keys: ``solve_time_s``,
 ``knee_peak_torque_Nm``, ``knee_angle_rms_change_deg``, ``orthosis_peak_torque_Nm``, the device's energy, the change
