@@ -7,6 +7,7 @@ import pytest
 from scipy.special import ellipj, ellipk
 
 from biodyn.engines import EngineOps
+from biodyn.errors import ConfigError
 
 from _simulation_models import OpaqueEngine, double_pendulum, free_flyer_chain, pendulum
 from biodyn.simulation import (
@@ -241,3 +242,120 @@ def test_feedback_drives_on_a_protocol_only_engine_match_the_fast_path():
         assert fast.completed and slow.completed
         np.testing.assert_allclose(slow.q, fast.q, atol=1e-8)
         np.testing.assert_allclose(slow.tau, fast.tau, atol=1e-6)
+
+
+class _VelocityLawDrive:
+    """A drive commanding ``a = A sin(ω v) + c`` through the inverse dynamics (``rhs.jacobian`` exact).
+
+    With ``h A ω / 2 > 1`` the trapezoidal step equation ``v₁ − v − h/2 (a + a(v₁)) = 0`` is not monotone: it has
+    several roots and the modified Newton iteration from the Adams–Bashforth predictor need not converge.
+    """
+
+    name = "velocity-law"
+
+    def __init__(self, amp, omega, bias=0.0):
+        self.amp, self.omega, self.bias = amp, omega, bias
+
+    def law(self, v):
+        return self.amp * np.sin(self.omega * v) + self.bias
+
+    def make_rhs(self, ops, ref, /):
+        def rhs(k, q, v):
+            tau = ops.id(q, v, self.law(v))
+            return ops.fd(q, v, tau), tau, ops.difference(q, ref.q[k])
+
+        nv = ops.nv
+        rhs.gains = lambda k: (np.zeros(nv), np.zeros(nv))
+        rhs.jacobian = lambda k, q, v: (np.zeros((nv, nv)), np.diag(self.amp * self.omega * np.cos(self.omega * v)))
+        return rhs
+
+
+class _LinearGrowthDrive(_VelocityLawDrive):
+    """``a = λ v`` (an unstable linear mode)."""
+
+    name = "linear-growth"
+
+    def __init__(self, lam):
+        self.lam = lam
+
+    def law(self, v):
+        return self.lam * v
+
+    def make_rhs(self, ops, ref, /):
+        rhs = super().make_rhs(ops, ref)
+        rhs.jacobian = lambda k, q, v: (np.zeros((ops.nv, ops.nv)), self.lam * np.eye(ops.nv))
+        return rhs
+
+
+def _still_reference(engine, h, n):
+    t = np.arange(n + 1) * h
+    z = np.zeros((n + 1, engine.nv))
+    return ReferenceSamples(t, np.zeros((n + 1, engine.nq)), z, z.copy(), z.copy())
+
+
+def test_damped_newton_solves_a_step_equation_with_several_roots():
+    """``a = 50 sin(2 v) + 30`` from v = 0.3, h = 0.04 s (h A ω / 2 = 2): the modified Newton iteration fails on the
+    first steps; the damped one solves each step's equation to the tolerance and the run settles on the stable
+    equilibrium ``sin(2 v*) = −0.6``, ``cos(2 v*) < 0`` (v* = (π + asin 0.6) / 2) that the flow reaches from 0.3."""
+    eng = pendulum()
+    h, n = 0.04, 50
+    drive = _VelocityLawDrive(50.0, 2.0, 30.0)
+    r = simulate(eng, _still_reference(eng, h, n), drive, dt=h, q0=np.zeros(1), v0=np.full(1, 0.3),
+                 divergence=NO_LIMIT)
+    assert r.completed, r.message
+    d = r.diagnostics
+    assert d["newton_failures"] > 0 and d["damped_steps"] > 0  # the case the damped method is for
+    v = r.v[:, 0]
+    if d["halved_steps"] == 0:  # every grid step solves the trapezoidal equation of its own step
+        res = v[1:] - v[:-1] - 0.5 * h * (drive.law(v[:-1]) + drive.law(v[1:]))
+        assert np.abs(res).max() < 1e-8
+    v_star = (np.pi + np.arcsin(0.6)) / 2
+    assert abs(v[-1] - v_star) < 1e-6
+
+
+def test_a_singular_step_is_halved_and_matches_the_half_step_recursion():
+    """``a = λ v`` with ``λ h / 2 = 1``: the trapezoidal step at h is singular (its pole), no root; each step is taken as
+    two half steps, whose recursion is ``v ← v (1 + λh/4) / (1 − λh/4) = 3 v`` — so ``v_n = 9ⁿ v₀`` exactly."""
+    eng = pendulum()
+    h, n, lam = 0.25, 6, 8.0
+    r = simulate(eng, _still_reference(eng, h, n), _LinearGrowthDrive(lam), dt=h, q0=np.zeros(1),
+                 v0=np.full(1, 1e-3), divergence=NO_LIMIT)
+    assert r.completed, r.message
+    assert r.diagnostics["halved_steps"] == n and r.diagnostics["max_substeps"] == 2
+    np.testing.assert_allclose(r.v[:, 0], 1e-3 * 9.0 ** np.arange(n + 1), rtol=1e-9)
+    # q: the half steps' trapezoidal positions, q += (h/2)/2 (v + v₊) per half step
+    vh = 1e-3 * 3.0 ** np.arange(2 * n + 1)
+    qh = np.concatenate([[0.0], np.cumsum(0.25 * h * (vh[:-1] + vh[1:]))])
+    np.testing.assert_allclose(r.q[:, 0], qh[::2], rtol=1e-9)
+
+
+def test_an_unsolvable_step_stops_the_run_and_says_so():
+    """With no halving allowed the singular step of the test above cannot be taken: the run stops at the first step,
+    with the reason, instead of accepting an unconverged iterate."""
+    eng = pendulum()
+    r = simulate(eng, _still_reference(eng, 0.25, 6), _LinearGrowthDrive(8.0), dt=0.25, q0=np.zeros(1),
+                 v0=np.full(1, 1e-3), divergence=NO_LIMIT, newton=NewtonOptions(max_halvings=0))
+    assert not r.completed and not r.success
+    assert len(r.time) == 1 and r.diverged_at_s == 0.25
+    assert "no solution the damped Newton method finds" in r.message
+
+
+def test_converged_runs_take_the_modified_newton_steps_only():
+    """Where the modified iteration converges (a PD drive on a free-flyer chain) the fallback never runs."""
+    eng = free_flyer_chain(2)
+    q0 = pin.neutral(eng.model)
+    ref = _still_reference(eng, 0.005, 100)
+    g = eng.inverse_dynamics(q0, np.zeros(eng.nv), np.zeros(eng.nv))
+    ref = ReferenceSamples(ref.time, np.tile(q0, (101, 1)), ref.v, ref.a, np.tile(g, (101, 1)))
+    r = simulate(eng, ref, PDDrive(kp=np.full(eng.nv, 50.0), kd=np.full(eng.nv, 5.0)), dt=0.005,
+                 v0=np.full(eng.nv, 0.2))
+    assert r.completed
+    d = r.diagnostics
+    assert d["newton_failures"] == 0 and d["damped_steps"] == 0 and d["halved_steps"] == 0
+
+
+def test_newton_options_are_checked():
+    with pytest.raises(ConfigError, match="max_halvings"):
+        NewtonOptions(max_halvings=-1)
+    with pytest.raises(ConfigError, match="tol"):
+        NewtonOptions(tol=0.0)

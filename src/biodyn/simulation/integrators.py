@@ -40,6 +40,12 @@ class NewtonOptions:
         Steps after which a reused Jacobian is refreshed anyway.
     slow_ratio : float
         Refresh the Jacobian when the contraction ``|Δv_k| / |Δv_{k-1}|`` exceeds this.
+    damped_max_iter : int
+        Iterations of the damped Newton method that takes over a step the modified Newton iteration did not solve
+        (see :func:`simulate`, Notes), per predictor.
+    max_halvings : int
+        Halvings of a step whose implicit equation the damped Newton method does not solve either: the step is
+        retried as 2, 4, …, ``2**max_halvings`` sub-steps; beyond, the run stops (``completed`` False).
     """
 
     tol: float = 1e-10
@@ -47,6 +53,17 @@ class NewtonOptions:
     reuse: bool = True
     max_age: int = 200
     slow_ratio: float = 0.25
+    damped_max_iter: int = 40
+    max_halvings: int = 6
+
+    def __post_init__(self):
+        if not (self.tol > 0 and np.isfinite(self.tol)):
+            raise ConfigError(f"NewtonOptions.tol must be a positive number; got {self.tol}")
+        for k in ("max_iter", "damped_max_iter"):
+            if not (isinstance(getattr(self, k), int) and getattr(self, k) >= 1):
+                raise ConfigError(f"NewtonOptions.{k} must be an integer >= 1; got {getattr(self, k)!r}")
+        if not (isinstance(self.max_halvings, int) and 0 <= self.max_halvings <= 20):
+            raise ConfigError(f"NewtonOptions.max_halvings must be an integer in [0, 20]; got {self.max_halvings!r}")
 
 
 @dataclass(frozen=True)
@@ -211,8 +228,9 @@ def simulate(engine, reference, drive, /, *, method: str = "trapezoidal", dt: fl
     rhs = drive.make_rhs(ops, ref)
     rec = _Recorder(n_steps + 1, ops.nq, ops.nv)
     stepper = {"trapezoidal": _run_trapezoidal, "semi-implicit-euler": _run_semi_implicit, "rk4": _run_rk4}[method]
+    extra = {"refine": _refiner(ops, drive, reference, ref)} if method == "trapezoidal" else {}
     t0 = _time.perf_counter()
-    k_last, stats = stepper(ops, rhs, drive, rec, q, v, float(dt), n_steps, inv_thr, newton, progress)
+    k_last, stats = stepper(ops, rhs, drive, rec, q, v, float(dt), n_steps, inv_thr, newton, progress, **extra)
     wall = _time.perf_counter() - t0
     n_ok = k_last + 1
     times = ref.time[::sub][:n_ok]
@@ -225,13 +243,50 @@ def simulate(engine, reference, drive, /, *, method: str = "trapezoidal", dt: fl
         names = tuple(getattr(engine, "coordinate_names", ())) or tuple(f"v{j}" for j in range(ops.nv))
         div_t = float(ref.time[::sub][min(n_ok, n_steps)])
         div_c = f"{segs[i]}: {names[i]}"
+    why = ""
+    if not completed and "unsolved_step_at" in stats:
+        why = (f"; the implicit step to t={div_t:.4f} s has no solution the damped Newton method finds, down to "
+               f"dt/{2 ** newton.max_halvings:d}")
+        div_c = None
     msg = (f"{method}/{drive.name} dt={dt:g} s: " + ("completed" if completed else
-                                                       f"stopped at t={div_t:.4f} s ({div_c})"))
+                                                       f"stopped at t={div_t:.4f} s ({div_c or 'Newton'}){why}"))
     return SimulationResult(
         success=completed, message=msg, diagnostics=stats, method=method, drive=drive.name, dt_s=float(dt),
         time=times.copy(), q=rec.q[:n_ok].copy(), v=rec.v[:n_ok].copy(), a=rec.a[:n_ok].copy(),
         tau=rec.tau[:n_ok].copy(), error=rec.e[:n_ok].copy(), completed=completed, diverged_at_s=div_t,
         diverged_coordinate=div_c, wall_time_s=wall)
+
+
+def _refiner(ops, drive, reference, ref):
+    """``refine(k, n)``: the drive's right-hand side on ``n`` equal sub-intervals of ``[t_k, t_{k+1}]``.
+
+    The reference there is the spline's own samples (a :class:`TrackingReference`) or, for
+    :class:`ReferenceSamples`, interpolated between the grid samples ``k`` and ``k + 1`` (``q`` along
+    ``integrate(q_k, s difference(q_k, q_{k+1}))``, ``v``, ``a`` and ``tau`` linearly). A drive's ``stats`` dict,
+    reset by ``make_rhs``, is restored so that the sub-steps' counts add to the run's.
+    """
+    def refine(k, n):
+        s = np.arange(n + 1) / n
+        t = ref.time[k] + s * (ref.time[k + 1] - ref.time[k])
+        if isinstance(reference, ReferenceSamples):
+            q0, q1 = ref.q[k], ref.q[k + 1]
+            dq = ops.difference(q0, q1)
+            Q = np.array([q0] + [ops.integrate(q0, si * dq) for si in s[1:-1]] + [q1])
+
+            def lin(X):
+                return X[k][None, :] * (1.0 - s)[:, None] + X[k + 1][None, :] * s[:, None]
+
+            sub = ReferenceSamples(t, Q, lin(ref.v), lin(ref.a), lin(ref.tau))
+        else:
+            sub = reference.sample(t)
+        stats = getattr(drive, "stats", None)
+        saved = dict(stats) if isinstance(stats, dict) else None
+        f = drive.make_rhs(ops, sub)
+        if saved is not None:
+            stats.update(saved)
+        return f
+
+    return refine
 
 
 def _reference_on_grid(reference, dt, t_end, sub) -> ReferenceSamples:
@@ -362,16 +417,122 @@ class _NewtonJacobian:
         self.age = 0
         self.builds += 1
 
+    def apply(self, r):
+        """``J⁻¹ r``."""
+        return r * self.scalar if self.scalar is not None else self.inv @ r
+
     @property
     def needs_build(self):
         return self.scalar is None and (self.inv is None or not self.newton.reuse or self.age >= self.newton.max_age)
 
 
-def _run_trapezoidal(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton, progress=None):
+class _StepFailed(Exception):
+    """The implicit equation of a step has no solution the damped Newton method finds (at the finest sub-step)."""
+
+
+def _damped_newton(ops, rhs, jac, k1, q, v, a, h, v1, vtol, max_iter, counter):
+    """Newton's method with a backtracking line search on ``|R(v₁)|²`` and a fresh Jacobian at every iterate.
+
+    Solves ``R(v₁) = v₁ − v − h/2 (a + f(k1, q₁, v₁)) = 0``, ``q₁ = integrate(q, h/2 (v + v₁))``, from ``v1``.
+    A step ``v₁ − s J⁻¹ R`` is taken with the largest ``s ∈ {1, ½, …, 2⁻¹⁰}`` that decreases ``|R|²`` by the
+    Armijo factor ``1 − 10⁻⁴ s``. Converged when the full Newton increment satisfies ``max|Δv| ≤ vtol`` (the
+    modified iteration's test). Returns ``(q₁, v₁, a₁, τ₁, e₁)`` or None (non-finite, no decrease, no convergence
+    in ``max_iter`` iterations).
+    """
+    integrate, hh = ops.integrate, 0.5 * h
+    base = v + hh * a
+
+    def residual(v_try):
+        q_try = integrate(q, hh * (v + v_try))
+        a_try, tau_try, e_try = rhs(k1, q_try, v_try)
+        counter[0] += 1
+        return v_try - base - hh * a_try, q_try, a_try, tau_try, e_try
+
+    with np.errstate(all="ignore"):
+        try:
+            r, q1, a1, tau1, e1 = residual(v1)
+            phi = float(r @ r)
+            for _ in range(max_iter):
+                if not np.isfinite(phi):
+                    return None
+                jac.refresh(k1, q1, v1, tau1)
+                dv = jac.apply(r)
+                nrm = float(np.abs(dv).max())
+                if not np.isfinite(nrm):
+                    return None
+                if nrm <= vtol:
+                    v1 = v1 - dv
+                    return integrate(q, hh * (v + v1)), v1, a1, tau1, e1
+                s = 1.0
+                while True:
+                    trial = residual(v1 - s * dv)
+                    phi_t = float(trial[0] @ trial[0])
+                    if np.isfinite(phi_t) and phi_t <= (1.0 - 1e-4 * s) * phi:
+                        break
+                    s *= 0.5
+                    if s < 2.0 ** -10:
+                        return None  # no descent along the exact Newton direction: a local minimum of |R|²
+                v1 = v1 - s * dv
+                (r, q1, a1, tau1, e1), phi = trial, phi_t
+        except (np.linalg.LinAlgError, FloatingPointError):  # a singular Jacobian at a trial far off
+            return None
+    return None
+
+
+def _continued_root(ops, drive, f, k1, q, v, a, h, vtol, newton, counter):
+    """The root of the step equation that is connected to ``v₁ = v`` at a vanishing step (step-size homotopy).
+
+    ``R(v₁; s) = v₁ − v − s h/2 (a + f(k1, integrate(q, s h/2 (v + v₁)), v₁))`` is solved for ``s`` rising from 0
+    to 1 by increments ``Δs`` (first 1/8, doubled after a solved level, halved after a failed one, down to
+    ``2⁻¹²``), each level by :func:`_damped_newton` from the secant prediction ``v + (s'/s) (v₁(s) − v)``
+    (``v + s' h a`` from ``s = 0``). It picks, among the several roots a stiff step can have, the one on the branch
+    through the current state; returns ``(q₁, v₁, a₁, τ₁, e₁)`` at ``s = 1`` or None when that branch turns back
+    before ``s = 1`` (the step is then too large for the rule: :func:`_rescue_step` halves it).
+    """
+    s, v_s, ds, out = 0.0, v, 0.125, None
+    while s < 1.0:
+        s_new = min(1.0, s + ds)
+        guess = v + h * s_new * a if s == 0.0 else v + (s_new / s) * (v_s - v)
+        res = _damped_newton(ops, f, _NewtonJacobian(ops, drive, f, s_new * h, newton), k1, q, v, a, s_new * h,
+                             guess, vtol, newton.damped_max_iter, counter)
+        if res is None:
+            ds *= 0.5
+            if ds < 2.0 ** -12:
+                return None
+            continue
+        s, v_s, out, ds = s_new, res[1], res, 2.0 * ds
+    return out
+
+
+def _rescue_step(ops, drive, rhs, refine, k, q, v, a, h, vtol, newton, counter):
+    """Solve step ``k`` (``t_k → t_{k+1}``) when the modified Newton iteration failed on it.
+
+    First the root continued from the current state (:func:`_continued_root`) on the whole step; then the step split
+    into ``2^m`` equal sub-steps (``m = 1 … max_halvings``), each solved the same way, the drive evaluated on the
+    sub-grid (``refine(k, n)``: its right-hand side on ``n`` sub-intervals of ``[t_k, t_{k+1}]``). Returns
+    ``(q₁, v₁, n_sub)`` or raises :class:`_StepFailed`.
+    """
+    for m in range(newton.max_halvings + 1):
+        n = 2 ** m
+        f, off = (rhs, k) if n == 1 else (refine(k, n), 0)  # the grid's rhs at k + 1, or the sub-grid's at j + 1
+        hs = h / n
+        qs, vs, as_ = q, v, a
+        for j in range(n):
+            out = _continued_root(ops, drive, f, off + j + 1, qs, vs, as_, hs, vtol, newton, counter)
+            if out is None:
+                break
+            qs, vs, as_ = out[0], out[1], out[2]
+        else:
+            return qs, vs, n
+    raise _StepFailed(k)
+
+
+def _run_trapezoidal(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton, progress=None, refine=None):
     integrate = ops.integrate
     Q, V, A, T, E = rec.q, rec.v, rec.a, rec.tau, rec.e
     jac = _NewtonJacobian(ops, drive, rhs, h, newton)
-    stats = {"rhs_evals": 1, "newton_max_iter": 0, "newton_failures": 0, "jacobian_builds": 0}
+    stats = {"rhs_evals": 1, "newton_max_iter": 0, "newton_failures": 0, "jacobian_builds": 0, "damped_steps": 0,
+             "halved_steps": 0, "max_substeps": 1}
 
     def stop(k_last):
         stats["jacobian_builds"] = jac.builds
@@ -390,24 +551,28 @@ def _run_trapezoidal(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton, pr
         vtol = tol * (1.0 + np.abs(v).max())
         converged = False
         for _attempt in range(2):
-            if jac.needs_build:
-                jac.refresh(k + 1, integrate(q, hh * (v + v_pred)), v_pred, tau)
-            scalar, v1, prev = jac.scalar, v_pred, np.inf
-            for it in range(max_iter):
-                q1 = integrate(q, hh * (v + v1))
-                a1, tau1, e1 = rhs(k + 1, q1, v1)
-                r = v1 - base - hh * a1
-                dv = r * scalar if scalar is not None else jac.inv @ r
-                v1 = v1 - dv
-                nrm = np.abs(dv).max()
-                if not nrm == nrm:  # NaN
-                    break
-                if nrm <= vtol:
-                    converged = True
-                    break
-                if it >= 1 and nrm > slow * prev and scalar is None:
-                    jac.refresh(k + 1, q1, v1, tau1)
-                prev = nrm
+            it, scalar = 0, jac.scalar
+            try:
+                if jac.needs_build:
+                    jac.refresh(k + 1, integrate(q, hh * (v + v_pred)), v_pred, tau)
+                scalar, v1, prev = jac.scalar, v_pred, np.inf
+                for it in range(max_iter):
+                    q1 = integrate(q, hh * (v + v1))
+                    a1, tau1, e1 = rhs(k + 1, q1, v1)
+                    r = v1 - base - hh * a1
+                    dv = r * scalar if scalar is not None else jac.inv @ r
+                    v1 = v1 - dv
+                    nrm = np.abs(dv).max()
+                    if not nrm == nrm:  # NaN
+                        break
+                    if nrm <= vtol:
+                        converged = True
+                        break
+                    if it >= 1 and nrm > slow * prev and scalar is None:
+                        jac.refresh(k + 1, q1, v1, tau1)
+                    prev = nrm
+            except np.linalg.LinAlgError:  # a singular Jacobian at an iterate far off: this attempt failed
+                converged = False
             evals += it + 1
             iters_max = max(iters_max, it + 1)
             if converged:
@@ -419,11 +584,26 @@ def _run_trapezoidal(ops, rhs, drive, rec, q, v, h, n_steps, inv_thr, newton, pr
                 break
             jac.inv = None
         jac.age += 1
+        if converged:
+            q1 = integrate(q, hh * (v + v1))
+        else:  # the modified iteration failed: damped Newton, then halved steps (see simulate, Notes)
+            counter = [0]
+            try:
+                q1, v1, n_sub = _rescue_step(ops, drive, rhs, refine, k, q, v, a, h, vtol, newton, counter)
+            except _StepFailed:
+                evals += counter[0]
+                stats.update(rhs_evals=evals, newton_max_iter=iters_max, newton_failures=failures,
+                             unsolved_step_at=k + 1)
+                E[k + 1] = np.nan
+                return stop(_first_bad(E, checked, k + 2, inv_thr) - 1)
+            a1, tau1, e1 = rhs(k + 1, q1, v1)  # the grid's own right-hand side at the end of the step
+            evals += counter[0] + 1
+            stats["damped_steps"] += 1
+            if n_sub > 1:
+                stats["halved_steps"] += 1
+                stats["max_substeps"] = max(stats["max_substeps"], n_sub)
+            jac.inv = None  # the state moved away from the modified iteration's Jacobian
         stats.update(rhs_evals=evals, newton_max_iter=iters_max, newton_failures=failures)
-        q1 = integrate(q, hh * (v + v1))
-        if not converged and not np.all(np.isfinite(v1)):
-            E[k + 1] = np.nan
-            return stop(_first_bad(E, checked, k + 2, inv_thr) - 1)
         a_prev, a, tau, q, v = a, a1, tau1, q1, v1
         Q[k + 1], V[k + 1], A[k + 1], T[k + 1], E[k + 1] = q, v, a, tau, e1
         if k + 2 - checked >= _CHECK_EVERY or k + 1 == n_steps:
