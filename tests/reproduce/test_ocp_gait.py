@@ -50,10 +50,11 @@ def test_part_1_floors(results, key):
     assert results["floors"][key]["met"], (key, results["floors"][key])
 
 
-@pytest.mark.xfail(strict=True, reason="measured 2.19 % BW (residual weight 2; 2.31 % at weight 1, FDDP not converged "
-                   "in 60 iterations): the pelvis residual keeps what the fitted contact cannot give along a motion "
-                   "within the tracking floors — mostly the antero-posterior force the contact fit cannot reproduce "
-                   "(issue 13's xfail)")
+@pytest.mark.xfail(strict=True, reason="measured 2.19 % BW at residual weight 2 (2.31 % at 1); a higher weight does "
+                   "not lower it within the iteration limit: 2.77 % at 10 and 2.68 % at 30 (60 FDDP iterations, steps "
+                   "of 0.002-0.03, stalled), with ankle_r tracking 3.5 deg at 10: FDDP stalls on the stiff contact "
+                   "before the residual weight acts; the pelvis residual keeps the antero-posterior force the fitted "
+                   "contact (friction 0.05) cannot give")
 def test_residual_force_floor(results):
     assert results["floors"]["residual_force_rms_pct_bw"]["met"]
 
@@ -63,12 +64,13 @@ def test_solve_time_floor(results):
     assert results["ocp"]["solve_cpu_s"] <= FLOORS["solve_time_s"]
 
 
-@pytest.mark.xfail(strict=True, reason="biodyn's trapezoidal integrator (Adams–Bashforth predictor, undamped modified "
-                   "Newton) stops before the end of the cycle on this stiff contact, on the OCP's 1/60 s grid and on a "
-                   "4x finer one; it stops too when re-simulating the warm start (an exact solution of the same "
-                   "equations) at 1/60 and 1/120 s: the implicit step has more than one root at these steps and "
-                   "the integrator leaves the optimum's; the optimum itself satisfies the transcription to "
-                   "`dynamics_defect_max`")
+@pytest.mark.xfail(strict=True, reason="not an integrator failure any more (damped Newton on the continued root, "
+                   "halved steps): started from the optimum's node state, each interval alone is reproduced to ~1e-10 "
+                   "except where the optimum sits on a root of the step equation not connected to the node state "
+                   "(node 15 of 74: that branch folds before the full step), and over the cycle the open-loop motion "
+                   "amplifies a perturbation by up to exp(113) (fastest rate 138 1/s, mtp_r_ry; distal joints with "
+                   "small inertias under load, no passive joint elements): no open-loop re-simulation of the whole "
+                   "cycle can follow it in double precision")
 def test_resimulation_reproduces_the_optimum_on_its_grid(results):
     assert results["resimulation"]["own_grid"]["completed"]
     assert results["ocp"]["resimulation_max_error_rad"] < 1e-6

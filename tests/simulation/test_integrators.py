@@ -314,8 +314,8 @@ def test_damped_newton_solves_a_step_equation_with_several_roots():
 
 
 def test_a_singular_step_is_halved_and_matches_the_half_step_recursion():
-    """``a = λ v`` with ``λ h / 2 = 1``: the trapezoidal step at h is singular (its pole), no root; each step is taken as
-    two half steps, whose recursion is ``v ← v (1 + λh/4) / (1 − λh/4) = 3 v`` — so ``v_n = 9ⁿ v₀`` exactly."""
+    """``a = λ v`` with ``λ h / 2 = 1``: the trapezoidal step at h is singular (its pole), no root; each step is taken
+    as two half steps, whose recursion is ``v ← v (1 + λh/4) / (1 − λh/4) = 3 v`` — so ``v_n = 9ⁿ v₀`` exactly."""
     eng = pendulum()
     h, n, lam = 0.25, 6, 8.0
     r = simulate(eng, _still_reference(eng, h, n), _LinearGrowthDrive(lam), dt=h, q0=np.zeros(1),
