@@ -288,15 +288,20 @@ def test_fit_contact_cli_writes_a_model_that_reads_back(id_dir, reference, tmp_p
     from biodyn.cli import main
     from biodyn.dynamics.contact import read_contact_model_toml
 
-    main(["fit-contact", "--reference", str(id_dir), "--out", str(tmp_path / "c"), "--every", "6",
-          "--max-evaluations", "30", "--quiet"])
-    res = json.loads((tmp_path / "c" / "results.json").read_text())
-    model = read_contact_model_toml(tmp_path / "c" / "contact_model.toml")
-    again = compute_contact_fit_report(evaluate_contact_model(model, reference))["contact_fit"]
-    for side in ("r", "l") if "r" in again["grf_rms_pct_bw"] else again["grf_rms_pct_bw"]:
-        for ax in "xyz":
-            assert again["grf_rms_pct_bw"][side][ax] == pytest.approx(res["contact_fit"]["grf_rms_pct_bw"][side][ax],
-                                                                       rel=1e-9)
+    for layout in ("gait", "plain"):  # gait (the default) fits the belt: the file carries it, and is read on it
+        main(["fit-contact", "--reference", str(id_dir), "--out", str(tmp_path / layout), "--every", "6",
+              "--max-evaluations", "30", "--layout", layout, "--quiet"])
+        res = json.loads((tmp_path / layout / "results.json").read_text())
+        model = read_contact_model_toml(tmp_path / layout / "contact_model.toml")
+        again = compute_contact_fit_report(evaluate_contact_model(model, reference, keep_belt=True))["contact_fit"]
+        for side in again["grf_rms_pct_bw"]:
+            for ax in "xyz":
+                assert again["grf_rms_pct_bw"][side][ax] == pytest.approx(
+                    res["contact_fit"]["grf_rms_pct_bw"][side][ax], rel=1e-9)
+        metatarsals = {s.body for s in model.spheres if s.name.startswith("met")}
+        assert metatarsals == ({"hindfoot_r", "hindfoot_l"} if layout == "gait" else {"forefoot_r", "forefoot_l"})
+        if layout == "plain":  # the measured belt: the same as the reference's estimate
+            assert model.floor.velocity == pytest.approx(reference.floor.velocity, abs=1e-12)
     with pytest.raises(SystemExit) as exc:
         main(["fit-contact", "--reference", str(tmp_path), "--out", str(tmp_path / "d")])
     assert exc.value.code == 2 and "id_arrays.npz" in capsys.readouterr().err
