@@ -57,13 +57,8 @@ def test_part_1_floors(results, key):
     assert results["floors"][key]["met"], (key, results["floors"][key])
 
 
-@pytest.mark.xfail(strict=True, reason="measured 2.19 % BW at residual weight 2 (2.31 % at 1); a higher weight does "
-                   "not lower it within the iteration limit: 2.77 % at 10 and 2.68 % at 30 (60 FDDP iterations, steps "
-                   "of 0.002-0.03, stalled), with ankle_r tracking 3.5 deg at 10: FDDP stalls on the stiff contact "
-                   "before the residual weight acts; the pelvis residual keeps the antero-posterior force the fitted "
-                   "contact (friction 0.05) cannot give")
 def test_residual_force_floor(results):
-    assert results["floors"]["residual_force_rms_pct_bw"]["met"]
+    assert results["floors"]["residual_force_rms_pct_bw"]["met"], results["floors"]["residual_force_rms_pct_bw"]
 
 
 def test_solve_time_floor(results):
@@ -87,12 +82,12 @@ def test_the_optimum_satisfies_the_transcription(results):
     assert results["ocp"]["dynamics_defect_max"] <= 1e-6
 
 
-@pytest.mark.xfail(strict=True, reason="measured on the gait cycle from the tracking solution: FDDP accepts no step — "
-                   "every line-search trial (down to step 2^-9) fails the implicit contact step's Newton iteration at "
-                   "loading-response nodes 3-6, 9, 14, 15, with the barrier off (weight 0) too and with a Newton "
-                   "tolerance of 1e-8, so the knee keeps the tracking torque (158 N·m against the 20 N·m bound); on "
-                   "the stance window 1.1-1.45 s (no heel strike) the same prediction meets the bound "
-                   "(tests/simulation/test_predict.py)")
+@pytest.mark.xfail(strict=True, reason="measured with the gait-layout contact model, 6 barrier stages x 10 FDDP "
+                   "iterations from the tracking solution, not converged: the weak knee comes down from 47.3 to "
+                   "20.2 N·m against the 15.8 N·m bound (27 % over; knee angle 0.70 deg RMS, 1.9 deg max change); "
+                   "with the orthosis too the body's knee torque is 69.1 N·m (it fights the stance lock: joint "
+                   "effort is cheap); with the plain-layout contact FDDP accepted no step at all (loading-response "
+                   "contact steps); on the stance window 1.1-1.45 s the bound is met (tests/simulation/test_predict.py)")
 def test_weak_knee_bound_is_respected(results):
     """Part 2a: the bound (30 % of the ID peak) holds at every node the solver sets, and it is active."""
     for case in ("weak_knee", "weak_knee_with_orthosis"):

@@ -1,11 +1,11 @@
 """``biodyn bench ocp --json FILE``: the gait-cycle tracking OCP's solve time and where an iteration's time goes.
 
-The problem is ``biodyn reproduce ocp-gait``'s (subject01_walk1, first right-foot cycle, nodes at 1/60 s, the fitted
-contact model): solve time, iterations, time per iteration, and the per-node cost of its parts — the action model's
-``calc`` (one trapezoidal step, Newton) and ``calcDiff`` (analytic derivatives, Python on the engine and contact API),
-and Crocoddyl's backward pass (C++) — with the OpenMP/BLAS threads at one and at the library default (the measurement
-behind running the solve single-threaded). No second solver family is run: CasADi's direct collocation would need
-the 57-DOF dynamics and the contact model as CasADi expressions (Pinocchio's CasADi bindings are not in the PyPI
+The problem is ``biodyn reproduce ocp-gait``'s (subject01_walk1, first right-foot cycle, nodes at 1/60 s, the contact
+model fitted in the gait layout): solve time, iterations, time per iteration, and the per-node cost of its parts — the
+action model's ``calc`` (one trapezoidal step, Newton) and ``calcDiff`` (analytic derivatives, Python on the engine and
+contact API), and Crocoddyl's backward pass (C++) — with the OpenMP/BLAS threads at one and at the library default (the
+measurement behind running the solve single-threaded). No second solver family is run: CasADi's direct collocation would
+need the 57-DOF dynamics and the contact model as CasADi expressions (Pinocchio's CasADi bindings are not in the PyPI
 wheel), so only the Crocoddyl figures are reported.
 """
 from __future__ import annotations
@@ -21,6 +21,7 @@ import numpy as np
 
 from biodyn.datasets import dataset_path
 from biodyn.dynamics.contact_fit import fit_contact_model, read_contact_reference
+from biodyn.pipeline._contact_track import GAIT_FIT_OPTIONS
 from biodyn.results import write_json
 from biodyn.simulation.ocp import (
     OCPOptions,
@@ -74,7 +75,7 @@ def measure(*, quiet: bool = False, max_iter: int = 60) -> dict:
     """Solve the problem once and time its parts; returns the JSON content."""
     with tempfile.TemporaryDirectory() as tmp:
         ref = read_contact_reference(_id_folder(Path(tmp)))
-    contact = fit_contact_model(ref.decimated(3)).contact
+    contact = fit_contact_model(ref.decimated(3), **GAIT_FIT_OPTIONS).contact  # as `reproduce ocp-gait`
     pb = build_tracking_problem(ref, contact, options=OCPOptions(dt=1.0 / 60.0, max_iter=max_iter))
     t0 = time.perf_counter()
     xs, us = rollout_warm_start(pb)

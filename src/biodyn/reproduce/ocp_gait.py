@@ -6,8 +6,10 @@ Data: ``opensim_subject01_walk1`` (markers at 60 Hz, one force channel per foot 
 Chain:
 
 1. ``biodyn id --model 18seg`` (bottom-up) on the trial: the measured kinematics and per-foot ground reactions;
-2. the contact spheres fitted to the trial (:func:`biodyn.dynamics.contact_fit.fit_contact_model`, every frame, as
-   ``biodyn fit-contact``) — written as ``OUT/contact_model.toml``;
+2. the contact spheres fitted to the trial in the gait layout of ``biodyn fit-contact`` and ``biodyn reproduce
+   contact-gait`` (:data:`~biodyn.pipeline._contact_track.GAIT_FIT_OPTIONS`: metatarsal spheres on the hindfoot, a toe
+   sphere, friction per sphere, the belt speed fitted; every third frame, as ``fit-contact --every 3``) — written as
+   ``OUT/contact_model.toml``;
 3. the tracking OCP (:mod:`biodyn.simulation.ocp`) of the first right-foot cycle (strike to strike), nodes at the
    capture interval, warm-started from the inverse dynamics of the trapezoidal step, solved by Crocoddyl's FDDP;
 4. the checks: tracking and GRF RMS, residual force RMS, the dynamics defect recomputed from the solution, and the
@@ -34,11 +36,13 @@ from biodyn.datasets import dataset_path
 from biodyn.dynamics.contact import write_contact_model_toml
 from biodyn.dynamics.contact_fit import fit_contact_model, read_contact_reference
 from biodyn.errors import BiodynError, SimulationDivergedError
+from biodyn.pipeline._contact_track import GAIT_FIT_OPTIONS
 from biodyn.results import write_json
 from biodyn.simulation.ocp import OCPOptions, track_gait_cycle
 from biodyn.simulation.predict import BOUND_WEIGHTS, PredictionChange, TorqueBound, predict_gait_cycle, read_change_toml
 
 DATASET = "opensim_subject01_walk1"
+FIT_EVERY = 3  # the contact fit uses every third frame (as `biodyn reproduce contact-gait`)
 HEIGHT_M, MASS_KG = 1.8034, 72.6
 FLOORS = {"tracking_rms_deg_max": 3.0, "pelvis_rms_m": 0.02, "grf_rms_pct_bw.y": 10.0,
           "residual_force_rms_pct_bw": 2.0, "dynamics_defect_max": 1e-6, "solve_time_s": 600.0}
@@ -84,7 +88,7 @@ def compute_ocp_gait(data=None, /, *, out: Path, progress=None, max_iter: int = 
     """Run the chain of the module docstring; returns the ``results.json`` content (and writes the sub-folders)."""
     folder = Path(data) / DATASET if data is not None else dataset_path(DATASET)
     ref = _reference(folder, out / "id")
-    contact = fit_contact_model(ref).contact
+    contact = fit_contact_model(ref.decimated(FIT_EVERY), **GAIT_FIT_OPTIONS).contact
     write_contact_model_toml(out / "contact_model.toml", contact)
     opts = OCPOptions(dt=1.0 / 60.0, max_iter=max_iter)
     track = track_gait_cycle(ref, contact, out=out / "tracking", options=opts, progress=progress)
