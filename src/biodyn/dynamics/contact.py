@@ -58,6 +58,7 @@ import numpy as np
 from biodyn.engines import ExternalWrench, as_engine
 from biodyn.errors import ConfigError, ShapeError
 from biodyn.io._files import write_bytes
+from biodyn.io._toml import read_toml
 from biodyn.io._toml import toml_value as _toml_value
 
 __all__ = ["ContactParameters", "ContactSphere", "Floor", "ContactModel", "ContactForces", "ContactDynamics",
@@ -876,17 +877,8 @@ def read_contact_model_toml(path, /) -> ContactModel:
     ConfigError
         Missing file, invalid TOML, or a missing/unknown/invalid key (named with the file and the sphere).
     """
-    import tomllib
-    from pathlib import Path
-
-    p = Path(path)
-    try:
-        data = tomllib.loads(p.read_bytes().decode("utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"cannot read contact model {p}: {exc.strerror}; write one with "
-                          "biodyn.dynamics.contact.write_contact_model_toml") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    p, data = read_toml(path, what="contact model",
+                        fix="write one with biodyn.dynamics.contact.write_contact_model_toml")
     unknown = set(data) - {"friction_law", "floor", "sphere"}
     if unknown:
         raise ConfigError(f"{p}: unknown top-level keys {sorted(unknown)}; expected friction_law, [floor], [[sphere]]")

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import tomllib
+from pathlib import Path
 from typing import Any
 
 from biodyn.errors import ConfigError
 
-__all__ = ["toml_string", "toml_value", "table_fields", "config_to_dict"]
+__all__ = ["toml_string", "toml_value", "table_fields", "config_to_dict", "read_toml"]
 
 
 def toml_string(s: str, /) -> str:
@@ -69,3 +71,25 @@ def config_to_dict(cfg: Any, /) -> dict:
         else:
             out[f.name] = list(v) if isinstance(v, (list, tuple)) else dict(v) if isinstance(v, dict) else v
     return out
+
+
+def read_toml(path, /, *, what: str, fix: str) -> tuple[Path, dict]:
+    """``(path, data)`` of the TOML file ``path``, read as UTF-8 (:mod:`tomllib`).
+
+    ``what`` names the file in the error (``"contact model"``), ``fix`` says how to get one.
+
+    Raises
+    ------
+    ConfigError
+        The file cannot be read (``cannot read {what} {path}: {reason}; {fix}``) or is not valid TOML (the
+        parser's line and column).
+    """
+    p = Path(path)
+    try:
+        text = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read {what} {p}: {exc.strerror}; {fix}") from None
+    try:
+        return p, tomllib.loads(text.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None

@@ -11,13 +11,12 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import get_origin, get_type_hints
 
 from biodyn.errors import ConfigError
-from biodyn.io._toml import config_to_dict, table_fields
+from biodyn.io._toml import config_to_dict, read_toml, table_fields
 from biodyn.io._toml import toml_value as _toml_value
 
 __all__ = [
@@ -395,16 +394,7 @@ def load_config(path, /) -> PipelineConfig:
         If the file is missing, is not valid TOML (with line and column) or holds an invalid value.
     """
     p = Path(path)
-    try:
-        text = p.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"cannot read set-up file {p}: {exc.strerror}; create one with `biodyn print-config > "
-                          f"{p.name}`") \
-            from None
-    try:
-        data = tomllib.loads(text.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    p, data = read_toml(p, what="set-up file", fix=f"create one with `biodyn print-config > {p.name}`")
     return parse_config(data, base_dir=p.resolve().parent, source=str(p))
 
 

@@ -1161,13 +1161,13 @@ class _ModelOps:
 
     def to_model_axes(self, lm: LoadedModel, markers, wrenches, /, *, lab_up):
         """``(markers, wrenches, R, negated)`` of stage 1 in the model's axes (R: lab → model, None: none)."""
-        raise NotImplementedError
+        raise NotImplementedError(f"{type(self).__name__} has no stage 1 (to_model_axes): a 3D model kind defines it")
 
     def kinematics(self, inputs: IdInputs, /, *, filter_method: str, cutoff_hz: float, rate_hz, time_range,
                    window, marker_weights, prior_weight: float, joint_prior, smoothing: float, ik_setup, ik_output,
                    quiet: bool, angle_unit, couplers: str, speeds: str) -> IdKinematics:
         """Stage 2 (:func:`compute_id_kinematics`, whose keywords these are) on this kind of model."""
-        raise NotImplementedError
+        raise NotImplementedError(f"{type(self).__name__} has no stage 2 (kinematics): a 3D model kind defines it")
 
     def optimal_covariances(self, engine, q, t, wrenches, sF, sM, /, *, lab):
         """``(base_covariance, plate_covariances, plate_loaded)`` of the optimal method's plate weights.
@@ -1175,7 +1175,8 @@ class _ModelOps:
         ``sF`` (3,) [N], ``sM`` (3,) [N·m]: the plates' standard uncertainties; ``lab``: the lab's correlated terms
         (:func:`~biodyn.estimation.lab_uncertainty.compute_lab_terms_3d`) or None.
         """
-        raise NotImplementedError
+        raise NotImplementedError(f"{type(self).__name__} has no optimal-method plate weights (optimal_covariances): "
+                                  "a 3D model kind defines them")
 
     def check_residual(self, lm: LoadedModel, idr, info: dict, /) -> None:
         """Grade the pelvis residual of ``idr`` (records in ``info``); default: nothing to grade."""

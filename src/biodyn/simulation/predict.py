@@ -57,7 +57,6 @@ Change file (TOML), every table optional but at least the ``[tracking]`` one::
 """
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -69,6 +68,7 @@ from matplotlib.figure import Figure
 from biodyn.dynamics.contact import ContactModel, read_contact_model_toml
 from biodyn.dynamics.contact_fit import STANCE_N, ContactReference, fit_contact_model, read_contact_reference
 from biodyn.errors import ConfigError
+from biodyn.io._toml import read_toml
 from biodyn.report.html import Section, table_html, write_report
 from biodyn.results import write_json
 from biodyn.simulation.ocp import (
@@ -160,14 +160,8 @@ def read_change_toml(path, /) -> PredictionChange:
         A missing or unreadable file, invalid TOML, an unknown table or key, a missing key, or a value of the wrong
         type or range: one line naming the file, the table and key, what was expected and the fix.
     """
-    p = Path(path)
-    try:
-        data = tomllib.loads(p.read_bytes().decode("utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"cannot read change file {p}: {exc.strerror}; give a TOML file with a [tracking] table "
-                          "(see `biodyn predict --help`)") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{p}: not valid TOML ({exc}); fix the syntax") from None
+    p, data = read_toml(path, what="change file",
+                        fix="give a TOML file with a [tracking] table (see `biodyn predict --help`)")
     unknown = set(data) - set(_TABLES)
     if unknown:
         raise ConfigError(f"{p}: unknown table(s) {sorted(unknown)}; expected [tracking], [torque_bound], [orthosis]")
