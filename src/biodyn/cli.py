@@ -635,7 +635,8 @@ def ocp_track(
                                                             "reactions)."),
     out: Path = typer.Option(..., "--out", help="Output folder (created): results.json, ocp_arrays.npz."),
     contact: Optional[Path] = typer.Option(None, "--contact", help="Contact model (TOML of `biodyn fit-contact`); "
-                                                                   "default: fitted to the reference first."),
+                                                                   "default: fitted to the reference first (the gait "
+                                                                   "layout of fit-contact)."),
     t0: Optional[float] = typer.Option(None, "--t0", help="Start of the window [s] (default: the first right foot "
                                                           "strike)."),
     t1: Optional[float] = typer.Option(None, "--t1", help="End of the window [s] (default: the next right foot "
@@ -689,7 +690,8 @@ def predict(
     out: Path = typer.Option(..., "--out", help="Output folder (created): results.json, prediction_arrays.npz, "
                                                 "report.html, tracking/."),
     contact: Optional[Path] = typer.Option(None, "--contact", help="Contact model (TOML of `biodyn fit-contact`); "
-                                                                   "default: fitted to the reference first."),
+                                                                   "default: fitted to the reference first (the gait "
+                                                                   "layout of fit-contact)."),
     t0: Optional[float] = typer.Option(None, "--t0", help="Start of the window [s] (default: the first right foot "
                                                           "strike)."),
     t1: Optional[float] = typer.Option(None, "--t1", help="End of the window [s] (default: the next right foot "

@@ -84,6 +84,29 @@ def test_gait_options_are_the_reproductions():
     assert GAIT_FIT_OPTIONS == GAIT_OPTIONS
 
 
+
+def test_ocp_and_predict_default_contact_is_the_gait_layout(monkeypatch):
+    """``ocp-track``/``predict`` without ``--contact`` fit the gait layout (fit-contact's default, the reproduction's),
+    on every third frame: the plain layout gives FDDP no acceptable step in the predictions (issue 14)."""
+    from biodyn.dynamics import contact_fit
+    from biodyn.simulation import ocp
+
+    calls = []
+
+    class _Ref:
+        def decimated(self, step):
+            calls.append(("decimated", step))
+            return self
+
+    def fake_fit(ref, **options):
+        calls.append(("fit", options))
+        return type("Fit", (), {"contact": "the fitted model"})()
+
+    monkeypatch.setattr(ocp, "fit_contact_model", fake_fit)
+    assert ocp.default_contact_model(_Ref()) == "the fitted model"
+    assert calls == [("decimated", 3), ("fit", GAIT_OPTIONS)]
+    assert contact_fit.GAIT_FIT_OPTIONS == GAIT_OPTIONS
+
 @pytest.mark.slow
 def test_hindfoot_layout_with_fitted_belt_meets_every_floor_on_both_feet(fit_hindfoot, reference):
     """Issue 13 part 2, all floors on both feet. Measured (load ~8): right x 3.23 / y 7.06 / z 4.14 % BW, COP 1.74 cm;

@@ -32,6 +32,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +52,8 @@ from biodyn.errors import BiodynWarning, ConfigError, InputFileError
 from biodyn.models.segments18 import lengths_from_info
 from biodyn.results import write_json
 
-__all__ = ["STANCE_N", "ContactReference", "ContactFit", "read_contact_reference", "fit_contact_model",
+__all__ = ["STANCE_N", "GAIT_FIT_OPTIONS", "SIMULATION_DISSIPATION_BOUNDS", "ContactReference",
+           "ContactFit", "read_contact_reference", "fit_contact_model",
            "evaluate_contact_model", "estimate_belt_from_reference",
            "compute_foot_reactions", "compute_contact_fit_report", "write_contact_fit"]
 
@@ -66,6 +68,18 @@ _FORCE_SCALE = np.array([0.05, 0.10, 0.05])
 _COP_SCALE_M = 0.03
 #: Mid-stance (measured F_y above this fraction of BW) frames estimate the belt velocity.
 _BELT_LOAD_BW = 0.5
+#: Hunt–Crossley dissipation bounds [s/m] of a contact fit meant for forward simulation: along measured kinematics
+#: ``c`` is weakly identified (the left foot's goes to the default lower bound 0.05) and an under-damped foot bounces.
+SIMULATION_DISSIPATION_BOUNDS = (1.5, 5.0)
+#: :func:`fit_contact_model` options of the gait layout of issue 13: the metatarsal-head spheres on the hindfoot
+#: (which rolls about them in heel rise) and a toe sphere on the forefoot, one belt speed fitted for both feet within
+#: ±0.1 m/s of the foot-point estimate, μ and v_t fitted per sphere (sole region), the dissipation bounded for
+#: forward simulation, and the antero-posterior force residual weighted by 0.045 BW instead of the floor's 0.05.
+#: Used by ``biodyn fit-contact`` (its default layout), ``biodyn reproduce contact-gait`` and ``ocp-gait``,
+#: ``biodyn ocp-track``/``predict`` without ``--contact``, and ``biodyn bench track``/``ocp``.
+GAIT_FIT_OPTIONS: dict[str, Any] = {"metatarsal_body": "hindfoot", "toe_sphere": True, "belt_range_m_s": 0.1,
+                                    "per_sphere_friction": True, "dissipation_bounds": SIMULATION_DISSIPATION_BOUNDS,
+                                    "force_scales_bw": (0.045, 0.10, 0.05)}
 
 
 @dataclass(frozen=True)

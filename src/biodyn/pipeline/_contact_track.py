@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from biodyn.dynamics.contact import ContactModel, read_contact_model_toml
-from biodyn.dynamics.contact_fit import read_contact_reference
+from biodyn.dynamics.contact_fit import GAIT_FIT_OPTIONS, SIMULATION_DISSIPATION_BOUNDS, read_contact_reference
 from biodyn.errors import ConfigError
 from biodyn.progress import progress_counter
 from biodyn.report.html import Section, table_html, write_report
@@ -67,17 +67,6 @@ TRACKING_FRICTION = {"static": 0.8, "dynamic": 0.8, "viscous": 0.5, "transition_
 #: spheres on the forefoot, measured belt.) The reproduction's own numbers are in its results.json.
 DRIVE_DEFAULTS: dict[str, Any] = {"cp": 400.0, "base_cp": 200.0, "residual_scale_N": 8.0, "residual_scale_Nm": 1.5,
                                   "foot_weight": 100.0, "foot_compliance_m_per_N": 4e-5}
-#: Hunt–Crossley dissipation bounds [s/m] of a contact fit meant for forward simulation: along measured kinematics
-#: ``c`` is weakly identified (the left foot's goes to the default lower bound 0.05) and an under-damped foot bounces.
-SIMULATION_DISSIPATION_BOUNDS = (1.5, 5.0)
-#: :func:`~biodyn.dynamics.contact_fit.fit_contact_model` options of ``biodyn reproduce contact-gait`` (and the contact
-#: part of ``biodyn bench track``), the gait layout of issue 13: the metatarsal-head spheres on the hindfoot (which
-#: rolls about them in heel rise) and a toe sphere on the forefoot, one belt speed fitted for both feet within
-#: ±0.1 m/s of the foot-point estimate, μ and v_t fitted per sphere (sole region), the dissipation bounded for
-#: forward simulation, and the antero-posterior force residual weighted by 0.045 BW instead of the floor's 0.05.
-GAIT_FIT_OPTIONS: dict[str, Any] = {"metatarsal_body": "hindfoot", "toe_sphere": True, "belt_range_m_s": 0.1,
-                                    "per_sphere_friction": True, "dissipation_bounds": SIMULATION_DISSIPATION_BOUNDS,
-                                    "force_scales_bw": (0.045, 0.10, 0.05)}
 
 
 def simulate_contact_gait(reference_dir, contact: ContactModel, /, *, dt: float = 1e-3, friction=None,

@@ -59,7 +59,13 @@ import crocoddyl  # type: ignore[import-untyped]
 import numpy as np
 
 from biodyn.dynamics.contact import ContactDynamics, ContactModel, read_contact_model_toml
-from biodyn.dynamics.contact_fit import STANCE_N, ContactReference, fit_contact_model, read_contact_reference
+from biodyn.dynamics.contact_fit import (
+    GAIT_FIT_OPTIONS,
+    STANCE_N,
+    ContactReference,
+    fit_contact_model,
+    read_contact_reference,
+)
 from biodyn.engines._tangent import difference_jacobians, integrate_jacobians
 from biodyn.errors import ConfigError, DataGapError, SimulationDivergedError
 from biodyn.results import Result, write_json
@@ -68,7 +74,8 @@ from biodyn.simulation.reference import ReferenceSamples, fit_tracking_reference
 
 __all__ = ["OCPWeights", "OCPOptions", "OCPProblem", "OCPSolution", "TrapezoidalContactModel", "TangentState",
            "ContactOpenLoopDrive", "find_gait_cycle", "build_tracking_problem", "solve_tracking_problem",
-           "compute_ocp_metrics", "dynamics_defect", "resimulate", "rollout_warm_start", "track_gait_cycle",
+           "compute_ocp_metrics", "default_contact_model", "dynamics_defect", "resimulate", "rollout_warm_start",
+           "track_gait_cycle",
            "track_gait_cycle_from_folder", "write_ocp_results"]
 
 _DEG = np.pi / 180.0
@@ -1209,6 +1216,16 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
     return res
 
 
+def default_contact_model(ref: ContactReference, /) -> ContactModel:
+    """The contact model of ``ocp-track``/``predict`` without ``--contact``: fitted to every third frame of ``ref``.
+
+    :func:`~biodyn.dynamics.contact_fit.fit_contact_model` in the gait layout
+    (:data:`~biodyn.dynamics.contact_fit.GAIT_FIT_OPTIONS`), as ``biodyn fit-contact``'s default and ``biodyn
+    reproduce ocp-gait``.
+    """
+    return fit_contact_model(ref.decimated(3), **GAIT_FIT_OPTIONS).contact
+
+
 def track_gait_cycle_from_folder(reference, /, *, contact=None, **kwargs) -> dict:
     """:func:`track_gait_cycle` on the output folder of ``biodyn id --model 18seg`` (``biodyn ocp-track``).
 
@@ -1218,12 +1235,12 @@ def track_gait_cycle_from_folder(reference, /, *, contact=None, **kwargs) -> dic
         The ``biodyn id`` folder (:func:`~biodyn.dynamics.contact_fit.read_contact_reference`).
     contact : path, optional
         A contact model TOML (:func:`~biodyn.dynamics.contact.read_contact_model_toml`); default: fitted to the
-        reference first (:func:`~biodyn.dynamics.contact_fit.fit_contact_model` on every third frame).
+        reference first (:func:`default_contact_model`).
     **kwargs
         Passed to :func:`track_gait_cycle`.
     """
     ref = read_contact_reference(reference)
-    model = read_contact_model_toml(contact) if contact is not None else fit_contact_model(ref.decimated(3)).contact
+    model = read_contact_model_toml(contact) if contact is not None else default_contact_model(ref)
     return track_gait_cycle(ref, model, **kwargs)
 
 

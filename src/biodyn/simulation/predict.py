@@ -66,7 +66,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from biodyn.dynamics.contact import ContactModel, read_contact_model_toml
-from biodyn.dynamics.contact_fit import STANCE_N, ContactReference, fit_contact_model, read_contact_reference
+from biodyn.dynamics.contact_fit import STANCE_N, ContactReference, read_contact_reference
 from biodyn.errors import ConfigError
 from biodyn.io._toml import read_toml
 from biodyn.report.html import Section, table_html, write_report
@@ -80,6 +80,7 @@ from biodyn.simulation.ocp import (
     _single_threaded_blas,
     build_tracking_problem,
     compute_ocp_metrics,
+    default_contact_model,
     solve_tracking_problem,
     track_gait_cycle,
 )
@@ -526,7 +527,7 @@ def predict_from_folder(reference, change, /, *, contact=None, out=None, options
     change : path
         The change file (:func:`read_change_toml`).
     contact : path, keyword-only, optional
-        A contact model TOML; default fitted to the reference (every third frame, as ``ocp-track``).
+        A contact model TOML; default :func:`~biodyn.simulation.ocp.default_contact_model` (as ``ocp-track``).
     out : path, keyword-only, optional
         ``OUT/tracking`` (the tracking solution), ``OUT/results.json``, ``prediction_arrays.npz``, ``report.html``.
     options, weights, progress, t0, t1
@@ -534,7 +535,7 @@ def predict_from_folder(reference, change, /, *, contact=None, out=None, options
     """
     ch = read_change_toml(change)
     ref = read_contact_reference(reference)
-    model = read_contact_model_toml(contact) if contact is not None else fit_contact_model(ref.decimated(3)).contact
+    model = read_contact_model_toml(contact) if contact is not None else default_contact_model(ref)
     track = track_gait_cycle(ref, model, out=None if out is None else Path(out) / "tracking", t0=t0, t1=t1,
                              weights=weights, options=options,
                              progress=None if progress is None else (lambda r: progress(dict(r, stage=0, stages=0))))
