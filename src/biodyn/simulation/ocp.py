@@ -69,7 +69,8 @@ from biodyn.simulation.reference import ReferenceSamples, fit_tracking_reference
 __all__ = ["OCPWeights", "OCPOptions", "OCPProblem", "OCPSolution", "TrapezoidalContactModel", "TangentState",
            "ContactOpenLoopDrive", "find_gait_cycle", "build_tracking_problem", "solve_tracking_problem",
            "compute_ocp_metrics", "dynamics_defect", "resimulate", "rollout_warm_start", "track_gait_cycle",
-           "track_gait_cycle_from_folder", "write_ocp_results"]
+           "track_gait_cycle_from_folder", "write_ocp_results",
+           "PassiveJoints", "PassiveJointElements", "open_loop_growth"]
 
 _DEG = np.pi / 180.0
 
@@ -127,6 +128,166 @@ class OCPWeights:
 
 
 @dataclass(frozen=True)
+class PassiveJoints:
+    """Passive joint elements: a linear viscous damper on every joint and linear springs on chosen joints.
+
+    On each joint ``j`` of the model (every joint but the free-flyer root, whose coordinates are the pelvis residual
+    actuators) the passive generalized force on its velocity coordinates ``ω_j`` (the joint's local angular velocity
+    for a spherical joint) is::
+
+        τ_p,j = −d ω_j − K_j log(R_rest,j⁻¹ R_j)
+
+    with ``log(R_rest⁻¹ R)`` the rotation vector from the rest orientation (the engine's ``difference(q_rest, q)`` on
+    the joint's coordinates). ``τ_p`` adds to the contact's generalized force: the actuation ``τ`` of the OCP is the
+    active part only, and the inverse-dynamics reference actuation is ``ID − τ_c − τ_p``.
+
+    Falisse et al. (2019, J R Soc Interface 16:20190402, doi:10.1098/rsif.2019.0402) put a linear damping of
+    0.1 N·m·s/rad on every joint of their predictive 3D gait model (with exponential limit torques, not modelled
+    here); OpenSim's gait models lock the metatarsophalangeal joint (gait2392) or hold it with a passive spring
+    (Rajagopal, Hamner: ``CoordinateLimitForce``).
+
+    Attributes
+    ----------
+    damping_Nms_per_rad : float [N·m·s/rad]
+        ``d``, on every velocity coordinate of every joint (``≥ 0``).
+    stiffness_Nm_per_rad : dict joint name -> float or (nv_j,) sequence [N·m/rad]
+        ``K_j`` (``≥ 0``) of a spring on that joint about its rest orientation: one value for all its coordinates
+        or one per coordinate (e.g. ``{"mtp_r": 25.0, "knee_r": (200.0, 200.0, 0.0)}``).
+    rest : dict joint name -> (nv_j,) sequence [rad], optional
+        Rest orientation of a sprung joint as the rotation vector from the model's neutral configuration; a joint
+        not given here rests at its mean measured orientation over the OCP window (the tangent mean about the
+        first node).
+    """
+
+    damping_Nms_per_rad: float = 0.1
+    stiffness_Nm_per_rad: dict = field(default_factory=dict)
+    rest: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not (np.isfinite(self.damping_Nms_per_rad) and self.damping_Nms_per_rad >= 0):
+            raise ConfigError(f"PassiveJoints.damping_Nms_per_rad must be a number >= 0 [N·m·s/rad]; got "
+                              f"{self.damping_Nms_per_rad!r}")
+        for name, k in self.stiffness_Nm_per_rad.items():
+            k = np.asarray(k, float)
+            if k.ndim > 1 or not (np.all(np.isfinite(k)) and np.all(k >= 0)):
+                raise ConfigError(f"PassiveJoints.stiffness_Nm_per_rad[{name!r}] must be a number >= 0 [N·m/rad]; "
+                                  f"got {k!r}")
+
+    def on(self, engine, q_window, /) -> PassiveJointElements:
+        """The elements on ``engine``, the springs resting where :attr:`rest` says or at the mean of ``q_window``.
+
+        Parameters
+        ----------
+        engine : Engine
+        q_window : (K, nq) ndarray
+            Measured configurations (the OCP's nodes) for the mean rest orientation.
+
+        Raises
+        ------
+        ConfigError
+            A joint name that is not a joint of the model, or a rest vector of the wrong length.
+        """
+        groups = dict(engine.joint_groups)
+        base = set(np.asarray(engine.base_indices).tolist())
+        nv = int(engine.nv)
+        joint_idx = np.array([i for i in range(nv) if i not in base], dtype=int)
+        d = np.zeros(nv)
+        d[joint_idx] = float(self.damping_Nms_per_rad)
+        K = np.zeros(nv)
+        ops = engine.ops()
+        Qw = np.asarray(q_window, float)
+        q0 = Qw[0]
+        mean_dq = np.mean([ops.difference(q0, q) for q in Qw], axis=0)
+        rest_dq = np.zeros(nv)  # the rest configuration as a tangent vector at q0, joint by joint
+        for name in set(self.stiffness_Nm_per_rad) | set(self.rest):
+            if name not in groups or set(np.arange(nv)[groups[name]].tolist()) & base:
+                raise ConfigError(f"PassiveJoints: {name!r} is not a joint of model {getattr(engine, 'name', '?')!r}; "
+                                  f"joints: {sorted(j for j in groups if not set(np.arange(nv)[groups[j]]) & base)}")
+        for name, k in self.stiffness_Nm_per_rad.items():
+            idx = np.arange(nv)[groups[name]]
+            k = np.asarray(k, float)
+            if k.ndim == 1 and k.shape != (idx.size,):
+                raise ConfigError(f"PassiveJoints.stiffness_Nm_per_rad[{name!r}] must be one number or {idx.size} "
+                                  f"(one per coordinate of the joint) [N·m/rad]; got {k.size}")
+            K[idx] = k
+            rest_dq[idx] = mean_dq[idx]
+        for name, r in self.rest.items():  # given as a rotation from the neutral configuration
+            idx = np.arange(nv)[groups[name]]
+            r = np.asarray(r, float)
+            if r.shape != (idx.size,):
+                raise ConfigError(f"PassiveJoints.rest[{name!r}] must have {idx.size} entries (a rotation vector "
+                                  f"[rad]); got shape {r.shape}")
+            step = np.zeros(nv)
+            step[idx] = r
+            q_set = ops.integrate(engine.neutral(), step)
+            rest_dq[idx] = ops.difference(q0, q_set)[idx]
+        return PassiveJointElements(engine, d, K, ops.integrate(q0, rest_dq))
+
+
+class PassiveJointElements:
+    """``τ_p(q, v) = −d ⊙ v − K ⊙ difference(q_rest, q)`` (nv,) [N·m] and its derivatives (see :class:`PassiveJoints`).
+
+    An extra generalized force of the OCP's dynamics (``generalized_forces``, ``generalized_force_derivatives`` as
+    :class:`~biodyn.dynamics.contact.ContactDynamics`).
+
+    Parameters
+    ----------
+    engine : Engine
+    damping : (nv,) ndarray [N·m·s/rad]
+        ``d`` per velocity coordinate (0 on the root's).
+    stiffness : (nv,) ndarray [N·m/rad]
+        ``K`` per velocity coordinate.
+    q_rest : (nq,) ndarray
+        The springs' rest configuration (only the sprung joints' coordinates matter).
+    """
+
+    def __init__(self, engine, damping, stiffness, q_rest, /):
+        self.engine = engine
+        self.nv = int(engine.nv)
+        self.damping = np.asarray(damping, float)
+        self.stiffness = np.asarray(stiffness, float)
+        self.q_rest = np.asarray(q_rest, float)
+        if self.damping.shape != (self.nv,) or self.stiffness.shape != (self.nv,):
+            raise ConfigError(f"passive damping and stiffness must be (nv,) = ({self.nv},); got "
+                              f"{self.damping.shape}, {self.stiffness.shape}")
+        self._ops = engine.ops()
+        self._sprung = bool(np.any(self.stiffness))
+
+    def generalized_forces(self, q, v, /) -> np.ndarray:
+        """``τ_p`` (nv,) [N·m]."""
+        tau = -self.damping * np.asarray(v, float)
+        if self._sprung:
+            tau -= self.stiffness * self._ops.difference(self.q_rest, q)
+        return tau
+
+    def generalized_force_derivatives(self, q, v, /) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(τ_p, ∂τ_p/∂q, ∂τ_p/∂v)``; ``∂/∂q`` on the manifold (along ``integrate(q, ε e_k)``): ``−K ⊙ ∂d/∂q``."""
+        tau = self.generalized_forces(q, v)
+        dq = np.zeros((self.nv, self.nv))
+        if self._sprung:
+            _, J1 = difference_jacobians(self.engine, self.q_rest, q)
+            dq = -self.stiffness[:, None] * J1
+        return tau, dq, np.diag(-self.damping)
+
+
+class _SumOfForces:
+    """``τ_a(q, v) + τ_b(q, v)`` and its derivatives: the passive elements and a device together."""
+
+    def __init__(self, a, b, /):
+        self.a, self.b = a, b
+
+    def generalized_forces(self, q, v, /) -> np.ndarray:
+        """``τ_a + τ_b`` (nv,)."""
+        return self.a.generalized_forces(q, v) + self.b.generalized_forces(q, v)
+
+    def generalized_force_derivatives(self, q, v, /) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(τ, ∂τ/∂q, ∂τ/∂v)`` of the sum."""
+        ta, qa, va = self.a.generalized_force_derivatives(q, v)
+        tb, qb, vb = self.b.generalized_force_derivatives(q, v)
+        return ta + tb, qa + qb, va + vb
+
+
+@dataclass(frozen=True)
 class OCPOptions:
     """Transcription and solver options.
 
@@ -143,6 +304,9 @@ class OCPOptions:
         FDDP stopping threshold on the squared gradient of the cost.
     torque_bounds : dict or None
         ``{coordinate name: (lower, upper)}`` [N·m] for a box-constrained solve (BoxFDDP); ``None``: unconstrained.
+    passive : PassiveJoints or None
+        Passive joint elements (:class:`PassiveJoints`) acting in the dynamics of the transcription and of the
+        re-simulation, with the contact; ``None``: none.
     """
 
     dt: float = 1.0 / 120.0
@@ -151,6 +315,7 @@ class OCPOptions:
     newton_max_iter: int = 25
     th_stop: float = 1e-6
     torque_bounds: dict | None = None
+    passive: PassiveJoints | None = None
 
 
 class TangentState(crocoddyl.StateAbstract):
@@ -737,6 +902,9 @@ def build_tracking_problem(ref: ContactReference, contact: ContactModel, /, *, t
     time = t0 + h * np.arange(N + 1)
     spline = fit_tracking_reference(engine, ref.time, ref.q)
     smp = spline.sample(time)
+    if options.passive is not None:  # the passive joint elements act with the contact (and a device)
+        passive = options.passive.on(engine, smp.q)
+        extra_force = passive if extra_force is None else _SumOfForces(passive, extra_force)
     dyn = _Dynamics(engine, contact, ref.feet, extra=extra_force)
     tau_c = np.array([dyn.all.generalized_forces(q, v) for q, v in zip(smp.q, smp.v)])
     smp = ReferenceSamples(time=smp.time, q=smp.q, v=smp.v, a=smp.a, tau=smp.tau - tau_c)
@@ -1163,6 +1331,57 @@ def resimulate(sol: OCPSolution, /, *, substeps: int = 1, newton: NewtonOptions 
             "substeps": n, "dt_s": h, "simulation": sim}
 
 
+def open_loop_growth(sol: OCPSolution, /) -> dict:
+    """How the open-loop motion along the optimum amplifies a perturbation of the state (the re-simulation's limit).
+
+    With the actuation held at the optimum, a perturbation ``δx_k = (δq_k, δv_k)`` at node ``k`` reaches the end of
+    the cycle as ``Φ_{N−1} ⋯ Φ_k δx_k``, ``Φ_k = ∂(q_{k+1}, v_{k+1})/∂(q_k, v_k)`` the ``(q, v)`` block of the
+    step's Jacobian ``Fx`` (implicit function theorem, :meth:`TrapezoidalContactModel.step_derivatives`). An
+    open-loop re-simulation whose steps are solved to a tolerance ``ε`` departs from the optimum by up to about
+    ``ε exp(ln_growth_max)``. The continuous-time rates are the eigenvalues of ``[[0, I], [∂f/∂q, ∂f/∂v]]`` at
+    each node (``f`` the forward dynamics with the contact and any extra force).
+
+    Returns
+    -------
+    dict
+        ``ln_growth_from_node`` (N,) ``ln ‖Φ_{N−1} ⋯ Φ_k‖₂`` [1]; ``ln_growth_max`` its maximum;
+        ``ln_spectral_radius_sum`` ``Σ_k ln ρ(Φ_k)``; ``rate_max_per_s`` (N,) the largest real part of the
+        continuous-time eigenvalues per node [1/s]; ``rate_max_coordinate`` (N,) the coordinate with the largest
+        displacement in that mode; ``fastest_rate_per_s``, ``fastest_node``, ``fastest_coordinate``;
+        ``mean_rate_per_s`` (the mean over the nodes of ``rate_max_per_s``).
+    """
+    pb = sol.problem
+    nv = int(pb.engine.nv)
+    names = list(pb.engine.coordinate_names)
+    Q, V, TAU = sol.q, sol.v, sol.tau
+    N = len(Q) - 1
+    phis, rates, coords = [], np.empty(N), []
+    with _single_threaded_blas():
+        for k in range(N):
+            delta = 0.5 * pb.h * (V[k] + V[k + 1])
+            Fx, _, _ = pb.models[k].step_derivatives(Q[k], V[k], TAU[k], TAU[k + 1], Q[k + 1], V[k + 1], delta)
+            phis.append(np.array(Fx[:2 * nv, :2 * nv]))
+            _, fq, fv, _ = pb.dynamics.all.forward_dynamics_derivatives(Q[k], V[k], TAU[k])
+            lam, vec = np.linalg.eig(np.block([[np.zeros((nv, nv)), np.eye(nv)], [fq, fv]]))
+            i = int(np.argmax(lam.real))
+            rates[k] = float(lam[i].real)
+            coords.append(names[int(np.argmax(np.abs(vec[:nv, i])))])
+        P = np.eye(2 * nv)
+        log_norm = 0.0
+        back = np.empty(N)
+        for k in range(N - 1, -1, -1):  # Φ_{N−1} ⋯ Φ_k, renormalized at each product
+            P = P @ phis[k]
+            nrm = float(np.linalg.norm(P, 2))
+            P /= nrm
+            log_norm += np.log(nrm)
+            back[k] = log_norm
+        rho = float(sum(np.log(np.abs(np.linalg.eigvals(F)).max()) for F in phis))
+    j = int(np.argmax(rates))
+    return {"ln_growth_from_node": back, "ln_growth_max": float(back.max()), "ln_spectral_radius_sum": rho,
+            "rate_max_per_s": rates, "rate_max_coordinate": coords, "fastest_rate_per_s": float(rates[j]),
+            "fastest_node": j, "fastest_coordinate": coords[j], "mean_rate_per_s": float(rates.mean())}
+
+
 # ---------------------------------------------------------------------------------------------- one call
 def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=None, t0: float | None = None,
                      t1: float | None = None, weights: OCPWeights = OCPWeights(), options: OCPOptions = OCPOptions(),
@@ -1186,7 +1405,8 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
     -------
     dict
         ``{"ocp": compute_ocp_metrics(...), "resimulation": {...}, "solution": OCPSolution}``. ``ocp`` has
-        ``resimulation_max_error_rad`` (own grid) too.
+        ``resimulation_max_error_rad`` (own grid) too; ``resimulation`` has ``own_grid``, ``fine_grid`` and
+        ``open_loop_growth`` (:func:`open_loop_growth`).
     """
     pb = build_tracking_problem(ref, contact, t0=t0, t1=t1, weights=weights, options=options)
     xs, us = rollout_warm_start(pb)
@@ -1196,7 +1416,8 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
     fine = resimulate(sol, substeps=resimulation_substeps)
     met["resimulation_max_error_rad"] = own["max_error_rad"]
     resim = {"own_grid": {k: v for k, v in own.items() if k != "simulation"},
-             "fine_grid": {k: v for k, v in fine.items() if k != "simulation"}}
+             "fine_grid": {k: v for k, v in fine.items() if k != "simulation"},
+             "open_loop_growth": open_loop_growth(sol)}
     res = {"ocp": met, "resimulation": resim,
            "info": {"solver": "crocoddyl FDDP" + (" (box)" if options.torque_bounds else ""),
                     "transcription": "implicit trapezoidal rule, actuation linear between nodes (in the state)",
