@@ -10,16 +10,18 @@ import pinocchio as pin
 import pytest
 from _simulation_models import PinEngine
 
-from biodyn.dynamics.contact import ContactModel, ContactParameters, ContactSphere, Floor
+from biodyn.dynamics.contact import ContactDynamics, ContactModel, ContactParameters, ContactSphere, Floor
 from biodyn.dynamics.contact_fit import ContactReference
 from biodyn.engines._tangent import difference_jacobians, integrate_jacobians
 from biodyn.errors import ConfigError
 from biodyn.simulation.ocp import (
     OCPOptions,
     OCPWeights,
+    PassiveJoints,
     build_tracking_problem,
     compute_ocp_metrics,
     find_gait_cycle,
+    open_loop_growth,
     resimulate,
     solve_tracking_problem,
 )
@@ -280,3 +282,141 @@ def test_ocp_track_cli_refuses_a_bad_dt(tmp_path, capsys):
         main(["ocp-track", "--reference", str(tmp_path), "--out", str(tmp_path / "o"), "--dt", "0"])
     assert exc.value.code != 0
     assert "--dt must be > 0 s" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------------- passive joint elements
+ARM_MASS, ARM_LEN = 1.0, 0.3
+
+
+class BlockArmEngine(PinEngine):
+    """The block with an arm on a spherical joint at its top (frames "block", "arm")."""
+
+    @property
+    def coordinate_bodies(self):
+        return ("block",) * 6 + ("arm",) * 3
+
+
+def _block_arm_engine():
+    m = pin.Model()
+    j = m.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
+    m.appendBodyToJoint(j, pin.Inertia.FromBox(MASS, 2 * HALF, 2 * HALF, 2 * HALF), pin.SE3.Identity())
+    m.addFrame(pin.Frame("block", j, 0, pin.SE3.Identity(), pin.FrameType.BODY))
+    a = m.addJoint(j, pin.JointModelSpherical(), pin.SE3(np.eye(3), np.array([0.0, HALF, 0.0])), "arm")
+    m.appendBodyToJoint(a, pin.Inertia.FromCylinder(ARM_MASS, 0.02, ARM_LEN),
+                        pin.SE3(np.eye(3), np.array([0.0, 0.5 * ARM_LEN, 0.0])))
+    m.addFrame(pin.Frame("arm", a, 0, pin.SE3.Identity(), pin.FrameType.BODY))
+    m.gravity.linear = np.array([0.0, -G, 0.0])
+    return BlockArmEngine(m, name="block-arm")
+
+
+def _arm_q(eng, y, rot):
+    """Block at height ``y`` (level), the arm rotated by the rotation vector ``rot`` [rad] from upright."""
+    q = eng.integrate(eng.neutral(), np.r_[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, rot])
+    q[1] = y
+    return q
+
+
+@pytest.fixture(scope="module")
+def block_arm():
+    eng = _block_arm_engine()
+    contact = _contact()
+    cd = ContactDynamics(contact, eng)
+
+    def fy(y):
+        return cd.forces(_arm_q(eng, y, np.zeros(3)), np.zeros(9)).force[:, 1].sum() - (MASS + ARM_MASS) * G
+
+    lo, hi = HALF + RADIUS - 0.01, HALF + RADIUS + 0.001
+    for _ in range(80):  # the height at which the spheres carry block and arm
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if fy(mid) > 0 else (lo, mid)
+    y = 0.5 * (lo + hi)
+    time = np.linspace(0.0, 0.4, 25)
+    Q = np.array([_arm_q(eng, y, (0.0, 0.0, 0.3 * np.sin(2 * np.pi * t / 0.4))) for t in time])
+    V = np.array([eng.difference(a, b) for a, b in zip(Q[:-1], Q[1:])] + [np.zeros(9)]) / (time[1] - time[0])
+    F = np.tile([0.0, (MASS + ARM_MASS) * G, 0.0], (time.size, 1))
+    ref = ContactReference(eng, time, Q, V, {"r": F}, {"r": np.full((time.size, 3), np.nan)}, {"r": ("block",)},
+                           (MASS + ARM_MASS) * G, Floor(), measured={"r": np.ones(time.size, bool)})
+    return eng, contact, ref
+
+
+def test_passive_joint_torques_are_the_law_and_their_derivatives_match_central_differences(block_arm):
+    eng = block_arm[0]
+    rng = np.random.default_rng(5)
+    rots = rng.normal(scale=0.3, size=(12, 3))
+    window = np.array([_arm_q(eng, 0.12, r) for r in rots])
+    d, K = 0.7, np.array([2.0, 5.0, 1.5])
+    el = PassiveJoints(damping_Nms_per_rad=d, stiffness_Nm_per_rad={"arm": tuple(K)}).on(eng, window)
+    # the rest orientation is the tangent mean of the window about its first sample
+    mean = np.mean([eng.difference(window[0], q)[6:] for q in window], axis=0)
+    np.testing.assert_allclose(eng.difference(window[0], el.q_rest)[6:], mean, atol=1e-12)
+    q = eng.integrate(window[3], rng.normal(scale=0.2, size=9))
+    v = rng.normal(size=9)
+    tau, dq, dv = el.generalized_force_derivatives(q, v)
+    np.testing.assert_array_equal(tau[:6], 0.0)  # nothing on the root (the pelvis residual actuators)
+    np.testing.assert_allclose(tau[6:], -d * v[6:] - K * eng.difference(el.q_rest, q)[6:], atol=1e-14)
+    np.testing.assert_allclose(el.generalized_forces(el.q_rest, v)[6:], -d * v[6:], atol=1e-12)  # at rest: damper
+    s = 1e-6
+    for k in range(9):
+        e = np.zeros(9)
+        e[k] = s
+        fq = el.generalized_forces
+        fd_q = (fq(eng.integrate(q, e), v) - fq(eng.integrate(q, -e), v)) / (2 * s)
+        fd_v = (el.generalized_forces(q, v + e) - el.generalized_forces(q, v - e)) / (2 * s)
+        np.testing.assert_allclose(dq[:, k], fd_q, atol=1e-8)
+        np.testing.assert_allclose(dv[:, k], fd_v, atol=1e-8)
+    # a rest orientation given as a rotation from the neutral configuration
+    el2 = PassiveJoints(stiffness_Nm_per_rad={"arm": 3.0}, rest={"arm": (0.0, 0.1, 0.2)}).on(eng, window)
+    np.testing.assert_allclose(eng.difference(eng.neutral(), el2.q_rest)[6:], (0.0, 0.1, 0.2), atol=1e-12)
+
+
+def test_passive_joints_refuse_bad_input_in_one_line(block_arm):
+    eng, _, ref = block_arm
+    with pytest.raises(ConfigError, match="'knee' is not a joint"):
+        PassiveJoints(stiffness_Nm_per_rad={"knee": 1.0}).on(eng, ref.q)
+    with pytest.raises(ConfigError, match="'root' is not a joint"):  # the free-flyer carries the residuals
+        PassiveJoints(stiffness_Nm_per_rad={"root": 1.0}).on(eng, ref.q)
+    with pytest.raises(ConfigError, match="one number or 3"):
+        PassiveJoints(stiffness_Nm_per_rad={"arm": (1.0, 2.0)}).on(eng, ref.q)
+    with pytest.raises(ConfigError, match=">= 0"):
+        PassiveJoints(damping_Nms_per_rad=-0.1)
+    with pytest.raises(ConfigError, match=">= 0"):
+        PassiveJoints(stiffness_Nm_per_rad={"arm": -1.0})
+
+
+@pytest.mark.slow
+def test_step_derivatives_with_passive_joints_match_central_differences(block_arm):
+    eng, contact, ref = block_arm
+    opts = OCPOptions(dt=0.02, passive=PassiveJoints(damping_Nms_per_rad=0.5, stiffness_Nm_per_rad={"arm": 4.0}))
+    pb = build_tracking_problem(ref, contact, t0=0.0, t1=0.1, options=opts)
+    rng = np.random.default_rng(1)
+    x = pb.xs_init[1].copy()
+    nq, nv = eng.nq, eng.nv
+    x[:nq] = eng.integrate(x[:nq], np.r_[0.0, -0.002, 0.0, 0.03, 0.01, -0.02, 0.2, -0.1, 0.3])
+    x[nq:nq + nv] = rng.normal(scale=0.3, size=nv)
+    x[nq + nv:] = rng.normal(scale=3.0, size=nv)
+    _check_model_derivatives(pb, 1, x, rng.normal(scale=3.0, size=nv), rtol=2e-6)
+
+
+@pytest.mark.slow
+def test_passive_joints_act_in_the_ocp_and_in_its_resimulation(block_arm):
+    """The passive torques are part of the dynamics of both: the re-simulation of the optimal actuation reproduces
+    the optimum with them, and departs from it without them; the reference actuation is ``ID − τ_c − τ_p``."""
+    eng, contact, ref = block_arm
+    pj = PassiveJoints(damping_Nms_per_rad=2.0, stiffness_Nm_per_rad={"arm": 20.0})
+    pb = build_tracking_problem(ref, contact, t0=0.0, t1=0.2, options=OCPOptions(dt=0.02, max_iter=25, passive=pj))
+    smp = pb.reference
+    k = 4
+    tp = pb.dynamics.extra.generalized_forces(smp.q[k], smp.v[k])
+    assert np.abs(tp[6:]).max() > 0.5  # N·m: the elements matter along this swing
+    tc = pb.dynamics.all.generalized_forces(smp.q[k], smp.v[k])  # contact + passive
+    np.testing.assert_allclose(smp.tau[k] + tc, eng.inverse_dynamics(smp.q[k], smp.v[k], smp.a[k]), atol=1e-8)
+    sol = solve_tracking_problem(pb)
+    re = resimulate(sol)
+    assert re["completed"] and re["max_error_rad"] < 1e-8 and re["max_error_m"] < 1e-8
+    bare = build_tracking_problem(ref, contact, t0=0.0, t1=0.2, options=OCPOptions(dt=0.02))
+    off = resimulate(type(sol)(**{**{f: getattr(sol, f) for f in sol.__dataclass_fields__}, "problem": bare}))
+    assert not off["completed"] or off["max_error_rad_reached_span"] > 1e-3
+    g = open_loop_growth(sol)
+    assert g["ln_growth_from_node"].shape == (len(sol.time) - 1,)
+    assert g["ln_growth_max"] == pytest.approx(g["ln_growth_from_node"].max())
+    assert g["fastest_coordinate"] in eng.coordinate_names
