@@ -35,6 +35,8 @@ def test_results_have_the_issue_keys(results):
     # the re-simulation's error is a number when it completed, null when it stopped (test below, xfail)
     r = o["resimulation_max_error_rad"]
     assert isinstance(r, float) or (r is None and not results["resimulation"]["own_grid"]["completed"])
+    growth = results["resimulation"]["open_loop_growth"]  # why it stops: the open-loop amplification (xfail below)
+    assert len(growth["ln_growth_from_node"]) == o["nodes"] and growth["ln_growth_max"] > 0.0
     assert set(o["grf_rms_pct_bw"]) == {"x", "y", "z"}
 
 
@@ -66,13 +68,16 @@ def test_solve_time_floor(results):
     assert results["ocp"]["solve_cpu_s"] <= FLOORS["solve_time_s"]
 
 
-@pytest.mark.xfail(strict=True, reason="not an integrator failure any more (damped Newton on the continued root, "
-                   "halved steps): started from the optimum's node state, each interval alone is reproduced to ~1e-10 "
-                   "except where the optimum sits on a root of the step equation not connected to the node state "
-                   "(node 15 of 74: that branch folds before the full step), and over the cycle the open-loop motion "
-                   "amplifies a perturbation by up to exp(113) (fastest rate 138 1/s, mtp_r_ry; distal joints with "
-                   "small inertias under load, no passive joint elements): no open-loop re-simulation of the whole "
-                   "cycle can follow it in double precision")
+@pytest.mark.xfail(strict=True, reason="measured on the gait-layout optimum: every one of the 74 intervals alone, "
+                   "started from the optimum's node state, is reproduced by biodyn's trapezoidal rule to 1.2e-9 rad/s "
+                   "(the disconnected root of node 15 was the plain layout's: there the optimum sits on a fold of the "
+                   "step equation, smallest singular value of dR/dv1 9e-8), but the open-loop motion amplifies a "
+                   "perturbation over the cycle by up to exp(58.9) (ln of the norm of the step maps' product, "
+                   "resimulation.open_loop_growth; fastest rate 96 1/s at mtp_l_rz, contact stiffness on the 3-dof "
+                   "spherical mtp and ankle joints); passive joint elements (OCPOptions.passive, damping 0.1 N·m·s/rad "
+                   "as Falisse et al. 2019 plus an mtp spring of 25 N·m/rad) lower it to exp(48.0) and the "
+                   "re-simulation then stops at 1.47 s instead of 1.37 s of 1.855: no open-loop re-simulation of the "
+                   "whole cycle can follow it in double precision")
 def test_resimulation_reproduces_the_optimum_on_its_grid(results):
     assert results["resimulation"]["own_grid"]["completed"]
     assert results["ocp"]["resimulation_max_error_rad"] < 1e-6

@@ -11,7 +11,9 @@ One interval of length ``h`` is one step of biodyn's implicit trapezoidal rule
     q_{k+1} = integrate(q_k, h/2 (v_k + v_{k+1})),   v_{k+1} = v_k + h/2 (f(q_k, v_k, τ_k) + f(q_{k+1}, v_{k+1}, u_k))
 
 with ``f(q, v, τ) = FD(q, v, τ + τ_c(q, v))`` and ``τ_c`` the generalized contact force
-(:class:`~biodyn.dynamics.contact.ContactDynamics`), solved for ``v_{k+1}`` by Newton's method. The contact makes the
+(:class:`~biodyn.dynamics.contact.ContactDynamics`), solved for ``v_{k+1}`` by Newton's method. With
+``OCPOptions.passive`` (:class:`PassiveJoints`: joint damping, joint springs) ``τ_c`` includes the passive joint
+torques ``τ_p(q, v)``, in the transcription, its derivatives and the re-simulation alike. The contact makes the
 dynamics stiff (eigenvalues of ``∂f/∂v`` down to ``≈ −3·10⁴ 1/s`` in stance on subject01_walk1's fitted model): an
 explicit rule would need steps below 0.1 ms; the A-stable trapezoidal rule takes the capture interval. Because the
 transcription *is* the integrator's step, re-simulating the optimal actuation with
