@@ -16,6 +16,7 @@ from biodyn.engines._tangent import difference_jacobians, integrate_jacobians
 from biodyn.errors import ConfigError
 from biodyn.simulation.ocp import (
     OCPOptions,
+    OCPSolution,
     OCPWeights,
     PassiveJoints,
     build_tracking_problem,
@@ -420,3 +421,30 @@ def test_passive_joints_act_in_the_ocp_and_in_its_resimulation(block_arm):
     assert g["ln_growth_from_node"].shape == (len(sol.time) - 1,)
     assert g["ln_growth_max"] == pytest.approx(g["ln_growth_from_node"].max())
     assert g["fastest_coordinate"] in eng.coordinate_names
+
+
+def test_open_loop_growth_of_a_free_block_is_the_drift_of_the_trapezoidal_rule():
+    """A block at rest in the air without gravity: every step map is ``Φ = [[I, h I], [0, I]]`` (a velocity
+    perturbation drifts the position), so ``ln ‖Φ^(N−k)‖₂ = ln σ_max([[1, T_k], [0, 1]]) = ln((T_k + √(T_k² + 4))/2)``
+    with ``T_k = (N − k) h``, and every continuous-time rate is 0."""
+    eng = _block_engine()
+    eng.model.gravity.linear = np.zeros(3)
+    contact = _contact()
+    time = np.linspace(0.0, 0.4, 25)
+
+    def q_of_t(t):
+        q = eng.neutral()
+        q[1] = 1.0  # [m] far above the floor: no contact force
+        return q
+
+    ref = _reference(eng, q_of_t, time)
+    pb = build_tracking_problem(ref, contact, t0=0.0, t1=0.2, options=OCPOptions(dt=0.02))
+    X = np.array(pb.xs_init)
+    nq, nv = eng.nq, eng.nv
+    sol = OCPSolution(time=pb.time, q=X[:, :nq], v=X[:, nq:nq + nv], a=np.zeros((len(X), nv)), tau=X[:, nq + nv:],
+                      problem=pb)
+    g = open_loop_growth(sol)
+    T = (len(pb.time) - 1 - np.arange(len(pb.time) - 1)) * pb.h
+    np.testing.assert_allclose(g["ln_growth_from_node"], np.log((T + np.sqrt(T**2 + 4)) / 2), rtol=1e-9)
+    assert g["ln_growth_max"] == pytest.approx(np.log((0.2 + np.sqrt(0.04 + 4)) / 2), rel=1e-9)
+    assert abs(g["fastest_rate_per_s"]) < 1e-9 and abs(g["ln_spectral_radius_sum"]) < 1e-6
