@@ -29,6 +29,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from biodyn._stats import median
 from biodyn.errors import ConfigError
 from biodyn.signal.gaps import frame_intervals
 
@@ -142,7 +143,7 @@ def detect_foot_contact(markers, foot_markers: Mapping[str, Sequence[str]], wren
         pos[side] = X @ basis
     samples = np.concatenate([vel_h[s][low[s]] for s in low]) if low else np.zeros((0, 2))
     samples = samples[np.isfinite(samples).all(axis=1)]
-    v_ground = np.median(samples, axis=0) if samples.size else np.zeros(2)
+    v_ground = median(samples, axis=0) if samples.size else np.zeros(2)
     grounded = {s: low[s] & (np.linalg.norm(vel_h[s] - v_ground, axis=2) < speed_max_m_s) for s in low}
     on_ground = {s: grounded[s].any(axis=1) for s in grounded}
     # plates loaded at the marker times, COP interpolated
@@ -155,7 +156,7 @@ def detect_foot_contact(markers, foot_markers: Mapping[str, Sequence[str]], wren
         cops.append(cop)
     outlines = list(outlines) if outlines is not None else [None] * len(wrenches)
     # over a plate: its load is measured, however small, if the plate is live (loaded within onset_tol_s)
-    r = int(np.ceil(onset_tol_s / float(np.median(np.diff(t)))))
+    r = int(np.ceil(onset_tol_s / float(median(np.diff(t)))))
     near_load = [np.convolve(ld.astype(float), np.ones(2 * r + 1), mode="same") > 0 for ld in loads]
     on_plate, sides_on, plate_feet = {}, [np.zeros(n, int) for _ in wrenches], {}
     for side in grounded:
@@ -212,7 +213,7 @@ def choose_window(contact: FootContact, /, *, events: Mapping[str, Sequence[floa
     t = contact.time
     ev = sorted(x for v in (events or {}).values() for x in v)
     span = (ev[0], ev[-1]) if len(ev) >= 2 and ev[-1] > ev[0] else None
-    half = 0.5 * float(np.median(np.diff(t)))
+    half = 0.5 * float(median(np.diff(t)))
     cand = np.ones(t.size, bool) if span is None else (t >= span[0] - half) & (t <= span[1] + half)
     if span is not None and not cand.any():
         span, cand = None, np.ones(t.size, bool)

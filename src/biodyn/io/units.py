@@ -24,6 +24,7 @@ from typing import Iterable
 
 import numpy as np
 
+from biodyn._stats import median, nanmedian
 from biodyn.errors import UnitsError, UnitsWarning
 
 __all__ = [
@@ -107,7 +108,7 @@ def detect_length_unit(positions, /) -> str | None:
     r = r[np.isfinite(r)]
     if r.size == 0:
         return None
-    return "mm" if float(np.median(r)) > MM_THRESHOLD else "m"
+    return "mm" if float(median(r)) > MM_THRESHOLD else "m"
 
 
 def detect_angle_unit(angles, /) -> str | None:
@@ -151,9 +152,9 @@ def _warn_if_not_one_body(positions, scale: float, /, *, declared: str, source: 
     if np.isnan(size).any():  # frames without markers: the median of the others
         with np.errstate(all="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            span = np.nanmedian(size) * scale
-    else:  # np.nanmedian of NaN-free values is np.median (the same number, without its masked-array path)
-        span = np.median(size) * scale
+            span = nanmedian(size) * scale
+    else:
+        span = median(size) * scale
     if np.isfinite(span) and span > MAX_BODY_EXTENT_M:
         warnings.warn(f"{source}: read in its declared unit {declared!r}, a frame's markers span {span:.3g} m "
                       f"(median over frames), more than one subject in one lab ({MAX_BODY_EXTENT_M:g} m): the values "

@@ -27,6 +27,7 @@ from itertools import pairwise
 
 import numpy as np
 
+from biodyn._stats import median
 from biodyn.errors import ConfigError
 
 __all__ = [
@@ -117,7 +118,7 @@ def zeni_events(markers, side: str, /, *, up=(0.0, 0.0, 1.0), pelvis=("LASI", "R
         raise ConfigError(f"the pelvis moves at {np.linalg.norm(v_h):.2f} m/s: no walking direction for Zeni events "
                           "(treadmill trials need the events in the C3D)")
     d = v_h / np.linalg.norm(v_h)
-    gap = int(min_stride_s / np.median(np.diff(t)))
+    gap = int(min_stride_s / median(np.diff(t)))
     heel = (markers.get(f"{side}HEE") - pel) @ d
     toe = (markers.get(f"{side}TOE") - pel) @ d
     return GaitEvents(t[_extrema(heel, "max", gap)], t[_extrema(toe, "min", gap)], "Zeni 2008 (markers)")

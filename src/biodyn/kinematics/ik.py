@@ -37,6 +37,7 @@ from typing import Mapping
 
 import numpy as np
 
+from biodyn._stats import median
 from biodyn.engines import as_engine
 from biodyn.errors import ConfigError, ShapeError, UnknownMarkerError
 from biodyn.progress import progress_bar
@@ -482,5 +483,5 @@ def propagate_smoothing_uncertainty(time, sigma, /, *, rate_hz: float | None = N
     out = []
     for d in (0, 1, 2):
         u = np.sqrt(fit.evaluate(t_out, derivative=d) ** 2 @ sig**2)
-        out.append(np.maximum(u, np.median(u, axis=0)) if d else u)
+        out.append(np.maximum(u, median(u, axis=0)) if d else u)
     return tuple(out)

@@ -14,6 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
+from biodyn._stats import nanmedian
 from biodyn.errors import BiodynWarning, ConfigError, InputFileError
 from biodyn.timeseries import TimeSeries
 from biodyn.trial import Wrench
@@ -130,10 +131,10 @@ def detect_lab_up(*, markers: TimeSeries | None = None, wrenches: Sequence[Wrenc
             k = int(np.argmax(np.abs(total)))
         elif markers is not None:
             X = markers.values
-            k = int(np.nanargmax(np.nanmedian(np.nanmax(X, axis=1) - np.nanmin(X, axis=1), axis=0)))
+            k = int(np.nanargmax(nanmedian(np.nanmax(X, axis=1) - np.nanmin(X, axis=1), axis=0)))
         else:
             raise ConfigError("cannot detect the vertical (no markers, no ground reaction): pass lab_up=")
-        sign = np.sign(np.nanmedian(markers.values[:, :, k])) if markers is not None else np.sign(total[k])
+        sign = np.sign(nanmedian(markers.values[:, :, k])) if markers is not None else np.sign(total[k])
     return (sign if sign != 0 else 1.0) * np.eye(3)[k]
 
 

@@ -51,6 +51,7 @@ from typing import Any, Callable, Iterator, Sequence
 import numpy as np
 
 import biodyn.io as _io
+from biodyn._stats import median, nanmedian
 from biodyn.errors import (
     BiodynError,
     BiodynWarning,
@@ -369,7 +370,7 @@ def select_stillest_window(markers: TimeSeries, /, *, duration_s: float = 0.5) -
     vis = np.isfinite(X).all(axis=2)
     step = np.linalg.norm(np.diff(X, axis=0), axis=2)
     with np.errstate(all="ignore"):
-        speed = np.nanmedian(np.where(vis[1:] & vis[:-1], step, np.nan), axis=1)
+        speed = nanmedian(np.where(vis[1:] & vis[:-1], step, np.nan), axis=1)
     enough = vis.sum(axis=1) >= 0.5 * vis.sum(axis=1).max()
     speed = np.where(np.isfinite(speed) & enough[1:], speed, np.inf)
     score = np.convolve(speed, np.ones(w - 1 if w > 1 else 1), mode="valid")
@@ -733,7 +734,7 @@ def _opensim_kinematics(engine, path, *, cutoff_hz, time_range, angle_unit=None,
                                               time_range=None)
     # the odd-reflection padding pins the derivatives at the ends: floor the end frames at the median gain
     gains = [np.sqrt(x[keep] ** 2 @ np.ones(n)) for x in (eye.q, eye.qd, eye.qdd)]
-    sig_q, sig_v, sig_a = (np.maximum(g, np.median(g))[:, None] * res[None] for g in gains)
+    sig_q, sig_v, sig_a = (np.maximum(g, median(g))[:, None] * res[None] for g in gains)
     filt = {"coordinates": f"OpenSim ID processing (pad, 3rd-order IIR {cutoff_hz} Hz fwd+bwd, quintic natural spline)"
             if cutoff_hz is not None else "none (quintic natural spline)", "coordinates_file": info}
     filt["window_s"] = [float(window[0]), float(window[1])]
@@ -743,7 +744,7 @@ def _opensim_kinematics(engine, path, *, cutoff_hz, time_range, angle_unit=None,
 def _half_sample(t) -> float:
     """Half the median sample interval of ``t`` [s] (0 for a single sample)."""
     t = np.asarray(t, float)
-    return 0.5 * float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    return 0.5 * float(median(np.diff(t))) if t.size > 1 else 0.0
 
 
 def _opensim_marker_ik(lm: LoadedModel, markers, *, ik_output=None, ik_setup=None, wrenches=()):
@@ -1638,7 +1639,7 @@ def compute_id_dynamics(kin: IdKinematics, /, *, method: str, wrenches=None, grf
                            "uncertainty": uncertainty}
         if lab is not None:
             filt["weights"]["lab"] = {"model": asdict(LabUncertainty()), "sigma_a_lab_median": float(
-                np.median(lab.sigma_a)), "sigma_a_sensor_median": float(np.median(sig[2]))}
+                median(lab.sigma_a)), "sigma_a_sensor_median": float(median(sig[2]))}
     else:
         idr = compute_inverse_dynamics_3d(eng, q, v, a, wrenches=wr if method != "top-down" else (),
                                           method=method, time=t, base=kin.base)

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from biodyn._stats import median
 from biodyn.errors import ConfigError, ShapeError
 from biodyn.signal.filters import filter_butterworth
 
@@ -101,5 +102,5 @@ def select_cutoff_residual(x, /, *, fs_hz: float, order: int = 4, f_min_hz: floa
     for c in range(a.shape[1]):
         below = np.flatnonzero(res[:, c] <= noise[c])
         per[c] = cands[below[0]] if below.size else cands[-1]
-    return ResidualAnalysis(cutoff_hz=float(np.median(per)), per_channel_hz=per, noise_rms=noise,
+    return ResidualAnalysis(cutoff_hz=float(median(per)), per_channel_hz=per, noise_rms=noise,
                             candidates_hz=cands, residual_rms=res)
