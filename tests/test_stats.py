@@ -1,4 +1,4 @@
-"""biodyn._stats: median and nanmedian give NumPy's numbers bit for bit, without importing numpy.ma."""
+"""biodyn._stats: median, nanmedian and nanpercentile give NumPy's numbers bit for bit, without importing numpy.ma."""
 import subprocess
 import sys
 import warnings
@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from biodyn._stats import median, nanmedian
+from biodyn._stats import median, nanmedian, nanpercentile
 
 _FLOATS = st.floats(allow_nan=False, allow_infinity=True, width=64)
 _SHAPES = hnp.array_shapes(min_dims=1, max_dims=3, min_side=1, max_side=9)
@@ -46,6 +46,15 @@ def test_nanmedian_is_numpys_nanmedian_bit_for_bit(a, data):
     assert [str(w.message) for w in ours] == [str(w.message) for w in numpys]  # "All-NaN slice encountered" each
 
 
+@given(hnp.arrays(np.float64, _SHAPES, elements=_FLOATS | st.just(np.nan) | st.just(-0.0)), st.data())
+def test_nanpercentile_is_numpys_nanpercentile_bit_for_bit(a, data):
+    axis = data.draw(st.none() | st.integers(-a.ndim, a.ndim - 1))
+    q = data.draw(st.sampled_from([0, 5, 50, 95, 100]) | st.floats(0, 100))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN slices; inf - inf in NumPy's interpolation
+        assert _same(nanpercentile(a, q, axis=axis), np.nanpercentile(a, q, axis=axis))
+
+
 def test_known_values():
     assert median([3.0, 1.0, 2.0]) == 2.0
     assert median([4.0, 1.0, 2.0, 3.0]) == 2.5
@@ -54,11 +63,15 @@ def test_known_values():
     np.testing.assert_array_equal(nanmedian(np.array([[1.0, np.nan], [3.0, 5.0], [np.nan, 9.0]]), axis=0), [2.0, 7.0])
     with pytest.warns(RuntimeWarning, match="All-NaN slice"):
         assert np.isnan(nanmedian([np.nan, np.nan]))
+    assert nanpercentile(np.array([1.0, np.nan, 2.0, 3.0, 5.0]), 50) == 2.5
+    assert nanpercentile(np.array([0.0, 10.0]), 5) == 0.5
+    np.testing.assert_array_equal(nanpercentile(np.array([[0.0, np.nan], [10.0, np.nan]]), 25, axis=0), [2.5, np.nan])
 
 
-def test_neither_imports_numpy_ma():
-    code = ("import sys, numpy as np; from biodyn._stats import median, nanmedian; "
+def test_none_imports_numpy_ma():
+    code = ("import sys, numpy as np; from biodyn._stats import median, nanmedian, nanpercentile; "
             "median(np.arange(5.0)); median(np.ones((4, 3)), axis=0); nanmedian(np.array([1.0, np.nan, 3.0])); "
-            "nanmedian(np.array([[1.0, np.nan], [2.0, 3.0]]), axis=1); print('numpy.ma' in sys.modules)")
+            "nanmedian(np.array([[1.0, np.nan], [2.0, 3.0]]), axis=1); "
+            "nanpercentile(np.array([[1.0, np.nan], [2.0, 3.0]]), 5, axis=0); print('numpy.ma' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"

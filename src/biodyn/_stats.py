@@ -1,9 +1,10 @@
 """Medians with NumPy's numbers, without loading ``numpy.ma`` (a base module: no biodyn import).
 
-``np.median`` checks its result for NaN through ``np.ma.isMaskedArray``, and ``np.nanmedian`` along an axis of
-fewer than 600 samples goes through ``np.ma.median``: the first call of either imports ``numpy.ma`` (≈ 15 ms, a
-fixed cost of every ``biodyn`` command that reads a file). :func:`median` and :func:`nanmedian` compute the same
-numbers (bit for bit: the same partition, or the same sort, and the same ``(low + high) / 2``) for plain arrays.
+``np.median`` checks its result for NaN through ``np.ma.isMaskedArray``, ``np.nanmedian`` along an axis of fewer
+than 600 samples goes through ``np.ma.median``, and ``np.percentile`` partitions at ``np.unique`` indices, which asks
+``np.ma.is_masked``: the first call of any imports ``numpy.ma`` (≈ 12 ms, a fixed cost of every ``biodyn``
+command that reads a file). :func:`median`, :func:`nanmedian` and :func:`nanpercentile` compute the same numbers
+(bit for bit: the same order statistics and the same arithmetic on them) for plain arrays.
 """
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import warnings
 
 import numpy as np
 
-__all__ = ["median", "nanmedian"]
+__all__ = ["median", "nanmedian", "nanpercentile"]
 
 
 def median(a, /, *, axis: int | None = None):
@@ -118,4 +119,77 @@ def nanmedian(a, /, *, axis: int | None = None):
         for _ in range(int(np.count_nonzero(empty))):
             warnings.warn("All-NaN slice encountered", RuntimeWarning, stacklevel=2)
         out = np.where(np.squeeze(empty, axis=ax), np.nan, out)
+    return out
+
+
+def _nan_removed(x: np.ndarray) -> np.ndarray:
+    """A 1-D float array without its NaNs, the last values moved into their places (NumPy's ``_remove_nan_1d``)."""
+    c = np.isnan(x)
+    s = np.nonzero(c)[0]
+    if s.size == 0:
+        return x
+    x = x.copy()
+    enonan = x[-s.size:][~c[-s.size:]]
+    x[s[:enonan.size]] = enonan
+    return x[:-s.size]
+
+
+def _percentile_1d(x: np.ndarray, p) -> float:
+    """The linear-method quantile ``p`` (0 … 1) of a 1-D float array without NaN, as NumPy's ``_quantile``."""
+    n = x.shape[0]
+    v = np.asanyarray((n - 1) * p)
+    prev = np.floor(v)
+    nxt = np.add(prev, 1)
+    if v >= n - 1:
+        prev, nxt = np.asanyarray(-1.0), np.asanyarray(-1.0)
+    elif v < 0:
+        prev, nxt = np.asanyarray(0.0), np.asanyarray(0.0)
+    i_prev, i_next = prev.astype(np.intp), nxt.astype(np.intp)
+    x = x.copy()
+    x.partition(np.array(sorted({0, -1, int(i_prev), int(i_next)}), dtype=np.intp), axis=0)  # np.unique's kth
+    lo, hi = x[i_prev], x[i_next]
+    gamma = float(np.asanyarray(v - i_prev, dtype=v.dtype))
+    diff = hi - lo
+    out = np.add(lo, diff * gamma, out=...)
+    np.subtract(hi, diff * (1 - gamma), out=out, where=gamma >= 0.5, casting="unsafe", dtype=type(out.dtype))
+    return out[()]
+
+
+def nanpercentile(a, q: float, /, *, axis: int | None = None):
+    """``np.nanpercentile(a, q, axis=axis)`` (``method="linear"``) of a float array, for one percentile ``q``.
+
+    Parameters
+    ----------
+    a : array_like
+        Float values, NaN where missing.
+    q : float
+        Percentile, 0 … 100.
+    axis : int or None, keyword-only
+        The axis along which it is taken; ``None``: of all the values.
+
+    Returns
+    -------
+    float64 scalar or ndarray
+        ``a``'s shape without ``axis``; NaN where every value is NaN.
+
+    Notes
+    -----
+    NumPy's path, one slice at a time: the NaNs removed (as ``_remove_nan_1d``), then of the ``n`` values left the
+    virtual index ``v = (n − 1)·p`` with ``p = q / 100`` (Hyndman and Fan's 7th method), ``i = ⌊v⌋`` (0 below the
+    first value, the last from ``n − 1`` on), the same ``np.partition``, ``g = v − i``, and ``x_i + (x_{i+1} −
+    x_i)·g``, or ``x_{i+1} − (x_{i+1} − x_i)·(1 − g)`` for ``g ≥ 0.5`` (NumPy's ``_lerp``). Other dtypes, several
+    percentiles, a ``q`` that is not a Python number or is outside 0 … 100 go to ``np.nanpercentile`` itself.
+    """
+    a = np.asarray(a)
+    if a.dtype != np.float64 or a.size == 0 or type(q) not in (int, float) or not 0 <= q <= 100:
+        return np.nanpercentile(a, q, axis=axis)
+    p = np.true_divide(q, 100)
+    if axis is None or a.ndim == 1:
+        x = _nan_removed(a.ravel())
+        return _percentile_1d(x, p) if x.size else np.float64(np.nan)
+    x = np.moveaxis(a, axis, -1)
+    out = np.empty(x.shape[:-1])
+    for idx in np.ndindex(out.shape):
+        xi = _nan_removed(x[idx])
+        out[idx] = _percentile_1d(xi, p) if xi.size else np.nan
     return out

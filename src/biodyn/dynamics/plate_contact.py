@@ -29,7 +29,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from biodyn._stats import median
+from biodyn._stats import median, nanpercentile
 from biodyn.errors import ConfigError
 from biodyn.signal.gaps import frame_intervals
 
@@ -134,7 +134,7 @@ def detect_foot_contact(markers, foot_markers: Mapping[str, Sequence[str]], wren
         h = X @ up
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # a never-visible marker: all-NaN column
-            h0 = np.nanpercentile(h, 5, axis=0)
+            h0 = nanpercentile(h, 5, axis=0)
         low[side] = h - h0 < height_tol_m
         V = np.gradient(X, t, axis=0)
         vel_h[side] = V @ basis  # (N, K, 2)

@@ -70,7 +70,7 @@ class MarkerKinematics:
             local.append(pl.act(p))
         self.joint = np.array(joints)
         self.local = np.array(local)
-        self.ujoints = np.unique(self.joint)
+        self.ujoints = np.array(sorted(set(joints)), dtype=self.joint.dtype)  # np.unique's values, without numpy.ma
         self.mask = np.zeros((len(names), model.nv), bool)
         for i, j in enumerate(joints):
             for s in model.supports[j]:
