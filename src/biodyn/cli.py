@@ -788,6 +788,9 @@ def main(argv: List[str] | None = None) -> None:
     still collect. Called as the program (``argv`` None: the process ends after the command), the objects left at
     the end are frozen (:func:`gc.freeze`): the interpreter's exit then skips its full collections of every module,
     array and class, which free nothing a process that ends needs freed (every file biodyn writes is closed by then).
+    After a command that succeeded, the program ends at once (:func:`_end_program`: the standard streams flushed,
+    the ``atexit`` functions run, then :func:`os._exit` with 0), skipping the interpreter's teardown of every
+    module, which frees nothing that outlives the process.
     """
     import warnings
 
@@ -796,12 +799,14 @@ def main(argv: List[str] | None = None) -> None:
     gc.set_threshold(_GC_YOUNG_THRESHOLD, *gc_thresholds[1:])
 
     printer = _WarningPrinter()
+    succeeded = False
     try:
         with warnings.catch_warnings(), show_progress():  # both restored after the command (in-process callers)
             warnings.showwarning = printer
             for category in (UserWarning, RuntimeWarning):  # count repeats (the default filter would hide them)
                 warnings.filterwarnings("always", category=category)
             app(args=argv, prog_name="biodyn", standalone_mode=False)  # progress bars unless --quiet
+        succeeded = True
     except BiodynError as exc:
         typer.echo(f"biodyn: error: {_one_line(exc)}", err=True)
         sys.exit(2)
@@ -836,6 +841,35 @@ def main(argv: List[str] | None = None) -> None:
         printer.summary()
         if argv is None:  # the program's own command line: the process ends now
             gc.freeze()
+    if argv is None and succeeded:
+        _end_program()
+
+
+def _end_program() -> None:
+    """End the process with exit code 0 without the interpreter's teardown, once nothing is left to do.
+
+    Only from the main thread with no other thread alive (the interpreter would join them): the standard streams
+    are flushed and the ``atexit`` functions run (as at a normal exit), then :func:`os._exit` skips the teardown,
+    the clearing of every module and the destruction of every object still alive, which only frees memory.
+    Where a stream cannot be flushed (a closed pipe), it returns and the interpreter ends the usual way.
+    """
+    import atexit
+    import threading
+
+    if threading.active_count() > 1 or threading.current_thread() is not threading.main_thread():
+        return
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        return
+    atexit._run_exitfuncs()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+    os._exit(0)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -71,17 +71,23 @@ class MarkerKinematics:
         self.joint = np.array(joints)
         self.local = np.array(local)
         self.ujoints = np.array(sorted(set(joints)), dtype=self.joint.dtype)  # np.unique's values, without numpy.ma
+        # the velocity span of each joint, and each marker joint's support path, read from Pinocchio once
+        # (model.joints[s] and model.supports[j] copy Pinocchio objects at every access)
+        spans = [(0, 0)] + [(int(js.idx_v), int(js.idx_v) + int(js.nv)) for js in list(model.joints)[1:]]
         self.mask = np.zeros((len(names), model.nv), bool)
-        for i, j in enumerate(joints):
+        support_mask = {}
+        for j in self.ujoints.tolist():
+            row = np.zeros(model.nv, bool)
             for s in model.supports[j]:
                 if s > 0:
-                    js = model.joints[s]
-                    self.mask[i, js.idx_v:js.idx_v + js.nv] = True
+                    row[spans[s][0]:spans[s][1]] = True
+            support_mask[j] = row
+        for i, j in enumerate(joints):
+            self.mask[i] = support_mask[j]
 
         self.joint_of_v = np.zeros(model.nv, int)
         for j in range(1, model.njoints):
-            js = model.joints[j]
-            self.joint_of_v[js.idx_v:js.idx_v + js.nv] = j
+            self.joint_of_v[spans[j][0]:spans[j][1]] = j
         # dof a is on a joint before (an ancestor of, within one support path) dof b's joint
         self.before = self.joint_of_v[:, None] < self.joint_of_v[None, :]
 
