@@ -8,7 +8,6 @@ from __future__ import annotations
 import gc
 import importlib
 import os
-import pkgutil
 import re
 import sys
 from pathlib import Path
@@ -146,6 +145,8 @@ def _check_positive(option: str, value, unit: str, *, zero_ok: bool = False) -> 
 
 def _reproductions(package: str = "biodyn.reproduce") -> dict[str, str]:
     """``{command name: module}`` of the public modules of ``package`` (the reproductions, or the benchmarks)."""
+    import pkgutil  # here: only `biodyn reproduce` and `biodyn bench` list their modules
+
     pkg = importlib.import_module(package)
     names = {}
     for m in pkgutil.iter_modules(pkg.__path__):

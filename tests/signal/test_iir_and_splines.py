@@ -181,3 +181,22 @@ def test_ssa_equals_the_scipy_hankel_svd_fftconvolve_chain(n, window, r, seed):
         u, s, vt = linalg.svd(linalg.hankel(x[:window, c], x[window - 1:, c]), full_matrices=False, lapack_driver="gesdd")
         want = sps.fftconvolve(u[:, :r].T * s[:r, None], vt[:r], axes=1).sum(axis=0) / counts
         assert np.max(np.abs(got[:, c] - want)) <= 1e-12 * np.max(np.abs(x[:, c]))
+
+
+@pytest.mark.parametrize("k, orders, cols", [(3, (2,), 3), (5, (3, 4), 1), (3, (), 4)])
+def test_a_spline_on_samples_already_seen_is_the_fresh_spline_bit_for_bit(k, orders, cols):
+    """The kept elimination (:data:`_splines._PLANS`) and collocation (:data:`_SYSTEMS`) change no bit of the result."""
+    from biodyn.signal import _splines
+
+    x, y1 = _spline_data(1500, cols, 3, 1.5)
+    y2 = np.random.default_rng(4).normal(size=y1.shape) * 250.0
+    _splines._PLANS.clear()
+    _splines._SYSTEMS.clear()
+    fresh = interpolating_spline(x, y2, k=k, end_derivatives=orders).c
+    _splines._PLANS.clear()
+    _splines._SYSTEMS.clear()
+    interpolating_spline(x, y1, k=k, end_derivatives=orders)  # leaves its system and elimination behind
+    assert len(_splines._PLANS) == 1 and len(_splines._SYSTEMS) == 1
+    again = interpolating_spline(x, y2, k=k, end_derivatives=orders)
+    assert again.c.tobytes() == fresh.tobytes()
+    np.testing.assert_allclose(again(x), y2, rtol=0, atol=1e-9 * np.max(np.abs(y2)))

@@ -107,6 +107,20 @@ def _knots(x: np.ndarray, k: int, natural: bool) -> np.ndarray:
     return np.r_[(x[0],) * (k + 1), inner, (x[-1],) * (k + 1)]
 
 
+#: Recent block eliminations (:func:`_solve_banded`) and collocation systems (:func:`interpolating_spline`), by
+#: their exact inputs: the force plates' three wrench parts (and both plates of one file) share their knots.
+_PLANS: dict = {}
+_SYSTEMS: dict = {}
+_CACHE_SIZE = 8
+
+
+def _remember(cache: dict, key, value):
+    if len(cache) >= _CACHE_SIZE:
+        cache.pop(next(iter(cache)))
+    cache[key] = value
+    return value
+
+
 def _solve_banded(start: np.ndarray, vals: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """Solve ``A c = rhs`` where row ``r`` of ``A`` is ``vals[r]`` at columns ``start[r] … start[r] + w − 1``.
 
@@ -114,6 +128,11 @@ def _solve_banded(start: np.ndarray, vals: np.ndarray, rhs: np.ndarray) -> np.nd
     :data:`_BLOCK` rows, the last one holding all the end conditions; LU with partial pivoting inside each block),
     checked by its residual: a singular block, or an equation whose residual exceeds 1e-10 of the sum of its
     terms' magnitudes, sends the system to the dense solve.
+
+    The part of the elimination that depends on ``A`` alone (each block's reduced diagonal ``D_i`` and
+    ``D_i⁻¹ U_i``) is kept for the next right-hand side of the same ``A`` and column count (:data:`_PLANS`): the
+    same operations on the same operands, so the same numbers; each block's ``D_i⁻¹ [U_i | r_i]`` is still one
+    solve, as LAPACK's result for a column depends on that column and the column count only.
     """
     nt, w = vals.shape
     cols: np.ndarray = start[:, None] + np.arange(w)
@@ -127,30 +146,46 @@ def _solve_banded(start: np.ndarray, vals: np.ndarray, rhs: np.ndarray) -> np.nd
     m = max(_BLOCK, 2 * band + 2)
     if nt <= 2 * m:
         return dense()
+    key = (start.tobytes(), vals.tobytes(), vals.shape, rhs.shape[1])
+    plan = _PLANS.get(key)
     edges = list(range(0, nt - m, m)) + [nt]  # the last block has m … 2m − 1 rows (all the end conditions)
     p = len(edges) - 1
     # block i: D_i⁻¹ [U_i | r_i], U_i = the first `band` columns of block i + 1 (the rest are 0)
     Xu: list[np.ndarray] = []
     Xr: list[np.ndarray] = []
-    for i in range(p):
-        r0, r1 = edges[i], edges[i + 1]
-        hi = min(r1 + band, nt)
-        W = np.zeros((r1 - r0, hi - r0 + band))  # columns r0 - band … hi - 1
-        W[np.arange(r1 - r0)[:, None], cols[r0:r1] - r0 + band] = vals[r0:r1]
-        D = W[:, band:band + r1 - r0]
-        r = rhs[r0:r1]
-        if i:  # minus L_i X_{i-1}: L_i's non-zeros are in the last `band` columns of block i - 1
+    if plan is None:
+        blocks = []
+        for i in range(p):
+            r0, r1 = edges[i], edges[i + 1]
+            hi = min(r1 + band, nt)
+            W = np.zeros((r1 - r0, hi - r0 + band))  # columns r0 - band … hi - 1
+            W[np.arange(r1 - r0)[:, None], cols[r0:r1] - r0 + band] = vals[r0:r1]
+            D = W[:, band:band + r1 - r0]
+            r = rhs[r0:r1]
             L = W[:, :band]
-            D = D.copy()
-            D[:, :Xu[-1].shape[1]] -= L @ Xu[-1][-band:]
-            r = r - L @ Xr[-1][-band:]
-        U = W[:, band + r1 - r0:]
-        try:
-            sol = np.linalg.solve(D, np.concatenate((U, r), axis=1))
-        except np.linalg.LinAlgError:  # a singular diagonal block: the whole system at once
-            return dense()
-        Xu.append(sol[:, :U.shape[1]])
-        Xr.append(sol[:, U.shape[1]:])
+            if i:  # minus L_i X_{i-1}: L_i's non-zeros are in the last `band` columns of block i - 1
+                D = D.copy()
+                D[:, :Xu[-1].shape[1]] -= L @ Xu[-1][-band:]
+                r = r - L @ Xr[-1][-band:]
+            U = W[:, band + r1 - r0:]
+            try:
+                sol = np.linalg.solve(D, np.concatenate((U, r), axis=1))
+            except np.linalg.LinAlgError:  # a singular diagonal block: the whole system at once
+                _remember(_PLANS, key, "dense")
+                return dense()
+            Xu.append(sol[:, :U.shape[1]])
+            Xr.append(sol[:, U.shape[1]:])
+            blocks.append((D, U, L))
+        _remember(_PLANS, key, (blocks, Xu))
+    elif plan == "dense":
+        return dense()
+    else:
+        blocks, Xu = plan
+        for i, (D, U, L) in enumerate(blocks):
+            r = rhs[edges[i]:edges[i + 1]]
+            if i:
+                r = r - L @ Xr[-1][-band:]
+            Xr.append(np.linalg.solve(D, np.concatenate((U, r), axis=1))[:, U.shape[1]:])
     c = np.empty_like(rhs)
     for i in range(p - 1, -1, -1):
         r0, r1 = edges[i], edges[i + 1]
@@ -207,18 +242,24 @@ def interpolating_spline(x, y, /, *, k: int, end_derivatives=()) -> Spline:
         raise ConfigError(f"a degree-{k} spline through {n} samples needs {nt - n} end conditions, given {2 * nside}")
     tail = y.shape[1:]
     yf = y.reshape(n, -1)
-    ends = np.array([x[0]] * nside + [x[-1]] * nside)
-    nus = list(ords) + list(ords)
-    start = np.empty(nt, dtype=int)
-    vals = np.empty((nt, k + 1))
-    ell = _interval(t, k, x)
-    vals[nside:nside + n] = _basis(t, k, x, ell, 0)
-    start[nside:nside + n] = ell - k
-    for r, (xe, nu) in enumerate(zip(ends, nus)):
-        row = r if r < nside else nt - 2 * nside + r
-        le = _interval(t, k, np.array([xe]))
-        vals[row] = _basis(t, k, np.array([xe]), le, nu)[0]
-        start[row] = le[0] - k
+    key = (x.tobytes(), k, ords)
+    system = _SYSTEMS.get(key)
+    if system is None:
+        ends = np.array([x[0]] * nside + [x[-1]] * nside)
+        nus = list(ords) + list(ords)
+        start = np.empty(nt, dtype=int)
+        vals = np.empty((nt, k + 1))
+        ell = _interval(t, k, x)
+        vals[nside:nside + n] = _basis(t, k, x, ell, 0)
+        start[nside:nside + n] = ell - k
+        for r, (xe, nu) in enumerate(zip(ends, nus)):
+            row = r if r < nside else nt - 2 * nside + r
+            le = _interval(t, k, np.array([xe]))
+            vals[row] = _basis(t, k, np.array([xe]), le, nu)[0]
+            start[row] = le[0] - k
+        start.flags.writeable = vals.flags.writeable = False  # shared by the next splines on these samples
+        system = _remember(_SYSTEMS, key, (start, vals))
+    start, vals = system
     rhs = np.zeros((nt, yf.shape[1]))
     rhs[nside:nside + n] = yf
     c = _solve_banded(start, vals, rhs)

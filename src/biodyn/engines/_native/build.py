@@ -22,8 +22,6 @@ import platform
 import shutil
 import subprocess
 import sys
-import sysconfig
-import tempfile
 from pathlib import Path
 
 try:  # CPython's built-in SHA-256: the same digest as hashlib's, without loading OpenSSL (≈ 4 ms at every start)
@@ -66,6 +64,8 @@ def eigen_include_dir() -> Path:
 
     Searched on ``sys.path`` (pip's isolated build environment included).
     """
+    import sysconfig  # here: the loader imports this module at every start, and only a build needs these
+
     for base in (*sys.path, sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]):
         inc = Path(base or ".") / "cmeel.prefix" / "include" / "eigen3"
         if (inc / "Eigen" / "Core").is_file():
@@ -111,6 +111,8 @@ def compile_kernel(out_dir, /, *, source: Path = KERNEL_SOURCE, cxx: str | None 
     h = source_hash(source)
     if not quiet:
         print(f"biodyn: compiling the native kernel with {cxx} (about 15 s) …", file=sys.stderr, flush=True)
+    import tempfile
+
     written = []
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         jobs = []
