@@ -838,10 +838,10 @@ def main(argv: List[str] | None = None) -> None:
                    "BIODYN_TRACEBACK=1 prints the traceback)", err=True)
         sys.exit(1)
     finally:
+        if argv is None:  # the program's own command line: the process ends now
+            gc.freeze()  # first: Python's threshold restored, the next allocation would collect every young object
         gc.set_threshold(*gc_thresholds)
         printer.summary()
-        if argv is None:  # the program's own command line: the process ends now
-            gc.freeze()
     if argv is None and succeeded:
         _end_program()
 
