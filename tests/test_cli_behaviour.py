@@ -420,3 +420,29 @@ def test_plain_option_values_convert_as_typer_converts_them(tmp_path):
                 assert outcome(rp, value, param, sub) == outcome(typer_rp, value, param, sub), (name, param.name, value)
             checked.add(rp.kind)
     assert checked == {str, Path, int, float, bool}
+
+
+def test_the_program_ends_after_a_command_with_its_output_flushed_and_atexit_run(shared_data):
+    """`main()` as the program: after a command that succeeded the process ends at once (exit 0, nothing after
+    `main` runs) with stdout flushed and the atexit functions run; with another thread alive it returns as usual."""
+    trc = shared_data / WALK / "subject01_walk1.trc"
+    code = ("import atexit, sys, threading, time\n"
+            "atexit.register(lambda: print('ATEXIT', flush=True))\n"
+            "def wait():  # alive until the interpreter's shutdown marks the main thread stopped\n"
+            "    while threading.main_thread().is_alive():\n"
+            "        time.sleep(0.01)\n"
+            "if sys.argv[1] == 'thread':\n"
+            "    threading.Thread(target=wait).start()\n"
+            "sys.argv = ['biodyn', 'inspect', sys.argv[2]]\n"
+            "from biodyn.cli import main\n"
+            "main()\n"
+            "print('AFTER MAIN')\n")
+    env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    ends = {}
+    for mode in ("alone", "thread"):
+        r = subprocess.run([sys.executable, "-c", code, mode, str(trc)], capture_output=True, text=True, env=env)
+        assert r.returncode == 0, r.stderr
+        assert "41" in r.stdout and "subject01_walk1.trc" in r.stdout  # the command's own output, flushed
+        ends[mode] = [s for s in r.stdout.splitlines() if s in ("ATEXIT", "AFTER MAIN")]
+    assert ends["alone"] == ["ATEXIT"]  # os._exit after the atexit functions: nothing after main()
+    assert ends["thread"] == ["AFTER MAIN", "ATEXIT"]  # another thread alive: the interpreter ends the usual way
