@@ -423,8 +423,11 @@ def test_plain_option_values_convert_as_typer_converts_them(tmp_path):
 
 
 def test_the_program_ends_after_a_command_with_its_output_flushed_and_atexit_run(shared_data):
-    """`main()` as the program: after a command that succeeded the process ends at once (exit 0, nothing after
-    `main` runs) with stdout flushed and the atexit functions run; with another thread alive it returns as usual."""
+    """`main()` as the program ends the process at once after a command that succeeded.
+
+    Exit 0, nothing after `main` runs, stdout flushed and the atexit functions run; with another thread alive `main`
+    returns and the interpreter ends the usual way.
+    """
     trc = shared_data / WALK / "subject01_walk1.trc"
     code = ("import atexit, sys, threading, time\n"
             "atexit.register(lambda: print('ATEXIT', flush=True))\n"

@@ -23,18 +23,21 @@ def _same(a, b) -> bool:
 
 @given(hnp.arrays(np.float64, _SHAPES, elements=_FLOATS | st.just(np.nan)), st.data())
 def test_median_is_numpys_median_bit_for_bit(a, data):
+    """Floats with NaN and infinities, every axis: the same bits as np.median."""
     axis = data.draw(st.none() | st.integers(-a.ndim, a.ndim - 1))
     assert _same(median(a, axis=axis), np.median(a, axis=axis))
 
 
 @given(hnp.arrays(np.int64, _SHAPES, elements=st.integers(-10**6, 10**6)))
 def test_median_of_integers_is_numpys_float_median(a):
+    """Integers: the float64 median NumPy gives (the mean of the two middle values)."""
     assert _same(median(a), np.median(a))
     assert _same(median(a, axis=0), np.median(a, axis=0))
 
 
 @given(hnp.arrays(np.float64, _SHAPES, elements=st.floats(-1e6, 1e6) | st.just(np.nan)), st.data())
 def test_nanmedian_is_numpys_nanmedian_bit_for_bit(a, data):
+    """NaN ignored, all-NaN slices NaN with NumPy's warning: the same bits as np.nanmedian."""
     axis = data.draw(st.none() | st.integers(-a.ndim, a.ndim - 1))
     with warnings.catch_warnings(record=True) as ours:
         warnings.simplefilter("always")
@@ -48,6 +51,7 @@ def test_nanmedian_is_numpys_nanmedian_bit_for_bit(a, data):
 
 @given(hnp.arrays(np.float64, _SHAPES, elements=_FLOATS | st.just(np.nan) | st.just(-0.0)), st.data())
 def test_nanpercentile_is_numpys_nanpercentile_bit_for_bit(a, data):
+    """Signed zeros, NaN and infinities, any percentile and axis: the same bits as np.nanpercentile."""
     axis = data.draw(st.none() | st.integers(-a.ndim, a.ndim - 1))
     q = data.draw(st.sampled_from([0, 5, 50, 95, 100]) | st.floats(0, 100))
     with warnings.catch_warnings():
@@ -56,6 +60,7 @@ def test_nanpercentile_is_numpys_nanpercentile_bit_for_bit(a, data):
 
 
 def test_known_values():
+    """Hand-computed medians and percentiles."""
     assert median([3.0, 1.0, 2.0]) == 2.0
     assert median([4.0, 1.0, 2.0, 3.0]) == 2.5
     assert np.isnan(median([1.0, np.nan, 2.0]))
@@ -69,6 +74,7 @@ def test_known_values():
 
 
 def test_none_imports_numpy_ma():
+    """A fresh interpreter that calls all three has not loaded numpy.ma."""
     code = ("import sys, numpy as np; from biodyn._stats import median, nanmedian, nanpercentile; "
             "median(np.arange(5.0)); median(np.ones((4, 3)), axis=0); nanmedian(np.array([1.0, np.nan, 3.0])); "
             "nanmedian(np.array([[1.0, np.nan], [2.0, 3.0]]), axis=1); "
