@@ -27,6 +27,8 @@ __all__ = [
     "InverseDynamicsConfig",
     "TrackingConfig",
     "ReportConfig",
+    "ClinicalConfig",
+    "OutputConfig",
     "PipelineConfig",
     "load_config",
     "parse_config",
@@ -42,6 +44,9 @@ __all__ = [
 #: command line spells them with hyphens (``--method top-down``, ``--drive open-loop``); :func:`canonical_name`
 #: maps one spelling onto the other, so both are accepted everywhere.
 ID_METHODS = ("top_down", "bottom_up", "optimal")
+#: ``inverse_dynamics.methods`` values: :data:`ID_METHODS` and the 3D models' ``corrected`` (seed 1's double-support
+#: correction, then bottom-up; ``biodyn id --method corrected``).
+METHOD_CHOICES = ID_METHODS + ("corrected",)
 DRIVES = ("open_loop", "pd", "ctc")
 #: ``model.kind`` -> module of its back end; each declares ``CONFIG_KEYS`` (the set-up keys it reads, by section),
 #: ``UNUSED_KEYS`` (why it reads no other) and ``check_config(cfg, source=...)`` (its own value checks).
@@ -109,6 +114,14 @@ class TrialConfig:
                           "at rest on the plate(s), sagittal motion; thresholds in results.json task_checks): 'fail' = "
                           "results and report are written, flagged, and the run is not a success (exit 1); 'warn' = "
                           "flagged only", choices=("fail", "warn"))
+    coordinates: str = _f("", "3D models: a coordinates file (.mot/.sto: OpenSim's IK result, or biodyn's "
+                          "kinematics_q.sto) analysed instead of trial.markers (`biodyn id --coordinates`)")
+    external_loads: str = _f("", "3D models: OpenSim ExternalLoads XML naming the body each force of trial.forces "
+                             "acts on (`biodyn id --external-loads`)")
+    couplers: str = _f("model", "osim, trial.coordinates: coupled coordinates computed from the model's coupler "
+                       "functions ('model') or read from the file ('file')", choices=("model", "file"))
+    speeds: str = _f("spline", "osim, trial.coordinates: coordinate speeds as derivatives of the coordinates' spline "
+                     "('spline', OpenSim's ID tool) or the file's /speed columns ('file')", choices=("spline", "file"))
 
 
 @dataclass(frozen=True)
@@ -139,6 +152,15 @@ class ModelConfig:
     markerset: str = _f("opensim_gait", "gait18: built-in marker set ('opensim_gait', 'plug_in_gait') or a TOML file")
     file: str = _f("", "osim: the OpenSim model (.osim), relative to the set-up file; its own markers, masses and "
                        "coordinates (scale it first)")
+    engine: str = _f("auto", "3D models: the dynamics engine; 'auto' = opensim for model.kind = 'osim', pinocchio for "
+                     "'gait18' (`biodyn id --engine`)", choices=("auto", "pinocchio", "opensim"))
+    segment_lengths: str = _f("height", "gait18: 'height' = de Leva's segments scaled from subject.height_m (a "
+                              "model.static calibrated in its own vertical); 'trial' = as `biodyn id` builds the model: "
+                              "thighs, shanks and hip width from the marker-defined joint centres of a Plug-in Gait "
+                              ".c3d trial (the feet from a Plug-in Gait .c3d static), the static calibrated in the lab "
+                              "vertical of the trial's markers and plates", choices=("height", "trial"))
+    ik_setup: str = _f("", "osim with trial.markers: OpenSim IK set-up (.xml) giving the marker weights and "
+                       "coordinate tasks (`biodyn id --ik-setup`)")
 
 
 @dataclass(frozen=True)
@@ -148,13 +170,24 @@ class FilterConfig:
     marker_cutoff_hz: float = _f(6.0, "net cut-off for marker positions (Cahouët 2002: 6 Hz)", "Hz")
     force_cutoff_hz: float = _f(9.0, "net cut-off for force-plate signals (Cahouët 2002: 9 Hz)", "Hz")
     order: int = _f(4, "order of the zero-lag filter (two passes of order/2)")
+    coordinate_filter: str = _f("butterworth", "3D models: smoothing of the joint coordinates: 'butterworth' "
+                                "(low-pass at filter.marker_cutoff_hz), 'bspline' (smoothing spline, filter.smoothing), "
+                                "'ssa' (singular spectrum analysis), 'none'; osim: 'butterworth' (OpenSim's ID "
+                                "processing) or 'none' (`biodyn id --filter`)",
+                                choices=("butterworth", "bspline", "ssa", "none"))
+    smoothing: float = _f(0.0, "gait18, filter.coordinate_filter = 'bspline': noise standard deviation of the "
+                          "coordinates (0 = the spline through every sample)", "rad or m")
+    rate_hz: float = _f(0.0, "gait18: sample rate of the smoothed coordinates (0 = the kinematics' own rate)", "Hz")
+    force_filter: str = _f("butterworth", "3D models: the ground reactions low-passed at filter.force_cutoff_hz "
+                           "before resampling at the kinematic instants ('butterworth'), or resampled unfiltered "
+                           "('none', `biodyn id` without --grf-cutoff)", choices=("butterworth", "none"))
 
 
 @dataclass(frozen=True)
 class InverseDynamicsConfig:
     """Inverse dynamics by the top-down, bottom-up and optimal-acceleration methods."""
 
-    methods: list = _f(list(ID_METHODS), "methods to run", choices=ID_METHODS)
+    methods: list = _f(list(ID_METHODS), "methods to run ('corrected': the 3D models only)", choices=METHOD_CHOICES)
     force_rows: list = _f(["fx", "fy", "mz"], "plate rows the optimal method uses (it runs on any subset)",
                           choices=("fx", "fy", "mz"))
     angle_resolution_deg: float = _f(1.0, "joint-angle resolution E_θ for the optimal method's ISO-GUM weights "
@@ -204,8 +237,39 @@ class ReportConfig:
 
 
 @dataclass(frozen=True)
+class ClinicalConfig:
+    """Plug-in Gait joint angles, moments and powers (gait18, output.layout = 'id', a .c3d trial.markers)."""
+
+    conventions: str = _f("", "sign conventions of the joint angles: 'plug-in-gait' or 'isb' (Wu et al. 2002); "
+                          "empty = Plug-in Gait's (`biodyn id --conventions`)", choices=("", "plug-in-gait", "isb"))
+    moment_frame: str = _f("", "joint moments in the distal segment's axes, the proximal's or on the joint coordinate "
+                           "system; empty = the model variant's (`biodyn id --moment-frame`)",
+                           choices=("", "distal", "proximal", "jcs"))
+    inertia: str = _f("", "segment inertia table: 'deleva' (de Leva 1996) or 'plug-in-gait'; empty = de Leva "
+                      "(`biodyn id --inertia`)", choices=("", "deleva", "plug-in-gait"))
+    flat_foot: str = _f("auto", "flat-foot option of the static calibration; 'auto' = as the static's PROCESSING "
+                        "declares it, else off (`biodyn id --flat-foot/--no-flat-foot`)", choices=("auto", "on", "off"))
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    """What the run writes: biodyn run's results and report, or biodyn id's files."""
+
+    layout: str = _f("run", "'run' = results.json (and report.html) of `biodyn run`; 'id' = the files of `biodyn id`: "
+                     "the generalized forces (.sto), kinematics_q/v/a.sto, id_arrays.npz and its results.json, of "
+                     "the one method of inverse_dynamics.methods (3D models; no tracking, no report)",
+                     choices=("run", "id"))
+    gen_force_file: str = _f("inverse_dynamics.sto", "output.layout = 'id': name of the generalized-force file (an "
+                             "OpenSim ID setup's output_gen_force_file)")
+
+
+@dataclass(frozen=True)
 class PipelineConfig:
-    """The whole set-up of ``biodyn run``: read → filter → IK → inverse dynamics → tracking → report."""
+    """The whole set-up of ``biodyn run``: read → filter → IK → inverse dynamics → tracking → report.
+
+    ``biodyn id`` is the same pipeline with ``output.layout = "id"`` (:func:`biodyn.pipeline.id_config`): read →
+    kinematics → dynamics → its files, tracking and report off.
+    """
 
     trial: TrialConfig = field(default_factory=TrialConfig)
     subject: SubjectConfig = field(default_factory=SubjectConfig)
@@ -214,12 +278,23 @@ class PipelineConfig:
     inverse_dynamics: InverseDynamicsConfig = field(default_factory=InverseDynamicsConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
+    clinical: ClinicalConfig = field(default_factory=ClinicalConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
     base_dir: str = field(default=".", metadata={"doc": "", "internal": True})
+    #: What an OpenSim ID setup (``biodyn id --setup``) said, written as results.json ``info.setup``; {} otherwise.
+    provenance: dict = field(default_factory=dict, metadata={"doc": "", "internal": True})
 
     def resolve(self, path: str, /) -> Path:
         """A path of the set-up, relative to the set-up file's directory."""
         p = Path(path).expanduser()
         return p if p.is_absolute() else Path(self.base_dir) / p
+
+    def path(self, path: str, /) -> str | None:
+        """A path of the set-up as a string: as written when relative to ``"."`` (a set-up built in Python, as
+        :func:`biodyn.pipeline.id_config`'s), else :meth:`resolve`'d; None for ``""`` (no file)."""
+        if not path:
+            return None
+        return str(path) if self.base_dir == "." and not str(path).startswith("~") else str(self.resolve(path))
 
     def replace(self, **sections) -> "PipelineConfig":
         """Copy with some fields changed: ``cfg.replace(tracking={"enabled": False})`` merges into a section."""
@@ -246,14 +321,14 @@ def _check_value(cls, f, value, where: str):
     if not isinstance(value, base):
         raise ConfigError(f"{where} must be {base.__name__}, found {type(value).__name__} {value!r}")
     choices = f.metadata.get("choices", ())
-    if choices in (ID_METHODS, DRIVES) and isinstance(value, list):  # one vocabulary: "top-down" is "top_down"
+    if choices in (ID_METHODS, METHOD_CHOICES, DRIVES) and isinstance(value, list):  # one vocabulary: "top-down" is "top_down"
         value = [x.replace("-", "_") if isinstance(x, str) and x.replace("-", "_") in choices else x for x in value]
     items = value if isinstance(value, list) else [value]
     if choices:
         bad = [x for x in items if x not in choices]
         if bad:
             hyphens = (f" (or with hyphens: {', '.join(repr(x.replace('_', '-')) for x in choices)})"
-                       if choices in (ID_METHODS, DRIVES) else "")
+                       if choices in (ID_METHODS, METHOD_CHOICES, DRIVES) else "")
             raise ConfigError(f"{where}: unknown value(s) {', '.join(map(repr, bad))}; expected one of "
                               f"{', '.join(map(repr, choices))}{hyphens}")
     if isinstance(value, list):
@@ -333,6 +408,29 @@ def _check_consistency(cfg: PipelineConfig, source: str) -> None:
         raise ConfigError(f"{source}: tracking.dt_s must be > 0 s, found {cfg.tracking.dt_s!r}")
     if cfg.trial.max_gap_frames < 0:
         raise ConfigError(f"{source}: trial.max_gap_frames must be >= 0, found {cfg.trial.max_gap_frames}")
+    for key in ("smoothing", "rate_hz"):
+        if getattr(cfg.filter, key) < 0:
+            raise ConfigError(f"{source}: filter.{key} must be >= 0, found {getattr(cfg.filter, key)!r}")
+    _check_layout(cfg, source)
+
+
+def _check_layout(cfg: PipelineConfig, source: str) -> None:
+    """``output.layout = "id"``: one method, no tracking or report; the id layout's keys need it."""
+    default = PipelineConfig()
+    if cfg.output.layout != "id":
+        given = [f"{sec}.{f.name}" for sec in ("clinical", "output") for f in _sections(type(getattr(cfg, sec)))
+                 if f.name != "layout" and getattr(getattr(cfg, sec), f.name) != getattr(getattr(default, sec), f.name)]
+        if given:
+            raise ConfigError(f"{source}: {', '.join(given)} set(s) the files of output.layout = 'id' (biodyn id's); "
+                              "set output.layout = 'id' or remove them")
+        return
+    if len(cfg.inverse_dynamics.methods) != 1:
+        raise ConfigError(f"{source}: output.layout = 'id' writes the files of one method; inverse_dynamics.methods "
+                          f"lists {len(cfg.inverse_dynamics.methods)}: {cfg.inverse_dynamics.methods}; give one")
+    on = [k for k, v in (("tracking.enabled", cfg.tracking.enabled), ("report.enabled", cfg.report.enabled)) if v]
+    if on:
+        raise ConfigError(f"{source}: output.layout = 'id' runs no {' and no '.join(k.split('.')[0] for k in on)} "
+                          f"stage: set {' and '.join(f'{k} = false' for k in on)}")
 
 
 def check_backend_config(cfg: PipelineConfig, /, *, source: str = "set-up") -> None:

@@ -71,6 +71,19 @@ from biodyn.kinematics.lab_frame import read_markers as _read_markers_file
 from biodyn.models.marker_model import SubjectMeasurements, joint_centre_lengths, joint_centres
 from biodyn.models.markersets import Marker
 from biodyn.models.segments18 import LegLengths, lengths_from_info
+from biodyn.pipeline._config import (
+    ClinicalConfig,
+    FilterConfig,
+    InverseDynamicsConfig,
+    ModelConfig,
+    OutputConfig,
+    PipelineConfig,
+    ReportConfig,
+    SubjectConfig,
+    TrackingConfig,
+    TrialConfig,
+)
+from biodyn.pipeline._stages import run_pipeline
 from biodyn.results import Result, write_json
 from biodyn.timeseries import TimeSeries
 from biodyn.trial import ForcePlate, Wrench
@@ -102,6 +115,12 @@ __all__ = [
     "run_id",
     "IdSetup",
     "id_setup",
+    "id_config",
+    "id_layout_files",
+    "write_id_files",
+    "subject_from_trial",
+    "trial_model_arguments",
+    "print_id_summary",
     "run_id_setup",
     "reload_model",
     "run_planar_id",
@@ -191,10 +210,8 @@ def load_model(model: str, /, *, engine: str | None = None, height_m: float | No
         return LoadedModel(OpenSimEngine(Path(model)), "osim", Path(model).stem, info={"file": str(model)})
     if model != "18seg":
         raise ConfigError(f"unknown model {model!r}: give an .osim file or a built-in name ('18seg', 'planar')")
-    if engine != "pinocchio":
-        raise ConfigError("the built-in 18seg model runs on --engine pinocchio")
-    if height_m is None or mass_kg is None:
-        raise ConfigError("the built-in 18seg model is scaled from the subject: give --height (m) and --mass (kg)")
+    _check_builtin_engine(engine)
+    _check_subject(height_m, mass_kg)
     from biodyn.engines import build_18seg
 
     lengths, lengths_info = _marker_defined_lengths(markers, static=False, mass_kg=mass_kg)
@@ -249,6 +266,73 @@ def load_model(model: str, /, *, engine: str | None = None, height_m: float | No
     else:
         ms = ms.for_height(float(height_m))
     return LoadedModel(eng, "18seg", "18seg", markerset=ms, info=info)
+
+
+def _check_builtin_engine(engine, /) -> None:
+    if engine not in (None, "pinocchio"):
+        raise ConfigError("the built-in 18seg model runs on --engine pinocchio")
+
+
+def _check_subject(height_m, mass_kg, /) -> None:
+    if height_m is None or mass_kg is None:
+        raise ConfigError("the built-in 18seg model is scaled from the subject: give --height (m) and --mass (kg)")
+
+
+def subject_from_trial(markers, grf, /, *, static=None, height_m: float | None = None,
+                       mass_kg: float | None = None) -> tuple[float | None, float | None]:
+    """The subject's stature and mass for the built-in model, those not given taken from the trial's files.
+
+    A ``.c3d`` (``markers``, else ``grf``) gives its subject parameters; without a stature but with a ``static``
+    trial, the stature is estimated from it (:func:`estimate_height_from_static`).
+
+    Parameters
+    ----------
+    markers, grf : path or None
+        The motion trial and its force file.
+    static : path or None, keyword-only
+    height_m, mass_kg : float or None, keyword-only
+        Given values [m], [kg] (kept).
+
+    Returns
+    -------
+    (float or None, float or None)
+        Stature [m] and mass [kg]; None where the files do not say.
+    """
+    c3d = next((f for f in (markers, grf) if f is not None and str(f).lower().endswith(".c3d")), None)
+    if (height_m is None or mass_kg is None) and c3d is not None:
+        subj = _read_c3d(c3d).subject
+        height_m = subj.height_m if height_m is None and np.isfinite(subj.height_m) else height_m
+        mass_kg = subj.mass_kg if mass_kg is None and np.isfinite(subj.mass_kg) else mass_kg
+    if height_m is None and static is not None:
+        height_m = estimate_height_from_static(static)
+    return height_m, mass_kg
+
+
+def trial_model_arguments(markers, grf, /, *, external_loads=None) -> dict:
+    """:func:`load_model`'s ``markers`` and ``lab_rotation`` from the motion trial (``model.segment_lengths = "trial"``).
+
+    The markers (read, for the marker-defined segment lengths of a Plug-in Gait ``.c3d``) and the lab → model
+    rotation of the lab vertical of the markers and the ground reactions (:func:`detect_lab_up`), which the static
+    calibration applies.
+
+    Parameters
+    ----------
+    markers : path or None
+        The motion trial (None: a coordinates file; the vertical from the plates).
+    grf : path
+        The force file.
+    external_loads : path or None, keyword-only
+        OpenSim ExternalLoads XML of ``grf``.
+
+    Returns
+    -------
+    dict
+        ``{"lab_rotation": (3, 3) ndarray, "markers": TimeSeries or None}``.
+    """
+    mk = _read_markers(markers) if markers is not None else None
+    R = lab_to_model_rotation(detect_lab_up(markers=mk, wrenches=read_ground_reactions(
+        grf, external_loads=external_loads)))
+    return {"lab_rotation": R, "markers": mk}
 
 
 _CENTRE_PREFIX = "biodyn_jc_"  # no colon: not a Vicon subject prefix
@@ -1196,21 +1280,14 @@ class _ModelOps:
             given = _ID_OPTIONS[name] + ("" if isinstance(value, dict) else f" {value}")
             raise ConfigError(f"{given} is not read by --model {setup.model} ({why}): drop {_ID_OPTIONS[name]}")
 
-    def load_arguments(self, setup: "IdSetup", /) -> dict:
-        """:func:`load_model`'s keywords that come from the trial (subject, lab vertical, markers) for ``setup``."""
-        return {"height_m": setup.height_m, "mass_kg": setup.mass_kg, "lab_rotation": None, "markers": None}
+    def config(self, setup: "IdSetup", /) -> PipelineConfig:
+        """The :class:`~biodyn.pipeline.PipelineConfig` of ``setup`` (:func:`id_config`) for this kind."""
+        raise ConfigError(f"--model {setup.model}: no pipeline set-up for this model kind")
 
     def run_id(self, setup: "IdSetup", /, *, quiet: bool) -> dict:
-        """:func:`run_id_setup` for this kind: the 3D stages and their outputs (and this kind's own)."""
-        res, lm, run = _run_id_stages(setup, self.load_arguments(setup), quiet=quiet)
-        res = self.write_own_outputs(setup, res, quiet=quiet)
-        if not quiet:
-            _print_id_summary(res, lm, run, setup.out)
-        return res
-
-    def write_own_outputs(self, setup: "IdSetup", res: dict, /, *, quiet: bool) -> dict:
-        """Outputs this kind adds to ``setup.out`` after :func:`write_id_outputs` (default: none); the results."""
-        return res
+        """:func:`run_id_setup` for this kind: :func:`~biodyn.pipeline.run_pipeline` of :meth:`config` (the 3D stages
+        and ``biodyn id``'s files); the results."""
+        return run_pipeline(self.config(setup), out=setup.out, quiet=quiet).results
 
     def rebuild(self, model: str, info: dict, /, *, source) -> LoadedModel:
         """The model of a ``biodyn id`` run, from ``id_arrays.npz``'s ``model`` and ``results.json``'s ``info``."""
@@ -1310,39 +1387,25 @@ class _BuiltinModelOps(_ModelOps):
         if idr.residual_force_ground is not None:
             _residual_against_weight(idr, lm.info["mass_kg"] * float(np.linalg.norm(lm.engine.gravity)), info)
 
-    def load_arguments(self, setup, /):
+    def config(self, setup, /):
         s = setup
-        height_m, mass_kg = s.height_m, s.mass_kg
-        c3d = next((f for f in (s.markers, s.grf) if f is not None and str(f).lower().endswith(".c3d")), None)
-        if (height_m is None or mass_kg is None) and c3d is not None:
-            subj = _read_c3d(c3d).subject
-            height_m = subj.height_m if height_m is None and np.isfinite(subj.height_m) else height_m
-            mass_kg = subj.mass_kg if mass_kg is None and np.isfinite(subj.mass_kg) else mass_kg
-        if height_m is None and s.static is not None:
-            height_m = estimate_height_from_static(s.static)
-        if height_m is None or mass_kg is None:  # load_model refuses, naming --height and --mass
-            return {"height_m": height_m, "mass_kg": mass_kg}
-        mk = _read_markers(s.markers) if s.markers is not None else None
-        R = lab_to_model_rotation(detect_lab_up(markers=mk, wrenches=read_ground_reactions(
-            s.grf, external_loads=s.external_loads)))
-        return {"height_m": height_m, "mass_kg": mass_kg, "lab_rotation": R, "markers": mk}
-
-    def write_own_outputs(self, setup, res, /, *, quiet):
-        if setup.markers is None or not str(setup.markers).lower().endswith(".c3d"):
-            return res
-        from biodyn.pipeline._clinical import write_clinical_outputs
-
-        out = Path(setup.out)
-        res["clinical_gait"] = write_clinical_outputs(setup.markers, out, static=setup.static,
-                                                      **(setup.clinical or {}))
-        res["files"] = sorted(p.name for p in out.iterdir() if p.name != "results.json") + ["results.json"]
-        write_json(out / "results.json", res)
-        if not quiet:
-            cgr = res["clinical_gait"]
-            print(f"  Plug-in Gait joint angles/moments/powers ({cgr['model']}, {cgr['conventions']} conventions, "
-                  f"moments in the {cgr['moment_frame']} frame): {', '.join(cgr['files'])}" if cgr["computed"]
-                  else f"  no Plug-in Gait joint angles/moments/powers: {cgr['why']}")
-        return res
+        if s.angle_unit is not None:
+            raise ConfigError("--angle-unit is for an .osim model's coordinates file; the built-in models' "
+                              "configurations (kinematics_q.sto) hold positions [m] and unit quaternions, no angles")
+        _check_builtin_engine(s.engine)
+        height_m, mass_kg = subject_from_trial(s.markers, s.grf, static=s.static, height_m=s.height_m,
+                                               mass_kg=s.mass_kg)
+        _check_subject(height_m, mass_kg)
+        assert height_m is not None and mass_kg is not None  # _check_subject refuses None
+        cl = s.clinical or {}
+        flat = cl.get("flat_foot")
+        return _common_config(
+            s, kind="gait18", subject=SubjectConfig(height_m=float(height_m), mass_kg=float(mass_kg)),
+            model={"static": _str(s.static), "markerset": s.markerset, "segment_lengths": "trial"},
+            filters={"smoothing": float(s.smoothing), "rate_hz": 0.0 if s.rate_hz is None else float(s.rate_hz)},
+            clinical=ClinicalConfig(conventions=cl.get("conventions", ""), moment_frame=cl.get("moment_frame", ""),
+                                    inertia=cl.get("inertia", ""),
+                                    flat_foot="auto" if flat is None else ("on" if flat else "off")))
 
     def rebuild(self, model, info, /, *, source):
         if "height_m" not in info or "mass_kg" not in info:
@@ -1402,6 +1465,14 @@ class _OsimModelOps(_ModelOps):
 
     def optimal_covariances(self, engine, q, t, wr, sF, sM, /, *, lab):
         return _engine_plate_covariance(engine, q, wr, sF, sM, lab=lab), (), None
+
+    def config(self, setup, /):
+        s = setup
+        return _common_config(
+            s, kind="osim", subject=SubjectConfig(),
+            model={"file": str(s.model), "ik_setup": _str(s.ik_setup)},
+            trial={"angle_unit": "auto" if s.angle_unit is None else s.angle_unit, "couplers": s.couplers,
+                   "speeds": s.speeds}, filters={}, clinical=ClinicalConfig())
 
     def ik_output(self, out, markers, /):
         return Path(out) / "ik.mot" if markers is not None else None
@@ -1995,14 +2066,107 @@ def id_setup(*, model: str | None = None, grf=None, method: str = "bottom-up", o
                    gen_force_file=gen_force_file, opensim_setup=setup_info)
 
 
-@_reading_each_file_once()  # the markers and ground reactions serve the lab vertical and the stages
+def id_layout_files(cfg: PipelineConfig, /) -> dict:
+    """The files of an ``output.layout = "id"`` set-up, as :func:`read_id_inputs` takes them.
+
+    Returns
+    -------
+    dict
+        ``grf``, ``markers``, ``coordinates``, ``external_loads``: paths (str) or None; ``time_range``: the window
+        ``(t0, t1)`` [s] or None when ``trial.time_start_s`` and ``time_end_s`` are both infinite.
+    """
+    t = cfg.trial
+    window = None if not (np.isfinite(t.time_start_s) or np.isfinite(t.time_end_s)) else (t.time_start_s,
+                                                                                         t.time_end_s)
+    return {"grf": cfg.path(t.forces), "markers": cfg.path(t.markers), "coordinates": cfg.path(t.coordinates),
+            "external_loads": cfg.path(t.external_loads), "time_range": window}
+
+
+def write_id_files(run: IdRun, cfg: PipelineConfig, out, /) -> dict:
+    """The writing stage of ``output.layout = "id"``: :func:`write_id_outputs` of ``run`` in ``out``.
+
+    With the record of an OpenSim ID setup (``cfg.provenance["setup"]``) as ``info.setup``, and the generalized
+    forces in ``output.gen_force_file``; returns the results, as written.
+    """
+    if cfg.provenance.get("setup") is not None:
+        run = replace(run, info=dict(run.info, setup=cfg.provenance["setup"]))
+    return write_id_outputs(run, out, gen_force_file=cfg.output.gen_force_file)
+
+
+def _str(path, /) -> str:
+    """A path option as a set-up string ("" for None)."""
+    return "" if path is None else str(path)
+
+
+def _common_config(s: IdSetup, /, *, kind: str, subject: SubjectConfig, model: dict, filters: dict,
+                   clinical: ClinicalConfig, trial: dict | None = None) -> PipelineConfig:
+    """The :class:`~biodyn.pipeline.PipelineConfig` of ``s``: the keys every 3D kind reads, and the kind's own."""
+    t0, t1 = s.time_range if s.time_range is not None else (-np.inf, np.inf)
+    grf_filtered = s.grf_cutoff_hz is not None
+    return PipelineConfig(
+        trial=TrialConfig(markers=_str(s.markers), forces=_str(s.grf), coordinates=_str(s.coordinates),
+                          external_loads=_str(s.external_loads), time_start_s=float(t0), time_end_s=float(t1),
+                          **(trial or {})),
+        subject=subject,
+        model=ModelConfig(kind=kind, engine="auto" if s.engine is None else s.engine, **model),
+        filter=FilterConfig(marker_cutoff_hz=float(s.cutoff_hz), coordinate_filter=s.filter_method,
+                            force_filter="butterworth" if grf_filtered else "none",
+                            force_cutoff_hz=float(s.grf_cutoff_hz) if grf_filtered else FilterConfig.force_cutoff_hz,
+                            **filters),
+        inverse_dynamics=InverseDynamicsConfig(methods=[s.method.replace("-", "_")], uncertainty=s.uncertainty),
+        tracking=TrackingConfig(enabled=False), report=ReportConfig(enabled=False), clinical=clinical,
+        output=OutputConfig(layout="id", gen_force_file=s.gen_force_file),
+        provenance={} if s.opensim_setup is None else {"setup": s.opensim_setup})
+
+
+def id_config(setup: IdSetup, /) -> PipelineConfig:
+    """The :class:`~biodyn.pipeline.PipelineConfig` that runs ``setup`` (``biodyn id``) through
+    :func:`~biodyn.pipeline.run_pipeline`: ``output.layout = "id"``, tracking and report off.
+
+    The options map onto set-up keys as follows (options at their default leave the key at its own): ``--model``
+    → ``model.kind`` (``gait18`` for ``18seg``, ``osim`` and ``model.file`` for an ``.osim``), ``--grf`` →
+    ``trial.forces``, ``--markers`` / ``--coordinates`` / ``--external-loads`` → ``trial.markers`` /
+    ``trial.coordinates`` / ``trial.external_loads``, ``--method`` → ``inverse_dynamics.methods`` (one),
+    ``--engine`` → ``model.engine``, ``--height`` / ``--mass`` → ``subject.height_m`` / ``mass_kg`` (a built-in
+    model: those not given read from the trial, :func:`subject_from_trial`), ``--static`` / ``--markerset`` →
+    ``model.static`` / ``model.markerset`` (and ``model.segment_lengths = "trial"``), ``--filter`` / ``--cutoff``
+    / ``--smoothing`` / ``--rate`` → ``filter.coordinate_filter`` / ``marker_cutoff_hz`` / ``smoothing`` /
+    ``rate_hz`` (0: none), ``--grf-cutoff`` → ``filter.force_cutoff_hz`` (not given: ``filter.force_filter =
+    "none"``), ``--t0`` / ``--t1`` → ``trial.time_start_s`` / ``time_end_s``, ``--ik-setup`` → ``model.ik_setup``,
+    ``--angle-unit`` / ``--couplers`` / ``--speeds`` → ``trial.angle_unit`` / ``couplers`` / ``speeds``,
+    ``--uncertainty`` → ``inverse_dynamics.uncertainty``, the Plug-in Gait options → ``[clinical]``, an OpenSim
+    setup's ``output_gen_force_file`` → ``output.gen_force_file`` (and its record → ``provenance``).
+
+    Parameters
+    ----------
+    setup : IdSetup
+        From :func:`id_setup`.
+
+    Returns
+    -------
+    PipelineConfig
+
+    Raises
+    ------
+    ConfigError
+        An option the model kind does not read, given away from its default (naming the option, the model and
+        why); a built-in model without a stature or mass the files can give; ``--model planar`` (its command is
+        :func:`run_planar_id`).
+    """
+    ops = _model_ops_for(setup.model)
+    ops.check_setup(setup)
+    return ops.config(setup)
+
+
+@_reading_each_file_once()  # the markers and ground reactions serve the subject, the lab vertical and the stages
 def run_id_setup(setup: IdSetup, /, *, quiet: bool = False) -> dict:
     """Run one ``biodyn id`` set-up: the stages of its model's kind, outputs written; returns the results dict.
 
     The model's kind (:func:`_model_ops_for`: an ``.osim`` file, ``18seg``, ``planar``) declares the options it
-    reads and refuses any other given away from its default (which it would ignore), does the reading before the
-    model is built (a built-in model's subject and lab vertical), the stages and the outputs of its own (the
-    Plug-in Gait outputs of ``18seg`` on a ``.c3d``); no stage asks which model it has.
+    reads and refuses any other given away from its default (which it would ignore); a 3D kind runs
+    :func:`~biodyn.pipeline.run_pipeline` on :func:`id_config` of the set-up (``output.layout = "id"``: read →
+    kinematics → dynamics → ``biodyn id``'s files, the Plug-in Gait outputs of ``18seg`` on a ``.c3d``), the
+    ``planar`` kind :func:`run_planar_id`; no stage asks which model it has.
 
     Parameters
     ----------
@@ -2021,21 +2185,8 @@ def run_id_setup(setup: IdSetup, /, *, quiet: bool = False) -> dict:
     return ops.run_id(setup, quiet=quiet)
 
 
-def _run_id_stages(s: IdSetup, load: dict, /, *, quiet: bool) -> tuple[dict, LoadedModel, IdRun]:
-    """The 3D stages of one set-up: the model (``load``: :func:`load_model`'s trial keywords), ID, outputs."""
-    lm = load_model(s.model, engine=s.engine, static=s.static, markerset=s.markerset, **load)
-    run = run_inverse_dynamics(lm, grf=s.grf, method=s.method, markers=s.markers, coordinates=s.coordinates,
-                               external_loads=s.external_loads, filter_method=s.filter_method, cutoff_hz=s.cutoff_hz,
-                               rate_hz=s.rate_hz, time_range=s.time_range, grf_cutoff_hz=s.grf_cutoff_hz,
-                               smoothing=s.smoothing, quiet=quiet, angle_unit=s.angle_unit, couplers=s.couplers,
-                               speeds=s.speeds, ik_setup=s.ik_setup, uncertainty=s.uncertainty,
-                               ik_output=lm.ops.ik_output(s.out, s.markers))
-    if s.opensim_setup is not None:
-        run = replace(run, info=dict(run.info, setup=s.opensim_setup))
-    return write_id_outputs(run, s.out, gen_force_file=s.gen_force_file), lm, run
-
-
-def _print_id_summary(res: dict, lm: LoadedModel, run: IdRun, out, /) -> None:
+def print_id_summary(res: dict, run: IdRun, out, /) -> None:
+    """The summary lines of ``biodyn id`` (marker set, segment lengths, window, residuals) for ``res``."""
     r, p = res["residual_rms"], res["residual_peak"]
     info = res.get("info", {})
     if info.get("markerset_choice"):
@@ -2044,7 +2195,7 @@ def _print_id_summary(res: dict, lm: LoadedModel, run: IdRun, out, /) -> None:
         print(f"  segment lengths: {info['segment_lengths']['source']}: {info['segment_lengths']['why']}")
     if isinstance(info.get("window"), dict) and info["window"].get("chosen"):
         print(f"  window {res['time_range_s'][0]:.3f}-{res['time_range_s'][1]:.3f} s: {info['window']['chosen']}")
-    print(f"biodyn id: {run.method} on {lm.name} ({run.engine}), {run.time.size} frames -> {out}\n"
+    print(f"biodyn id: {run.method} on {run.model} ({run.engine}), {run.time.size} frames -> {out}\n"
           f"  pelvis residual RMS {r['force_N']:.1f} N, {r['moment_Nm']:.1f} N·m; "
           f"peak {p['force_N']:.1f} N, {p['moment_Nm']:.1f} N·m")
 

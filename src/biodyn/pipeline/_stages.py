@@ -259,6 +259,9 @@ class MethodResult(Result):
     measured_ground_reaction : (N, k) ndarray or None
         The measured ground reaction as the method applied it, columns ``plate_labels`` (gait18: the plates
         assigned to the feet, zero where a plate carries less than 20 N; planar: the rows of the trial's wrench).
+    model_run : biodyn.pipeline.IdRun or None
+        The 3D models' whole inverse dynamics (q (N, nq), v, a, tau (N, nv), the applied wrenches), what the
+        ``output.layout = "id"`` files hold; None for the planar model.
     """
 
     moments: np.ndarray | None = None
@@ -268,6 +271,7 @@ class MethodResult(Result):
     accelerations: np.ndarray | None = None
     residual_wrench: Any = None
     measured_ground_reaction: np.ndarray | None = None
+    model_run: Any = None
 
 
 @dataclass(frozen=True)
@@ -816,6 +820,8 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
 def _run_stages(cfg: PipelineConfig, /, *, out: Path, quiet: bool) -> PipelineResult:
     notes: list = []
     backend = get_backend(cfg)
+    if cfg.output.layout == "id":
+        return _run_id_layout(cfg, backend, out=out, quiet=quiet)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         raw = backend.read_trial(cfg)
@@ -867,6 +873,25 @@ def _run_stages(cfg: PipelineConfig, /, *, out: Path, quiet: bool) -> PipelineRe
                           methods=methods, sigma=sigma, runs=runs, notes=notes, tracking_reference=reference,
                           task_checks=task_checks)
     return write_outputs(state, out=out, quiet=quiet)
+
+
+def _run_id_layout(cfg: PipelineConfig, backend, /, *, out: Path, quiet: bool) -> PipelineResult:
+    """``output.layout = "id"`` (``biodyn id``): read → prepare → kinematics → the one method → the id files.
+
+    The back end's stages in their ``id`` form (the 3D stages of :mod:`biodyn.pipeline._id` with ``biodyn id``'s
+    options; no task check, bands, tracking or report); its ``write_id_files`` writes the files. Warnings are
+    shown as raised (the files carry no notes).
+    """
+    raw = backend.read_trial(cfg)
+    prepared = backend.prepare_trial(raw, cfg, quiet=quiet)
+    prepared = dataclasses.replace(prepared, backend_data={**prepared.backend_data, "out": out})
+    kin = backend.inverse_kinematics(prepared, quiet=quiet)
+    (method,) = cfg.inverse_dynamics.methods
+    result = backend.inverse_dynamics(prepared, kin, method=method)
+    results = backend.write_id_files(result, out=out, quiet=quiet)
+    return PipelineResult(success=True, message=result.message, results=results,
+                          summary={k: results[k] for k in ("method", "engine", "model", "n_frames")},
+                          results_path=out / "results.json")
 
 
 def _check_divergence(runs: dict, cfg: PipelineConfig, /, *, source: str) -> None:

@@ -22,34 +22,50 @@ hips, knees and ankles; results.json has those, and the residuals and tracking o
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
 from biodyn.errors import BiodynWarning, ConfigError, DataGapError, UnknownMarkerError
+from biodyn.io._toml import toml_value
 from biodyn.pipeline._config import PipelineConfig
-from biodyn.pipeline._id import DEFAULT_FORCE_RESOLUTION_N
+from biodyn.pipeline._id import (
+    DEFAULT_FORCE_RESOLUTION_N,
+    compute_id_dynamics,
+    compute_id_kinematics,
+    id_layout_files,
+    load_model,
+    print_id_summary,
+    read_id_inputs,
+    trial_model_arguments,
+    write_id_files,
+)
+from biodyn.timeseries import TimeSeries
 from biodyn.pipeline._stages import Kinematics, MethodResult, PreparedTrial, RawTrial, TrackingRun
 from biodyn.pipeline._tracking import track_motion
 from biodyn.progress import progress_bar, status
+from biodyn.results import write_json
 
 __all__ = ["Gait18Backend", "build_backend", "check_ik_markers", "check_ik_frames", "find_undetermined_segments",
            "DISPLAY_COORDINATES"]
 
 #: Coordinates shown in the report (flexion/extension about the segment z axes).
 DISPLAY_COORDINATES = ("hip_r_rz", "knee_r_rz", "ankle_r_rz", "hip_l_rz", "knee_l_rz", "ankle_l_rz")
-_METHOD = {"top_down": "top-down", "bottom_up": "bottom-up", "optimal": "optimal"}
+_METHOD = {"top_down": "top-down", "bottom_up": "bottom-up", "optimal": "optimal", "corrected": "corrected"}
 
 #: The set-up keys this back end reads, by section (:func:`biodyn.pipeline.check_backend_config` refuses any other
 #: key set away from its default).
 CONFIG_KEYS = {
-    "trial": ("markers", "forces", "time_start_s", "time_end_s"),
+    "trial": ("markers", "forces", "time_start_s", "time_end_s", "coordinates", "external_loads"),
     "subject": ("name", "mass_kg", "height_m"),
-    "model": ("kind", "static", "markerset"),
-    "filter": ("marker_cutoff_hz", "force_cutoff_hz"),
+    "model": ("kind", "static", "markerset", "engine", "segment_lengths"),
+    "filter": ("marker_cutoff_hz", "force_cutoff_hz", "coordinate_filter", "smoothing", "rate_hz", "force_filter"),
     "inverse_dynamics": ("methods", "force_resolution_n", "moment_resolution_nm", "uncertainty"),
     "tracking": ("enabled", "drives", "dt_s", "pd_kp", "pd_kd", "pd_coordinates", "ctc_gain",
                  "divergence_threshold_rad", "fail_on_divergence"),
     "report": ("enabled", "title"),
+    "clinical": ("conventions", "moment_frame", "inertia", "flat_foot"),
+    "output": ("layout", "gen_force_file"),
 }
 _UNITS = "the 3D stages read the unit the marker file declares (TRC units, C3D POINT:UNITS)"
 #: Why the keys this back end does not read are not read (the error of a set-up that sets one).
@@ -72,6 +88,18 @@ UNUSED_KEYS = {
     "inverse_dynamics.band_draws": "no Monte-Carlo bands are computed for the 3D model (the optimal method's GUM "
                                    "covariance is reported instead)",
     "inverse_dynamics.seed": "no Monte-Carlo bands are computed for the 3D model",
+    "trial.couplers": "the built-in model has no coupled coordinates",
+    "trial.speeds": "the built-in model's speeds are the derivatives of the smoothed coordinates",
+    "model.ik_setup": "OpenSim's IK tool runs for an .osim model only; the built-in model's IK weights every marker "
+                      "of its marker set",
+}
+#: The keys only ``output.layout = "id"`` reads (``biodyn id``'s options), with why the ``run`` layout does not.
+_ID_LAYOUT_ONLY = {
+    "trial.coordinates": "the run layout's inverse kinematics fits trial.markers",
+    "filter.coordinate_filter": "the run layout smooths the coordinates by a Butterworth low-pass",
+    "filter.smoothing": "the run layout smooths the coordinates by a Butterworth low-pass",
+    "filter.rate_hz": "the run layout analyses the marker frames",
+    "filter.force_filter": "the run layout low-passes the plates at filter.force_cutoff_hz",
 }
 def force_resolution(cfg, /) -> tuple:
     """The plate force resolution (E_x, E_y, E_z) [N] of a gait18 set-up (``inverse_dynamics.force_resolution_n``).
@@ -83,7 +111,7 @@ def force_resolution(cfg, /) -> tuple:
 
 
 def check_config(cfg, /, *, source: str = "set-up") -> None:
-    """The gait18 back end's value checks: a three-component force resolution (or the default).
+    """The gait18 back end's value checks: a three-component force resolution (or the default); the id layout's keys.
 
     Parameters
     ----------
@@ -100,6 +128,27 @@ def check_config(cfg, /, *, source: str = "set-up") -> None:
         raise ConfigError(f"{source}: inverse_dynamics.force_resolution_n = {r} has {len(r)} components; model.kind "
                           "= 'gait18' takes the plate force resolution along the model's three axes: give [E_x, "
                           "E_y, E_z] [N], y up (e.g. [1.0, 3.0, 1.0])")
+    check_id_layout_keys(cfg, _ID_LAYOUT_ONLY, kind="gait18", source=source)
+
+
+def check_id_layout_keys(cfg, keys: dict, /, *, kind: str, source: str) -> None:
+    """Refuse a key of ``keys`` (``section.key`` -> why) set away from its default in the ``run`` layout.
+
+    Raises
+    ------
+    ConfigError
+        Naming the key, its value, the back end and why, and the fix (``output.layout = 'id'`` or remove it).
+    """
+    if cfg.output.layout == "id":
+        return
+    default = PipelineConfig()
+    for key, why in keys.items():
+        sec, name = key.split(".")
+        value = getattr(getattr(cfg, sec), name)
+        if value != getattr(getattr(default, sec), name):
+            raise ConfigError(f"{source}: {key} = {toml_value(value)} is not read by the model.kind = {kind!r} back "
+                              f"end with output.layout = 'run' ({why}); remove {key} (or set output.layout = 'id', "
+                              "biodyn id's stages and files)")
 
 
 def check_ik_markers(ik, labels, /, *, markerset: str, source: str) -> None:
@@ -251,12 +300,17 @@ class Gait18Backend:
         return {}
 
     def __init__(self, cfg: PipelineConfig, /):
-        from biodyn.pipeline._id import load_model
-
         self.cfg = cfg
+        self.id_layout = cfg.output.layout == "id"
         static = cfg.resolve(cfg.model.static) if cfg.model.static else None
-        self.loaded = load_model("18seg", height_m=cfg.subject.height_m, mass_kg=cfg.subject.mass_kg, static=static,
-                                 markerset=cfg.model.markerset)
+        trial: dict = {}
+        if cfg.model.segment_lengths == "trial":  # biodyn id's model: the motion trial's lengths and vertical
+            files = id_layout_files(cfg)
+            trial = trial_model_arguments(files["markers"], files["grf"] or files["markers"],
+                                          external_loads=files["external_loads"])
+        self.loaded = load_model("18seg", engine=None if cfg.model.engine == "auto" else cfg.model.engine,
+                                 height_m=cfg.subject.height_m, mass_kg=cfg.subject.mass_kg, static=static,
+                                 markerset=cfg.model.markerset, **trial)
         self.engine = self.loaded.engine
         self.coordinate_names = DISPLAY_COORDINATES
         self.joint_names = DISPLAY_COORDINATES
@@ -267,6 +321,8 @@ class Gait18Backend:
         """Markers (TRC/C3D) as read by the 3D stages; the plates are read by :meth:`prepare_trial`."""
         from biodyn.pipeline._id import _read_markers
 
+        if self.id_layout:
+            return _id_layout_raw(cfg)
         if not cfg.trial.markers:
             raise ConfigError("trial.markers is empty: name the marker file (.trc or .c3d)")
         path = cfg.resolve(cfg.trial.markers)
@@ -289,11 +345,14 @@ class Gait18Backend:
         marker instants of the window after a ``filter.force_cutoff_hz`` low-pass. ``wrenches``: the plates'
         wrenches at the COP, in ground (``applied_to`` assigned to a foot by the dynamics stage).
         """
-        from biodyn.pipeline._id import analysis_instants, choose_id_window, read_id_inputs, resample_wrenches
+        from biodyn.pipeline._id import analysis_instants, choose_id_window, resample_wrenches
 
+        if self.id_layout:
+            return _id_layout_prepared(self.loaded, raw)
         t0, t1 = cfg.trial.time_start_s, cfg.trial.time_end_s
         window = None if not (np.isfinite(t0) or np.isfinite(t1)) else (t0, t1)
-        inputs = read_id_inputs(self.loaded, grf=raw.files["forces"], markers=raw.markers)
+        inputs = read_id_inputs(self.loaded, grf=raw.files["forces"], markers=raw.markers,
+                                external_loads=cfg.path(cfg.trial.external_loads))
         inputs, contact, window = choose_id_window(inputs, time_range=window)
         undetermined = find_undetermined_segments(inputs.model.markerset, raw.markers)
         if undetermined:
@@ -353,12 +412,18 @@ class Gait18Backend:
         """
         import time
 
-        from biodyn.pipeline._id import compute_id_kinematics, grf_filter_record
+        from biodyn.pipeline._id import grf_filter_record
 
         data = trial.backend_data
         if "inputs" not in data:
             raise ConfigError("the gait18 inverse kinematics takes a trial prepared by the gait18 back end "
                               "(Gait18Backend.prepare_trial); this one was not")
+        if self.id_layout:
+            f = self.cfg.filter
+            kin = compute_id_kinematics(data["inputs"], filter_method=f.coordinate_filter,
+                                        cutoff_hz=f.marker_cutoff_hz, rate_hz=f.rate_hz or None,
+                                        time_range=data["time_range"], smoothing=f.smoothing, quiet=quiet)
+            return Kinematics(kin.q, {}, model_kinematics=kin)
         source = data["source"]
         status(f"inverse kinematics on the 18-segment model: {trial.markers.n_samples} marker frames ...", quiet=quiet)
         t_start = time.perf_counter()
@@ -404,15 +469,16 @@ class Gait18Backend:
         measured one; ``bottom_up`` and ``optimal`` apply ``trial.wrenches`` (assigned to the feet) and their
         residual is the base rows of the inverse dynamics.
         """
-        from biodyn.pipeline._id import compute_id_dynamics
         from biodyn.trial import Wrench
 
         mk = self._model_kinematics(kinematics)
         idc = self.cfg.inverse_dynamics
         run = compute_id_dynamics(
-            mk, method=_METHOD[method], wrenches=trial.wrenches, grf_cutoff_hz=self.cfg.filter.force_cutoff_hz,
-            force_resolution_N=force_resolution(self.cfg), moment_resolution_Nm=idc.moment_resolution_nm,
-            uncertainty=idc.uncertainty)
+            mk, method=_METHOD[method], wrenches=None if self.id_layout else trial.wrenches,
+            grf_cutoff_hz=grf_cutoff_hz(self.cfg), force_resolution_N=force_resolution(self.cfg),
+            moment_resolution_Nm=idc.moment_resolution_nm, uncertainty=idc.uncertainty)
+        if self.id_layout:  # biodyn id's files hold the whole run
+            return MethodResult(success=True, message=run.message, model_run=run)
         idr = run.inverse_dynamics
         base = self.engine.base_body  # the residual is taken about the base body's origin (the pelvis), in ground
         origin = self.engine.body_positions_batch(run.q, [base])[base]
@@ -432,7 +498,40 @@ class Gait18Backend:
         return MethodResult(success=True, message=run.message, diagnostics={"n_frames": int(run.time.size)},
                             moments=np.asarray(idr.tau)[:, self._display_index()], ground_reaction=predicted,
                             residual_force=rf, residual_moment=rm, accelerations=np.asarray(run.a),
-                            residual_wrench=residual, measured_ground_reaction=measured_f)
+                            residual_wrench=residual, measured_ground_reaction=measured_f, model_run=run)
+
+    def write_id_files(self, result: MethodResult, /, *, out, quiet: bool = True) -> dict:
+        """``output.layout = "id"``: biodyn id's files of ``result`` in ``out``, and, with a ``.c3d``
+        ``trial.markers``, the Plug-in Gait joint angles, moments and powers (:mod:`biodyn.pipeline._clinical`).
+
+        Returns
+        -------
+        dict
+            The results, as written to ``OUT/results.json``.
+        """
+        from biodyn.pipeline._clinical import write_clinical_outputs
+
+        cfg = self.cfg
+        res = write_id_files(result.model_run, cfg, out)
+        markers = cfg.path(cfg.trial.markers)
+        if markers is not None and markers.lower().endswith(".c3d"):
+            out = Path(out)
+            c = cfg.clinical
+            options = {k: v for k, v in (("conventions", c.conventions), ("moment_frame", c.moment_frame),
+                                         ("inertia", c.inertia)) if v}
+            if c.flat_foot != "auto":
+                options["flat_foot"] = c.flat_foot == "on"
+            res["clinical_gait"] = write_clinical_outputs(markers, out, static=cfg.path(cfg.model.static), **options)
+            res["files"] = sorted(p.name for p in out.iterdir() if p.name != "results.json") + ["results.json"]
+            write_json(out / "results.json", res)
+            if not quiet:
+                cgr = res["clinical_gait"]
+                print(f"  Plug-in Gait joint angles/moments/powers ({cgr['model']}, {cgr['conventions']} conventions, "
+                      f"moments in the {cgr['moment_frame']} frame): {', '.join(cgr['files'])}" if cgr["computed"]
+                      else f"  no Plug-in Gait joint angles/moments/powers: {cgr['why']}")
+        if not quiet:
+            print_id_summary(res, result.model_run, out)
+        return res
 
     # ---------------------------------------------------------------- stage 4
     def track(self, trial: PreparedTrial, kinematics: Kinematics, /, *, drive: str) -> TrackingRun:
@@ -444,6 +543,30 @@ class Gait18Backend:
         full = {"max_abs_error_translation_m": float(np.max(np.abs(err[:, :3]))) if err.size else None,
                 "max_abs_error_rotation_rad": float(np.max(np.abs(err[:, 3:]))) if err.size else None}
         return replace(res, error=err[:, self._display_index()], diagnostics={**res.diagnostics, **full})
+
+
+def grf_cutoff_hz(cfg, /) -> float | None:
+    """The plates' low-pass cut-off [Hz] of a 3D set-up: ``filter.force_cutoff_hz``, None for ``force_filter = "none"``."""
+    return None if cfg.filter.force_filter == "none" else cfg.filter.force_cutoff_hz
+
+
+def _id_layout_raw(cfg, /) -> RawTrial:
+    """Stage 1 of ``output.layout = "id"``: the files, read by :func:`~biodyn.pipeline._id.read_id_inputs`."""
+    files = id_layout_files(cfg)
+    names = [Path(files[k]).name for k in ("markers", "coordinates", "grf") if files[k]]
+    return RawTrial(markers=TimeSeries(np.zeros(0), np.zeros((0, 0, 3))), source=" + ".join(dict.fromkeys(names)),
+                    files=files)
+
+
+def _id_layout_prepared(loaded, raw: RawTrial, /) -> PreparedTrial:
+    """Stage 2 of ``output.layout = "id"``: :func:`~biodyn.pipeline._id.read_id_inputs` (trial in the model's axes);
+    the window and the plates' resampling are the kinematics' and the dynamics' (as ``biodyn id``)."""
+    f = raw.files
+    inputs = read_id_inputs(loaded, grf=f["grf"], markers=f["markers"], coordinates=f["coordinates"],
+                            external_loads=f["external_loads"])
+    return PreparedTrial(time=np.zeros(0), markers=raw.markers, available_rows=("Fx", "Fy", "Fz"), missing_rows={},
+                         fs_hz=float("nan"), wrenches=tuple(inputs.wrenches),
+                         backend_data={"inputs": inputs, "time_range": f["time_range"], "source": raw.source})
 
 
 def build_backend(cfg: PipelineConfig, /) -> Gait18Backend:

@@ -32,6 +32,7 @@ import numpy as np
 
 from biodyn.errors import ConfigError
 from biodyn.pipeline._config import PipelineConfig
+from biodyn.pipeline._backends._gait18 import _id_layout_prepared, _id_layout_raw, check_id_layout_keys, grf_cutoff_hz
 from biodyn.pipeline._id import (
     DEFAULT_FORCE_RESOLUTION_N,
     IdKinematics,
@@ -42,8 +43,10 @@ from biodyn.pipeline._id import (
     compute_id_kinematics,
     grf_filter_record,
     load_model,
+    print_id_summary,
     read_id_inputs,
     resample_wrenches,
+    write_id_files,
 )
 from biodyn.pipeline._stages import Kinematics, MethodResult, PreparedTrial, RawTrial, TrackingRun, _no_force_data
 from biodyn.pipeline._tracking import track_motion
@@ -56,25 +59,26 @@ __all__ = ["OsimBackend", "build_backend", "display_coordinates", "FLEXION_COORD
 #: The coordinates shown in the report when the model has them (OpenSim's gait models' names).
 FLEXION_COORDINATES = ("hip_flexion_r", "knee_angle_r", "ankle_angle_r", "hip_flexion_l", "knee_angle_l",
                        "ankle_angle_l")
-_METHOD = {"top_down": "top-down", "bottom_up": "bottom-up", "optimal": "optimal"}
+_METHOD = {"top_down": "top-down", "bottom_up": "bottom-up", "optimal": "optimal", "corrected": "corrected"}
 
 #: The set-up keys this back end reads, by section (:func:`biodyn.pipeline.check_backend_config` refuses any other
 #: key set away from its default).
 CONFIG_KEYS = {
-    "trial": ("markers", "forces", "time_start_s", "time_end_s"),
+    "trial": ("markers", "forces", "time_start_s", "time_end_s", "coordinates", "external_loads", "angle_unit",
+              "couplers", "speeds"),
     "subject": ("name", "mass_kg"),
-    "model": ("kind", "file"),
-    "filter": ("marker_cutoff_hz", "force_cutoff_hz"),
-    "inverse_dynamics": ("methods", "force_resolution_n", "moment_resolution_nm"),
+    "model": ("kind", "file", "engine", "ik_setup"),
+    "filter": ("marker_cutoff_hz", "force_cutoff_hz", "coordinate_filter", "force_filter"),
+    "inverse_dynamics": ("methods", "force_resolution_n", "moment_resolution_nm", "uncertainty"),
     "tracking": ("enabled", "drives", "dt_s", "pd_kp", "pd_kd", "pd_coordinates", "ctc_gain",
                  "divergence_threshold_rad", "fail_on_divergence"),
     "report": ("enabled", "title"),
+    "output": ("layout", "gen_force_file"),
 }
 _OWN = "the OpenSim model carries its own segments, masses and markers"
 #: Why the keys this back end does not read are not read (the error of a set-up that sets one).
 UNUSED_KEYS = {
     "trial.length_unit": "OpenSim's IK reads the unit the marker file declares (TRC units)",
-    "trial.angle_unit": "no angles are read from a file: the coordinates come from OpenSim's IK",
     "trial.vertical_axis": "the markers and plates are taken in the model's ground, as OpenSim takes them",
     "trial.max_gap_frames": "OpenSim's IK fits the markers visible in each frame",
     "trial.truth": "there is no known-truth comparison for an OpenSim model",
@@ -90,6 +94,24 @@ UNUSED_KEYS = {
     "inverse_dynamics.marker_resolution_m": "no Monte-Carlo bands are computed for an OpenSim model",
     "inverse_dynamics.band_draws": "no Monte-Carlo bands are computed for an OpenSim model",
     "inverse_dynamics.seed": "no Monte-Carlo bands are computed for an OpenSim model",
+    "model.segment_lengths": f"{_OWN} (scale it with OpenSim's Scale tool first)",
+    "filter.smoothing": "the coordinates go through OpenSim's ID processing (filter.coordinate_filter butterworth "
+                        "or none)",
+    "filter.rate_hz": "OpenSim's ID processing keeps the coordinates' own instants",
+    "clinical.conventions": "the Plug-in Gait outputs are the built-in gait18 model's",
+    "clinical.moment_frame": "the Plug-in Gait outputs are the built-in gait18 model's",
+    "clinical.inertia": "the Plug-in Gait outputs are the built-in gait18 model's",
+    "clinical.flat_foot": "the Plug-in Gait outputs are the built-in gait18 model's",
+}
+#: The keys only ``output.layout = "id"`` reads (``biodyn id``'s options), with why the ``run`` layout does not.
+_ID_LAYOUT_ONLY = {
+    "trial.coordinates": "the run layout runs OpenSim's IK on trial.markers",
+    "trial.angle_unit": "the run layout's coordinates come from OpenSim's IK, no angles are read from a file",
+    "trial.couplers": "the run layout's coordinates come from OpenSim's IK",
+    "trial.speeds": "the run layout's coordinates come from OpenSim's IK",
+    "model.ik_setup": "the run layout runs OpenSim's IK with the model's markers at their default weights",
+    "filter.coordinate_filter": "the run layout low-passes the coordinates at filter.marker_cutoff_hz",
+    "filter.force_filter": "the run layout low-passes the plates at filter.force_cutoff_hz",
 }
 
 
@@ -114,6 +136,7 @@ def check_config(cfg, /, *, source: str = "set-up") -> None:
         raise ConfigError(f"{source}: inverse_dynamics.force_resolution_n = {r} has {len(r)} components; model.kind "
                           "= 'osim' takes the plate force resolution along the model's three ground axes: give "
                           "[E_x, E_y, E_z] [N] (e.g. [1.0, 3.0, 1.0])")
+    check_id_layout_keys(cfg, _ID_LAYOUT_ONLY, kind="osim", source=source)
 
 
 def force_resolution(cfg, /) -> tuple:
@@ -195,9 +218,11 @@ class OsimBackend:
 
     def __init__(self, cfg: PipelineConfig, /):
         self.cfg = cfg
-        self.loaded = load_model(str(cfg.resolve(cfg.model.file)))
+        self.id_layout = cfg.output.layout == "id"
+        self.loaded = load_model(cfg.path(cfg.model.file), engine=None if cfg.model.engine == "auto" else
+                                 cfg.model.engine)
         self.engine = self.loaded.engine
-        if self.engine.base_indices is None:
+        if self.engine.base_indices is None and not self.id_layout:
             raise ConfigError(f"{cfg.model.file}: the model has no floating base (fewer than six coordinates "
                               "before its joints), so there is no pelvis residual to grade; model.kind = 'osim' "
                               "takes a whole-body gait model (gait2354, gait2392, Rajagopal)")
@@ -217,6 +242,8 @@ class OsimBackend:
 
         The plates (``trial.forces``, else the C3D's own) are read by :meth:`prepare_trial`.
         """
+        if self.id_layout:
+            return _id_layout_raw(cfg)
         if not cfg.trial.markers:
             raise ConfigError("trial.markers is empty: name the marker file (.trc or .c3d)")
         path = cfg.resolve(cfg.trial.markers)
@@ -235,9 +262,12 @@ class OsimBackend:
         :func:`~biodyn.signal.opensim_processing.process_coordinates_like_opensim_id`) within it; the plates are
         low-passed at ``filter.force_cutoff_hz`` and resampled there (:func:`~biodyn.pipeline._id.resample_wrenches`).
         """
+        if self.id_layout:
+            return _id_layout_prepared(self.loaded, raw)
         t0, t1 = cfg.trial.time_start_s, cfg.trial.time_end_s
         window = None if not (np.isfinite(t0) or np.isfinite(t1)) else (t0, t1)
-        inputs = read_id_inputs(self.loaded, grf=raw.files["forces"], markers=raw.files["markers"])
+        inputs = read_id_inputs(self.loaded, grf=raw.files["forces"], markers=raw.files["markers"],
+                                external_loads=cfg.path(cfg.trial.external_loads))
         tm = np.asarray(raw.markers.time, dtype=float)
         win = analysis_window(tm, window, source=raw.files["markers"])
         grid = process_coordinates_like_opensim_id(tm, np.zeros((tm.size, 1)), labels=("t",),
@@ -274,6 +304,15 @@ class OsimBackend:
         if "inputs" not in data:
             raise ConfigError("the osim inverse kinematics takes a trial prepared by the osim back end "
                               "(OsimBackend.prepare_trial); this one was not")
+        if self.id_layout:  # biodyn id: OpenSim's IK result kept as OUT/ik.mot
+            cfg, inputs = self.cfg, data["inputs"]
+            kin = compute_id_kinematics(
+                inputs, filter_method=cfg.filter.coordinate_filter, cutoff_hz=cfg.filter.marker_cutoff_hz,
+                time_range=data["time_range"], ik_setup=cfg.path(cfg.model.ik_setup),
+                ik_output=self.loaded.ops.ik_output(data["out"], inputs.markers), quiet=quiet,
+                angle_unit=None if cfg.trial.angle_unit == "auto" else cfg.trial.angle_unit,
+                couplers=cfg.trial.couplers, speeds=cfg.trial.speeds)
+            return Kinematics(kin.q, {}, model_kinematics=kin)
         status(f"OpenSim inverse kinematics on {self.loaded.name}: {trial.time.size} frames ...", quiet=quiet)
         with tempfile.TemporaryDirectory(prefix="biodyn_ik_") as tmp:  # the tool's files; q, v, a are kept
             kin = compute_id_kinematics(data["inputs"], filter_method="butterworth",
@@ -311,9 +350,12 @@ class OsimBackend:
         """
         mk = self._model_kinematics(kinematics)
         run = compute_id_dynamics(
-            mk, method=_METHOD[method], wrenches=trial.wrenches, grf_cutoff_hz=self.cfg.filter.force_cutoff_hz,
-            force_resolution_N=force_resolution(self.cfg),
-            moment_resolution_Nm=self.cfg.inverse_dynamics.moment_resolution_nm)
+            mk, method=_METHOD[method], wrenches=None if self.id_layout else trial.wrenches,
+            grf_cutoff_hz=grf_cutoff_hz(self.cfg), force_resolution_N=force_resolution(self.cfg),
+            moment_resolution_Nm=self.cfg.inverse_dynamics.moment_resolution_nm,
+            uncertainty=self.cfg.inverse_dynamics.uncertainty)
+        if self.id_layout:  # biodyn id's files hold the whole run
+            return MethodResult(success=True, message=run.message, model_run=run)
         idr = run.inverse_dynamics
         rf, rm, origin = base_residual_wrench(self.engine, run.q, idr.tau)
         measured_f = self.measured_ground_reaction(trial)
@@ -333,7 +375,14 @@ class OsimBackend:
                                          "wrenches_applied_to": [w.applied_to for w in run.wrenches]},
                             moments=np.asarray(idr.tau)[:, self._display_index()], ground_reaction=predicted,
                             residual_force=rf, residual_moment=rm, accelerations=np.asarray(run.a),
-                            residual_wrench=residual, measured_ground_reaction=measured_f)
+                            residual_wrench=residual, measured_ground_reaction=measured_f, model_run=run)
+
+    def write_id_files(self, result: MethodResult, /, *, out, quiet: bool = True) -> dict:
+        """``output.layout = "id"``: biodyn id's files of ``result`` in ``out``; the results, as written."""
+        res = write_id_files(result.model_run, self.cfg, out)
+        if not quiet:
+            print_id_summary(res, result.model_run, out)
+        return res
 
     # ---------------------------------------------------------------- stage 4
     def track(self, trial: PreparedTrial, kinematics: Kinematics, /, *, drive: str) -> TrackingRun:

@@ -61,6 +61,24 @@ UNUSED_KEYS = {
     "model.static": "the planar chain is scaled from subject.height_m and subject.mass_kg; no marker set to calibrate",
     "model.markerset": "the planar chain reads the joint-centre markers named in model.marker_names",
     "model.file": "the planar chain is built in, scaled from the subject (model.kind = 'osim' reads an .osim file)",
+    "trial.coordinates": "the planar chain's angles come from its joint-centre markers (trial.markers)",
+    "trial.external_loads": "the planar chain stands with its feet on the plate, whose wrench trial.forces gives",
+    "trial.couplers": "the planar chain has no coupled coordinates",
+    "trial.speeds": "the planar chain's speeds are centred differences of its angles",
+    "model.engine": "the planar chain is built in",
+    "model.segment_lengths": "the planar chain is scaled from subject.height_m (Cahouët et al.)",
+    "model.ik_setup": "OpenSim's IK tool runs for model.kind = 'osim' only",
+    "filter.coordinate_filter": "the planar back end low-passes the markers (filter.marker_cutoff_hz, filter.order)",
+    "filter.smoothing": "the planar back end low-passes the markers (filter.marker_cutoff_hz, filter.order)",
+    "filter.rate_hz": "the planar chain is analysed at the markers' rate",
+    "filter.force_filter": "the planar back end low-passes the plates at filter.force_cutoff_hz",
+    "clinical.conventions": "the Plug-in Gait outputs are the built-in gait18 model's",
+    "clinical.moment_frame": "the Plug-in Gait outputs are the built-in gait18 model's",
+    "clinical.inertia": "the Plug-in Gait outputs are the built-in gait18 model's",
+    "clinical.flat_foot": "the Plug-in Gait outputs are the built-in gait18 model's",
+    "output.layout": "the planar back end writes biodyn run's results (biodyn id --model planar runs "
+                     "biodyn.pipeline.run_planar_id)",
+    "output.gen_force_file": "it is a file of output.layout = 'id', which the planar back end does not write",
 }
 
 
@@ -81,6 +99,10 @@ def check_config(cfg, /, *, source: str = "set-up") -> None:
     if len(m.marker_names) != 4:
         raise ConfigError(f"{source}: model.marker_names must list the 4 joint-centre markers of the planar model "
                           f"(ankle, hip, shoulder, wrist), found {len(m.marker_names)}: {m.marker_names}")
+    if "corrected" in cfg.inverse_dynamics.methods:
+        raise ConfigError(f"{source}: inverse_dynamics.methods 'corrected' is not a method of the model.kind = "
+                          "'planar' back end (the double-support correction is the 3D models'); use top_down, "
+                          "bottom_up or optimal")
     if len(cfg.inverse_dynamics.force_resolution_n) != 2:
         raise ConfigError(f"{source}: inverse_dynamics.force_resolution_n must be [E_fx, E_fy] for model.kind = "
                           f"'planar', found {cfg.inverse_dynamics.force_resolution_n}")
