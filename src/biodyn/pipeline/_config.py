@@ -155,10 +155,11 @@ class ModelConfig:
     engine: str = _f("auto", "3D models: the dynamics engine; 'auto' = opensim for model.kind = 'osim', pinocchio for "
                      "'gait18' (`biodyn id --engine`)", choices=("auto", "pinocchio", "opensim"))
     segment_lengths: str = _f("height", "gait18: 'height' = de Leva's segments scaled from subject.height_m (a "
-                              "model.static calibrated in its own vertical); 'trial' = as `biodyn id` builds the model: "
-                              "thighs, shanks and hip width from the marker-defined joint centres of a Plug-in Gait "
-                              ".c3d trial (the feet from a Plug-in Gait .c3d static), the static calibrated in the lab "
-                              "vertical of the trial's markers and plates", choices=("height", "trial"))
+                              "model.static calibrated in its own vertical); 'trial' = as `biodyn id` builds the "
+                              "model: thighs, shanks and hip width from the marker-defined joint centres of a "
+                              "Plug-in Gait .c3d trial (the feet from a Plug-in Gait .c3d static), the static "
+                              "calibrated in the lab vertical of the trial's markers and plates",
+                              choices=("height", "trial"))
     ik_setup: str = _f("", "osim with trial.markers: OpenSim IK set-up (.xml) giving the marker weights and "
                        "coordinate tasks (`biodyn id --ik-setup`)")
 
@@ -171,9 +172,9 @@ class FilterConfig:
     force_cutoff_hz: float = _f(9.0, "net cut-off for force-plate signals (Cahouët 2002: 9 Hz)", "Hz")
     order: int = _f(4, "order of the zero-lag filter (two passes of order/2)")
     coordinate_filter: str = _f("butterworth", "3D models: smoothing of the joint coordinates: 'butterworth' "
-                                "(low-pass at filter.marker_cutoff_hz), 'bspline' (smoothing spline, filter.smoothing), "
-                                "'ssa' (singular spectrum analysis), 'none'; osim: 'butterworth' (OpenSim's ID "
-                                "processing) or 'none' (`biodyn id --filter`)",
+                                "(low-pass at filter.marker_cutoff_hz), 'bspline' (smoothing spline, "
+                                "filter.smoothing), 'ssa' (singular spectrum analysis), 'none'; osim: 'butterworth' "
+                                "(OpenSim's ID processing) or 'none' (`biodyn id --filter`)",
                                 choices=("butterworth", "bspline", "ssa", "none"))
     smoothing: float = _f(0.0, "gait18, filter.coordinate_filter = 'bspline': noise standard deviation of the "
                           "coordinates (0 = the spline through every sample)", "rad or m")
@@ -290,8 +291,11 @@ class PipelineConfig:
         return p if p.is_absolute() else Path(self.base_dir) / p
 
     def path(self, path: str, /) -> str | None:
-        """A path of the set-up as a string: as written when relative to ``"."`` (a set-up built in Python, as
-        :func:`biodyn.pipeline.id_config`'s), else :meth:`resolve`'d; None for ``""`` (no file)."""
+        """A path of the set-up as a string (None for ``""``, no file).
+
+        As written when the set-up is relative to ``"."`` (one built in Python, as :func:`biodyn.pipeline.id_config`'s),
+        else :meth:`resolve`'d.
+        """
         if not path:
             return None
         return str(path) if self.base_dir == "." and not str(path).startswith("~") else str(self.resolve(path))
@@ -321,7 +325,7 @@ def _check_value(cls, f, value, where: str):
     if not isinstance(value, base):
         raise ConfigError(f"{where} must be {base.__name__}, found {type(value).__name__} {value!r}")
     choices = f.metadata.get("choices", ())
-    if choices in (ID_METHODS, METHOD_CHOICES, DRIVES) and isinstance(value, list):  # one vocabulary: "top-down" is "top_down"
+    if choices in (ID_METHODS, METHOD_CHOICES, DRIVES) and isinstance(value, list):  # "top-down" is "top_down"
         value = [x.replace("-", "_") if isinstance(x, str) and x.replace("-", "_") in choices else x for x in value]
     items = value if isinstance(value, list) else [value]
     if choices:
@@ -418,11 +422,13 @@ def _check_layout(cfg: PipelineConfig, source: str) -> None:
     """``output.layout = "id"``: one method, no tracking or report; the id layout's keys need it."""
     default = PipelineConfig()
     if cfg.output.layout != "id":
-        given = [f"{sec}.{f.name}" for sec in ("clinical", "output") for f in _sections(type(getattr(cfg, sec)))
+        given = [f"{sec}.{f.name} = {_toml_value(getattr(getattr(cfg, sec), f.name))}"
+                 for sec in ("clinical", "output") for f in _sections(type(getattr(cfg, sec)))
                  if f.name != "layout" and getattr(getattr(cfg, sec), f.name) != getattr(getattr(default, sec), f.name)]
         if given:
-            raise ConfigError(f"{source}: {', '.join(given)} set(s) the files of output.layout = 'id' (biodyn id's); "
-                              "set output.layout = 'id' or remove them")
+            raise ConfigError(f"{source}: {', '.join(given)}: a key of the files of output.layout = 'id' (biodyn "
+                              "id's), which output.layout = 'run' does not write; set output.layout = 'id' or remove "
+                              "it")
         return
     if len(cfg.inverse_dynamics.methods) != 1:
         raise ConfigError(f"{source}: output.layout = 'id' writes the files of one method; inverse_dynamics.methods "

@@ -309,7 +309,7 @@ def subject_from_trial(markers, grf, /, *, static=None, height_m: float | None =
 
 
 def trial_model_arguments(markers, grf, /, *, external_loads=None) -> dict:
-    """:func:`load_model`'s ``markers`` and ``lab_rotation`` from the motion trial (``model.segment_lengths = "trial"``).
+    """:func:`load_model`'s ``markers`` and ``lab_rotation`` from the motion trial (``segment_lengths = "trial"``).
 
     The markers (read, for the marker-defined segment lengths of a Plug-in Gait ``.c3d``) and the lab → model
     rotation of the lab vertical of the markers and the ground reactions (:func:`detect_lab_up`), which the static
@@ -1285,8 +1285,10 @@ class _ModelOps:
         raise ConfigError(f"--model {setup.model}: no pipeline set-up for this model kind")
 
     def run_id(self, setup: "IdSetup", /, *, quiet: bool) -> dict:
-        """:func:`run_id_setup` for this kind: :func:`~biodyn.pipeline.run_pipeline` of :meth:`config` (the 3D stages
-        and ``biodyn id``'s files); the results."""
+        """:func:`run_id_setup` for this kind: :func:`~biodyn.pipeline.run_pipeline` of :meth:`config`; the results.
+
+        The 3D stages and ``biodyn id``'s files (``output.layout = "id"``).
+        """
         return run_pipeline(self.config(setup), out=setup.out, quiet=quiet).results
 
     def rebuild(self, model: str, info: dict, /, *, source) -> LoadedModel:
@@ -2072,13 +2074,16 @@ def id_layout_files(cfg: PipelineConfig, /) -> dict:
     Returns
     -------
     dict
-        ``grf``, ``markers``, ``coordinates``, ``external_loads``: paths (str) or None; ``time_range``: the window
+        ``grf`` (``trial.forces``, else a ``.c3d`` ``trial.markers``: its plates), ``markers``, ``coordinates``,
+        ``external_loads``: paths (str) or None; ``time_range``: the window
         ``(t0, t1)`` [s] or None when ``trial.time_start_s`` and ``time_end_s`` are both infinite.
     """
     t = cfg.trial
     window = None if not (np.isfinite(t.time_start_s) or np.isfinite(t.time_end_s)) else (t.time_start_s,
                                                                                          t.time_end_s)
-    return {"grf": cfg.path(t.forces), "markers": cfg.path(t.markers), "coordinates": cfg.path(t.coordinates),
+    markers = cfg.path(t.markers)
+    grf = cfg.path(t.forces) or (markers if markers is not None and markers.lower().endswith(".c3d") else None)
+    return {"grf": grf, "markers": markers, "coordinates": cfg.path(t.coordinates),
             "external_loads": cfg.path(t.external_loads), "time_range": window}
 
 
@@ -2120,8 +2125,9 @@ def _common_config(s: IdSetup, /, *, kind: str, subject: SubjectConfig, model: d
 
 
 def id_config(setup: IdSetup, /) -> PipelineConfig:
-    """The :class:`~biodyn.pipeline.PipelineConfig` that runs ``setup`` (``biodyn id``) through
-    :func:`~biodyn.pipeline.run_pipeline`: ``output.layout = "id"``, tracking and report off.
+    """The :class:`~biodyn.pipeline.PipelineConfig` that runs ``setup`` (``biodyn id``) through the pipeline.
+
+    :func:`~biodyn.pipeline.run_pipeline` with ``output.layout = "id"``, tracking and report off.
 
     The options map onto set-up keys as follows (options at their default leave the key at its own): ``--model``
     → ``model.kind`` (``gait18`` for ``18seg``, ``osim`` and ``model.file`` for an ``.osim``), ``--grf`` →

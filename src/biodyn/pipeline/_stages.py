@@ -801,7 +801,8 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
     ------
     BiodynError
         Bad input found by reading or preparation (see :func:`read_trial`, :func:`prepare_trial`); results.json is
-        still written, with ``success: false``, ``error_type`` and ``error``. A method that cannot run on this trial
+        still written, with ``success: false``, ``error_type`` and ``error`` (not with ``output.layout = "id"``:
+        ``biodyn id`` writes its files only for a run that completed). A method that cannot run on this trial
         (e.g. bottom-up without a moment channel, a rank-deficient least-squares system) does not stop the pipeline:
         its entry in results.json says ``success: false`` with the error.
     """
@@ -811,6 +812,8 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
     try:
         return _run_stages(cfg, out=out, quiet=quiet)
     except BiodynError as exc:
+        if cfg.output.layout == "id":  # biodyn id writes its files only for a run that completed
+            raise
         out.mkdir(parents=True, exist_ok=True)
         write_json(out / "results.json", {"success": False, "error_type": type(exc).__name__, "error": str(exc),
                                           "biodyn_version": __version__, "config": config_to_dict(cfg)})
@@ -889,8 +892,11 @@ def _run_id_layout(cfg: PipelineConfig, backend, /, *, out: Path, quiet: bool) -
     (method,) = cfg.inverse_dynamics.methods
     result = backend.inverse_dynamics(prepared, kin, method=method)
     results = backend.write_id_files(result, out=out, quiet=quiet)
-    return PipelineResult(success=True, message=result.message, results=results,
-                          summary={k: results[k] for k in ("method", "engine", "model", "n_frames")},
+    t0, t1 = results["time_range_s"]
+    summary = {"n_frames": results["n_frames"], "duration_s": t1 - t0, "methods": method, "residual_method": method,
+               "max_residual_force_N": results["residual_peak"]["force_N"],
+               "max_residual_moment_Nm": results["residual_peak"]["moment_Nm"]}
+    return PipelineResult(success=True, message=result.message, results=results, summary=summary,
                           results_path=out / "results.json")
 
 

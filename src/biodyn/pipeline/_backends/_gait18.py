@@ -40,11 +40,11 @@ from biodyn.pipeline._id import (
     trial_model_arguments,
     write_id_files,
 )
-from biodyn.timeseries import TimeSeries
 from biodyn.pipeline._stages import Kinematics, MethodResult, PreparedTrial, RawTrial, TrackingRun
 from biodyn.pipeline._tracking import track_motion
 from biodyn.progress import progress_bar, status
 from biodyn.results import write_json
+from biodyn.timeseries import TimeSeries
 
 __all__ = ["Gait18Backend", "build_backend", "check_ik_markers", "check_ik_frames", "find_undetermined_segments",
            "DISPLAY_COORDINATES"]
@@ -501,8 +501,10 @@ class Gait18Backend:
                             residual_wrench=residual, measured_ground_reaction=measured_f, model_run=run)
 
     def write_id_files(self, result: MethodResult, /, *, out, quiet: bool = True) -> dict:
-        """``output.layout = "id"``: biodyn id's files of ``result`` in ``out``, and, with a ``.c3d``
-        ``trial.markers``, the Plug-in Gait joint angles, moments and powers (:mod:`biodyn.pipeline._clinical`).
+        """``output.layout = "id"``: biodyn id's files of ``result`` in ``out``.
+
+        With a ``.c3d`` ``trial.markers``, also the Plug-in Gait joint angles, moments and powers
+        (:mod:`biodyn.pipeline._clinical`).
 
         Returns
         -------
@@ -546,7 +548,7 @@ class Gait18Backend:
 
 
 def grf_cutoff_hz(cfg, /) -> float | None:
-    """The plates' low-pass cut-off [Hz] of a 3D set-up: ``filter.force_cutoff_hz``, None for ``force_filter = "none"``."""
+    """The plates' low-pass cut-off [Hz] of a 3D set-up (None for ``filter.force_filter = "none"``)."""
     return None if cfg.filter.force_filter == "none" else cfg.filter.force_cutoff_hz
 
 
@@ -559,8 +561,10 @@ def _id_layout_raw(cfg, /) -> RawTrial:
 
 
 def _id_layout_prepared(loaded, raw: RawTrial, /) -> PreparedTrial:
-    """Stage 2 of ``output.layout = "id"``: :func:`~biodyn.pipeline._id.read_id_inputs` (trial in the model's axes);
-    the window and the plates' resampling are the kinematics' and the dynamics' (as ``biodyn id``)."""
+    """Stage 2 of ``output.layout = "id"``: :func:`~biodyn.pipeline._id.read_id_inputs`, the model's axes.
+
+    The window and the plates' resampling are the kinematics' and the dynamics' (as ``biodyn id``).
+    """
     f = raw.files
     inputs = read_id_inputs(loaded, grf=f["grf"], markers=f["markers"], coordinates=f["coordinates"],
                             external_loads=f["external_loads"])

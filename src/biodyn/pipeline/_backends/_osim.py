@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from biodyn.errors import ConfigError
-from biodyn.pipeline._config import PipelineConfig
 from biodyn.pipeline._backends._gait18 import _id_layout_prepared, _id_layout_raw, check_id_layout_keys, grf_cutoff_hz
+from biodyn.pipeline._config import PipelineConfig
 from biodyn.pipeline._id import (
     DEFAULT_FORCE_RESOLUTION_N,
     IdKinematics,
