@@ -211,7 +211,7 @@ def load_model(model: str, /, *, engine: str | None = None, height_m: float | No
     if model != "18seg":
         raise ConfigError(f"unknown model {model!r}: give an .osim file or a built-in name ('18seg', 'planar')")
     _check_builtin_engine(engine)
-    _check_subject(height_m, mass_kg)
+    height_m, mass_kg = _check_subject(height_m, mass_kg)
     from biodyn.engines import build_18seg
 
     lengths, lengths_info = _marker_defined_lengths(markers, static=False, mass_kg=mass_kg)
@@ -273,9 +273,10 @@ def _check_builtin_engine(engine, /) -> None:
         raise ConfigError("the built-in 18seg model runs on --engine pinocchio")
 
 
-def _check_subject(height_m, mass_kg, /) -> None:
+def _check_subject(height_m: float | None, mass_kg: float | None, /) -> tuple[float, float]:
     if height_m is None or mass_kg is None:
         raise ConfigError("the built-in 18seg model is scaled from the subject: give --height (m) and --mass (kg)")
+    return float(height_m), float(mass_kg)
 
 
 def subject_from_trial(markers, grf, /, *, static=None, height_m: float | None = None,
@@ -1397,8 +1398,7 @@ class _BuiltinModelOps(_ModelOps):
         _check_builtin_engine(s.engine)
         height_m, mass_kg = subject_from_trial(s.markers, s.grf, static=s.static, height_m=s.height_m,
                                                mass_kg=s.mass_kg)
-        _check_subject(height_m, mass_kg)
-        assert height_m is not None and mass_kg is not None  # _check_subject refuses None
+        height_m, mass_kg = _check_subject(height_m, mass_kg)
         cl = s.clinical or {}
         flat = cl.get("flat_foot")
         return _common_config(
@@ -2107,7 +2107,7 @@ def _common_config(s: IdSetup, /, *, kind: str, subject: SubjectConfig, model: d
                    clinical: ClinicalConfig, trial: dict | None = None) -> PipelineConfig:
     """The :class:`~biodyn.pipeline.PipelineConfig` of ``s``: the keys every 3D kind reads, and the kind's own."""
     t0, t1 = s.time_range if s.time_range is not None else (-np.inf, np.inf)
-    grf_filtered = s.grf_cutoff_hz is not None
+    grf_cutoff = s.grf_cutoff_hz
     return PipelineConfig(
         trial=TrialConfig(markers=_str(s.markers), forces=_str(s.grf), coordinates=_str(s.coordinates),
                           external_loads=_str(s.external_loads), time_start_s=float(t0), time_end_s=float(t1),
@@ -2115,8 +2115,8 @@ def _common_config(s: IdSetup, /, *, kind: str, subject: SubjectConfig, model: d
         subject=subject,
         model=ModelConfig(kind=kind, engine="auto" if s.engine is None else s.engine, **model),
         filter=FilterConfig(marker_cutoff_hz=float(s.cutoff_hz), coordinate_filter=s.filter_method,
-                            force_filter="butterworth" if grf_filtered else "none",
-                            force_cutoff_hz=float(s.grf_cutoff_hz) if grf_filtered else FilterConfig.force_cutoff_hz,
+                            force_filter="none" if grf_cutoff is None else "butterworth",
+                            force_cutoff_hz=FilterConfig.force_cutoff_hz if grf_cutoff is None else float(grf_cutoff),
                             **filters),
         inverse_dynamics=InverseDynamicsConfig(methods=[s.method.replace("-", "_")], uncertainty=s.uncertainty),
         tracking=TrackingConfig(enabled=False), report=ReportConfig(enabled=False), clinical=clinical,

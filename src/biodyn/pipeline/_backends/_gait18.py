@@ -519,8 +519,8 @@ class Gait18Backend:
         if markers is not None and markers.lower().endswith(".c3d"):
             out = Path(out)
             c = cfg.clinical
-            options = {k: v for k, v in (("conventions", c.conventions), ("moment_frame", c.moment_frame),
-                                         ("inertia", c.inertia)) if v}
+            options: dict = {k: v for k, v in (("conventions", c.conventions), ("moment_frame", c.moment_frame),
+                                               ("inertia", c.inertia)) if v}
             if c.flat_foot != "auto":
                 options["flat_foot"] = c.flat_foot == "on"
             res["clinical_gait"] = write_clinical_outputs(markers, out, static=cfg.path(cfg.model.static), **options)

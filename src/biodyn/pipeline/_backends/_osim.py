@@ -219,7 +219,7 @@ class OsimBackend:
     def __init__(self, cfg: PipelineConfig, /):
         self.cfg = cfg
         self.id_layout = cfg.output.layout == "id"
-        self.loaded = load_model(cfg.path(cfg.model.file), engine=None if cfg.model.engine == "auto" else
+        self.loaded = load_model(str(cfg.path(cfg.model.file)), engine=None if cfg.model.engine == "auto" else
                                  cfg.model.engine)
         self.engine = self.loaded.engine
         if self.engine.base_indices is None and not self.id_layout:
