@@ -2,8 +2,9 @@
 
 One pipeline serves every command: ``biodyn run`` (:func:`run_pipeline` on a set-up), ``biodyn batch``
 (:func:`run_batch`, the same run per trial on Dask), ``biodyn id`` (:func:`run_id`: its options resolved into an
-:class:`IdSetup` by :func:`id_setup`, run by :func:`run_id_setup` — the read, kinematics and dynamics stages of
-:func:`run_inverse_dynamics`, written by :func:`write_id_outputs`) and ``biodyn track``
+:class:`IdSetup` by :func:`id_setup`, run by :func:`run_id_setup` — :func:`run_pipeline` on :func:`id_config` of
+the set-up, ``output.layout = "id"``: the read, kinematics and dynamics stages of :func:`run_inverse_dynamics`,
+written by :func:`write_id_outputs`) and ``biodyn track``
 (:func:`track_id_reference`: the tracking stage on a ``biodyn id`` directory). The stages are plain functions of the
 previous stage's output; a model back end (``model.kind``: ``planar`` — the sagittal chain of Cahouët et al. 2002,
 ``gait18`` — the 18-segment 3D model, ``osim`` — any OpenSim model, on the OpenSim engine) implements kinematics,
@@ -50,6 +51,8 @@ _LAZY = {
     "ModelConfig": "_config",
     "PipelineConfig": "_config",
     "ReportConfig": "_config",
+    "ClinicalConfig": "_config",
+    "OutputConfig": "_config",
     "SubjectConfig": "_config",
     "TrackingConfig": "_config",
     "TrialConfig": "_config",
@@ -84,6 +87,7 @@ _LAZY = {
     "run_id": "_id",
     "IdSetup": "_id",
     "id_setup": "_id",
+    "id_config": "_id",
     "run_id_setup": "_id",
     "reload_model": "_id",
     "run_inverse_dynamics": "_id",
@@ -128,7 +132,8 @@ _moved = moved(__name__, {"run_tracking": "biodyn.pipeline._tracking:track_motio
 __all__ = [
     # set-up
     "TrialConfig", "SubjectConfig", "ModelConfig", "FilterConfig", "InverseDynamicsConfig", "TrackingConfig",
-    "ReportConfig", "PipelineConfig", "load_config", "parse_config", "format_config", "write_config",
+    "ReportConfig", "ClinicalConfig", "OutputConfig", "PipelineConfig", "load_config", "parse_config",
+    "format_config", "write_config",
     "config_to_dict", "check_backend_config",
     # stages and data types
     "PLATE_ROWS", "RawTrial", "PreparedTrial", "Kinematics", "PipelineState", "MethodResult", "TrackingRun",
@@ -145,8 +150,8 @@ __all__ = [
     # the 3D stages of biodyn id (and of the gait18 back end), biodyn track
     "LoadedModel", "IdInputs", "IdKinematics", "IdRun", "load_model", "read_id_inputs", "choose_id_window",
     "analysis_instants", "compute_id_kinematics", "compute_id_dynamics", "run_inverse_dynamics", "write_id_outputs",
-    "run_id", "IdSetup", "id_setup", "run_id_setup", "reload_model", "run_planar_id", "select_stillest_window",
-    "estimate_height_from_static", "read_ground_reactions",
+    "run_id", "IdSetup", "id_setup", "id_config", "run_id_setup", "reload_model", "run_planar_id",
+    "select_stillest_window", "estimate_height_from_static", "read_ground_reactions",
     "lab_to_model_rotation", "detect_lab_up", "orient_reactions_upward", "rotate_markers", "rotate_wrenches",
     "resample_wrenches", "analysis_window", "wrenches_to_plates", "DEFAULT_FORCE_RESOLUTION_N",
     "DEFAULT_MOMENT_RESOLUTION_NM", "IK_RMS_WARN_M", "IdReference", "read_id_reference", "track_id_reference",

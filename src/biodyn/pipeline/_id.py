@@ -83,7 +83,6 @@ from biodyn.pipeline._config import (
     TrackingConfig,
     TrialConfig,
 )
-from biodyn.pipeline._stages import run_pipeline
 from biodyn.results import Result, write_json
 from biodyn.timeseries import TimeSeries
 from biodyn.trial import ForcePlate, Wrench
@@ -1290,6 +1289,8 @@ class _ModelOps:
 
         The 3D stages and ``biodyn id``'s files (``output.layout = "id"``).
         """
+        from biodyn.pipeline._stages import run_pipeline  # the stages, not loaded by `biodyn id --help` or refusals
+
         return run_pipeline(self.config(setup), out=setup.out, quiet=quiet).results
 
     def rebuild(self, model: str, info: dict, /, *, source) -> LoadedModel:
