@@ -123,6 +123,7 @@ __all__ = [
     "run_id_setup",
     "reload_model",
     "run_planar_id",
+    "planar_id_config",
     "DEFAULT_FORCE_RESOLUTION_N",
     "DEFAULT_MOMENT_RESOLUTION_NM",
     "IK_RMS_WARN_M",
@@ -1509,10 +1510,10 @@ class _PlanarModelOps(_ModelOps):
         "clinical": "the Plug-in Gait outputs are the built-in 18seg model's",
     }
 
-    def run_id(self, setup, /, *, quiet):
+    def config(self, setup, /):
         s = setup
-        return run_planar_id(grf=s.grf, method=s.method, out=s.out, markers=s.markers, height_m=s.height_m,
-                             mass_kg=s.mass_kg, time_range=s.time_range, quiet=quiet, uncertainty=s.uncertainty)
+        return planar_id_config(grf=s.grf, method=s.method, markers=s.markers, height_m=s.height_m,
+                                mass_kg=s.mass_kg, time_range=s.time_range, uncertainty=s.uncertainty)
 
 
 #: :attr:`LoadedModel.kind` -> what the stages do for it.
@@ -2304,11 +2305,32 @@ def run_planar_id(*, grf, method: str, out, markers, height_m=None, mass_kg=None
     dict
         The results, as written to ``OUT/results.json``.
     """
-    from biodyn.io import write_sto
-    from biodyn.pipeline._backends._planar import build_backend
-    from biodyn.pipeline._config import InverseDynamicsConfig, PipelineConfig, SubjectConfig, TrialConfig
-    from biodyn.pipeline._stages import prepare_trial, read_trial
+    from biodyn.pipeline._stages import run_pipeline
 
+    cfg = planar_id_config(grf=grf, method=method, markers=markers, height_m=height_m, mass_kg=mass_kg,
+                           time_range=time_range, uncertainty=uncertainty)
+    return run_pipeline(cfg, out=out, quiet=quiet).results
+
+
+def planar_id_config(*, grf, method: str, markers, height_m=None, mass_kg=None, time_range=None,
+                     uncertainty: str = "lab") -> PipelineConfig:
+    """The :class:`~biodyn.pipeline.PipelineConfig` of ``biodyn id --model planar`` (``output.layout = "id"``).
+
+    Parameters
+    ----------
+    grf, method, markers, height_m, mass_kg, time_range, uncertainty : keyword-only
+        As in :func:`run_planar_id`.
+
+    Returns
+    -------
+    PipelineConfig
+        ``model.kind = "planar"``, the one method, no bands, tracking or report.
+
+    Raises
+    ------
+    ConfigError
+        No markers, no stature or mass, or an unknown method.
+    """
     if markers is None:
         raise ConfigError("--model planar takes --markers (ankle, hip, shoulder, wrist joint-centre markers)")
     if height_m is None or mass_kg is None:
@@ -2316,43 +2338,10 @@ def run_planar_id(*, grf, method: str, out, markers, height_m=None, mass_kg=None
     if method not in _METHODS:
         raise ConfigError(f"--method must be one of {', '.join(_METHODS)}, found {method!r}")
     t0, t1 = time_range if time_range is not None else (-np.inf, np.inf)
-    cfg = PipelineConfig(trial=TrialConfig(markers=str(markers), forces=str(grf), time_start_s=float(t0),
-                                           time_end_s=float(t1)),
-                         subject=SubjectConfig(mass_kg=float(mass_kg), height_m=float(height_m)),
-                         inverse_dynamics=InverseDynamicsConfig(methods=[method.replace("-", "_")], band_draws=0,
-                                                                uncertainty=check_uncertainty(uncertainty)))
-    backend = build_backend(cfg)
-    prep = prepare_trial(read_trial(cfg), cfg, marker_names=backend.marker_names)
-    q, _ = backend.inverse_kinematics(prep)
-    v, a_meas = backend._derivatives(prep, q)
-    mr = backend.inverse_dynamics(prep, q, method=method.replace("-", "_"))
-    outp = Path(out)
-    outp.mkdir(parents=True, exist_ok=True)
-    names = tuple(backend.coordinate_names)
-    a = mr.accelerations if mr.accelerations is not None else a_meas
-    # a method that ran (inverse_dynamics raises otherwise) has its moments and residuals
-    assert mr.moments is not None and mr.residual_force is not None and mr.residual_moment is not None
-    write_sto(outp / "inverse_dynamics.sto",
-              TimeSeries(prep.time, mr.moments, labels=tuple(f"{n}_moment" for n in names)),
-              in_degrees=False, rotational=(), name="Inverse Dynamics Generalized Forces")
-    for nm, x in (("q", q), ("v", v), ("a", a)):
-        write_sto(outp / f"kinematics_{nm}.sto", TimeSeries(prep.time, x, labels=names), in_degrees=False,
-                  rotational=(), name=f"biodyn id: {nm}")
-    np.savez(outp / "id_arrays.npz", time=prep.time, q=q, v=v, a=a, a_measured=a_meas, tau=mr.moments,
-             coordinate_names=np.array(names), q_labels=np.array(names),
-             residual=np.column_stack([mr.residual_force, mr.residual_moment]), engine=np.array("planar"),
-             model=np.array("planar"), method=np.array(method))
-    fn = np.linalg.norm(np.nan_to_num(mr.residual_force), axis=1)
-    mn = np.abs(np.nan_to_num(mr.residual_moment[:, 0]))
-    res = {"method": method, "engine": "planar", "model": "planar", "n_frames": int(prep.time.size),
-           "time_range_s": [float(prep.time[0]), float(prep.time[-1])],
-           "filters": {"markers_cutoff_hz": cfg.filter.marker_cutoff_hz, "forces_cutoff_hz": cfg.filter.force_cutoff_hz,
-                       "differentiation": "centred differences (accelerations ±2Δt, Cahouët eq. 4)"},
-           "residual_rms": {"force_N": float(np.sqrt(np.mean(fn**2))), "moment_Nm": float(np.sqrt(np.mean(mn**2)))},
-           "residual_peak": {"force_N": float(fn.max()), "moment_Nm": float(mn.max())},
-           "info": {"height_m": float(height_m), "mass_kg": float(mass_kg), "diagnostics": mr.diagnostics}}
-    res["files"] = sorted(p.name for p in outp.iterdir() if p.name != "results.json") + ["results.json"]
-    write_json(outp / "results.json", res)
-    if not quiet:
-        print(f"biodyn id: {method} on the planar model, {prep.time.size} frames -> {out}")
-    return json.loads((outp / "results.json").read_text())
+    return PipelineConfig(trial=TrialConfig(markers=str(markers), forces=str(grf), time_start_s=float(t0),
+                                            time_end_s=float(t1)),
+                          subject=SubjectConfig(mass_kg=float(mass_kg), height_m=float(height_m)),
+                          inverse_dynamics=InverseDynamicsConfig(methods=[method.replace("-", "_")], band_draws=0,
+                                                                 uncertainty=check_uncertainty(uncertainty)),
+                          tracking=TrackingConfig(enabled=False), report=ReportConfig(enabled=False),
+                          output=OutputConfig(layout="id"))

@@ -891,7 +891,7 @@ def _run_id_layout(cfg: PipelineConfig, backend, /, *, out: Path, quiet: bool) -
     kin = backend.inverse_kinematics(prepared, quiet=quiet)
     (method,) = cfg.inverse_dynamics.methods
     result = backend.inverse_dynamics(prepared, kin, method=method)
-    results = backend.write_id_files(result, out=out, quiet=quiet)
+    results = backend.write_id_files(prepared, kin, result, out=out, quiet=quiet)
     t0, t1 = results["time_range_s"]
     summary = {"n_frames": results["n_frames"], "duration_s": t1 - t0, "methods": method, "residual_method": method,
                "max_residual_force_N": results["residual_peak"]["force_N"],

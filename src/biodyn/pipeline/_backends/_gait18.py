@@ -500,7 +500,8 @@ class Gait18Backend:
                             residual_force=rf, residual_moment=rm, accelerations=np.asarray(run.a),
                             residual_wrench=residual, measured_ground_reaction=measured_f, model_run=run)
 
-    def write_id_files(self, result: MethodResult, /, *, out, quiet: bool = True) -> dict:
+    def write_id_files(self, trial: PreparedTrial, kinematics: Kinematics, result: MethodResult, /, *, out,
+                       quiet: bool = True) -> dict:
         """``output.layout = "id"``: biodyn id's files of ``result`` in ``out``.
 
         With a ``.c3d`` ``trial.markers``, also the Plug-in Gait joint angles, moments and powers

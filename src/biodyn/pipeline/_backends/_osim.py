@@ -377,7 +377,8 @@ class OsimBackend:
                             residual_force=rf, residual_moment=rm, accelerations=np.asarray(run.a),
                             residual_wrench=residual, measured_ground_reaction=measured_f, model_run=run)
 
-    def write_id_files(self, result: MethodResult, /, *, out, quiet: bool = True) -> dict:
+    def write_id_files(self, trial: PreparedTrial, kinematics: Kinematics, result: MethodResult, /, *, out,
+                       quiet: bool = True) -> dict:
         """``output.layout = "id"``: biodyn id's files of ``result`` in ``out``; the results, as written."""
         res = write_id_files(result.model_run, self.cfg, out)
         if not quiet:

@@ -18,11 +18,14 @@ Cahouët, V., Martin, L., Amarantini, D. (2002). J. Biomech. 35, 1507–1513. do
 from __future__ import annotations
 
 import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 
 from biodyn.errors import ConfigError, MissingChannelError
 from biodyn.estimation.lab_uncertainty import LabUncertainty
+from biodyn.io import write_sto
 from biodyn.pipeline._config import PipelineConfig
 from biodyn.pipeline._read import planar_rows
 from biodyn.pipeline._stages import (
@@ -37,6 +40,8 @@ from biodyn.pipeline._stages import (
     read_trial,
 )
 from biodyn.progress import status
+from biodyn.results import write_json
+from biodyn.timeseries import TimeSeries
 from biodyn.trial import Wrench
 
 __all__ = ["PlanarBackend", "build_backend", "compute_planar_angles", "check_standing_task", "STANDING_TASK_THRESHOLDS",
@@ -55,6 +60,7 @@ CONFIG_KEYS = {
     "tracking": ("enabled", "drives", "dt_s", "pd_kp", "pd_kd", "pd_coordinates", "ctc_gain",
                  "divergence_threshold_rad", "fail_on_divergence"),
     "report": ("enabled", "title"),
+    "output": ("layout", "gen_force_file"),
 }
 #: Why the keys this back end does not read are not read (the error of a set-up that sets one).
 UNUSED_KEYS = {
@@ -76,9 +82,6 @@ UNUSED_KEYS = {
     "clinical.moment_frame": "the Plug-in Gait outputs are the built-in gait18 model's",
     "clinical.inertia": "the Plug-in Gait outputs are the built-in gait18 model's",
     "clinical.flat_foot": "the Plug-in Gait outputs are the built-in gait18 model's",
-    "output.layout": "the planar back end writes biodyn run's results (biodyn id --model planar runs "
-                     "biodyn.pipeline.run_planar_id)",
-    "output.gen_force_file": "it is a file of output.layout = 'id', which the planar back end does not write",
 }
 
 
@@ -425,6 +428,59 @@ class PlanarBackend:
                             moments=res.joint_moment, ground_reaction=predicted, residual_force=rf,
                             residual_moment=rm, accelerations=qdd, residual_wrench=residual,
                             measured_ground_reaction=measured)
+
+    def write_id_files(self, trial: PreparedTrial, kinematics, result: MethodResult, /, *, out,
+                       quiet: bool = True) -> dict:
+        """``output.layout = "id"`` (``biodyn id --model planar``): the files of the 3D command for the chain.
+
+        ``output.gen_force_file`` (``<joint>_moment`` [N·m]), ``kinematics_q/v/a.sto`` (the joint angles [rad], their
+        centred-difference velocities and the accelerations the method used), ``id_arrays.npz`` (``q`` = joint
+        angles (N, n) [rad]) and ``results.json`` (residual norms: the method's planar residual force (fx, fy) [N]
+        and moment (Mz) [N·m], Cahouët's "residual at the top-most segment").
+
+        Returns
+        -------
+        dict
+            The results, as written to ``OUT/results.json``.
+        """
+        cfg = self.cfg
+        method = cfg.inverse_dynamics.methods[0].replace("_", "-")
+        q = coordinates_of(kinematics)
+        v, a_meas = self._derivatives(trial, q)
+        mr = result
+        outp = Path(out)
+        outp.mkdir(parents=True, exist_ok=True)
+        names = tuple(self.coordinate_names)
+        a = mr.accelerations if mr.accelerations is not None else a_meas
+        # a method that ran (inverse_dynamics raises otherwise) has its moments and residuals
+        assert mr.moments is not None and mr.residual_force is not None and mr.residual_moment is not None
+        write_sto(outp / cfg.output.gen_force_file,
+                  TimeSeries(trial.time, mr.moments, labels=tuple(f"{n}_moment" for n in names)),
+                  in_degrees=False, rotational=(), name="Inverse Dynamics Generalized Forces")
+        for nm, x in (("q", q), ("v", v), ("a", a)):
+            write_sto(outp / f"kinematics_{nm}.sto", TimeSeries(trial.time, x, labels=names), in_degrees=False,
+                      rotational=(), name=f"biodyn id: {nm}")
+        np.savez(outp / "id_arrays.npz", time=trial.time, q=q, v=v, a=a, a_measured=a_meas, tau=mr.moments,
+                 coordinate_names=np.array(names), q_labels=np.array(names),
+                 residual=np.column_stack([mr.residual_force, mr.residual_moment]), engine=np.array("planar"),
+                 model=np.array("planar"), method=np.array(method))
+        fn = np.linalg.norm(np.nan_to_num(mr.residual_force), axis=1)
+        mn = np.abs(np.nan_to_num(mr.residual_moment[:, 0]))
+        res = {"method": method, "engine": "planar", "model": "planar", "n_frames": int(trial.time.size),
+               "time_range_s": [float(trial.time[0]), float(trial.time[-1])],
+               "filters": {"markers_cutoff_hz": cfg.filter.marker_cutoff_hz,
+                           "forces_cutoff_hz": cfg.filter.force_cutoff_hz,
+                           "differentiation": "centred differences (accelerations ±2Δt, Cahouët eq. 4)"},
+               "residual_rms": {"force_N": float(np.sqrt(np.mean(fn**2))),
+                                "moment_Nm": float(np.sqrt(np.mean(mn**2)))},
+               "residual_peak": {"force_N": float(fn.max()), "moment_Nm": float(mn.max())},
+               "info": {"height_m": float(cfg.subject.height_m), "mass_kg": float(cfg.subject.mass_kg),
+                        "diagnostics": mr.diagnostics}}
+        res["files"] = sorted(p.name for p in outp.iterdir() if p.name != "results.json") + ["results.json"]
+        write_json(outp / "results.json", res)
+        if not quiet:
+            print(f"biodyn id: {method} on the planar model, {trial.time.size} frames -> {out}")
+        return json.loads((outp / "results.json").read_text())
 
     def track(self, trial: PreparedTrial, kinematics, /, *, drive: str) -> TrackingRun:
         """Forward-dynamics tracking of the joint angles of ``kinematics`` with ``drive``.
