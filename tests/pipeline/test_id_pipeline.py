@@ -81,9 +81,9 @@ def test_id_keys_are_refused_by_the_back_ends_that_do_not_read_them():
                                                  r"'planar' back end \(the planar chain's angles come from"),
         ({"filter": {"force_filter": "none"}}, r"filter\.force_filter = \"none\" is not read by the model\.kind = "
                                                 r"'planar' back end"),
-        ({"output": {"layout": "id"}, "tracking": {"enabled": False}, "report": {"enabled": False},
-          "inverse_dynamics": {"methods": ["optimal"]}}, r"output\.layout = \"id\" is not read by the model\.kind = "
-                                                         r"'planar' back end"),
+        ({"model": {"kind": "gait18"}, "trial": {"couplers": "file"}}, r"trial\.couplers = \"file\" is not read by "
+                                                                     r"the model\.kind = 'gait18' back end \(the "
+                                                                     r"built-in model has no coupled coordinates\)"),
         ({"inverse_dynamics": {"methods": ["corrected"]}}, r"'corrected' is not a method of the model\.kind = "
                                                            r"'planar' back end"),
         ({"model": {"kind": "gait18"}, "filter": {"coordinate_filter": "bspline"}},
@@ -182,3 +182,33 @@ def test_biodyn_id_on_the_built_in_model_is_the_pipeline_and_the_stages_by_hand(
     assert res["engine"] == "pinocchio" and res["n_frames"] > 100 and res["info"]["window"]["chosen"]
     _assert_same_results(res, hand)
     _assert_same_arrays(tmp_path / "id", tmp_path / "hand")
+
+
+@pytest.mark.slow
+def test_biodyn_id_on_the_planar_model_is_the_pipeline(tmp_path):
+    """`biodyn id --model planar` = run_pipeline(planar_id_config(...)): the same files and numbers; the planar back
+    end's own ID of the same set-up gives the moments of inverse_dynamics.sto."""
+    from biodyn.io import read_sto
+    from biodyn.pipeline._backends._planar import build_backend
+    from biodyn.pipeline._id import planar_id_config, run_planar_id
+    from biodyn.pipeline._stages import prepare_trial, read_trial
+    from biodyn.synthetic import write_synthetic_trial
+
+    paths = write_synthetic_trial(tmp_path / "trial", duration_s=1.0)
+    opts = dict(grf=paths["forces"], markers=paths["markers"], height_m=1.82, mass_kg=70.0, method="optimal")
+    with pytest.warns(Warning):  # the plates' resampling onto the marker rate is said
+        res = run_id(model="planar", **opts, out=tmp_path / "id", quiet=True)
+        direct = run_planar_id(**opts, out=tmp_path / "direct", quiet=True)
+    _assert_same_results(res, direct)
+    _assert_same_arrays(tmp_path / "id", tmp_path / "direct")
+    cfg = planar_id_config(**opts)
+    assert (cfg.output.layout, cfg.inverse_dynamics.methods, cfg.inverse_dynamics.band_draws) == ("id", ["optimal"],
+                                                                                                  0)
+    backend = build_backend(cfg)
+    with pytest.warns(Warning):
+        prep = prepare_trial(read_trial(cfg), cfg, marker_names=backend.marker_names)
+    mr = backend.inverse_dynamics(prep, backend.inverse_kinematics(prep), method="optimal")
+    sto = read_sto(tmp_path / "id" / "inverse_dynamics.sto", rotational=())
+    np.testing.assert_allclose(np.column_stack([sto.get(c) for c in sto.labels]), mr.moments, rtol=1e-6,
+                               atol=1e-9)  # the .sto's printed precision
+    assert res["method"] == "optimal" and res["n_frames"] == prep.time.size
