@@ -18,6 +18,10 @@ is a plain function of the previous stage's output, so scripts can run any prefi
    their stated uncertainties.
 5. :func:`write_outputs` — ``results.json`` (always, deterministic: same input, same bytes) and ``report.html``.
 
+``biodyn id`` is this pipeline with ``output.layout = "id"`` (:func:`biodyn.pipeline.id_config`): stages 1–3 in
+their ``biodyn id`` form, one method, then the back end's ``write_id_files`` (``inverse_dynamics.sto``,
+``kinematics_*.sto``, ``id_arrays.npz``, ``results.json``); no task check, bands, tracking or report.
+
 Warnings raised by any stage are shown to the user *and* listed under ``notes`` in results.json and the report.
 """
 from __future__ import annotations
@@ -376,6 +380,14 @@ class ModelBackend(Protocol):
         """Forward-dynamics tracking of ``q`` with the ``drive``.
 
         The reference actuation is the model's inverse dynamics along a B-spline of ``q``.
+        """
+
+    def write_id_files(self, trial: PreparedTrial, kinematics: "Kinematics", result: MethodResult, /, *, out,
+                       quiet: bool = True) -> dict:
+        """``output.layout = "id"``: ``biodyn id``'s files of ``result`` in ``out``; the results as written.
+
+        With this layout the stages take their ``biodyn id`` form (the back end's ``read_trial`` ...
+        ``inverse_dynamics`` read ``cfg.output.layout``): no task check, bands, tracking or report.
         """
 
 
