@@ -2158,8 +2158,8 @@ def id_config(setup: IdSetup, /) -> PipelineConfig:
     ------
     ConfigError
         An option the model kind does not read, given away from its default (naming the option, the model and
-        why); a built-in model without a stature or mass the files can give; ``--model planar`` (its command is
-        :func:`run_planar_id`).
+        why); a built-in model without a stature or mass the files can give (``--model planar``:
+        :func:`planar_id_config`'s refusals).
     """
     ops = _model_ops_for(setup.model)
     ops.check_setup(setup)
@@ -2171,10 +2171,10 @@ def run_id_setup(setup: IdSetup, /, *, quiet: bool = False) -> dict:
     """Run one ``biodyn id`` set-up: the stages of its model's kind, outputs written; returns the results dict.
 
     The model's kind (:func:`_model_ops_for`: an ``.osim`` file, ``18seg``, ``planar``) declares the options it
-    reads and refuses any other given away from its default (which it would ignore); a 3D kind runs
+    reads and refuses any other given away from its default (which it would ignore); every kind runs
     :func:`~biodyn.pipeline.run_pipeline` on :func:`id_config` of the set-up (``output.layout = "id"``: read →
-    kinematics → dynamics → ``biodyn id``'s files, the Plug-in Gait outputs of ``18seg`` on a ``.c3d``), the
-    ``planar`` kind :func:`run_planar_id`; no stage asks which model it has.
+    kinematics → dynamics → ``biodyn id``'s files, the Plug-in Gait outputs of ``18seg`` on a ``.c3d``; ``planar``:
+    :func:`planar_id_config`, as :func:`run_planar_id`); no stage asks which model it has.
 
     Parameters
     ----------
@@ -2275,10 +2275,10 @@ def run_planar_id(*, grf, method: str, out, markers, height_m=None, mass_kg=None
                   quiet: bool = False, uncertainty: str = "lab") -> dict:
     """``biodyn id --model planar``: the sagittal chain of Cahouët et al. (2002), feet at rest on one plate.
 
-    Delegates to the planar back end of the pipeline (:mod:`biodyn.pipeline._backends._planar`: joint angles from the
-    ankle, hip, shoulder and wrist markers, 6 Hz / 9 Hz filters, centred differences, top-down / bottom-up / optimal)
-    and writes the same files as the 3D command: ``inverse_dynamics.sto`` (``<joint>_moment``), ``kinematics_*.sto``,
-    ``id_arrays.npz`` (``q`` = joint angles (N, n) [rad]) and ``results.json`` (residual norms: the planar residual
+    :func:`~biodyn.pipeline.run_pipeline` on :func:`planar_id_config` (``output.layout = "id"``): the planar back
+    end of the pipeline (:mod:`biodyn.pipeline._backends._planar`: joint angles from the ankle, hip, shoulder and
+    wrist markers, 6 Hz / 9 Hz filters, centred differences, top-down / bottom-up / optimal) writes the same files as
+    the 3D command: ``inverse_dynamics.sto`` (``<joint>_moment``), ``kinematics_*.sto``, ``id_arrays.npz`` (``q`` = joint angles (N, n) [rad]) and ``results.json`` (residual norms: the planar residual
     force (fx, fy) [N] and moment (Mz) [N·m] of the method, Cahouët's "residual at the top-most segment").
 
     Parameters
