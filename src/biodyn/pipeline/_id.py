@@ -2278,8 +2278,9 @@ def run_planar_id(*, grf, method: str, out, markers, height_m=None, mass_kg=None
     :func:`~biodyn.pipeline.run_pipeline` on :func:`planar_id_config` (``output.layout = "id"``): the planar back
     end of the pipeline (:mod:`biodyn.pipeline._backends._planar`: joint angles from the ankle, hip, shoulder and
     wrist markers, 6 Hz / 9 Hz filters, centred differences, top-down / bottom-up / optimal) writes the same files as
-    the 3D command: ``inverse_dynamics.sto`` (``<joint>_moment``), ``kinematics_*.sto``, ``id_arrays.npz`` (``q`` = joint angles (N, n) [rad]) and ``results.json`` (residual norms: the planar residual
-    force (fx, fy) [N] and moment (Mz) [N·m] of the method, Cahouët's "residual at the top-most segment").
+    the 3D command: ``inverse_dynamics.sto`` (``<joint>_moment``), ``kinematics_*.sto``, ``id_arrays.npz`` (``q`` =
+    joint angles (N, n) [rad]) and ``results.json`` (residual norms: the planar residual force (fx, fy) [N] and
+    moment (Mz) [N·m] of the method, Cahouët's "residual at the top-most segment").
 
     Parameters
     ----------
