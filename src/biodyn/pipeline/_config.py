@@ -154,12 +154,12 @@ class ModelConfig:
                        "coordinates (scale it first)")
     engine: str = _f("auto", "3D models: the dynamics engine; 'auto' = opensim for model.kind = 'osim', pinocchio for "
                      "'gait18' (`biodyn id --engine`)", choices=("auto", "pinocchio", "opensim"))
-    segment_lengths: str = _f("height", "gait18: 'height' = de Leva's segments scaled from subject.height_m (a "
-                              "model.static calibrated in its own vertical); 'trial' = as `biodyn id` builds the "
-                              "model: thighs, shanks and hip width from the marker-defined joint centres of a "
-                              "Plug-in Gait .c3d trial (the feet from a Plug-in Gait .c3d static), the static "
-                              "calibrated in the lab vertical of the trial's markers and plates",
-                              choices=("height", "trial"))
+    segment_lengths: str = _f("static", "gait18: where the marker-defined segment lengths come from: 'static' = a "
+                              "Plug-in Gait .c3d model.static only (else de Leva's segments scaled from "
+                              "subject.height_m), the static calibrated in its own vertical; 'trial' = as `biodyn id` "
+                              "builds the model: the thighs, shanks and hip width of a Plug-in Gait .c3d motion trial "
+                              "first (the feet from the static), the static calibrated in the lab vertical of the "
+                              "trial's markers and plates", choices=("static", "trial"))
     ik_setup: str = _f("", "osim with trial.markers: OpenSim IK set-up (.xml) giving the marker weights and "
                        "coordinate tasks (`biodyn id --ik-setup`)")
 
