@@ -18,6 +18,10 @@ is a plain function of the previous stage's output, so scripts can run any prefi
    their stated uncertainties.
 5. :func:`write_outputs` — ``results.json`` (always, deterministic: same input, same bytes) and ``report.html``.
 
+``biodyn id`` is this pipeline with ``output.layout = "id"`` (:func:`biodyn.pipeline.id_config`): stages 1–3 in
+their ``biodyn id`` form, one method, then the back end's ``write_id_files`` (``inverse_dynamics.sto``,
+``kinematics_*.sto``, ``id_arrays.npz``, ``results.json``); no task check, bands, tracking or report.
+
 Warnings raised by any stage are shown to the user *and* listed under ``notes`` in results.json and the report.
 """
 from __future__ import annotations
@@ -259,6 +263,9 @@ class MethodResult(Result):
     measured_ground_reaction : (N, k) ndarray or None
         The measured ground reaction as the method applied it, columns ``plate_labels`` (gait18: the plates
         assigned to the feet, zero where a plate carries less than 20 N; planar: the rows of the trial's wrench).
+    model_run : biodyn.pipeline.IdRun or None
+        The 3D models' whole inverse dynamics (q (N, nq), v, a, tau (N, nv), the applied wrenches), what the
+        ``output.layout = "id"`` files hold; None for the planar model.
     """
 
     moments: np.ndarray | None = None
@@ -268,6 +275,7 @@ class MethodResult(Result):
     accelerations: np.ndarray | None = None
     residual_wrench: Any = None
     measured_ground_reaction: np.ndarray | None = None
+    model_run: Any = None
 
 
 @dataclass(frozen=True)
@@ -372,6 +380,14 @@ class ModelBackend(Protocol):
         """Forward-dynamics tracking of ``q`` with the ``drive``.
 
         The reference actuation is the model's inverse dynamics along a B-spline of ``q``.
+        """
+
+    def write_id_files(self, trial: PreparedTrial, kinematics: "Kinematics", result: MethodResult, /, *, out,
+                       quiet: bool = True) -> dict:
+        """``output.layout = "id"``: ``biodyn id``'s files of ``result`` in ``out``; the results as written.
+
+        With this layout the stages take their ``biodyn id`` form (the back end's ``read_trial`` ...
+        ``inverse_dynamics`` read ``cfg.output.layout``): no task check, bands, tracking or report.
         """
 
 
@@ -797,7 +813,8 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
     ------
     BiodynError
         Bad input found by reading or preparation (see :func:`read_trial`, :func:`prepare_trial`); results.json is
-        still written, with ``success: false``, ``error_type`` and ``error``. A method that cannot run on this trial
+        still written, with ``success: false``, ``error_type`` and ``error`` (not with ``output.layout = "id"``:
+        ``biodyn id`` writes its files only for a run that completed). A method that cannot run on this trial
         (e.g. bottom-up without a moment channel, a rank-deficient least-squares system) does not stop the pipeline:
         its entry in results.json says ``success: false`` with the error.
     """
@@ -807,6 +824,8 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
     try:
         return _run_stages(cfg, out=out, quiet=quiet)
     except BiodynError as exc:
+        if cfg.output.layout == "id":  # biodyn id writes its files only for a run that completed
+            raise
         out.mkdir(parents=True, exist_ok=True)
         write_json(out / "results.json", {"success": False, "error_type": type(exc).__name__, "error": str(exc),
                                           "biodyn_version": __version__, "config": config_to_dict(cfg)})
@@ -816,6 +835,8 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
 def _run_stages(cfg: PipelineConfig, /, *, out: Path, quiet: bool) -> PipelineResult:
     notes: list = []
     backend = get_backend(cfg)
+    if cfg.output.layout == "id":
+        return _run_id_layout(cfg, backend, out=out, quiet=quiet)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         raw = backend.read_trial(cfg)
@@ -867,6 +888,28 @@ def _run_stages(cfg: PipelineConfig, /, *, out: Path, quiet: bool) -> PipelineRe
                           methods=methods, sigma=sigma, runs=runs, notes=notes, tracking_reference=reference,
                           task_checks=task_checks)
     return write_outputs(state, out=out, quiet=quiet)
+
+
+def _run_id_layout(cfg: PipelineConfig, backend, /, *, out: Path, quiet: bool) -> PipelineResult:
+    """``output.layout = "id"`` (``biodyn id``): read → prepare → kinematics → the one method → the id files.
+
+    The back end's stages in their ``id`` form (the 3D stages of :mod:`biodyn.pipeline._id` with ``biodyn id``'s
+    options; no task check, bands, tracking or report); its ``write_id_files`` writes the files. Warnings are
+    shown as raised (the files carry no notes).
+    """
+    raw = backend.read_trial(cfg)
+    prepared = backend.prepare_trial(raw, cfg, quiet=quiet)
+    prepared = dataclasses.replace(prepared, backend_data={**prepared.backend_data, "out": out})
+    kin = backend.inverse_kinematics(prepared, quiet=quiet)
+    (method,) = cfg.inverse_dynamics.methods
+    result = backend.inverse_dynamics(prepared, kin, method=method)
+    results = backend.write_id_files(prepared, kin, result, out=out, quiet=quiet)
+    t0, t1 = results["time_range_s"]
+    summary = {"n_frames": results["n_frames"], "duration_s": t1 - t0, "methods": method, "residual_method": method,
+               "max_residual_force_N": results["residual_peak"]["force_N"],
+               "max_residual_moment_Nm": results["residual_peak"]["moment_Nm"]}
+    return PipelineResult(success=True, message=result.message, results=results, summary=summary,
+                          results_path=out / "results.json")
 
 
 def _check_divergence(runs: dict, cfg: PipelineConfig, /, *, source: str) -> None:
