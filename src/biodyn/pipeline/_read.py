@@ -13,6 +13,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from biodyn.errors import ConfigError, MissingChannelError
+from biodyn.io.opensim_files import read_mot
 from biodyn.timeseries import TimeSeries
 from biodyn.trial import Wrench
 
@@ -158,8 +159,6 @@ def read_truth(path: Path, /, *, angle_unit: str | None) -> dict:
     The ``q_`` columns are angles in the unit of the file's ``inDegrees`` header, or ``angle_unit`` when given
     (``trial.angle_unit``); without either the unit is guessed from the values with a UnitsWarning.
     """
-    from biodyn.io.opensim_files import read_mot
-
     table = read_mot(path, angle_unit=angle_unit)  # q_* columns are rotational by their names, *_moment are not
     q = [s for s in table.labels if s.startswith("q_")]
     m = [s for s in table.labels if s.endswith("_moment")]

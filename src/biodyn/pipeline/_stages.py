@@ -31,7 +31,7 @@ import importlib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, Sequence
+from typing import TYPE_CHECKING, Any, Protocol, Sequence
 
 import numpy as np
 
@@ -49,6 +49,7 @@ from biodyn.errors import (
     UnitsWarning,
     UnknownMarkerError,
 )
+from biodyn.io.opensim_files import read_mot, read_trc
 from biodyn.kinematics.angles import align_angles  # moved to kinematics; kept here (documented API)
 from biodyn.pipeline._config import BACKEND_MODULES, PipelineConfig, check_backend_config
 from biodyn.pipeline._read import (
@@ -63,8 +64,10 @@ from biodyn.pipeline._read import (
 from biodyn.progress import progress_bar, status
 from biodyn.report.checklist import RESIDUAL_FORCE_LIMIT_BODY_WEIGHTS, check_residual_force, list_failures
 from biodyn.results import Result, write_json
-from biodyn.simulation.tracking import TrackingRun  # the one tracking run (re-exported: biodyn.pipeline.TrackingRun)
 from biodyn.timeseries import TimeSeries
+
+if TYPE_CHECKING:
+    from biodyn.simulation.tracking import TrackingRun
 
 __all__ = [
     "PLATE_ROWS",
@@ -88,6 +91,18 @@ __all__ = [
     "run_pipeline",
     "write_outputs",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """Return ``TrackingRun``, the one tracking run (:mod:`biodyn.simulation.tracking`), on first access.
+
+    Re-exported without loading the simulation package until it is asked for (``biodyn id`` runs no tracking stage).
+    """
+    if name == "TrackingRun":
+        from biodyn.simulation.tracking import TrackingRun
+
+        return TrackingRun
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 _BACKENDS = BACKEND_MODULES
 
@@ -452,8 +467,6 @@ def read_trial(cfg: PipelineConfig, /) -> RawTrial:
     missing: dict = {}
     geometry: dict = {}
     if suffix == ".trc":
-        from biodyn.io.opensim_files import read_trc
-
         markers = read_trc(path, units=units)
     elif suffix == ".c3d":
         from biodyn.io import c3d
@@ -473,8 +486,6 @@ def read_trial(cfg: PipelineConfig, /) -> RawTrial:
         fpath = cfg.resolve(t.forces)
         fs = fpath.suffix.lower()
         if fs in (".mot", ".sto"):
-            from biodyn.io.opensim_files import read_mot
-
             plates, missing = ground_reaction_from_table(read_mot(fpath, rotational=()), source=fpath.name)
         elif fs == ".c3d":
             from biodyn.io import c3d
@@ -881,6 +892,8 @@ def _run_stages(cfg: PipelineConfig, /, *, out: Path, quiet: bool) -> PipelineRe
                 try:
                     runs[d] = backend.track(prepared, kin, drive=d)
                 except BiodynError as exc:
+                    from biodyn.simulation.tracking import TrackingRun  # loaded with the tracking stage
+
                     runs[d] = TrackingRun(success=False, message=f"{type(exc).__name__}: {exc}", drive=d)
         _record(notes, caught)
         _check_divergence(runs, cfg, source=raw.source)

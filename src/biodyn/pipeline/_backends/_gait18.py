@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,11 +41,13 @@ from biodyn.pipeline._id import (
     trial_model_arguments,
     write_id_files,
 )
-from biodyn.pipeline._stages import Kinematics, MethodResult, PreparedTrial, RawTrial, TrackingRun
-from biodyn.pipeline._tracking import track_motion
+from biodyn.pipeline._stages import Kinematics, MethodResult, PreparedTrial, RawTrial
 from biodyn.progress import progress_bar, status
 from biodyn.results import write_json
 from biodyn.timeseries import TimeSeries
+
+if TYPE_CHECKING:
+    from biodyn.simulation.tracking import TrackingRun
 
 __all__ = ["Gait18Backend", "build_backend", "check_ik_markers", "check_ik_frames", "find_undetermined_segments",
            "DISPLAY_COORDINATES"]
@@ -512,12 +515,12 @@ class Gait18Backend:
         dict
             The results, as written to ``OUT/results.json``.
         """
-        from biodyn.pipeline._clinical import write_clinical_outputs
-
         cfg = self.cfg
         res = write_id_files(result.model_run, cfg, out)
         markers = cfg.path(cfg.trial.markers)
         if markers is not None and markers.lower().endswith(".c3d"):
+            from biodyn.pipeline._clinical import write_clinical_outputs  # a .trc trial loads no clinical module
+
             out = Path(out)
             c = cfg.clinical
             options: dict = {k: v for k, v in (("conventions", c.conventions), ("moment_frame", c.moment_frame),
@@ -540,6 +543,8 @@ class Gait18Backend:
     def track(self, trial: PreparedTrial, kinematics: Kinematics, /, *, drive: str) -> TrackingRun:
         """Tracking of the IK configurations on the 18-segment engine; errors of the display coordinates."""
         mk = self._model_kinematics(kinematics)
+        from biodyn.pipeline._tracking import track_motion  # loads the simulation package
+
         res = track_motion(self.engine, mk.time, mk.q, drive=drive, cfg=self.cfg.tracking, default_pd="segment")
         err = res.error
         assert err is not None  # track_motion records the coordinate error of every run

@@ -27,6 +27,7 @@ from __future__ import annotations
 import tempfile
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -48,11 +49,13 @@ from biodyn.pipeline._id import (
     resample_wrenches,
     write_id_files,
 )
-from biodyn.pipeline._stages import Kinematics, MethodResult, PreparedTrial, RawTrial, TrackingRun, _no_force_data
-from biodyn.pipeline._tracking import track_motion
+from biodyn.pipeline._stages import Kinematics, MethodResult, PreparedTrial, RawTrial, _no_force_data
 from biodyn.progress import status
 from biodyn.signal.opensim_processing import process_coordinates_like_opensim_id
 from biodyn.trial import Wrench
+
+if TYPE_CHECKING:
+    from biodyn.simulation.tracking import TrackingRun
 
 __all__ = ["OsimBackend", "build_backend", "display_coordinates", "FLEXION_COORDINATES"]
 
@@ -389,6 +392,8 @@ class OsimBackend:
     def track(self, trial: PreparedTrial, kinematics: Kinematics, /, *, drive: str) -> TrackingRun:
         """Tracking of the IK coordinates on the OpenSim engine; errors of the display coordinates."""
         mk = self._model_kinematics(kinematics)
+        from biodyn.pipeline._tracking import track_motion  # loads the simulation package
+
         res = track_motion(self.engine, mk.time, mk.q, drive=drive, cfg=self.cfg.tracking, default_pd="joint")
         err = res.error
         assert err is not None  # track_motion records the coordinate error of every run
