@@ -69,7 +69,7 @@ from biodyn.dynamics.contact_fit import (
     read_contact_reference,
 )
 from biodyn.engines._tangent import difference_jacobians, integrate_jacobians
-from biodyn.errors import ConfigError, DataGapError, SimulationDivergedError
+from biodyn.errors import ConfigError, DataGapError, ShapeError, SimulationDivergedError
 from biodyn.results import Result, write_json
 from biodyn.simulation.integrators import NewtonOptions, simulate
 from biodyn.simulation.reference import ReferenceSamples, fit_tracking_reference
@@ -77,6 +77,7 @@ from biodyn.simulation.reference import ReferenceSamples, fit_tracking_reference
 __all__ = ["OCPWeights", "OCPOptions", "OCPProblem", "OCPSolution", "TrapezoidalContactModel", "TangentState",
            "ContactOpenLoopDrive", "find_gait_cycle", "build_tracking_problem", "solve_tracking_problem",
            "compute_ocp_metrics", "default_contact_model", "dynamics_defect", "resimulate", "rollout_warm_start",
+           "policy_gains", "replay_policy",
            "track_gait_cycle", "track_gait_cycle_from_folder", "write_ocp_results",
            "PassiveJoints", "PassiveJointElements", "open_loop_growth"]
 
@@ -1093,6 +1094,9 @@ class OCPSolution(Result):
     converged: bool = False
     history: list = field(default_factory=list)
     problem: Any = None
+    #: ``(N, nv, 3 nv)`` FDDP's feedback gains ``K_k`` at the returned trajectory (:func:`policy_gains`); ``None``
+    #: when not computed (a solution read back from arrays)
+    feedback_gains: np.ndarray | None = None
 
 
 class _Progress(crocoddyl.CallbackAbstract):
@@ -1143,6 +1147,9 @@ def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us
                                       f"{type(exc).__name__}: {exc} during the solve ({len(failed)} node(s) failed); "
                                       "the problem is not solved — try a finer --dt or a closer warm start") from exc
     nq, nv = pb.engine.nq, pb.engine.nv
+    with _single_threaded_blas():  # the gains at the returned (xs, us): the last backward pass was one step before
+        solver.computeDirection(True)
+    gains = np.array(solver.K, dtype=float)
     X = np.array(solver.xs)
     Q, V, TAU = X[:, :nq], X[:, nq:nq + nv], X[:, nq + nv:]
     dyn = pb.dynamics
@@ -1157,7 +1164,7 @@ def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us
                                     "solve_cpu_s": float(cpu),
                                     "dt_s": float(pb.h)},
                        time=pb.time.copy(), q=Q, v=V, a=A, tau=TAU, grf=grf, iterations=int(solver.iter),
-                       solve_time_s=wall, converged=converged, history=history, problem=pb)
+                       solve_time_s=wall, converged=converged, history=history, problem=pb, feedback_gains=gains)
 
 
 def _grf_along(dyn: _Dynamics, Q, V) -> dict:
@@ -1337,6 +1344,144 @@ def resimulate(sol: OCPSolution, /, *, substeps: int = 1, newton: NewtonOptions 
             "max_error_rad_reached_span": float(np.abs(E[:, ~trans]).max()),
             "newton_failures": int(sim.diagnostics.get("newton_failures", 0)),
             "substeps": n, "dt_s": h, "simulation": sim}
+
+
+def policy_gains(sol: OCPSolution, /) -> np.ndarray:
+    """FDDP's feedback gains ``K_k`` at the trajectory of ``sol``: one backward pass of the solver there.
+
+    ``sol.feedback_gains`` when present (:func:`solve_tracking_problem` stores them); else the problem's solver
+    (BoxFDDP with torque bounds, else FDDP) is set on ``x_k = (q_k, v_k, τ_k)``, ``u_k = τ_{k+1}`` and one
+    ``computeDirection`` (``calcDiff`` + backward pass) is run. Crocoddyl's policy is
+    ``u_k = u*_k − k_k − K_k (x_k ⊖ x*_k)`` (its forward pass); at an optimum the feed-forward ``k_k`` vanishes.
+
+    Returns
+    -------
+    (N, nv, 3 nv) ndarray
+        ``K_k = Quu⁻¹ Qux`` [N·m per unit of the state's tangent coordinates: rad, m, rad/s, m/s, N·m].
+    """
+    if sol.feedback_gains is not None:
+        return np.asarray(sol.feedback_gains, dtype=float)
+    pb = sol.problem
+    solver = crocoddyl.SolverBoxFDDP(pb.problem) if pb.options.torque_bounds else crocoddyl.SolverFDDP(pb.problem)
+    xs = [np.concatenate([q, v, t]) for q, v, t in zip(sol.q, sol.v, sol.tau)]
+    us = [np.array(t) for t in sol.tau[1:]]
+    with _single_threaded_blas():
+        solver.setCandidate(xs, us, False)
+        solver.computeDirection(True)
+    failed = [(k, m.error) for k, m in enumerate(pb.models) if m.error is not None]
+    if failed:
+        k, exc = failed[0]
+        raise SimulationDivergedError(f"feedback gains: node {k} raised {type(exc).__name__}: {exc} in the backward "
+                                      "pass's linearization; the solution is not one of this problem — pass the "
+                                      "problem it was solved on") from exc
+    return np.array(solver.K, dtype=float)
+
+
+def replay_policy(sol: OCPSolution, /, *, substeps: int = 1, newton: NewtonOptions = NewtonOptions(tol=1e-12),
+                  gains: np.ndarray | None = None, q0: np.ndarray | None = None,
+                  v0: np.ndarray | None = None) -> dict:
+    """Integrate the optimal *policy* forward with biodyn's implicit trapezoidal rule and compare with the optimum.
+
+    The policy is the optimal actuation plus FDDP's feedback on the state's departure from the optimum,
+
+        ``τ_{k+1} = u_k = τ*_{k+1} − K_k (x_k ⊖ x*_k)``,  ``x_k = (q_k, v_k, τ_k)``
+
+    (Crocoddyl's convention, :func:`policy_gains`), and each interval ``[t_k, t_{k+1}]`` is integrated by
+    :func:`~biodyn.simulation.integrators.simulate` (trapezoidal, the contact and any passive joint element acting,
+    the actuation linear in time from ``τ_k`` to ``u_k``: the step of :func:`resimulate`) from the state the
+    replay reached at ``t_k``. On the optimum the feedback term vanishes, so the replay is the trajectory's own
+    re-simulation; unlike the open-loop one (:func:`resimulate`), whose motion amplifies a perturbation over a
+    gait cycle by up to ``exp(open_loop_growth(sol)["ln_growth_max"])`` (≈ e⁵⁹ on the 18-segment gait optimum,
+    beyond what double precision can follow), the closed-loop motion does not amplify the steps' Newton and
+    round-off errors, and the applied actuation departs from ``τ*`` only by ``K δx``.
+
+    Parameters
+    ----------
+    sol : OCPSolution
+    substeps : int, keyword-only
+        Integrator steps per OCP interval; the feedback is computed once per interval, at its start ``t_k`` (the
+        OCP's sampling of the control), and the actuation interpolated linearly inside it.
+    newton : NewtonOptions, keyword-only
+    gains : (N, nv, 3 nv) ndarray, keyword-only, optional
+        Default :func:`policy_gains`.
+    q0, v0 : ndarray, keyword-only, optional
+        Initial state (default the optimum's ``q_0``, ``v_0``; ``τ_0`` is the optimum's).
+
+    Returns
+    -------
+    dict
+        As :func:`resimulate` (``max_error_rad``, ``max_error_m`` at the nodes, NaN unless completed;
+        ``completed``, ``reached_s``, ``stopped_at``, ``max_error_rad_reached_span``, ``newton_failures``,
+        ``substeps``, ``dt_s``), plus ``kind``, ``max_torque_deviation`` ``max |τ − τ*|`` over the nodes and
+        coordinates [N, N·m], ``max_torque_deviation_rel`` (over ``max |τ*|``), ``max_joint_torque_deviation_Nm``
+        and ``_rel`` (joint coordinates only, NaN without joints), ``q``, ``v``, ``tau`` the replayed nodes
+        ``(M, nq)``, ``(M, nv)``, ``(M, nv)`` (``M − 1`` intervals completed).
+    """
+    pb = sol.problem
+    eng = pb.engine
+    ops = eng.ops()
+    n = int(substeps)
+    if n < 1:
+        raise ConfigError(f"substeps must be >= 1; got {substeps}")
+    N = len(sol.time) - 1
+    K = policy_gains(sol) if gains is None else np.asarray(gains, dtype=float)
+    if K.shape != (N, eng.nv, 3 * eng.nv):
+        raise ShapeError(f"gains must be (N, nv, 3 nv) = ({N}, {eng.nv}, {3 * eng.nv}); got {K.shape}")
+    h = pb.h / n
+    s = np.arange(n + 1) / n
+    drive = ContactOpenLoopDrive(pb.dynamics.all)
+    q = np.array(sol.q[0] if q0 is None else q0, dtype=float)
+    v = np.array(sol.v[0] if v0 is None else v0, dtype=float)
+    tau = np.array(sol.tau[0], dtype=float)
+    Qs, Vs, Ts = [q], [v], [tau]
+    stopped, failures = None, 0
+    for k in range(N):
+        x = np.concatenate([q, v, tau])
+        x_opt = np.concatenate([sol.q[k], sol.v[k], sol.tau[k]])
+        u = sol.tau[k + 1] - K[k] @ pb.state.diff(x_opt, x)
+        dq = ops.difference(sol.q[k], sol.q[k + 1])
+        Qk = np.array([ops.integrate(sol.q[k], si * dq) for si in s])
+        Vk = sol.v[k][None, :] * (1 - s)[:, None] + sol.v[k + 1][None, :] * s[:, None]
+        Tk = tau[None, :] * (1 - s)[:, None] + u[None, :] * s[:, None]
+        samples = ReferenceSamples(time=pb.time[k] + h * np.arange(n + 1), q=Qk, v=Vk, a=np.zeros_like(Vk), tau=Tk)
+        try:
+            sim = simulate(eng, samples, drive, method="trapezoidal", dt=h, q0=q, v0=v, newton=newton)
+        except (np.linalg.LinAlgError, DataGapError) as exc:  # Newton met a singular or non-finite state
+            stopped = f"interval {k}: {type(exc).__name__}: {exc}"
+            break
+        failures += int(sim.diagnostics.get("newton_failures", 0))
+        if not sim.completed:
+            stopped = f"interval {k}: {sim.message}"
+            break
+        q, v, tau = np.array(sim.q[-1]), np.array(sim.v[-1]), u
+        Qs.append(q)
+        Vs.append(v)
+        Ts.append(tau)
+    M = len(Qs)
+    done = stopped is None
+    E = np.array([ops.difference(sol.q[i], Qs[i]) for i in range(M)])
+    dT = np.abs(np.array(Ts) - sol.tau[:M])
+    trans = np.asarray(eng.translational, dtype=bool)
+    joints = np.ones(eng.nv, dtype=bool)
+    if eng.base_indices is not None:
+        joints[np.asarray(eng.base_indices)] = False
+    peak = float(np.abs(sol.tau).max())
+    nan = float("nan")
+    dev = float(dT.max())
+    jdev = float(dT[:, joints].max()) if joints.any() else nan
+    jpeak = float(np.abs(sol.tau[:, joints]).max()) if joints.any() else nan
+    kind = ("optimal policy (feedforward torques + FDDP feedback gains)" if K.any() else
+            "open loop (feedforward torques only: zero gains)")
+    return {"kind": kind, "completed": done,
+            "reached_s": float(pb.time[M - 1]), "stopped_at": stopped,
+            "max_error_rad": float(np.abs(E[:, ~trans]).max()) if done else nan,
+            "max_error_m": float(np.abs(E[:, trans]).max()) if done else nan,
+            "max_error_rad_reached_span": float(np.abs(E[:, ~trans]).max()),
+            "max_torque_deviation": dev, "max_torque_deviation_rel": dev / peak if peak > 0 else nan,
+            "max_joint_torque_deviation_Nm": jdev,
+            "max_joint_torque_deviation_rel": jdev / jpeak if jpeak > 0 else nan,
+            "newton_failures": failures, "substeps": n, "dt_s": h,
+            "q": np.array(Qs), "v": np.array(Vs), "tau": np.array(Ts)}
 
 
 def open_loop_growth(sol: OCPSolution, /) -> dict:
