@@ -628,6 +628,13 @@ def _resimulation_note(r: dict) -> str:
             f"({r['newton_failures']} Newton failures)")
 
 
+def _policy_note(r: dict) -> str:
+    if r["completed"]:
+        return (f"optimal policy (torques + FDDP feedback) replayed: max error {r['max_error_rad']:.1e} rad, "
+                f"max |tau - tau*| {r['max_torque_deviation']:.1e} N·m")
+    return f"WARNING: the replay of the optimal policy stopped at {r['reached_s']:.3f} s ({r['stopped_at']})"
+
+
 @app.command("ocp-track")
 def ocp_track(
     reference: Path = typer.Option(..., "--reference", help="Output folder of `biodyn id --model 18seg` "
@@ -676,6 +683,7 @@ def ocp_track(
                    + "/".join(f"{m['grf_rms_pct_bw'][a]:.1f}" for a in "xyz")
                    + f" % BW, residual force {m['residual_force_rms_pct_bw']:.2f} % BW, defect "
                    f"{m['dynamics_defect_max']:.1e}; " + _resimulation_note(res['resimulation']['own_grid'])
+                   + "; " + _policy_note(res['resimulation']['policy'])
                    + f" -> {out}")
     if not res["solution"].success:
         raise BiodynError(f"the OCP solution is not finite ({res['info']['message']}); try a smaller --dt")

@@ -5,6 +5,8 @@ periodicity option, and the Lie Jacobians of ``engines._tangent`` against differ
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -23,6 +25,8 @@ from biodyn.simulation.ocp import (
     compute_ocp_metrics,
     find_gait_cycle,
     open_loop_growth,
+    policy_gains,
+    replay_policy,
     resimulate,
     solve_tracking_problem,
 )
@@ -224,6 +228,61 @@ def test_metrics_and_resimulation_identity(block):
     # a finer grid: the transcription's integration error, small for this slow motion
     fine = resimulate(sol, substeps=4)
     assert fine["completed"] and fine["max_error_m"] < 1e-3
+
+
+def _sway_solution(eng, contact, y):
+    """The block tracking a sideways sway (15 nodes of 0.02 s): a non-trivial optimum, solved in about a second."""
+    time = np.linspace(0.0, 0.4, 25)
+
+    def q_of_t(t):
+        q = eng.neutral()
+        q[0] = 0.02 * np.sin(2 * np.pi * t / 0.4)
+        q[1] = y
+        return q
+
+    ref = _reference(eng, q_of_t, time)
+    pb = build_tracking_problem(ref, contact, t0=0.0, t1=0.3, options=OCPOptions(dt=0.02, max_iter=40))
+    return solve_tracking_problem(pb)
+
+
+def _trajectory_cost(pb, rep):
+    """The OCP's cost ``½ Σ ‖r_k‖²`` of a replayed trajectory (its nodes ``x_k`` and controls ``u_k = τ_{k+1}``)."""
+    xs = [np.concatenate([q, v, t]) for q, v, t in zip(rep["q"], rep["v"], rep["tau"])]
+    return pb.problem.calc(xs, [np.array(t) for t in rep["tau"][1:]])
+
+
+@pytest.mark.slow
+def test_policy_replay_reproduces_the_optimum_and_its_feedback_is_the_locally_optimal_one(block):
+    """The optimal policy (torques + FDDP's gains) through biodyn's trapezoidal rule: on the optimum it reproduces the
+    trajectory to the Newton tolerance with the feedback term vanishing; from a perturbed start (metamorphic) the
+    gains with Crocoddyl's sign ``u = u* − K (x ⊖ x*)`` give a lower cost than no feedback, and the opposite sign a
+    higher one (the DDP policy is the locally optimal feedback), and the rotation departs least from the optimum.
+    """
+    eng, contact, _, y = block
+    sol = _sway_solution(eng, contact, y)
+    pb = sol.problem
+    K = sol.feedback_gains
+    assert K is not None and K.shape == (15, 6, 18) and np.abs(K).max() > 1.0
+    # the gains recomputed by one backward pass at the trajectory are the stored ones (up to the steps' Newton roots)
+    again = policy_gains(dataclasses.replace(sol, feedback_gains=None))
+    np.testing.assert_allclose(again, K, rtol=0, atol=1e-7 * np.abs(K).max())
+    rep = replay_policy(sol)
+    assert rep["completed"] and rep["kind"].startswith("optimal policy")
+    assert rep["max_error_m"] < 1e-8 and rep["max_error_rad"] < 1e-8
+    assert rep["max_torque_deviation_rel"] < 1e-6
+    assert np.isnan(rep["max_joint_torque_deviation_Nm"])  # the block has no joints, only its root's actuation
+    assert _trajectory_cost(pb, rep) == pytest.approx(sol.diagnostics["cost"], rel=1e-9)
+    # with zero gains the same loop is the open-loop re-simulation of the optimal torques
+    zero = replay_policy(sol, gains=np.zeros_like(K))
+    assert zero["kind"].startswith("open loop") and zero["max_torque_deviation"] == 0.0
+    assert zero["max_error_m"] == pytest.approx(resimulate(sol)["max_error_m"], abs=1e-10)
+    v0 = sol.v[0] + 0.01 * np.array([1.0, 0.0, 1.0, 0.0, 2.0, 1.0])  # [m/s, rad/s]
+    runs = {name: replay_policy(sol, gains=G, v0=v0) for name, G in (("policy", K), ("open", 0 * K), ("wrong", -K))}
+    assert all(r["completed"] for r in runs.values())
+    cost = {name: _trajectory_cost(pb, r) for name, r in runs.items()}
+    assert cost["policy"] < cost["open"] < cost["wrong"]
+    assert runs["policy"]["max_error_rad"] < runs["open"]["max_error_rad"] < runs["wrong"]["max_error_rad"]
+    assert runs["policy"]["max_torque_deviation"] > 1e-3  # the feedback acted
 
 
 @pytest.mark.slow

@@ -18,7 +18,10 @@ dynamics stiff (eigenvalues of ``∂f/∂v`` down to ``≈ −3·10⁴ 1/s`` in 
 explicit rule would need steps below 0.1 ms; the A-stable trapezoidal rule takes the capture interval. Because the
 transcription *is* the integrator's step, re-simulating the optimal actuation with
 :func:`~biodyn.simulation.integrators.simulate` on the same grid reproduces the optimal trajectory up to the Newton
-tolerance and the growth of round-off through the (open-loop unstable) motion (:func:`resimulate`).
+tolerance and the growth of round-off through the (open-loop unstable) motion (:func:`resimulate`); over a whole gait
+cycle that growth exceeds what double precision can follow (:func:`open_loop_growth`), and the well-conditioned
+check replays the optimal *policy* — the optimal actuation plus FDDP's feedback gains — through the same integrator
+(:func:`replay_policy`).
 
 Derivatives of the step follow from the implicit function theorem on ``R(v₁) = v₁ − v − h/2 (f₀ + f₁) = 0``, with
 ``∂f/∂x`` the analytic ABA derivatives plus ``M⁻¹ ∂τ_c/∂x`` (the contact module's analytic derivatives) and the Lie
@@ -1557,9 +1560,17 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
     Returns
     -------
     dict
-        ``{"ocp": compute_ocp_metrics(...), "resimulation": {...}, "solution": OCPSolution}``. ``ocp`` has
-        ``resimulation_max_error_rad`` (own grid) too; ``resimulation`` has ``own_grid``, ``fine_grid`` and
-        ``open_loop_growth`` (:func:`open_loop_growth`).
+        ``{"ocp": compute_ocp_metrics(...), "resimulation": {...}, "solution": OCPSolution}``. ``resimulation``
+        has ``own_grid`` and ``fine_grid`` (the open-loop replay of the optimal torques, :func:`resimulate`),
+        ``policy`` (the replay of the optimal *policy* on the OCP grid: the optimal torques plus FDDP's feedback
+        gains, ``τ_{k+1} = τ*_{k+1} − K_k (x_k ⊖ x*_k)``, :func:`replay_policy`) and ``open_loop_growth``
+        (:func:`open_loop_growth`). ``ocp.resimulation_max_error_rad`` is the *policy* replay's error (the
+        well-conditioned check that the optimum is a trajectory of biodyn's own integrator: the open-loop motion of
+        a gait cycle amplifies a perturbation by up to ``exp(ln_growth_max)``, ≈ e⁵⁹ on the 18-segment optimum, so
+        that no open-loop replay in double precision follows it), ``ocp.resimulation_kind`` says so,
+        ``ocp.resimulation_max_torque_deviation_Nm`` is the replay's ``max |τ − τ*|`` and
+        ``ocp.resimulation_open_loop_max_error_rad``/``ocp.resimulation_open_loop_completed`` are the open-loop
+        replay's figures on the OCP grid.
     """
     pb = build_tracking_problem(ref, contact, t0=t0, t1=t1, weights=weights, options=options)
     xs, us = rollout_warm_start(pb)
@@ -1567,9 +1578,17 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
     met = compute_ocp_metrics(sol)
     own = resimulate(sol)
     fine = resimulate(sol, substeps=resimulation_substeps)
-    met["resimulation_max_error_rad"] = own["max_error_rad"]
+    policy = replay_policy(sol)
+    met["resimulation_kind"] = policy["kind"]
+    met["resimulation_max_error_rad"] = policy["max_error_rad"]
+    met["resimulation_max_error_m"] = policy["max_error_m"]
+    met["resimulation_max_torque_deviation_Nm"] = policy["max_torque_deviation"]
+    met["resimulation_max_torque_deviation_rel"] = policy["max_torque_deviation_rel"]
+    met["resimulation_open_loop_max_error_rad"] = own["max_error_rad"]
+    met["resimulation_open_loop_completed"] = own["completed"]
     resim = {"own_grid": {k: v for k, v in own.items() if k != "simulation"},
              "fine_grid": {k: v for k, v in fine.items() if k != "simulation"},
+             "policy": {k: v for k, v in policy.items() if k not in ("q", "v", "tau")},
              "open_loop_growth": open_loop_growth(sol)}
     res = {"ocp": met, "resimulation": resim,
            "info": {"solver": "crocoddyl FDDP" + (" (box)" if options.torque_bounds else ""),
