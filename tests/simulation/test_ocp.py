@@ -283,6 +283,16 @@ def test_policy_replay_reproduces_the_optimum_and_its_feedback_is_the_locally_op
     assert cost["policy"] < cost["open"] < cost["wrong"]
     assert runs["policy"]["max_error_rad"] < runs["open"]["max_error_rad"] < runs["wrong"]["max_error_rad"]
     assert runs["policy"]["max_torque_deviation"] > 1e-3  # the feedback acted
+    # linear regime: the departure at the end is bounded by the norm of the loop's step-map product (open loop: on
+    # (q, v), the actuation held; closed loop: on (q, v, τ) with Φ_k = Fx − Fu K_k)
+    ops = eng.ops()
+    dv0 = 1e-6 * np.array([1.0, 0.0, 1.0, 0.0, 2.0, 1.0])
+    for G, growth in ((K, open_loop_growth(sol, gains=K)), (0 * K, open_loop_growth(sol))):
+        r = replay_policy(sol, gains=G, v0=sol.v[0] + dv0)
+        dx = np.concatenate([ops.difference(sol.q[-1], r["q"][-1]), r["v"][-1] - sol.v[-1]]
+                            + ([r["tau"][-1] - sol.tau[-1]] if G.any() else []))
+        assert np.linalg.norm(dx) <= np.exp(growth["ln_growth_from_node"][0]) * np.linalg.norm(dv0) * 1.01
+    assert open_loop_growth(sol, gains=K)["loop"] == "closed (optimal policy)"
 
 
 @pytest.mark.slow

@@ -1487,7 +1487,7 @@ def replay_policy(sol: OCPSolution, /, *, substeps: int = 1, newton: NewtonOptio
             "q": np.array(Qs), "v": np.array(Vs), "tau": np.array(Ts)}
 
 
-def open_loop_growth(sol: OCPSolution, /) -> dict:
+def open_loop_growth(sol: OCPSolution, /, *, gains: np.ndarray | None = None) -> dict:
     """How the open-loop motion along the optimum amplifies a perturbation of the state (the re-simulation's limit).
 
     With the actuation held at the optimum, a perturbation ``δx_k = (δq_k, δv_k)`` at node ``k`` reaches the end of
@@ -1497,10 +1497,21 @@ def open_loop_growth(sol: OCPSolution, /) -> dict:
     ``ε exp(ln_growth_max)``. The continuous-time rates are the eigenvalues of ``[[0, I], [∂f/∂q, ∂f/∂v]]`` at
     each node (``f`` the forward dynamics with the contact and any extra force).
 
+    With ``gains`` the maps are the closed loop's of the policy ``u_k = u*_k − K_k δx_k`` (:func:`replay_policy`),
+    ``Φ_k = Fx_k − Fu_k K_k`` on the whole state ``(δq, δv, δτ)`` (3 nv): the growth :func:`replay_policy`'s
+    departure from the optimum meets. The continuous-time rates stay the open-loop motion's.
+
+    Parameters
+    ----------
+    sol : OCPSolution
+    gains : (N, nv, 3 nv) ndarray, keyword-only, optional
+        The policy's ``K_k`` (:func:`policy_gains`); default none (open loop).
+
     Returns
     -------
     dict
-        ``ln_growth_from_node`` (N,) ``ln ‖Φ_{N−1} ⋯ Φ_k‖₂`` [1]; ``ln_growth_max`` its maximum;
+        ``loop`` (``"open"`` or ``"closed (optimal policy)"``); ``ln_growth_from_node`` (N,)
+        ``ln ‖Φ_{N−1} ⋯ Φ_k‖₂`` [1]; ``ln_growth_max`` its maximum;
         ``ln_spectral_radius_sum`` ``Σ_k ln ρ(Φ_k)``; ``rate_max_per_s`` (N,) the largest real part of the
         continuous-time eigenvalues per node [1/s]; ``rate_max_coordinate`` (N,) the coordinate with the largest
         displacement in that mode; ``fastest_rate_per_s``, ``fastest_node``, ``fastest_coordinate``;
@@ -1511,18 +1522,20 @@ def open_loop_growth(sol: OCPSolution, /) -> dict:
     names = list(pb.engine.coordinate_names)
     Q, V, TAU = sol.q, sol.v, sol.tau
     N = len(Q) - 1
+    if gains is not None and np.shape(gains) != (N, nv, 3 * nv):
+        raise ShapeError(f"gains must be (N, nv, 3 nv) = ({N}, {nv}, {3 * nv}); got {np.shape(gains)}")
     phis, rates, coords = [], np.empty(N), []
     with _single_threaded_blas():
         for k in range(N):
             delta = 0.5 * pb.h * (V[k] + V[k + 1])
-            Fx, _, _ = pb.models[k].step_derivatives(Q[k], V[k], TAU[k], TAU[k + 1], Q[k + 1], V[k + 1], delta)
-            phis.append(np.array(Fx[:2 * nv, :2 * nv]))
+            Fx, Fu, _ = pb.models[k].step_derivatives(Q[k], V[k], TAU[k], TAU[k + 1], Q[k + 1], V[k + 1], delta)
+            phis.append(Fx[:2 * nv, :2 * nv] if gains is None else Fx - Fu @ np.asarray(gains[k], dtype=float))
             _, fq, fv, _ = pb.dynamics.all.forward_dynamics_derivatives(Q[k], V[k], TAU[k])
             lam, vec = np.linalg.eig(np.block([[np.zeros((nv, nv)), np.eye(nv)], [fq, fv]]))
             i = int(np.argmax(lam.real))
             rates[k] = float(lam[i].real)
             coords.append(names[int(np.argmax(np.abs(vec[:nv, i])))])
-        P = np.eye(2 * nv)
+        P = np.eye(phis[0].shape[0])
         log_norm = 0.0
         back = np.empty(N)
         for k in range(N - 1, -1, -1):  # Φ_{N−1} ⋯ Φ_k, renormalized at each product
@@ -1533,7 +1546,8 @@ def open_loop_growth(sol: OCPSolution, /) -> dict:
             back[k] = log_norm
         rho = float(sum(np.log(np.abs(np.linalg.eigvals(F)).max()) for F in phis))
     j = int(np.argmax(rates))
-    return {"ln_growth_from_node": back, "ln_growth_max": float(back.max()), "ln_spectral_radius_sum": rho,
+    return {"loop": "open" if gains is None else "closed (optimal policy)",
+            "ln_growth_from_node": back, "ln_growth_max": float(back.max()), "ln_spectral_radius_sum": rho,
             "rate_max_per_s": rates, "rate_max_coordinate": coords, "fastest_rate_per_s": float(rates[j]),
             "fastest_node": j, "fastest_coordinate": coords[j], "mean_rate_per_s": float(rates.mean())}
 
@@ -1564,7 +1578,8 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
         has ``own_grid`` and ``fine_grid`` (the open-loop replay of the optimal torques, :func:`resimulate`),
         ``policy`` (the replay of the optimal *policy* on the OCP grid: the optimal torques plus FDDP's feedback
         gains, ``τ_{k+1} = τ*_{k+1} − K_k (x_k ⊖ x*_k)``, :func:`replay_policy`) and ``open_loop_growth``
-        (:func:`open_loop_growth`). ``ocp.resimulation_max_error_rad`` is the *policy* replay's error (the
+        (:func:`open_loop_growth`; ``policy_growth`` the same with the policy's gains, the closed loop's growth).
+        ``ocp.resimulation_max_error_rad`` is the *policy* replay's error (the
         well-conditioned check that the optimum is a trajectory of biodyn's own integrator: the open-loop motion of
         a gait cycle amplifies a perturbation by up to ``exp(ln_growth_max)``, ≈ e⁵⁹ on the 18-segment optimum, so
         that no open-loop replay in double precision follows it), ``ocp.resimulation_kind`` says so,
@@ -1578,7 +1593,8 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
     met = compute_ocp_metrics(sol)
     own = resimulate(sol)
     fine = resimulate(sol, substeps=resimulation_substeps)
-    policy = replay_policy(sol)
+    gains = policy_gains(sol)
+    policy = replay_policy(sol, gains=gains)
     met["resimulation_kind"] = policy["kind"]
     met["resimulation_max_error_rad"] = policy["max_error_rad"]
     met["resimulation_max_error_m"] = policy["max_error_m"]
@@ -1589,7 +1605,8 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
     resim = {"own_grid": {k: v for k, v in own.items() if k != "simulation"},
              "fine_grid": {k: v for k, v in fine.items() if k != "simulation"},
              "policy": {k: v for k, v in policy.items() if k not in ("q", "v", "tau")},
-             "open_loop_growth": open_loop_growth(sol)}
+             "open_loop_growth": open_loop_growth(sol),
+             "policy_growth": open_loop_growth(sol, gains=gains)}
     res = {"ocp": met, "resimulation": resim,
            "info": {"solver": "crocoddyl FDDP" + (" (box)" if options.torque_bounds else ""),
                     "transcription": "implicit trapezoidal rule, actuation linear between nodes (in the state)",
