@@ -242,7 +242,7 @@ def _sway_solution(eng, contact, y):
 
     ref = _reference(eng, q_of_t, time)
     pb = build_tracking_problem(ref, contact, t0=0.0, t1=0.3, options=OCPOptions(dt=0.02, max_iter=40))
-    return solve_tracking_problem(pb)
+    return solve_tracking_problem(pb, feedback_gains=True)
 
 
 def _trajectory_cost(pb, rep):

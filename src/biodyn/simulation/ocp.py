@@ -1084,6 +1084,9 @@ class OCPSolution(Result):
     history : list of dict
         Per iteration: ``iter``, ``cost``, ``ffeas`` (max gap), ``step``, ``time_s``.
     problem : OCPProblem
+    feedback_gains : (N, nv, 3 nv) ndarray or None
+        FDDP's feedback gains at the trajectory (the optimal policy ``u_k = τ*_{k+1} − K_k (x_k ⊖ x*_k)``,
+        :func:`replay_policy`); ``None`` unless the solve was asked for them.
     """
 
     time: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -1098,7 +1101,7 @@ class OCPSolution(Result):
     history: list = field(default_factory=list)
     problem: Any = None
     #: ``(N, nv, 3 nv)`` FDDP's feedback gains ``K_k`` at the returned trajectory (:func:`policy_gains`); ``None``
-    #: when not computed (a solution read back from arrays)
+    #: when not computed (``solve_tracking_problem(feedback_gains=False)``, a solution read back from arrays)
     feedback_gains: np.ndarray | None = None
 
 
@@ -1115,7 +1118,8 @@ class _Progress(crocoddyl.CallbackAbstract):
             self.report(row)
 
 
-def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us_init=None) -> OCPSolution:
+def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us_init=None,
+                           feedback_gains: bool = False) -> OCPSolution:
     """Solve ``pb`` with FDDP (BoxFDDP when torque bounds are set), warm-started from its ID solution.
 
     Parameters
@@ -1125,6 +1129,9 @@ def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us
         ``progress(row)`` after every iteration, ``row`` a dict ``iter, cost, ffeas, step, time_s``.
     xs_init, us_init : lists of ndarray, optional
         Another warm start (default ``pb.xs_init``, ``pb.us_init``).
+    feedback_gains : bool, keyword-only
+        Also store FDDP's feedback gains at the returned trajectory (``OCPSolution.feedback_gains``, one more
+        linearization and backward pass; :func:`policy_gains` computes them later otherwise).
 
     Returns
     -------
@@ -1150,9 +1157,11 @@ def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us
                                       f"{type(exc).__name__}: {exc} during the solve ({len(failed)} node(s) failed); "
                                       "the problem is not solved — try a finer --dt or a closer warm start") from exc
     nq, nv = pb.engine.nq, pb.engine.nv
-    with _single_threaded_blas():  # the gains at the returned (xs, us): the last backward pass was one step before
-        solver.computeDirection(True)
-    gains = np.array(solver.K, dtype=float)
+    gains = None
+    if feedback_gains:
+        with _single_threaded_blas():  # at the returned (xs, us): the solver's last backward pass was a step before
+            solver.computeDirection(True)
+        gains = np.array(solver.K, dtype=float)
     X = np.array(solver.xs)
     Q, V, TAU = X[:, :nq], X[:, nq:nq + nv], X[:, nq + nv:]
     dyn = pb.dynamics
@@ -1589,11 +1598,11 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
     """
     pb = build_tracking_problem(ref, contact, t0=t0, t1=t1, weights=weights, options=options)
     xs, us = rollout_warm_start(pb)
-    sol = solve_tracking_problem(pb, progress=progress, xs_init=xs, us_init=us)
+    sol = solve_tracking_problem(pb, progress=progress, xs_init=xs, us_init=us, feedback_gains=True)
     met = compute_ocp_metrics(sol)
     own = resimulate(sol)
     fine = resimulate(sol, substeps=resimulation_substeps)
-    gains = policy_gains(sol)
+    gains = policy_gains(sol)  # the stored ones
     policy = replay_policy(sol, gains=gains)
     met["resimulation_kind"] = policy["kind"]
     met["resimulation_max_error_rad"] = policy["max_error_rad"]
