@@ -13,7 +13,11 @@ Chain:
 3. the tracking OCP (:mod:`biodyn.simulation.ocp`) of the first right-foot cycle (strike to strike), nodes at the
    capture interval, warm-started from the inverse dynamics of the trapezoidal step, solved by Crocoddyl's FDDP;
 4. the checks: tracking and GRF RMS, residual force RMS, the dynamics defect recomputed from the solution, and the
-   optimal actuation re-simulated with biodyn's trapezoidal rule on the OCP grid and on a 4× finer grid;
+   optimal actuation re-simulated open loop with biodyn's trapezoidal rule on the OCP grid and on a 4× finer grid
+   (``resimulation.own_grid``, ``fine_grid``: the open-loop motion amplifies a perturbation by up to e^59 over the
+   cycle, ``resimulation.open_loop_growth``), and the optimal policy — the optimal torques plus FDDP's feedback gains —
+   replayed through the same integrator on the OCP grid (``resimulation.policy``, whose error is
+   ``ocp.resimulation_max_error_rad``; ``resimulation.policy_growth`` the closed loop's growth);
 5. prediction (issue 14 part 2, :mod:`biodyn.simulation.predict`), each warm-started from the tracking solution with
    the tracking weights × 0.1: (a) ``weak_knee``, the right knee's flexion torque (``knee_r_rz``) bounded at 30 % of
    its ID peak (a quadratic barrier, weight continuation); (b) ``orthosis``, the KAFO of ``ORTHOSIS_TOML`` (written
