@@ -77,7 +77,8 @@ def test_the_optimal_policy_replay_reproduces_the_optimum_on_its_grid(results):
     one of the 74 intervals alone, started from the optimum's node state, is reproduced to 1.2e-9 rad/s, but the
     open-loop motion amplifies a perturbation over the cycle by up to exp(58.9) (``resimulation.open_loop_growth``;
     fastest rate 96 1/s at mtp_l_rz, contact stiffness on the 3-dof spherical mtp and ankle joints), beyond double
-    precision; with the feedback the steps' Newton and round-off errors are not amplified.
+    precision; with the feedback the closed loop amplifies the steps' Newton and round-off errors by e^10
+    (``resimulation.policy_growth``).
     """
     o = results["ocp"]
     p = results["resimulation"]["policy"]
@@ -88,6 +89,9 @@ def test_the_optimal_policy_replay_reproduces_the_optimum_on_its_grid(results):
     # the feedback term vanishes on the optimum: |τ − τ*| is the gains times the replay's departure
     assert o["resimulation_max_torque_deviation_rel"] < 1e-6
     assert p["max_joint_torque_deviation_Nm"] < 1e-3
+    growth = results["resimulation"]["policy_growth"]
+    assert growth["loop"] == "closed (optimal policy)"
+    assert growth["ln_growth_max"] < results["resimulation"]["open_loop_growth"]["ln_growth_max"]
 
 
 def test_the_optimum_satisfies_the_transcription(results):

@@ -1404,8 +1404,10 @@ def replay_policy(sol: OCPSolution, /, *, substeps: int = 1, newton: NewtonOptio
     replay reached at ``t_k``. On the optimum the feedback term vanishes, so the replay is the trajectory's own
     re-simulation; unlike the open-loop one (:func:`resimulate`), whose motion amplifies a perturbation over a
     gait cycle by up to ``exp(open_loop_growth(sol)["ln_growth_max"])`` (≈ e⁵⁹ on the 18-segment gait optimum,
-    beyond what double precision can follow), the closed-loop motion does not amplify the steps' Newton and
-    round-off errors, and the applied actuation departs from ``τ*`` only by ``K δx``.
+    beyond what double precision can follow), the closed loop amplifies the steps' Newton and round-off errors only
+    by ``exp(open_loop_growth(sol, gains=K)["ln_growth_max"])`` (maps ``Fx − Fu K``), and the applied actuation
+    departs from ``τ*`` only by ``K δx``. The policy is linear in ``δx``: far from the optimum (or across a fold of
+    the stiff contact step, where the implicit step has several roots) it is no longer the optimal one.
 
     Parameters
     ----------
@@ -1600,22 +1602,8 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
     xs, us = rollout_warm_start(pb)
     sol = solve_tracking_problem(pb, progress=progress, xs_init=xs, us_init=us, feedback_gains=True)
     met = compute_ocp_metrics(sol)
-    own = resimulate(sol)
-    fine = resimulate(sol, substeps=resimulation_substeps)
-    gains = policy_gains(sol)  # the stored ones
-    policy = replay_policy(sol, gains=gains)
-    met["resimulation_kind"] = policy["kind"]
-    met["resimulation_max_error_rad"] = policy["max_error_rad"]
-    met["resimulation_max_error_m"] = policy["max_error_m"]
-    met["resimulation_max_torque_deviation_Nm"] = policy["max_torque_deviation"]
-    met["resimulation_max_torque_deviation_rel"] = policy["max_torque_deviation_rel"]
-    met["resimulation_open_loop_max_error_rad"] = own["max_error_rad"]
-    met["resimulation_open_loop_completed"] = own["completed"]
-    resim = {"own_grid": {k: v for k, v in own.items() if k != "simulation"},
-             "fine_grid": {k: v for k, v in fine.items() if k != "simulation"},
-             "policy": {k: v for k, v in policy.items() if k not in ("q", "v", "tau")},
-             "open_loop_growth": open_loop_growth(sol),
-             "policy_growth": open_loop_growth(sol, gains=gains)}
+    checks, resim = _resimulation_checks(sol, resimulation_substeps)
+    met.update(checks)
     res = {"ocp": met, "resimulation": resim,
            "info": {"solver": "crocoddyl FDDP" + (" (box)" if options.torque_bounds else ""),
                     "transcription": "implicit trapezoidal rule, actuation linear between nodes (in the state)",
@@ -1626,6 +1614,26 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
     if out is not None:
         write_ocp_results(res, out)
     return res
+
+
+def _resimulation_checks(sol: OCPSolution, substeps: int, /) -> tuple[dict, dict]:
+    """``(ocp keys, resimulation dict)`` of :func:`track_gait_cycle` (see its Returns)."""
+    own = resimulate(sol)
+    fine = resimulate(sol, substeps=substeps)
+    gains = policy_gains(sol)
+    policy = replay_policy(sol, gains=gains)
+    checks = {"resimulation_kind": policy["kind"], "resimulation_max_error_rad": policy["max_error_rad"],
+              "resimulation_max_error_m": policy["max_error_m"],
+              "resimulation_max_torque_deviation_Nm": policy["max_torque_deviation"],
+              "resimulation_max_torque_deviation_rel": policy["max_torque_deviation_rel"],
+              "resimulation_open_loop_max_error_rad": own["max_error_rad"],
+              "resimulation_open_loop_completed": own["completed"]}
+    resim = {"own_grid": {k: v for k, v in own.items() if k != "simulation"},
+             "fine_grid": {k: v for k, v in fine.items() if k != "simulation"},
+             "policy": {k: v for k, v in policy.items() if k not in ("q", "v", "tau")},
+             "open_loop_growth": open_loop_growth(sol),
+             "policy_growth": open_loop_growth(sol, gains=gains)}
+    return checks, resim
 
 
 def default_contact_model(ref: ContactReference, /) -> ContactModel:
