@@ -18,7 +18,10 @@ dynamics stiff (eigenvalues of ``∂f/∂v`` down to ``≈ −3·10⁴ 1/s`` in 
 explicit rule would need steps below 0.1 ms; the A-stable trapezoidal rule takes the capture interval. Because the
 transcription *is* the integrator's step, re-simulating the optimal actuation with
 :func:`~biodyn.simulation.integrators.simulate` on the same grid reproduces the optimal trajectory up to the Newton
-tolerance and the growth of round-off through the (open-loop unstable) motion (:func:`resimulate`).
+tolerance and the growth of round-off through the (open-loop unstable) motion (:func:`resimulate`); over a whole gait
+cycle that growth exceeds what double precision can follow (:func:`open_loop_growth`), and the well-conditioned
+check replays the optimal *policy* — the optimal actuation plus FDDP's feedback gains — through the same integrator
+(:func:`replay_policy`).
 
 Derivatives of the step follow from the implicit function theorem on ``R(v₁) = v₁ − v − h/2 (f₀ + f₁) = 0``, with
 ``∂f/∂x`` the analytic ABA derivatives plus ``M⁻¹ ∂τ_c/∂x`` (the contact module's analytic derivatives) and the Lie
@@ -69,7 +72,7 @@ from biodyn.dynamics.contact_fit import (
     read_contact_reference,
 )
 from biodyn.engines._tangent import difference_jacobians, integrate_jacobians
-from biodyn.errors import ConfigError, DataGapError, SimulationDivergedError
+from biodyn.errors import ConfigError, DataGapError, ShapeError, SimulationDivergedError
 from biodyn.results import Result, write_json
 from biodyn.simulation.integrators import NewtonOptions, simulate
 from biodyn.simulation.reference import ReferenceSamples, fit_tracking_reference
@@ -77,6 +80,7 @@ from biodyn.simulation.reference import ReferenceSamples, fit_tracking_reference
 __all__ = ["OCPWeights", "OCPOptions", "OCPProblem", "OCPSolution", "TrapezoidalContactModel", "TangentState",
            "ContactOpenLoopDrive", "find_gait_cycle", "build_tracking_problem", "solve_tracking_problem",
            "compute_ocp_metrics", "default_contact_model", "dynamics_defect", "resimulate", "rollout_warm_start",
+           "policy_gains", "replay_policy",
            "track_gait_cycle", "track_gait_cycle_from_folder", "write_ocp_results",
            "PassiveJoints", "PassiveJointElements", "open_loop_growth"]
 
@@ -1080,6 +1084,9 @@ class OCPSolution(Result):
     history : list of dict
         Per iteration: ``iter``, ``cost``, ``ffeas`` (max gap), ``step``, ``time_s``.
     problem : OCPProblem
+    feedback_gains : (N, nv, 3 nv) ndarray or None
+        FDDP's feedback gains at the trajectory (the optimal policy ``u_k = τ*_{k+1} − K_k (x_k ⊖ x*_k)``,
+        :func:`replay_policy`); ``None`` unless the solve was asked for them.
     """
 
     time: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -1093,6 +1100,9 @@ class OCPSolution(Result):
     converged: bool = False
     history: list = field(default_factory=list)
     problem: Any = None
+    #: ``(N, nv, 3 nv)`` FDDP's feedback gains ``K_k`` at the returned trajectory (:func:`policy_gains`); ``None``
+    #: when not computed (``solve_tracking_problem(feedback_gains=False)``, a solution read back from arrays)
+    feedback_gains: np.ndarray | None = None
 
 
 class _Progress(crocoddyl.CallbackAbstract):
@@ -1108,7 +1118,8 @@ class _Progress(crocoddyl.CallbackAbstract):
             self.report(row)
 
 
-def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us_init=None) -> OCPSolution:
+def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us_init=None,
+                           feedback_gains: bool = False) -> OCPSolution:
     """Solve ``pb`` with FDDP (BoxFDDP when torque bounds are set), warm-started from its ID solution.
 
     Parameters
@@ -1118,6 +1129,9 @@ def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us
         ``progress(row)`` after every iteration, ``row`` a dict ``iter, cost, ffeas, step, time_s``.
     xs_init, us_init : lists of ndarray, optional
         Another warm start (default ``pb.xs_init``, ``pb.us_init``).
+    feedback_gains : bool, keyword-only
+        Also store FDDP's feedback gains at the returned trajectory (``OCPSolution.feedback_gains``, one more
+        linearization and backward pass; :func:`policy_gains` computes them later otherwise).
 
     Returns
     -------
@@ -1143,6 +1157,11 @@ def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us
                                       f"{type(exc).__name__}: {exc} during the solve ({len(failed)} node(s) failed); "
                                       "the problem is not solved — try a finer --dt or a closer warm start") from exc
     nq, nv = pb.engine.nq, pb.engine.nv
+    gains = None
+    if feedback_gains:
+        with _single_threaded_blas():  # at the returned (xs, us): the solver's last backward pass was a step before
+            solver.computeDirection(True)
+        gains = np.array(solver.K, dtype=float)
     X = np.array(solver.xs)
     Q, V, TAU = X[:, :nq], X[:, nq:nq + nv], X[:, nq + nv:]
     dyn = pb.dynamics
@@ -1157,7 +1176,7 @@ def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us
                                     "solve_cpu_s": float(cpu),
                                     "dt_s": float(pb.h)},
                        time=pb.time.copy(), q=Q, v=V, a=A, tau=TAU, grf=grf, iterations=int(solver.iter),
-                       solve_time_s=wall, converged=converged, history=history, problem=pb)
+                       solve_time_s=wall, converged=converged, history=history, problem=pb, feedback_gains=gains)
 
 
 def _grf_along(dyn: _Dynamics, Q, V) -> dict:
@@ -1339,7 +1358,147 @@ def resimulate(sol: OCPSolution, /, *, substeps: int = 1, newton: NewtonOptions 
             "substeps": n, "dt_s": h, "simulation": sim}
 
 
-def open_loop_growth(sol: OCPSolution, /) -> dict:
+def policy_gains(sol: OCPSolution, /) -> np.ndarray:
+    """FDDP's feedback gains ``K_k`` at the trajectory of ``sol``: one backward pass of the solver there.
+
+    ``sol.feedback_gains`` when present (:func:`solve_tracking_problem` stores them); else the problem's solver
+    (BoxFDDP with torque bounds, else FDDP) is set on ``x_k = (q_k, v_k, τ_k)``, ``u_k = τ_{k+1}`` and one
+    ``computeDirection`` (``calcDiff`` + backward pass) is run. Crocoddyl's policy is
+    ``u_k = u*_k − k_k − K_k (x_k ⊖ x*_k)`` (its forward pass); at an optimum the feed-forward ``k_k`` vanishes.
+
+    Returns
+    -------
+    (N, nv, 3 nv) ndarray
+        ``K_k = Quu⁻¹ Qux`` [N·m per unit of the state's tangent coordinates: rad, m, rad/s, m/s, N·m].
+    """
+    if sol.feedback_gains is not None:
+        return np.asarray(sol.feedback_gains, dtype=float)
+    pb = sol.problem
+    solver = crocoddyl.SolverBoxFDDP(pb.problem) if pb.options.torque_bounds else crocoddyl.SolverFDDP(pb.problem)
+    xs = [np.concatenate([q, v, t]) for q, v, t in zip(sol.q, sol.v, sol.tau)]
+    us = [np.array(t) for t in sol.tau[1:]]
+    with _single_threaded_blas():
+        solver.setCandidate(xs, us, False)
+        solver.computeDirection(True)
+    failed = [(k, m.error) for k, m in enumerate(pb.models) if m.error is not None]
+    if failed:
+        k, exc = failed[0]
+        raise SimulationDivergedError(f"feedback gains: node {k} raised {type(exc).__name__}: {exc} in the backward "
+                                      "pass's linearization; the solution is not one of this problem — pass the "
+                                      "problem it was solved on") from exc
+    return np.array(solver.K, dtype=float)
+
+
+def replay_policy(sol: OCPSolution, /, *, substeps: int = 1, newton: NewtonOptions = NewtonOptions(tol=1e-12),
+                  gains: np.ndarray | None = None, q0: np.ndarray | None = None,
+                  v0: np.ndarray | None = None) -> dict:
+    """Integrate the optimal *policy* forward with biodyn's implicit trapezoidal rule and compare with the optimum.
+
+    The policy is the optimal actuation plus FDDP's feedback on the state's departure from the optimum,
+
+        ``τ_{k+1} = u_k = τ*_{k+1} − K_k (x_k ⊖ x*_k)``,  ``x_k = (q_k, v_k, τ_k)``
+
+    (Crocoddyl's convention, :func:`policy_gains`), and each interval ``[t_k, t_{k+1}]`` is integrated by
+    :func:`~biodyn.simulation.integrators.simulate` (trapezoidal, the contact and any passive joint element acting,
+    the actuation linear in time from ``τ_k`` to ``u_k``: the step of :func:`resimulate`) from the state the
+    replay reached at ``t_k``. On the optimum the feedback term vanishes, so the replay is the trajectory's own
+    re-simulation; unlike the open-loop one (:func:`resimulate`), whose motion amplifies a perturbation over a
+    gait cycle by up to ``exp(open_loop_growth(sol)["ln_growth_max"])`` (≈ e⁵⁹ on the 18-segment gait optimum,
+    beyond what double precision can follow), the closed loop amplifies the steps' Newton and round-off errors only
+    by ``exp(open_loop_growth(sol, gains=K)["ln_growth_max"])`` (maps ``Fx − Fu K``), and the applied actuation
+    departs from ``τ*`` only by ``K δx``. The policy is linear in ``δx``: far from the optimum (or across a fold of
+    the stiff contact step, where the implicit step has several roots) it is no longer the optimal one.
+
+    Parameters
+    ----------
+    sol : OCPSolution
+    substeps : int, keyword-only
+        Integrator steps per OCP interval; the feedback is computed once per interval, at its start ``t_k`` (the
+        OCP's sampling of the control), and the actuation interpolated linearly inside it.
+    newton : NewtonOptions, keyword-only
+    gains : (N, nv, 3 nv) ndarray, keyword-only, optional
+        Default :func:`policy_gains`.
+    q0, v0 : ndarray, keyword-only, optional
+        Initial state (default the optimum's ``q_0``, ``v_0``; ``τ_0`` is the optimum's).
+
+    Returns
+    -------
+    dict
+        As :func:`resimulate` (``max_error_rad``, ``max_error_m`` at the nodes, NaN unless completed;
+        ``completed``, ``reached_s``, ``stopped_at``, ``max_error_rad_reached_span``, ``newton_failures``,
+        ``substeps``, ``dt_s``), plus ``kind``, ``max_torque_deviation`` ``max |τ − τ*|`` over the nodes and
+        coordinates [N, N·m], ``max_torque_deviation_rel`` (over ``max |τ*|``), ``max_joint_torque_deviation_Nm``
+        and ``_rel`` (joint coordinates only, NaN without joints), ``q``, ``v``, ``tau`` the replayed nodes
+        ``(M, nq)``, ``(M, nv)``, ``(M, nv)`` (``M − 1`` intervals completed).
+    """
+    pb = sol.problem
+    eng = pb.engine
+    ops = eng.ops()
+    n = int(substeps)
+    if n < 1:
+        raise ConfigError(f"substeps must be >= 1; got {substeps}")
+    N = len(sol.time) - 1
+    K = policy_gains(sol) if gains is None else np.asarray(gains, dtype=float)
+    if K.shape != (N, eng.nv, 3 * eng.nv):
+        raise ShapeError(f"gains must be (N, nv, 3 nv) = ({N}, {eng.nv}, {3 * eng.nv}); got {K.shape}")
+    h = pb.h / n
+    s = np.arange(n + 1) / n
+    drive = ContactOpenLoopDrive(pb.dynamics.all)
+    q = np.array(sol.q[0] if q0 is None else q0, dtype=float)
+    v = np.array(sol.v[0] if v0 is None else v0, dtype=float)
+    tau = np.array(sol.tau[0], dtype=float)
+    Qs, Vs, Ts = [q], [v], [tau]
+    stopped, failures = None, 0
+    for k in range(N):
+        x = np.concatenate([q, v, tau])
+        x_opt = np.concatenate([sol.q[k], sol.v[k], sol.tau[k]])
+        u = sol.tau[k + 1] - K[k] @ pb.state.diff(x_opt, x)
+        dq = ops.difference(sol.q[k], sol.q[k + 1])
+        Qk = np.array([ops.integrate(sol.q[k], si * dq) for si in s])
+        Vk = sol.v[k][None, :] * (1 - s)[:, None] + sol.v[k + 1][None, :] * s[:, None]
+        Tk = tau[None, :] * (1 - s)[:, None] + u[None, :] * s[:, None]
+        samples = ReferenceSamples(time=pb.time[k] + h * np.arange(n + 1), q=Qk, v=Vk, a=np.zeros_like(Vk), tau=Tk)
+        try:
+            sim = simulate(eng, samples, drive, method="trapezoidal", dt=h, q0=q, v0=v, newton=newton)
+        except (np.linalg.LinAlgError, DataGapError) as exc:  # Newton met a singular or non-finite state
+            stopped = f"interval {k}: {type(exc).__name__}: {exc}"
+            break
+        failures += int(sim.diagnostics.get("newton_failures", 0))
+        if not sim.completed:
+            stopped = f"interval {k}: {sim.message}"
+            break
+        q, v, tau = np.array(sim.q[-1]), np.array(sim.v[-1]), u
+        Qs.append(q)
+        Vs.append(v)
+        Ts.append(tau)
+    M = len(Qs)
+    done = stopped is None
+    E = np.array([ops.difference(sol.q[i], Qs[i]) for i in range(M)])
+    dT = np.abs(np.array(Ts) - sol.tau[:M])
+    trans = np.asarray(eng.translational, dtype=bool)
+    joints = np.ones(eng.nv, dtype=bool)
+    if eng.base_indices is not None:
+        joints[np.asarray(eng.base_indices)] = False
+    peak = float(np.abs(sol.tau).max())
+    nan = float("nan")
+    dev = float(dT.max())
+    jdev = float(dT[:, joints].max()) if joints.any() else nan
+    jpeak = float(np.abs(sol.tau[:, joints]).max()) if joints.any() else nan
+    kind = ("optimal policy (feedforward torques + FDDP feedback gains)" if K.any() else
+            "open loop (feedforward torques only: zero gains)")
+    return {"kind": kind, "completed": done,
+            "reached_s": float(pb.time[M - 1]), "stopped_at": stopped,
+            "max_error_rad": float(np.abs(E[:, ~trans]).max()) if done else nan,
+            "max_error_m": float(np.abs(E[:, trans]).max()) if done else nan,
+            "max_error_rad_reached_span": float(np.abs(E[:, ~trans]).max()),
+            "max_torque_deviation": dev, "max_torque_deviation_rel": dev / peak if peak > 0 else nan,
+            "max_joint_torque_deviation_Nm": jdev,
+            "max_joint_torque_deviation_rel": jdev / jpeak if jpeak > 0 else nan,
+            "newton_failures": failures, "substeps": n, "dt_s": h,
+            "q": np.array(Qs), "v": np.array(Vs), "tau": np.array(Ts)}
+
+
+def open_loop_growth(sol: OCPSolution, /, *, gains: np.ndarray | None = None) -> dict:
     """How the open-loop motion along the optimum amplifies a perturbation of the state (the re-simulation's limit).
 
     With the actuation held at the optimum, a perturbation ``δx_k = (δq_k, δv_k)`` at node ``k`` reaches the end of
@@ -1349,10 +1508,21 @@ def open_loop_growth(sol: OCPSolution, /) -> dict:
     ``ε exp(ln_growth_max)``. The continuous-time rates are the eigenvalues of ``[[0, I], [∂f/∂q, ∂f/∂v]]`` at
     each node (``f`` the forward dynamics with the contact and any extra force).
 
+    With ``gains`` the maps are the closed loop's of the policy ``u_k = u*_k − K_k δx_k`` (:func:`replay_policy`),
+    ``Φ_k = Fx_k − Fu_k K_k`` on the whole state ``(δq, δv, δτ)`` (3 nv): the growth :func:`replay_policy`'s
+    departure from the optimum meets. The continuous-time rates stay the open-loop motion's.
+
+    Parameters
+    ----------
+    sol : OCPSolution
+    gains : (N, nv, 3 nv) ndarray, keyword-only, optional
+        The policy's ``K_k`` (:func:`policy_gains`); default none (open loop).
+
     Returns
     -------
     dict
-        ``ln_growth_from_node`` (N,) ``ln ‖Φ_{N−1} ⋯ Φ_k‖₂`` [1]; ``ln_growth_max`` its maximum;
+        ``loop`` (``"open"`` or ``"closed (optimal policy)"``); ``ln_growth_from_node`` (N,)
+        ``ln ‖Φ_{N−1} ⋯ Φ_k‖₂`` [1]; ``ln_growth_max`` its maximum;
         ``ln_spectral_radius_sum`` ``Σ_k ln ρ(Φ_k)``; ``rate_max_per_s`` (N,) the largest real part of the
         continuous-time eigenvalues per node [1/s]; ``rate_max_coordinate`` (N,) the coordinate with the largest
         displacement in that mode; ``fastest_rate_per_s``, ``fastest_node``, ``fastest_coordinate``;
@@ -1363,18 +1533,20 @@ def open_loop_growth(sol: OCPSolution, /) -> dict:
     names = list(pb.engine.coordinate_names)
     Q, V, TAU = sol.q, sol.v, sol.tau
     N = len(Q) - 1
+    if gains is not None and np.shape(gains) != (N, nv, 3 * nv):
+        raise ShapeError(f"gains must be (N, nv, 3 nv) = ({N}, {nv}, {3 * nv}); got {np.shape(gains)}")
     phis, rates, coords = [], np.empty(N), []
     with _single_threaded_blas():
         for k in range(N):
             delta = 0.5 * pb.h * (V[k] + V[k + 1])
-            Fx, _, _ = pb.models[k].step_derivatives(Q[k], V[k], TAU[k], TAU[k + 1], Q[k + 1], V[k + 1], delta)
-            phis.append(np.array(Fx[:2 * nv, :2 * nv]))
+            Fx, Fu, _ = pb.models[k].step_derivatives(Q[k], V[k], TAU[k], TAU[k + 1], Q[k + 1], V[k + 1], delta)
+            phis.append(Fx[:2 * nv, :2 * nv] if gains is None else Fx - Fu @ np.asarray(gains[k], dtype=float))
             _, fq, fv, _ = pb.dynamics.all.forward_dynamics_derivatives(Q[k], V[k], TAU[k])
             lam, vec = np.linalg.eig(np.block([[np.zeros((nv, nv)), np.eye(nv)], [fq, fv]]))
             i = int(np.argmax(lam.real))
             rates[k] = float(lam[i].real)
             coords.append(names[int(np.argmax(np.abs(vec[:nv, i])))])
-        P = np.eye(2 * nv)
+        P = np.eye(phis[0].shape[0])
         log_norm = 0.0
         back = np.empty(N)
         for k in range(N - 1, -1, -1):  # Φ_{N−1} ⋯ Φ_k, renormalized at each product
@@ -1385,7 +1557,8 @@ def open_loop_growth(sol: OCPSolution, /) -> dict:
             back[k] = log_norm
         rho = float(sum(np.log(np.abs(np.linalg.eigvals(F)).max()) for F in phis))
     j = int(np.argmax(rates))
-    return {"ln_growth_from_node": back, "ln_growth_max": float(back.max()), "ln_spectral_radius_sum": rho,
+    return {"loop": "open" if gains is None else "closed (optimal policy)",
+            "ln_growth_from_node": back, "ln_growth_max": float(back.max()), "ln_spectral_radius_sum": rho,
             "rate_max_per_s": rates, "rate_max_coordinate": coords, "fastest_rate_per_s": float(rates[j]),
             "fastest_node": j, "fastest_coordinate": coords[j], "mean_rate_per_s": float(rates.mean())}
 
@@ -1412,20 +1585,25 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
     Returns
     -------
     dict
-        ``{"ocp": compute_ocp_metrics(...), "resimulation": {...}, "solution": OCPSolution}``. ``ocp`` has
-        ``resimulation_max_error_rad`` (own grid) too; ``resimulation`` has ``own_grid``, ``fine_grid`` and
-        ``open_loop_growth`` (:func:`open_loop_growth`).
+        ``{"ocp": compute_ocp_metrics(...), "resimulation": {...}, "solution": OCPSolution}``. ``resimulation``
+        has ``own_grid`` and ``fine_grid`` (the open-loop replay of the optimal torques, :func:`resimulate`),
+        ``policy`` (the replay of the optimal *policy* on the OCP grid: the optimal torques plus FDDP's feedback
+        gains, ``τ_{k+1} = τ*_{k+1} − K_k (x_k ⊖ x*_k)``, :func:`replay_policy`) and ``open_loop_growth``
+        (:func:`open_loop_growth`; ``policy_growth`` the same with the policy's gains, the closed loop's growth).
+        ``ocp.resimulation_max_error_rad`` is the *policy* replay's error (the
+        well-conditioned check that the optimum is a trajectory of biodyn's own integrator: the open-loop motion of
+        a gait cycle amplifies a perturbation by up to ``exp(ln_growth_max)``, ≈ e⁵⁹ on the 18-segment optimum, so
+        that no open-loop replay in double precision follows it), ``ocp.resimulation_kind`` says so,
+        ``ocp.resimulation_max_torque_deviation_Nm`` is the replay's ``max |τ − τ*|`` and
+        ``ocp.resimulation_open_loop_max_error_rad``/``ocp.resimulation_open_loop_completed`` are the open-loop
+        replay's figures on the OCP grid.
     """
     pb = build_tracking_problem(ref, contact, t0=t0, t1=t1, weights=weights, options=options)
     xs, us = rollout_warm_start(pb)
-    sol = solve_tracking_problem(pb, progress=progress, xs_init=xs, us_init=us)
+    sol = solve_tracking_problem(pb, progress=progress, xs_init=xs, us_init=us, feedback_gains=True)
     met = compute_ocp_metrics(sol)
-    own = resimulate(sol)
-    fine = resimulate(sol, substeps=resimulation_substeps)
-    met["resimulation_max_error_rad"] = own["max_error_rad"]
-    resim = {"own_grid": {k: v for k, v in own.items() if k != "simulation"},
-             "fine_grid": {k: v for k, v in fine.items() if k != "simulation"},
-             "open_loop_growth": open_loop_growth(sol)}
+    checks, resim = _resimulation_checks(sol, resimulation_substeps)
+    met.update(checks)
     res = {"ocp": met, "resimulation": resim,
            "info": {"solver": "crocoddyl FDDP" + (" (box)" if options.torque_bounds else ""),
                     "transcription": "implicit trapezoidal rule, actuation linear between nodes (in the state)",
@@ -1436,6 +1614,26 @@ def track_gait_cycle(ref: ContactReference, contact: ContactModel, /, *, out=Non
     if out is not None:
         write_ocp_results(res, out)
     return res
+
+
+def _resimulation_checks(sol: OCPSolution, substeps: int, /) -> tuple[dict, dict]:
+    """``(ocp keys, resimulation dict)`` of :func:`track_gait_cycle` (see its Returns)."""
+    own = resimulate(sol)
+    fine = resimulate(sol, substeps=substeps)
+    gains = policy_gains(sol)
+    policy = replay_policy(sol, gains=gains)
+    checks = {"resimulation_kind": policy["kind"], "resimulation_max_error_rad": policy["max_error_rad"],
+              "resimulation_max_error_m": policy["max_error_m"],
+              "resimulation_max_torque_deviation_Nm": policy["max_torque_deviation"],
+              "resimulation_max_torque_deviation_rel": policy["max_torque_deviation_rel"],
+              "resimulation_open_loop_max_error_rad": own["max_error_rad"],
+              "resimulation_open_loop_completed": own["completed"]}
+    resim = {"own_grid": {k: v for k, v in own.items() if k != "simulation"},
+             "fine_grid": {k: v for k, v in fine.items() if k != "simulation"},
+             "policy": {k: v for k, v in policy.items() if k not in ("q", "v", "tau")},
+             "open_loop_growth": open_loop_growth(sol),
+             "policy_growth": open_loop_growth(sol, gains=gains)}
+    return checks, resim
 
 
 def default_contact_model(ref: ContactReference, /) -> ContactModel:
