@@ -34,6 +34,15 @@ def _quiet_run(cfg, tmp_path):
         return _run(cfg, tmp_path)
 
 
+def _trial_without_bands(directory, /, **changes):
+    """``write_trial`` without the Monte-Carlo uncertainty bands (``band_draws = 0``), for the tests of a reader's
+    warnings, the units, the plate rate, the marker names and the tracking: the bands repeat the whole filter → IK
+    → ID chain ``band_draws`` times and none of these tests reads them (they are checked in
+    tests/pipeline/test_pipeline.py; the gap, missing-channel and rank-deficient tests keep them)."""
+    changes["inverse_dynamics"] = {"band_draws": 0, **changes.get("inverse_dynamics", {})}
+    return write_trial(directory, **changes)
+
+
 # ------------------------------------------------------------------------------------------------ NaN gaps
 def test_short_marker_gap_is_filled_with_a_warning_naming_marker_and_frames(tmp_path):
     cfg = write_trial(tmp_path, markers=lambda m: with_nan(m, "hip", slice(60, 64)))
@@ -112,7 +121,7 @@ def test_decreasing_time_names_file_row_and_values(tmp_path):
 
 # ------------------------------------------------------------------------------------------------ units
 def test_mm_file_declared_as_metres_warns_and_explicit_unit_silences(tmp_path):
-    cfg = write_trial(tmp_path)  # values in mm
+    cfg = _trial_without_bands(tmp_path)  # values in mm
     edit_lines(tmp_path / "trial.trc", lambda ls: ls[:2] + [ls[2].replace("\tmm\t", "\tm\t")] + ls[3:])
     with pytest.warns(UnitsWarning, match=r"trial\.trc: declares length unit 'm' but the marker magnitudes look like "
                                           r"'mm'.*to silence this warning.*trial\.length_unit"):
@@ -123,12 +132,12 @@ def test_mm_file_declared_as_metres_warns_and_explicit_unit_silences(tmp_path):
         res = _run(cfg.replace(trial={"length_unit": "mm"}), tmp_path)
     assert max(res.results["inverse_kinematics"]["rms_vs_truth_deg"].values()) < 0.1
     np.testing.assert_allclose(res.results["inverse_dynamics"]["optimal"]["rms_moment_Nm"]["ankle"],
-                               _quiet_run(write_trial(tmp_path / "m", trc_units="m"), tmp_path / "m")
+                               _quiet_run(_trial_without_bands(tmp_path / "m", trc_units="m"), tmp_path / "m")
                                .results["inverse_dynamics"]["optimal"]["rms_moment_Nm"]["ankle"], rtol=1e-6)
 
 
 def test_undeclared_length_unit_is_guessed_with_a_warning(tmp_path):
-    cfg = write_trial(tmp_path)
+    cfg = _trial_without_bands(tmp_path)
     edit_lines(tmp_path / "trial.trc", lambda ls: ls[:2] + [ls[2].replace("\tmm\t", "\t\t")] + ls[3:])
     with pytest.warns(UnitsWarning, match=r"trial\.trc: no length unit declared; guessed 'mm'.*silence"):
         res = _run(cfg, tmp_path)
@@ -136,8 +145,10 @@ def test_undeclared_length_unit_is_guessed_with_a_warning(tmp_path):
 
 
 def test_degrees_without_header_are_detected_and_explicit_flag_converts(tmp_path):
-    cfg = write_trial(tmp_path, truth=lambda t: t.with_values(np.where([s.startswith("q_") for s in t.labels],
-                                                                       np.degrees(t.values), t.values)))
+    def in_degrees(t):
+        return t.with_values(np.where([s.startswith("q_") for s in t.labels], np.degrees(t.values), t.values))
+
+    cfg = _trial_without_bands(tmp_path, truth=in_degrees)
     edit_lines(tmp_path / "truth.mot", lambda ls: [x for x in ls if not x.startswith("inDegrees")])
     with pytest.warns(UnitsWarning, match=r"truth\.mot: the header has no inDegrees line.*look like degrees.*"
                                           r"angle_unit='deg'.*trial\.angle_unit"):
@@ -151,12 +162,12 @@ def test_degrees_without_header_are_detected_and_explicit_flag_converts(tmp_path
 
 # ------------------------------------------------------------------------------------------------ rates
 def test_plates_at_another_rate_are_resampled_and_reported(tmp_path):
-    cfg = write_trial(tmp_path / "a", plate_rate_hz=1000.0)
+    cfg = _trial_without_bands(tmp_path / "a", plate_rate_hz=1000.0)
     with pytest.warns(ResampledWarning, match=r"force plate at 1000 Hz resampled to the marker rate 100 Hz"):
         res = _run(cfg, tmp_path / "a")
     assert any("1000 Hz resampled" in n for n in res.results["notes"])
     # metamorphic: the same motion with the plate at the marker rate gives the same optimal moments (to < 0.5 N·m)
-    same = write_trial(tmp_path / "b", plate_rate_hz=100.0)
+    same = _trial_without_bands(tmp_path / "b", plate_rate_hz=100.0)
     with warnings.catch_warnings():
         warnings.simplefilter("error", ResampledWarning)
         res_b = _run(same, tmp_path / "b")
@@ -213,7 +224,7 @@ def test_binary_garbage_as_trc_names_the_byte(tmp_path):
 
 # ------------------------------------------------------------------------------------------------ marker names
 def test_marker_names_the_model_does_not_know(tmp_path):
-    cfg = write_trial(tmp_path, markers=lambda m: m.with_values(m.values, labels=tuple(
+    cfg = _trial_without_bands(tmp_path, markers=lambda m: m.with_values(m.values, labels=tuple(
         "RGTR" if s == "hip" else s for s in m.labels)))
     with pytest.raises(UnknownMarkerError, match=r"needs marker\(s\) hip which the file does not have\. Markers in the "
                                                  r"file the model does not know: toe, RGTR\. Expected names "
@@ -241,7 +252,7 @@ def test_rank_deficient_least_squares_is_reported_and_other_methods_run(tmp_path
 # ------------------------------------------------------------------------------------------------ simulation
 def test_diverging_simulation_is_reported_with_time_and_coordinate(tmp_path):
     tracking = {"enabled": True, "drives": ["open_loop"], "divergence_threshold_rad": 0.002, "dt_s": 0.002}
-    cfg = write_trial(tmp_path, tracking=tracking)
+    cfg = _trial_without_bands(tmp_path, tracking=tracking)
     res = _quiet_run(cfg, tmp_path)
     run = res.results["tracking"]["drives"]["open_loop"]
     assert run["completed"] is False and 0.0 < run["diverged_at_s"] < 2.0

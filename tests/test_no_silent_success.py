@@ -22,6 +22,7 @@ from biodyn.pipeline._read import planar_ground_reaction, planar_rows
 from biodyn.pipeline import STANDING_TASK_THRESHOLDS, check_standing_task
 
 from _trials import write_trial
+from _tiers import examples
 
 
 def _cli(*args, timeout=600):
@@ -372,7 +373,7 @@ def test_gait18_run_with_renamed_pelvis_markers_says_so(shared_data, tmp_path):
         _quiet(run_pipeline, cfg, out=tmp_path / "o", quiet=True)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), scale=st.floats(-10.0, 10.0), shift=st.floats(-5.0, 5.0))
 def test_out_of_plane_rms_ignores_where_the_plane_is(seed, scale, shift):
     """Invariant under a constant lateral offset of each marker (the plane's place in the lab, a wrist lateral of

@@ -15,6 +15,7 @@ from biodyn.engines import build_18seg
 
 from _biped3d import _quaternions
 from biodyn.trial import Wrench
+from _tiers import examples
 
 MASS, HEIGHT = 85.0, 1.82
 
@@ -107,7 +108,7 @@ def test_integrate_difference_inverse(eng, rng):
     assert np.allclose(eng.difference(eng.integrate(q0, d), q1), 0.0, atol=1e-12)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(seed=st.integers(0, 2 ** 31 - 1), body=st.sampled_from(["hindfoot_r", "hand_l", "head", "pelvis"]),
        frame=st.sampled_from(["torso", "forefoot_l", "arm_r"]))
 def test_external_wrench_equivalent_forms(eng, seed, body, frame):
@@ -433,7 +434,7 @@ _BATCH = {
 }
 
 
-@settings(max_examples=6, deadline=None)
+@settings(max_examples=examples(6), deadline=None)
 @given(method=st.sampled_from(sorted(_BATCH)), seed=st.integers(0, 2**16), n_bad=st.integers(1, 4))
 def test_batch_entry_points_name_the_first_bad_frame(eng, method, seed, n_bad):
     rng = np.random.default_rng(seed)

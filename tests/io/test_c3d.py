@@ -3,6 +3,7 @@ ezc3d's own platform module, the two OpenSim C3D files against OpenSim's exporte
 events, subject, units, and bad input."""
 from __future__ import annotations
 
+import functools
 import warnings
 import zipfile
 
@@ -27,6 +28,13 @@ def _read_quiet(path, **kw):
         return read_c3d(path, **kw)
 
 
+@functools.cache
+def _read_shared(path):
+    """``path`` read once for the module with the default options (UnitsWarning ignored, as by ``_read_quiet``):
+    several tests check different properties of the same shared files (a trial is not modified by a test)."""
+    return _read_quiet(path)
+
+
 def _ezc3d_platforms(path):
     """ezc3d's platforms as (load ON the subject, SI): force, moment about the surface centre, COP, free moment."""
     c = ezc3d.c3d(str(path), extract_forceplat_data=True)
@@ -42,7 +50,7 @@ def _ezc3d_platforms(path):
 @pytest.mark.parametrize("name", PLATE_FILES)
 def test_force_plates_match_ezc3d_platform_module(shared_data, name):
     path = shared_data / name
-    trial = _read_quiet(path)
+    trial = _read_shared(path)
     refs = _ezc3d_platforms(path)
     assert len(trial.force_plates) == len(refs) > 0
     for fp, ref in zip(trial.force_plates, refs):
@@ -69,7 +77,7 @@ def test_force_plates_match_ezc3d_platform_module(shared_data, name):
 
 
 def test_plate_types_present_in_the_shared_files(shared_data):
-    kinds = {fp.plate_type for name in PLATE_FILES for fp in _read_quiet(shared_data / name).force_plates}
+    kinds = {fp.plate_type for name in PLATE_FILES for fp in _read_shared(shared_data / name).force_plates}
     assert kinds == {2, 3, 4}
 
 
@@ -103,7 +111,7 @@ def test_opensim_c3d_files_match_opensim_exports(shared_data, walk):
 
 def test_markers_analogs_rates_and_units(shared_data):
     path = shared_data / OSIM / "walking2.c3d"
-    trial = read_c3d(path)
+    trial = _read_shared(path)
     c = ezc3d.c3d(str(path))
     raw = c["data"]["points"][:3].transpose(2, 1, 0)
     assert trial.markers.meta["rate_hz"] == 250.0 and trial.analogs.meta["rate_hz"] == 2000.0
@@ -133,7 +141,7 @@ def test_cop_threshold(shared_data):
 
 def test_events_subject_and_model_outputs(shared_data):
     path = shared_data / GAIT / "btk_PiG" / "PiG_Motion3_FF.c3d"
-    trial = read_c3d(path)
+    trial = _read_shared(path)
     c = ezc3d.c3d(str(path))
     ev = c["parameters"]["EVENT"]
     times = 60 * ev["TIMES"]["value"][0] + ev["TIMES"]["value"][1]
@@ -172,7 +180,7 @@ def _with_point_units(src, dst, unit: str):
 
 def test_point_units_declared_missing_or_contradicted(tmp_path, shared_data):
     src = shared_data / OSIM / "walking5.c3d"
-    ref = read_c3d(src)
+    ref = _read_shared(src)
     wrong = _with_point_units(src, tmp_path / "wrong.c3d", "m")
     with pytest.warns(UnitsWarning, match=r"declares length unit 'm'.*look like 'mm'.*units='mm'"):
         as_declared = read_c3d(wrong)
@@ -231,7 +239,7 @@ def test_type1_and_type4_plates_built_from_a_type2_plate(tmp_path, shared_data):
 
 
 def test_resample_force_plate_to_marker_rate_is_reported(shared_data):
-    trial = read_c3d(shared_data / OSIM / "walking2.c3d")
+    trial = _read_shared(shared_data / OSIM / "walking2.c3d")
     fp = trial.force_plates[0]
     with pytest.warns(ResampledWarning, match=r"resampled from 2000 Hz to 250 Hz"):
         low = resample_force_plate(fp, trial.markers.time)
@@ -285,7 +293,7 @@ def test_corrupt_parameter_offset_and_not_a_c3d(tmp_path, shared_data):
 
 def test_unknown_point_unit_is_guessed_and_plates_without_analogs_warn(tmp_path, shared_data):
     src = shared_data / OSIM / "walking5.c3d"
-    ref = read_c3d(src)
+    ref = _read_shared(src)
     odd = _with_point_units(src, tmp_path / "odd.c3d", "mete")
     with pytest.warns(UnitsWarning, match=r"unknown length unit 'mete'; using 'mm' guessed.*Pass units='mm'"):
         guessed = read_c3d(odd)

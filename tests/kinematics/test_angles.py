@@ -4,9 +4,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from biodyn.kinematics.angles import align_angles
+from _tiers import examples
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=examples(50), deadline=None)
 @given(st.integers(-3, 3), st.integers(-3, 3), st.floats(-3.0, 3.0), st.integers(0, 2**32 - 1))
 def test_whole_turns_are_removed(k0, k1, offset, seed):
     rng = np.random.default_rng(seed)

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from biodyn.errors import ConfigError
 from biodyn.kinematics.jcs import cardan_angles, jcs_axes, joint_angles
+from _tiers import examples
 
 
 def rot(axis, a):
@@ -18,7 +19,7 @@ def rot(axis, a):
             "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=examples(80), deadline=None)
 @given(st.floats(-3.0, 3.0), st.floats(-1.4, 1.4), st.floats(-3.0, 3.0))
 def test_cardan_round_trip(a, b, g):
     R = rot("y", a) @ rot("x", b) @ rot("z", g)
@@ -61,7 +62,7 @@ def test_adduction_and_internal_rotation_signs_right_side():
     np.testing.assert_allclose(joint_angles(_pelvis(), internal, joint="hip", side="R")[0], [0, 0, 20.0], atol=1e-9)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(st.floats(-1.2, 1.2), st.floats(-0.6, 0.6), st.floats(-0.8, 0.8), st.floats(-0.5, 0.5), st.floats(-0.5, 0.5))
 def test_left_right_mirror(a, b, g, pa, pb):
     """A right-side pose mirrored through the sagittal plane (y → −y; frames re-made right-handed with Y still to

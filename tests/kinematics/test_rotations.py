@@ -11,11 +11,12 @@ from scipy.spatial.transform import Rotation
 
 from biodyn.kinematics.rotations import (align_point_sets, matrix_to_quaternion, quaternion_to_matrix,
                                          smallest_rotation)
+from _tiers import examples
 
 _quat = st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(lambda q: np.linalg.norm(q) > 1e-3)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=examples(80), deadline=None)
 @given(q=_quat)
 def test_quaternion_to_matrix_is_scipys_bit_for_bit(q):
     q = np.array(q)
@@ -25,7 +26,7 @@ def test_quaternion_to_matrix_is_scipys_bit_for_bit(q):
     assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-14)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=examples(80), deadline=None)
 @given(q=_quat, v=st.lists(st.floats(-10.0, 10.0), min_size=3, max_size=3))
 def test_matrix_to_quaternion_and_apply_are_scipys_bit_for_bit(q, v):
     R = Rotation.from_quat(np.array(q)).as_matrix()
@@ -41,7 +42,7 @@ def test_quaternion_to_matrix_batches():
     np.testing.assert_array_equal(quaternion_to_matrix(q)[2, 3], quaternion_to_matrix(q[2, 3]))
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=examples(50), deadline=None)
 @given(seed=st.integers(0, 2**31), n=st.integers(3, 12), noise=st.floats(0.0, 0.05))
 def test_align_point_sets_is_the_kabsch_rotation(seed, n, noise):
     rng = np.random.default_rng(seed)
@@ -67,7 +68,7 @@ def test_smallest_rotation_is_scipys_between_coordinate_axes_bit_for_bit():
             assert np.array_equal(smallest_rotation(a, b), ref), (a, b)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=examples(80), deadline=None)
 @given(a=st.lists(st.floats(-5, 5), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 1e-2),
        b=st.lists(st.floats(-5, 5), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 1e-2))
 def test_smallest_rotation_maps_a_onto_b_about_their_normal(a, b):

@@ -19,6 +19,7 @@ from biodyn.models.marker_model import (
     segment_inertia,
 )
 from biodyn.timeseries import TimeSeries
+from _tiers import examples
 
 PIG = {"Bodymass": 70.0, "Height": 1750.0, "LLegLength": 900.0, "RLegLength": 900.0, "LKneeWidth": 100.0,
        "RKneeWidth": 100.0, "LAnkleWidth": 70.0, "RAnkleWidth": 70.0, "InterAsisDistance": 240.0,
@@ -37,7 +38,7 @@ def test_chord_known_geometry():
 vec = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).map(np.array)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(vec, vec, vec, st.floats(0.05, 0.95))
 def test_chord_properties(a, b, c, frac):
     """|J − C| = δ, angle B J C right, J in the plane (A, B, C), on the other side of line BC than A."""
@@ -322,7 +323,7 @@ def test_upper_body_centres_satisfy_plug_in_gaits_construction():
         assert S * (mwp[1] - wjc[1]) > 0.02
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(st.floats(-3.0, 3.0), st.floats(-2.0, 2.0), st.floats(-2.0, 2.0))
 def test_upper_body_centres_mirror_and_move_with_the_subject(yaw, dx, dy):
     """Metamorphic: the same subject turned about the vertical and moved gives the centres turned and moved; the

@@ -22,6 +22,7 @@ from biodyn.models.marker_model import (
 )
 from biodyn.models.marker_model import _wand_azimuth as wand_azimuth
 from biodyn.timeseries import TimeSeries
+from _tiers import examples
 
 PIG = {"Bodymass": 70.0, "Height": 1750.0, "LLegLength": 900.0, "RLegLength": 880.0, "LKneeWidth": 100.0,
        "RKneeWidth": 100.0, "LAnkleWidth": 70.0, "RAnkleWidth": 70.0, "InterAsisDistance": 240.0,
@@ -44,7 +45,7 @@ def _leg(side):
     return thi, hjc, kne
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(st.floats(-2.5, 2.5), st.sampled_from("LR"))
 def test_offset_chord_puts_the_wand_at_the_offset(offset, side):
     """|J − KNE| = δ, the angle HJC–J–KNE right, and the wand's azimuth about J→HJC from J→KNE = the offset."""

@@ -22,6 +22,7 @@ from biodyn.models.markersets import (BUILTIN_MARKERSETS, assess_markerset, dete
 from biodyn.models.segments18 import SEGMENT_NAMES
 from biodyn.timeseries import TimeSeries
 from biodyn.trial import Wrench
+from _tiers import examples
 
 PIG = "c3d_gait_samples/btk_PiG/PiG_Motion3_FF.c3d"
 WALK = "opensim_subject01_walk1/experimental"
@@ -289,7 +290,7 @@ def test_an_explicit_set_that_does_not_fit_names_the_one_that_does(shared_data, 
     assert "Try --markerset plug_in_gait_lower" in err
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(yaw=st.floats(-np.pi, np.pi), dx=st.floats(-5.0, 5.0), dz=st.floats(-5.0, 5.0), lift=st.floats(-0.5, 2.0))
 def test_foot_contact_is_invariant_to_the_lab_placement(yaw, dx, dz, lift):
     """Metamorphic: turning the lab about the vertical, moving its origin, or raising its floor (markers and plate

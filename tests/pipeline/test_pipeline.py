@@ -22,6 +22,7 @@ from biodyn.pipeline import PipelineConfig, format_config, load_config, parse_co
 from biodyn.errors import ConfigError
 from biodyn.pipeline import compute_uncertainty_bands, get_backend, read_trial, run_pipeline
 from biodyn.progress import progress_bar
+from _tiers import examples
 
 
 # ------------------------------------------------------------------------------------------------ set-up TOML
@@ -32,7 +33,7 @@ def test_template_parses_to_the_defaults():
 _text = st.text(alphabet=st.characters(blacklist_categories=("Cs",)), max_size=20)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(markers=_text, title=_text, cutoff=st.floats(0.1, 40.0), t0=st.floats(allow_nan=False),
        draws=st.integers(0, 50), enabled=st.booleans(),
        drives=st.lists(st.sampled_from(["open_loop", "pd", "ctc"]), max_size=3),
@@ -250,7 +251,7 @@ def test_gait18_pipeline_on_opensim_subject01(shared_data, tmp_path):
     assert res.results["inverse_kinematics"]["diagnostics"]["marker_rms_m"] < 0.03
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(values=st.lists(st.floats(-1e4, 1e4), min_size=1, max_size=40), scale=st.floats(1.0, 10.0))
 def test_checklist_grades_are_monotonic_in_the_residual(values, scale):
     """Scaling a residual up never improves its grade; the grade follows the OpenSim thresholds exactly."""

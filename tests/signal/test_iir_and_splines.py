@@ -14,9 +14,10 @@ from scipy.interpolate import CubicSpline, make_interp_spline
 
 from biodyn.signal import _iir
 from biodyn.signal._splines import interpolating_spline
+from _tiers import examples
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(order=st.integers(1, 8), wn=st.floats(1e-3, 0.999))
 def test_butter_lowpass_is_scipys_butter_bit_for_bit(order, wn):
     b, a = _iir.butter_lowpass(order, wn)
@@ -24,7 +25,7 @@ def test_butter_lowpass_is_scipys_butter_bit_for_bit(order, wn):
     assert np.array_equal(b, B) and np.array_equal(a, A)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(order=st.integers(1, 4), fs=st.sampled_from([50.0, 60.0, 100.0, 120.0, 250.0, 1000.0]),
        cutoff=st.floats(0.5, 20.0), n=st.integers(40, 300), cols=st.integers(1, 4), seed=st.integers(0, 2**31))
 def test_filtfilt_odd_is_scipys_filtfilt_bit_for_bit(order, fs, cutoff, n, cols, seed):
@@ -38,7 +39,7 @@ def test_filtfilt_odd_is_scipys_filtfilt_bit_for_bit(order, fs, cutoff, n, cols,
     assert np.array_equal(got, sps.filtfilt(b, a, x, axis=0, padtype="odd", padlen=padlen))
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(order=st.integers(1, 5), wn=st.floats(0.01, 0.9), n=st.integers(1, 120), seed=st.integers(0, 2**31))
 def test_lfilter_lfiltic_lfilter_zi_are_scipys_bit_for_bit(order, wn, n, seed):
     rng = np.random.default_rng(seed)
@@ -76,7 +77,7 @@ def _spline_data(n, cols, seed, spread):
     return x, y
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(k=st.integers(1, 5), n=st.integers(6, 400), cols=st.integers(1, 5), seed=st.integers(0, 2**31),
        spread=st.floats(1.0, 4.0))
 def test_not_a_knot_spline_is_scipys_make_interp_spline(k, n, cols, seed, spread):
@@ -90,7 +91,7 @@ def test_not_a_knot_spline_is_scipys_make_interp_spline(k, n, cols, seed, spread
     np.testing.assert_allclose(mine(x), y, rtol=0, atol=1e-9 * np.max(np.abs(y)))
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(m=st.integers(2, 3), n=st.integers(6, 1600), seed=st.integers(0, 2**31), spread=st.floats(1.0, 3.0))
 def test_natural_spline_is_scipys_make_interp_spline_with_zero_end_derivatives(m, n, seed, spread):
     """Natural cubic (m = 2) and quintic (m = 3) splines, up to 1600 samples (the block elimination)."""
@@ -163,7 +164,7 @@ def test_long_records_are_solved_block_by_block(monkeypatch, k, orders):
     np.testing.assert_allclose(s(x), y, rtol=0, atol=1e-9 * np.max(np.abs(y)))
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(n=st.integers(20, 200), window=st.integers(3, 19), r=st.integers(1, 3), seed=st.integers(0, 2**31))
 def test_ssa_equals_the_scipy_hankel_svd_fftconvolve_chain(n, window, r, seed):
     """filter_ssa (numpy Hankel, numpy's gesdd SVD, anti-diagonal sums) = the SciPy chain it replaced, to rounding."""

@@ -9,6 +9,7 @@ scalars and string-to-string inline tables are all a set-up needs).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import math
 from dataclasses import dataclass, field
@@ -236,8 +237,14 @@ def _sections(cls=PipelineConfig):
     return table_fields(cls)
 
 
+@functools.cache
+def _type_hints(cls) -> dict:
+    """The resolved annotations of a config dataclass, once per class (they are strings under the future import)."""
+    return get_type_hints(cls)
+
+
 def _check_value(cls, f, value, where: str):
-    hint = get_type_hints(cls)[f.name]
+    hint = _type_hints(cls)[f.name]
     base = get_origin(hint) or hint
     if base is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
