@@ -84,6 +84,8 @@ def build_import_graph(src: Path, package: str = "biodyn") -> list[Edge]:
 
         def visit(tree, function_level):
             for child in ast.iter_child_nodes(tree):
+                if skip_expressions and isinstance(child, ast.expr):
+                    continue  # an expression holds no import statement (nor, in this file, a moved(...) call)
                 inner = function_level or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
                 if isinstance(child, ast.ImportFrom):
                     if child.level:
@@ -106,7 +108,9 @@ def build_import_graph(src: Path, package: str = "biodyn") -> list[Edge]:
                     add(sorted({node_of(d) for d in named}), child, inner, alias=True)
                 visit(child, inner)
 
-        visit(ast.parse(path.read_text(encoding="utf-8"), filename=str(path)), False)
+        text = path.read_text(encoding="utf-8")
+        skip_expressions = "moved" not in text  # only a moved(...) call makes an edge inside an expression
+        visit(ast.parse(text, filename=str(path)), False)
     return edges
 
 

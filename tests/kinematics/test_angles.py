@@ -1,10 +1,10 @@
 """biodyn.kinematics.angles.align_angles: the 2π branch of one angle set matched to another."""
 import numpy as np
+from _tiers import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from biodyn.kinematics.angles import align_angles
-from _tiers import examples
 
 
 @settings(max_examples=examples(50), deadline=None)

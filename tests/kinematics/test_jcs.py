@@ -5,12 +5,12 @@ import warnings
 
 import numpy as np
 import pytest
+from _tiers import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from biodyn.errors import ConfigError
 from biodyn.kinematics.jcs import cardan_angles, jcs_axes, joint_angles
-from _tiers import examples
 
 
 def rot(axis, a):

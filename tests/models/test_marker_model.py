@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
+from _tiers import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -19,7 +20,6 @@ from biodyn.models.marker_model import (
     segment_inertia,
 )
 from biodyn.timeseries import TimeSeries
-from _tiers import examples
 
 PIG = {"Bodymass": 70.0, "Height": 1750.0, "LLegLength": 900.0, "RLegLength": 900.0, "LKneeWidth": 100.0,
        "RKneeWidth": 100.0, "LAnkleWidth": 70.0, "RAnkleWidth": 70.0, "InterAsisDistance": 240.0,

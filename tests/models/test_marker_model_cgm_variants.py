@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from _tiers import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -22,7 +23,6 @@ from biodyn.models.marker_model import (
 )
 from biodyn.models.marker_model import _wand_azimuth as wand_azimuth
 from biodyn.timeseries import TimeSeries
-from _tiers import examples
 
 PIG = {"Bodymass": 70.0, "Height": 1750.0, "LLegLength": 900.0, "RLegLength": 880.0, "LKneeWidth": 100.0,
        "RKneeWidth": 100.0, "LAnkleWidth": 70.0, "RAnkleWidth": 70.0, "InterAsisDistance": 240.0,

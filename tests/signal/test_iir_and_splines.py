@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _tiers import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import signal as sps
@@ -14,7 +15,6 @@ from scipy.interpolate import CubicSpline, make_interp_spline
 
 from biodyn.signal import _iir
 from biodyn.signal._splines import interpolating_spline
-from _tiers import examples
 
 
 @settings(max_examples=examples(60), deadline=None)
