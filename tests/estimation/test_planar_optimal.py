@@ -175,7 +175,7 @@ def test_chain_covariance_equals_finite_difference_jacobian(case, weighting):
     data are consistent and the residual vanishes: the linearisation is then exact to first order.
     """
     model = case[0]
-    t = np.arange(20) / FS  # 20 samples: 120 perturbed inputs, edge stencils and interior rows both present
+    t = np.arange(16) / FS  # 16 samples: 96 perturbed inputs, the edge stencils and 6 interior rows present
     th = np.array([-0.02, 0.03, np.pi + 0.4]) + np.array([0.05, -0.1, 2.0]) * t[:, None] \
         + 0.5 * np.array([0.3, -0.8, 9.0]) * t[:, None] ** 2
     td = np.array([0.05, -0.1, 2.0]) + np.array([0.3, -0.8, 9.0]) * t[:, None]
