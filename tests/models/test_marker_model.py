@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
+from _tiers import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -37,7 +38,7 @@ def test_chord_known_geometry():
 vec = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).map(np.array)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(vec, vec, vec, st.floats(0.05, 0.95))
 def test_chord_properties(a, b, c, frac):
     """|J − C| = δ, angle B J C right, J in the plane (A, B, C), on the other side of line BC than A."""
@@ -322,7 +323,7 @@ def test_upper_body_centres_satisfy_plug_in_gaits_construction():
         assert S * (mwp[1] - wjc[1]) > 0.02
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(st.floats(-3.0, 3.0), st.floats(-2.0, 2.0), st.floats(-2.0, 2.0))
 def test_upper_body_centres_mirror_and_move_with_the_subject(yaw, dx, dy):
     """Metamorphic: the same subject turned about the vertical and moved gives the centres turned and moved; the

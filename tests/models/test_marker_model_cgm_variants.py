@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from _tiers import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -44,7 +45,7 @@ def _leg(side):
     return thi, hjc, kne
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(st.floats(-2.5, 2.5), st.sampled_from("LR"))
 def test_offset_chord_puts_the_wand_at_the_offset(offset, side):
     """|J − KNE| = δ, the angle HJC–J–KNE right, and the wand's azimuth about J→HJC from J→KNE = the offset."""
