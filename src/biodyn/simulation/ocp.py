@@ -926,7 +926,7 @@ class _Progress(crocoddyl.CallbackAbstract):
 
     def __call__(self, solver):
         row = {"iter": int(solver.iter), "cost": float(solver.cost), "ffeas": float(solver.ffeas),
-               "step": float(solver.stepLength), "time_s": _time.perf_counter() - self.t0}
+               "step": float(solver.stepLength), "stop": float(solver.stop), "time_s": _time.perf_counter() - self.t0}
         self.history.append(row)
         if self.report is not None:
             self.report(row)

@@ -338,7 +338,7 @@ def _flexion(engine, Q, joint, axis="z"):
 def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: PredictionChange, /, *,
                        tracking: OCPSolution, weights: OCPWeights = OCPWeights(),
                        options: OCPOptions | None = None, progress=None, out=None,
-                       bound_weights: tuple = BOUND_WEIGHTS) -> dict:
+                       bound_weights: tuple = BOUND_WEIGHTS, box_iter: int | None = None) -> dict:
     """Solve the changed problem from the tracking solution; the figures of the prediction.
 
     Parameters
@@ -422,8 +422,12 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     stages = tuple(bound_weights) if idx is not None else (0.0,)
     T = t1 - t0
     history: list = []
+    stage_log: list = []
     wall = cpu = 0.0
     sol = None
+    n_box = opts.max_iter if box_iter is None else int(box_iter)
+    boxed = idx is not None and n_box > 0
+    total = len(stages) + int(boxed)
     for j, wgt in enumerate(stages):
         for m in models[:-1]:
             m.sqrt_weight = float(np.sqrt(wgt) * np.sqrt(pb.h / T))
@@ -431,7 +435,7 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
             d.cache = None  # the cached cost belongs to the last stage's weight
 
         def stage_progress(row, j=j):
-            row = dict(row, stage=j + 1, stages=len(stages))
+            row = dict(row, stage=j + 1, stages=total)
             history.append(row)
             if progress is not None:
                 progress(row)
@@ -439,8 +443,31 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         sol = solve_tracking_problem(pb, progress=stage_progress, xs_init=xs, us_init=us)
         wall += sol.solve_time_s
         cpu += float(sol.diagnostics.get("solve_cpu_s", 0.0))
+        stage_log.append(_stage_summary(sol, "barrier", wgt, idx, limit))
         xs = [np.concatenate([q, v, t]) for q, v, t in zip(sol.q, sol.v, sol.tau)]
         us = [t.copy() for t in sol.tau[1:]]
+    if boxed:
+        # the exact bound: Box-FDDP (clamped controls in the backward pass, clipped in the line search) from the
+        # barrier's nearly feasible solution, so the clipped trials stay near steps with a root
+        lb, ub = np.full(engine.nv, -1e12), np.full(engine.nv, 1e12)
+        lb[idx], ub[idx] = -limit, limit
+        for m in models[:-1]:
+            m.u_lb, m.u_ub = lb, ub
+        for d in pb.problem.runningDatas:
+            d.cache = None
+        pb.options = replace(opts, torque_bounds={names[idx]: (-limit, limit)}, max_iter=n_box)
+        j = len(stages)
+
+        def box_progress(row, j=j):
+            row = dict(row, stage=j + 1, stages=total)
+            history.append(row)
+            if progress is not None:
+                progress(row)
+
+        sol = solve_tracking_problem(pb, progress=box_progress, xs_init=xs, us_init=us)
+        wall += sol.solve_time_s
+        cpu += float(sol.diagnostics.get("solve_cpu_s", 0.0))
+        stage_log.append(_stage_summary(sol, "box", stages[-1] if stages else 0.0, idx, limit))
     assert sol is not None
     sol = replace(sol, solve_time_s=wall, history=history, diagnostics=dict(sol.diagnostics, solve_cpu_s=cpu))
     met = compute_ocp_metrics(sol)
@@ -448,16 +475,32 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     res["prediction"]["solve_time_s"] = wall
     res["prediction"]["solve_cpu_s"] = cpu
     res["ocp"] = met
-    res["info"] = {"solver": "crocoddyl FDDP", "stages": len(stages), "bound_weights": list(stages) if idx is not None
-                   else [], "message": sol.message, "source": ref.source, "change": change.source,
+    res["prediction"]["stages"] = stage_log
+    res["info"] = {"solver": "crocoddyl FDDP" + (", then Box-FDDP" if boxed else ""), "stages": len(stage_log),
+                   "bound_weights": list(stages) if idx is not None else [], "box_iterations": n_box if boxed else 0,
+                   "message": sol.message, "source": ref.source, "change": change.source,
                    "weights": w, "options": opts,
-                   "bound_method": "quadratic barrier on the control, weight continuation from the tracking solution",
+                   "bound_method": ("quadratic barrier on the control, weight continuation from the tracking solution"
+                                    + ("; then Box-FDDP with the bound as the control box" if boxed else "")),
                    "axes": "ground: x antero-posterior, y vertical, z medio-lateral"}
     res["solution"] = sol
     res["tracking"] = tracking
     if out is not None:
         write_prediction_results(res, out)
     return res
+
+
+def _stage_summary(sol: OCPSolution, kind: str, weight: float, idx, limit: float) -> dict:
+    """One stage of the bound's solve: where the solver stopped (cost, FDDP's ``stop``, last step, bound peak)."""
+    last = sol.history[-1] if sol.history else {}
+    row = {"kind": kind, "weight": float(weight), "iterations": int(sol.iterations), "converged": bool(sol.converged),
+           "cost": float(sol.diagnostics["cost"]), "max_gap": float(sol.diagnostics["ffeas"]),
+           "stop": float(last.get("stop", float("nan"))), "step": float(last.get("step", float("nan"))),
+           "solve_time_s": float(sol.solve_time_s)}
+    if idx is not None:
+        row["bounded_peak_torque_Nm"] = float(np.abs(sol.tau[1:, idx]).max())
+        row["bound_Nm"] = float(limit)
+    return row
 
 
 def _prediction_figures(sol, tracking, change, device, idx, limit, peak_id, lock, strike) -> dict:
