@@ -16,9 +16,10 @@ Chain:
    optimal actuation re-simulated with biodyn's trapezoidal rule on the OCP grid and on a 4× finer grid;
 5. prediction (issue 14 part 2, :mod:`biodyn.simulation.predict`), each warm-started from the tracking solution with
    the tracking weights × 0.1: (a) ``weak_knee``, the right knee's flexion torque (``knee_r_rz``) bounded at 30 % of
-   its ID peak (a quadratic barrier, weight continuation, then Box-FDDP with the bound as the control box); (b) ``orthosis``, the KAFO of ``ORTHOSIS_TOML`` (written
-   to ``OUT/orthosis_change.toml`` and read back); (c) ``weak_knee_with_orthosis``, both. Each writes its folder
-   (``results.json``, ``prediction_arrays.npz``, ``report.html``).
+   its ID peak (a quadratic barrier, weight continuation, then Box-FDDP with the bound as the control box); (b)
+   ``orthosis``, the KAFO of ``ORTHOSIS_TOML`` (written to ``OUT/orthosis_change.toml`` and read back); (c)
+   ``weak_knee_with_orthosis``, both. Each writes its folder (``results.json``, ``prediction_arrays.npz``,
+   ``report.html``).
 
 Floors (part 1): ``ocp.tracking_rms_deg_max`` ≤ 3, ``ocp.pelvis_rms_m`` ≤ 0.02, ``ocp.grf_rms_pct_bw.y`` ≤ 10,
 ``ocp.residual_force_rms_pct_bw`` ≤ 2, ``ocp.dynamics_defect_max`` ≤ 1e-6, ``ocp.solve_time_s`` ≤ 600; each is
