@@ -22,7 +22,13 @@ gets 20, the Newton iteration fails, the step's state is NaN, and its linearizat
    the line search is a rollout of the dynamics with some actuation, so no step is forced to a torque it cannot
    solve with; a trial whose step has no root is rejected by its cost, not by an error.
 
-The bound is then met to the barrier's residual violation (reported as ``bound_violation_Nm``). When no trial
+4. a final Box-FDDP stage (``box_iter`` iterations; Crocoddyl's ``SolverBoxFDDP`` with the bound as the control box
+   ``u_lb``, ``u_ub`` of the step models) makes the bound exact. It starts from the barrier's solution with the
+   bounded control clipped into the box and the states kept: Box-FDDP clips every trial's control whatever the step
+   length, so from a violating start every trial would jump to the bound at once; clipped first, the difference
+   becomes gaps that FDDP closes gradually along its line search.
+
+The bound is then met to the solver's gaps (the violation is reported as ``bound_violation_Nm``). When no trial
 step can be solved (the implicit contact step's Newton iteration fails for every line-search trial, counted in
 ``newton_failures``), the solver stays at the tracking solution and the result says so: ``bound_respected`` false,
 and ``biodyn predict`` exits 1.
@@ -359,6 +365,8 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         Folder for :func:`write_prediction_results`.
     bound_weights : tuple of float, keyword-only
         The barrier weight's continuation.
+    box_iter : int, keyword-only, optional
+        Iterations of the final Box-FDDP stage (step 4 of the module docstring; 0: none); default ``max_iter``.
 
     Returns
     -------
@@ -371,7 +379,9 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         ``feasible`` (finite, gaps ≤ 1e-6), ``converged``, ``max_gap``; with a bound ``bound_Nm``,
         ``bounded_peak_torque_Nm`` (nodes 1..N), ``bound_violation_Nm``, ``bound_respected`` (≤ 1 % of the bound);
         with an orthosis ``orthosis_peak_torque_Nm``, ``orthosis_peak_power_W``, ``orthosis_energy``
-        (:func:`~biodyn.simulation.orthosis.device_energy`), ``orthosis_lock_angle_deg``. ``ocp``
+        (:func:`~biodyn.simulation.orthosis.device_energy`), ``orthosis_lock_angle_deg``; ``stages`` (per solver
+        stage: ``kind`` barrier or box, ``weight``, ``iterations``, ``converged``, ``cost``, ``max_gap``, FDDP's
+        ``stop`` and last ``step`` length, ``bounded_peak_torque_Nm``). ``ocp``
         (:func:`~biodyn.simulation.ocp.compute_ocp_metrics` of the prediction: its tracking of the measured motion),
         ``info``, ``solution`` (:class:`OCPSolution`),
         ``tracking`` (the baseline), ``device`` (per-node arrays or None).
@@ -456,6 +466,14 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         for d in pb.problem.runningDatas:
             d.cache = None
         pb.options = replace(opts, torque_bounds={names[idx]: (-limit, limit)}, max_iter=n_box)
+        # start inside the box: Box-FDDP clips every trial's control whatever its step length, so from a violating
+        # start each trial would jump to the bound at once (measured: no trial accepted); clipped here, the states
+        # kept, the clip becomes gaps that FDDP closes gradually along its line search
+        ti = engine.nq + engine.nv + idx
+        us = [np.clip(u, lb, ub) for u in us]
+        xs = [x.copy() for x in xs]
+        for x in xs[1:]:
+            x[ti] = np.clip(x[ti], -limit, limit)
         j = len(stages)
 
         def box_progress(row, j=j):
