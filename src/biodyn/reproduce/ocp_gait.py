@@ -16,10 +16,9 @@ Chain:
    optimal actuation re-simulated with biodyn's trapezoidal rule on the OCP grid and on a 4× finer grid;
 5. prediction (issue 14 part 2, :mod:`biodyn.simulation.predict`), each warm-started from the tracking solution with
    the tracking weights × 0.1: (a) ``weak_knee``, the right knee's flexion torque (``knee_r_rz``) bounded at 30 % of
-   its ID peak (a quadratic barrier, weight continuation, then Box-FDDP with the bound as the control box); (b)
-   ``orthosis``, the KAFO of ``ORTHOSIS_TOML`` (written to ``OUT/orthosis_change.toml`` and read back); (c)
-   ``weak_knee_with_orthosis``, both. Each writes its folder (``results.json``, ``prediction_arrays.npz``,
-   ``report.html``).
+   its ID peak (a quadratic barrier, weight continuation); (b) ``orthosis``, the KAFO of ``ORTHOSIS_TOML`` (written
+   to ``OUT/orthosis_change.toml`` and read back); (c) ``weak_knee_with_orthosis``, both. Each writes its folder
+   (``results.json``, ``prediction_arrays.npz``, ``report.html``).
 
 Floors (part 1): ``ocp.tracking_rms_deg_max`` ≤ 3, ``ocp.pelvis_rms_m`` ≤ 0.02, ``ocp.grf_rms_pct_bw.y`` ≤ 10,
 ``ocp.residual_force_rms_pct_bw`` ≤ 2, ``ocp.dynamics_defect_max`` ≤ 1e-6, ``ocp.solve_time_s`` ≤ 600; each is
@@ -51,7 +50,6 @@ WEAK_KNEE = "knee_r_rz"
 WEAK_FRACTION = 0.3
 WEAK_TRACKING = 0.1  # the weakened tracking cost of the predictions (coordinate, velocity and GRF weights × 0.1)
 PREDICT_ITER = 10  # FDDP iterations per stage of a prediction (the bound's continuation has 6 stages)
-BOX_ITER = 20  # Box-FDDP iterations of a bounded prediction's final stage (the bound as the control box)
 #: The KAFO of part 2b, on the right leg: a stance lock at the knee angle of the right foot strike, 1 kg on the shank.
 ORTHOSIS_TOML = """# biodyn predict change file: a stance-control knee-ankle-foot orthosis on the right leg
 [tracking]
@@ -116,7 +114,7 @@ def _predictions(ref, contact, sol, out: Path, opts: OCPOptions, progress) -> di
         try:
             n = PREDICT_ITER if change.bound is not None else PREDICT_ITER * len(BOUND_WEIGHTS)
             p = predict_gait_cycle(ref, contact, change, tracking=sol, options=replace(opts, max_iter=n),
-                                   progress=progress, out=out / name, box_iter=BOX_ITER)
+                                   progress=progress, out=out / name)
         except SimulationDivergedError as exc:  # a prediction that fails is reported with the reason, not hidden
             res[name] = {"solve_time_s": time.perf_counter() - t, "feasible": False, "converged": False,
                          "knee_peak_torque_Nm": None, "knee_angle_rms_change_deg": None,

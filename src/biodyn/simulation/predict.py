@@ -22,13 +22,7 @@ gets 20, the Newton iteration fails, the step's state is NaN, and its linearizat
    the line search is a rollout of the dynamics with some actuation, so no step is forced to a torque it cannot
    solve with; a trial whose step has no root is rejected by its cost, not by an error.
 
-4. a final Box-FDDP stage (``box_iter`` iterations; Crocoddyl's ``SolverBoxFDDP`` with the bound as the control box
-   ``u_lb``, ``u_ub`` of the step models) makes the bound exact. It starts from the barrier's solution with the
-   bounded control clipped into the box and the states kept: Box-FDDP clips every trial's control whatever the step
-   length, so from a violating start every trial would jump to the bound at once; clipped first, the difference
-   becomes gaps that FDDP closes gradually along its line search.
-
-The bound is then met to the solver's gaps (the violation is reported as ``bound_violation_Nm``). When no trial
+The bound is then met to the barrier's residual violation (reported as ``bound_violation_Nm``). When no trial
 step can be solved (the implicit contact step's Newton iteration fails for every line-search trial, counted in
 ``newton_failures``), the solver stays at the tracking solution and the result says so: ``bound_respected`` false,
 and ``biodyn predict`` exits 1.
@@ -344,7 +338,7 @@ def _flexion(engine, Q, joint, axis="z"):
 def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: PredictionChange, /, *,
                        tracking: OCPSolution, weights: OCPWeights = OCPWeights(),
                        options: OCPOptions | None = None, progress=None, out=None,
-                       bound_weights: tuple = BOUND_WEIGHTS, box_iter: int | None = None) -> dict:
+                       bound_weights: tuple = BOUND_WEIGHTS) -> dict:
     """Solve the changed problem from the tracking solution; the figures of the prediction.
 
     Parameters
@@ -365,8 +359,6 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         Folder for :func:`write_prediction_results`.
     bound_weights : tuple of float, keyword-only
         The barrier weight's continuation.
-    box_iter : int, keyword-only, optional
-        Iterations of the final Box-FDDP stage (step 4 of the module docstring; 0: none); default ``max_iter``.
 
     Returns
     -------
@@ -380,7 +372,7 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         ``bounded_peak_torque_Nm`` (nodes 1..N), ``bound_violation_Nm``, ``bound_respected`` (≤ 1 % of the bound);
         with an orthosis ``orthosis_peak_torque_Nm``, ``orthosis_peak_power_W``, ``orthosis_energy``
         (:func:`~biodyn.simulation.orthosis.device_energy`), ``orthosis_lock_angle_deg``; ``stages`` (per solver
-        stage: ``kind`` barrier or box, ``weight``, ``iterations``, ``converged``, ``cost``, ``max_gap``, FDDP's
+        stage: ``kind`` (barrier), ``weight``, ``iterations``, ``converged``, ``cost``, ``max_gap``, FDDP's
         ``stop`` and last ``step`` length, ``bounded_peak_torque_Nm``). ``ocp``
         (:func:`~biodyn.simulation.ocp.compute_ocp_metrics` of the prediction: its tracking of the measured motion),
         ``info``, ``solution`` (:class:`OCPSolution`),
@@ -435,9 +427,7 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     stage_log: list = []
     wall = cpu = 0.0
     sol = None
-    n_box = opts.max_iter if box_iter is None else int(box_iter)
-    boxed = idx is not None and n_box > 0
-    total = len(stages) + int(boxed)
+    total = len(stages)
     for j, wgt in enumerate(stages):
         for m in models[:-1]:
             m.sqrt_weight = float(np.sqrt(wgt) * np.sqrt(pb.h / T))
@@ -456,36 +446,6 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         stage_log.append(_stage_summary(sol, "barrier", wgt, idx, limit))
         xs = [np.concatenate([q, v, t]) for q, v, t in zip(sol.q, sol.v, sol.tau)]
         us = [t.copy() for t in sol.tau[1:]]
-    if boxed:
-        # the exact bound: Box-FDDP (clamped controls in the backward pass, clipped in the line search) from the
-        # barrier's nearly feasible solution, so the clipped trials stay near steps with a root
-        lb, ub = np.full(engine.nv, -1e12), np.full(engine.nv, 1e12)
-        lb[idx], ub[idx] = -limit, limit
-        for m in models[:-1]:
-            m.u_lb, m.u_ub = lb, ub
-        for d in pb.problem.runningDatas:
-            d.cache = None
-        pb.options = replace(opts, torque_bounds={names[idx]: (-limit, limit)}, max_iter=n_box)
-        # start inside the box: Box-FDDP clips every trial's control whatever its step length, so from a violating
-        # start each trial would jump to the bound at once (measured: no trial accepted); clipped here, the states
-        # kept, the clip becomes gaps that FDDP closes gradually along its line search
-        ti = engine.nq + engine.nv + idx
-        us = [np.clip(u, lb, ub) for u in us]
-        xs = [x.copy() for x in xs]
-        for x in xs[1:]:
-            x[ti] = np.clip(x[ti], -limit, limit)
-        j = len(stages)
-
-        def box_progress(row, j=j):
-            row = dict(row, stage=j + 1, stages=total)
-            history.append(row)
-            if progress is not None:
-                progress(row)
-
-        sol = solve_tracking_problem(pb, progress=box_progress, xs_init=xs, us_init=us)
-        wall += sol.solve_time_s
-        cpu += float(sol.diagnostics.get("solve_cpu_s", 0.0))
-        stage_log.append(_stage_summary(sol, "box", stages[-1] if stages else 0.0, idx, limit))
     assert sol is not None
     sol = replace(sol, solve_time_s=wall, history=history, diagnostics=dict(sol.diagnostics, solve_cpu_s=cpu))
     met = compute_ocp_metrics(sol)
@@ -494,12 +454,11 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     res["prediction"]["solve_cpu_s"] = cpu
     res["ocp"] = met
     res["prediction"]["stages"] = stage_log
-    res["info"] = {"solver": "crocoddyl FDDP" + (", then Box-FDDP" if boxed else ""), "stages": len(stage_log),
-                   "bound_weights": list(stages) if idx is not None else [], "box_iterations": n_box if boxed else 0,
+    res["info"] = {"solver": "crocoddyl FDDP", "stages": len(stage_log),
+                   "bound_weights": list(stages) if idx is not None else [],
                    "message": sol.message, "source": ref.source, "change": change.source,
                    "weights": w, "options": opts,
-                   "bound_method": ("quadratic barrier on the control, weight continuation from the tracking solution"
-                                    + ("; then Box-FDDP with the bound as the control box" if boxed else "")),
+                   "bound_method": "quadratic barrier on the control, weight continuation from the tracking solution",
                    "axes": "ground: x antero-posterior, y vertical, z medio-lateral"}
     res["solution"] = sol
     res["tracking"] = tracking
