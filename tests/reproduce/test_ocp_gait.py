@@ -84,15 +84,16 @@ def test_the_optimum_satisfies_the_transcription(results):
 
 @pytest.mark.xfail(strict=True, reason="measured on the gait-layout contact model from the 60-iteration tracking "
                    "solution: the bound (15.8 N·m, 30 % of the 52.8 N·m ID peak) is active at 48 of 74 nodes; the "
-                   "6 barrier stages x 10 FDDP iterations bring the weak knee from 43.4 to 18.4 N·m (16 % over); FDDP "
-                   "stops at every stage by the iteration limit, far from stationary (FDDP stop ~ cost, step lengths "
-                   "1/64-1/8: the stiff contact's rollouts reject longer steps); 3 more stages (1e4, 1e5, 1e6 x 8) "
-                   "reach 16.7 N·m (5 % over, 0.4 N·m less per 8 iterations); a final Box-FDDP stage accepts no "
-                   "trial (from the violating start every trial is clipped to the bound; from the start clipped into "
-                   "the box, gaps 0.83, no trial either, step 1/512, also on the stance window); Box-FDDP from the "
-                   "tracking solution fails at once (clipped steps with no root, cost 1e31); with the orthosis the "
-                   "body's knee torque starts at 160 N·m (it holds the knee against the stance lock, most at "
-                   "pre-swing, where the foot is still loaded above the 50 N switch) and is 109 N·m after 3 stages")
+                   "9 barrier stages (weights 1e-1..1e7) x 10 FDDP iterations bring the weak knee from 43.4 to "
+                   "16.5 N·m (4.3 % over; 18.4 N·m after the first 6 stages); FDDP stops at every stage by the "
+                   "iteration limit, far from stationary (FDDP stop ~ cost, step lengths 1/64-1/8: the stiff "
+                   "contact's rollouts reject longer steps); a final Box-FDDP stage accepts no trial (from the "
+                   "violating start every trial is clipped to the bound; from the start clipped into the box, gaps "
+                   "0.83, no trial either, step 1/512, also on the stance window); Box-FDDP from the tracking "
+                   "solution fails at once (clipped steps with no root, cost 1e31); tracking factor 0.01 instead of "
+                   "0.1 lowers the knee faster (16.8 against 17.5 N·m after 8 iterations at 1e4); with the orthosis "
+                   "the body's knee torque starts at 160 N·m (it holds the knee against the stance lock, most at "
+                   "pre-swing, where the foot is still loaded above the 50 N switch), 109 N·m after 3 stages")
 def test_weak_knee_bound_is_respected(results):
     """Part 2a: the bound (30 % of the ID peak) holds at every node the solver sets, and it is active."""
     for case in ("weak_knee", "weak_knee_with_orthosis"):

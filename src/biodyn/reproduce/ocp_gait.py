@@ -39,7 +39,7 @@ from biodyn.errors import BiodynError, SimulationDivergedError
 from biodyn.pipeline._contact_track import GAIT_FIT_OPTIONS
 from biodyn.results import write_json
 from biodyn.simulation.ocp import OCPOptions, track_gait_cycle
-from biodyn.simulation.predict import BOUND_WEIGHTS, PredictionChange, TorqueBound, predict_gait_cycle, read_change_toml
+from biodyn.simulation.predict import PredictionChange, TorqueBound, predict_gait_cycle, read_change_toml
 
 DATASET = "opensim_subject01_walk1"
 FIT_EVERY = 3  # the contact fit uses every third frame (as `biodyn reproduce contact-gait`)
@@ -49,7 +49,8 @@ FLOORS = {"tracking_rms_deg_max": 3.0, "pelvis_rms_m": 0.02, "grf_rms_pct_bw.y":
 WEAK_KNEE = "knee_r_rz"
 WEAK_FRACTION = 0.3
 WEAK_TRACKING = 0.1  # the weakened tracking cost of the predictions (coordinate, velocity and GRF weights × 0.1)
-PREDICT_ITER = 10  # FDDP iterations per stage of a prediction (the bound's continuation has 6 stages)
+PREDICT_ITER = 10  # FDDP iterations per stage of a bounded prediction (the bound's continuation: BOUND_WEIGHTS)
+ORTHOSIS_ITER = 60  # FDDP iterations of the orthosis prediction (no bound: one stage)
 #: The KAFO of part 2b, on the right leg: a stance lock at the knee angle of the right foot strike, 1 kg on the shank.
 ORTHOSIS_TOML = """# biodyn predict change file: a stance-control knee-ankle-foot orthosis on the right leg
 [tracking]
@@ -112,7 +113,7 @@ def _predictions(ref, contact, sol, out: Path, opts: OCPOptions, progress) -> di
     for name, change in cases.items():
         t = time.perf_counter()
         try:
-            n = PREDICT_ITER if change.bound is not None else PREDICT_ITER * len(BOUND_WEIGHTS)
+            n = PREDICT_ITER if change.bound is not None else ORTHOSIS_ITER
             p = predict_gait_cycle(ref, contact, change, tracking=sol, options=replace(opts, max_iter=n),
                                    progress=progress, out=out / name)
         except SimulationDivergedError as exc:  # a prediction that fails is reported with the reason, not hidden

@@ -91,7 +91,8 @@ __all__ = ["TorqueBound", "PredictionChange", "read_change_toml", "warm_start_fr
 #: Continuation of the bound's barrier weight ``w`` (per (N·m)², time mean), one solve per stage. It starts small:
 #: on the gait cycle from the tracking solution (knee torque 158 N·m at heel strike against a 20 N·m bound) a first
 #: weight of 10 gave Gauss–Newton steps the stiff contact's rollouts rejected (step length 2e-3 for 10 iterations).
-BOUND_WEIGHTS = (1e-1, 1e0, 1e1, 1e2, 1e3, 1e4)
+#: It ends high: the barrier's violation at a stage's optimum scales as 1/w (the bound's multiplier over w).
+BOUND_WEIGHTS = (1e-1, 1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7)
 _DEG = np.pi / 180.0
 
 
