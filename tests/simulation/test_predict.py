@@ -16,7 +16,7 @@ from biodyn.dynamics.contact_fit import fit_contact_model, read_contact_referenc
 from biodyn.errors import ConfigError
 from biodyn.simulation.ocp import OCPOptions, build_tracking_problem, track_gait_cycle
 from biodyn.simulation.orthosis import KneeOrthosis, OrthosisSpec
-from biodyn.simulation.predict import PredictionChange, TorqueBound, predict_gait_cycle, read_change_toml
+from biodyn.simulation.predict import BOUND_WEIGHTS, PredictionChange, TorqueBound, predict_gait_cycle, read_change_toml
 
 GOOD = """
 [tracking]
@@ -141,6 +141,9 @@ def test_an_active_bound_is_met_and_changes_the_motion(trial):
     assert pr["feasible"] and pr["bound_respected"]
     assert pr["bounded_peak_torque_Nm"] <= 0.4 * peak * 1.01  # nodes 1..N; node 0 is the fixed initial state
     assert pr["knee_angle_rms_change_deg"] > 0.0
+    # one summary per barrier stage, in the continuation's order; the last one is the solution reported
+    assert [st["weight"] for st in pr["stages"]] == list(BOUND_WEIGHTS)
+    assert pr["stages"][-1]["bounded_peak_torque_Nm"] == pr["bounded_peak_torque_Nm"]
 
 
 @pytest.mark.data
