@@ -93,7 +93,8 @@ def test_the_optimum_satisfies_the_transcription(results):
                    "solution fails at once (clipped steps with no root, cost 1e31); tracking factor 0.01 instead of "
                    "0.1 lowers the knee faster (16.8 against 17.5 N·m after 8 iterations at 1e4); with the orthosis "
                    "the body's knee torque starts at 160 N·m (it holds the knee against the stance lock, most at "
-                   "pre-swing, where the foot is still loaded above the 50 N switch), 109 N·m after 3 stages")
+                   "pre-swing, where the foot is still loaded above the 50 N switch) and stalls at 88.2 N·m (5.6x "
+                   "the bound, step 1/512 from weight 1e6 on, knee angle 4.1 deg RMS change)")
 def test_weak_knee_bound_is_respected(results):
     """Part 2a: the bound (30 % of the ID peak) holds at every node the solver sets, and it is active."""
     for case in ("weak_knee", "weak_knee_with_orthosis"):
