@@ -92,7 +92,8 @@ __all__ = ["TorqueBound", "PredictionChange", "read_change_toml", "warm_start_fr
 #: Continuation of the bound's barrier weight ``w`` (per (N·m)², time mean), one solve per stage. It starts small:
 #: on the gait cycle from the tracking solution (knee torque 158 N·m at heel strike against a 20 N·m bound) a first
 #: weight of 10 gave Gauss–Newton steps the stiff contact's rollouts rejected (step length 2e-3 for 10 iterations).
-BOUND_WEIGHTS = (1e-1, 1e0, 1e1, 1e2, 1e3, 1e4)
+#: It ends high: the barrier's violation at a stage's optimum scales as 1/w (the bound's multiplier over w).
+BOUND_WEIGHTS = (1e-1, 1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7)
 _DEG = np.pi / 180.0
 
 
@@ -372,7 +373,9 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         ``feasible`` (finite, gaps ≤ 1e-6), ``converged``, ``max_gap``; with a bound ``bound_Nm``,
         ``bounded_peak_torque_Nm`` (nodes 1..N), ``bound_violation_Nm``, ``bound_respected`` (≤ 1 % of the bound);
         with an orthosis ``orthosis_peak_torque_Nm``, ``orthosis_peak_power_W``, ``orthosis_energy``
-        (:func:`~biodyn.simulation.orthosis.device_energy`), ``orthosis_lock_angle_deg``. ``ocp``
+        (:func:`~biodyn.simulation.orthosis.device_energy`), ``orthosis_lock_angle_deg``; ``stages`` (per solver
+        stage: ``kind`` (barrier), ``weight``, ``iterations``, ``converged``, ``cost``, ``max_gap``, FDDP's
+        ``stop`` and last ``step`` length, ``bounded_peak_torque_Nm``). ``ocp``
         (:func:`~biodyn.simulation.ocp.compute_ocp_metrics` of the prediction: its tracking of the measured motion),
         ``info``, ``solution`` (:class:`OCPSolution`),
         ``tracking`` (the baseline), ``device`` (per-node arrays or None).
@@ -423,8 +426,10 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     stages = tuple(bound_weights) if idx is not None else (0.0,)
     T = t1 - t0
     history: list = []
+    stage_log: list = []
     wall = cpu = 0.0
     sol = None
+    total = len(stages)
     for j, wgt in enumerate(stages):
         for m in models[:-1]:
             m.sqrt_weight = float(np.sqrt(wgt) * np.sqrt(pb.h / T))
@@ -432,7 +437,7 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
             d.cache = None  # the cached cost belongs to the last stage's weight
 
         def stage_progress(row, j=j):
-            row = dict(row, stage=j + 1, stages=len(stages))
+            row = dict(row, stage=j + 1, stages=total)
             history.append(row)
             if progress is not None:
                 progress(row)
@@ -440,6 +445,7 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         sol = solve_tracking_problem(pb, progress=stage_progress, xs_init=xs, us_init=us)
         wall += sol.solve_time_s
         cpu += float(sol.diagnostics.get("solve_cpu_s", 0.0))
+        stage_log.append(_stage_summary(sol, "barrier", wgt, idx, limit))
         xs = [np.concatenate([q, v, t]) for q, v, t in zip(sol.q, sol.v, sol.tau)]
         us = [t.copy() for t in sol.tau[1:]]
     assert sol is not None
@@ -449,8 +455,10 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     res["prediction"]["solve_time_s"] = wall
     res["prediction"]["solve_cpu_s"] = cpu
     res["ocp"] = met
-    res["info"] = {"solver": "crocoddyl FDDP", "stages": len(stages), "bound_weights": list(stages) if idx is not None
-                   else [], "message": sol.message, "source": ref.source, "change": change.source,
+    res["prediction"]["stages"] = stage_log
+    res["info"] = {"solver": "crocoddyl FDDP", "stages": len(stage_log),
+                   "bound_weights": list(stages) if idx is not None else [],
+                   "message": sol.message, "source": ref.source, "change": change.source,
                    "weights": w, "options": opts,
                    "bound_method": "quadratic barrier on the control, weight continuation from the tracking solution",
                    "axes": "ground: x antero-posterior, y vertical, z medio-lateral"}
@@ -459,6 +467,19 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     if out is not None:
         write_prediction_results(res, out)
     return res
+
+
+def _stage_summary(sol: OCPSolution, kind: str, weight: float, idx, limit: float) -> dict:
+    """One stage of the bound's solve: where the solver stopped (cost, FDDP's ``stop``, last step, bound peak)."""
+    last = sol.history[-1] if sol.history else {}
+    row = {"kind": kind, "weight": float(weight), "iterations": int(sol.iterations), "converged": bool(sol.converged),
+           "cost": float(sol.diagnostics["cost"]), "max_gap": float(sol.diagnostics["ffeas"]),
+           "stop": float(last.get("stop", float("nan"))), "step": float(last.get("step", float("nan"))),
+           "solve_time_s": float(sol.solve_time_s)}
+    if idx is not None:
+        row["bounded_peak_torque_Nm"] = float(np.abs(sol.tau[1:, idx]).max())
+        row["bound_Nm"] = float(limit)
+    return row
 
 
 def _prediction_figures(sol, tracking, change, device, idx, limit, peak_id, lock, strike) -> dict:
