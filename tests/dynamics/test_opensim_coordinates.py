@@ -501,6 +501,7 @@ def test_rajagopal_setup_with_model_and_loads_given_reproduces_the_reference(run
     main(["id", "--setup", str(setup), "--model", str(model), "--out", str(tmp / "noloads"), "--quiet"])
     err = capsys.readouterr().err
     assert "no ground reactions" in err and "pelvis residuals carry the whole ground reaction" in err
+    assert "give --grf" in err and "--external-loads LOADS.xml" in err  # the fix, in the same line
     res = json.loads((tmp / "noloads/results.json").read_text())
     assert res["residual_peak"]["force_N"] > 1000  # the ground reaction of running, now a pelvis residual
     ours, _ = biodyn_id(tmp, "setup_loads", "--setup", setup, "--model", model, "--grf", grf, "--external-loads",

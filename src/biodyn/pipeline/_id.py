@@ -1107,7 +1107,8 @@ def read_id_inputs(lm: LoadedModel, /, *, grf, markers=None, coordinates=None, e
         import warnings
 
         warnings.warn("no ground reactions (--grf not given): the ID has no external loads, so the pelvis residuals "
-                      "carry the whole ground reaction", BiodynWarning, stacklevel=3)
+                      "carry the whole ground reaction; give --grf FORCES.mot|.c3d (with --external-loads LOADS.xml "
+                      "when an OpenSim setup's external_loads_file is Unassigned)", BiodynWarning, stacklevel=3)
         raw: tuple[Wrench, ...] = ()
     else:
         raw = read_ground_reactions(grf, external_loads=external_loads)
