@@ -253,6 +253,11 @@ def test_the_model_kind_comes_from_the_model_name_in_one_place(tmp_path):
                                                                                       "planar"]
     with pytest.raises(ConfigError, match=r"unknown model 'spider': give an \.osim file or a built-in name"):
         run_id_setup(id_setup(model="spider", grf=tmp_path / "none.mot", out=tmp_path))
+    # the planar chain has no 3D stages: load_model says where it runs instead of calling it unknown
+    from biodyn.pipeline import load_model
+
+    with pytest.raises(ConfigError, match=r"load_model loads a 3D model .*run_id\(model='planar'"):
+        load_model("planar", height_m=1.8, mass_kg=70.0)
 
 
 def test_reload_model_rebuilds_the_run_model_from_its_record(tmp_path):

@@ -209,8 +209,12 @@ def load_model(model: str, /, *, engine: str | None = None, height_m: float | No
         if not Path(model).exists():
             raise InputFileError(model, "model file not found")
         return LoadedModel(OpenSimEngine(Path(model)), "osim", Path(model).stem, info={"file": str(model)})
+    if model == "planar":
+        raise ConfigError("load_model loads a 3D model ('18seg' or an .osim file); the planar chain of Cahouët et al. "
+                          "runs as a whole: run_id(model='planar', ...) or `biodyn id --model planar`")
     if model != "18seg":
-        raise ConfigError(f"unknown model {model!r}: give an .osim file or a built-in name ('18seg', 'planar')")
+        raise ConfigError(f"unknown model {model!r}: give an .osim file or a built-in name ('18seg'; the planar "
+                          "chain runs through run_id(model='planar', ...))")
     _check_builtin_engine(engine)
     height_m, mass_kg = _check_subject(height_m, mass_kg)
     from biodyn.engines import build_18seg
