@@ -96,6 +96,15 @@ def test_id_cli_opensim_engine_reproduces_opensim_id(shared_data, tmp_path):
     f = np.linalg.norm(np.column_stack([ref.get(f"pelvis_t{c}_force") for c in "xyz"]), axis=1)
     assert res["residual_rms"]["force_N"] == pytest.approx(np.sqrt(np.mean(f**2)), rel=0.03)
     assert set(res["residual_peak"]) == {"force_N", "moment_Nm"}
+    # graded against the model's weight, as the built-in models' residuals are (OpenSim's own mass and gravity)
+    import opensim
+
+    m = opensim.Model(str(d / "OutputReference" / "subject01_simbody.osim"))
+    s = m.initSystem()
+    weight = m.getTotalMass(s) * abs(m.getGravity().get(1))
+    assert res["info"]["body_weight_N"] == pytest.approx(weight, rel=1e-9)
+    assert res["info"]["residual_rms_force_per_body_weight"] == pytest.approx(
+        np.sqrt(np.mean(f**2)) / weight, rel=0.03)
     arr = np.load(out / "id_arrays.npz")
     assert arr["tau"].shape == (ref.n_samples, 23) and str(arr["engine"]) == "opensim"
 

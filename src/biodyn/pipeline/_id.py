@@ -1484,6 +1484,11 @@ class _OsimModelOps(_ModelOps):
             trial={"angle_unit": "auto" if s.angle_unit is None else s.angle_unit, "couplers": s.couplers,
                    "speeds": s.speeds}, filters={}, clinical=ClinicalConfig())
 
+    def check_residual(self, lm, idr, info, /):
+        # the residual is the base coordinates' generalized force (OpenSim's pelvis_tx/ty/tz forces in ground)
+        if idr.residual_generalized.shape[1:] == (6,) and idr.residual_generalized.shape[0]:
+            _residual_against_weight(idr, lm.engine.total_mass * float(np.linalg.norm(lm.engine.gravity)), info)
+
     def ik_output(self, out, markers, /):
         return Path(out) / "ik.mot" if markers is not None else None
 
@@ -2211,7 +2216,9 @@ def print_id_summary(res: dict, run: IdRun, out, /) -> None:
         print(f"  window {res['time_range_s'][0]:.3f}-{res['time_range_s'][1]:.3f} s: {info['window']['chosen']}")
     print(f"biodyn id: {run.method} on {run.model} ({run.engine}), {run.time.size} frames -> {out}\n"
           f"  pelvis residual RMS {r['force_N']:.1f} N, {r['moment_Nm']:.1f} N·m; "
-          f"peak {p['force_N']:.1f} N, {p['moment_Nm']:.1f} N·m")
+          f"peak {p['force_N']:.1f} N, {p['moment_Nm']:.1f} N·m"
+          + (f" (RMS {100 * info['residual_rms_force_per_body_weight']:.1f} % body weight)"
+             if "residual_rms_force_per_body_weight" in info else ""))
 
 
 def _from_setup(setup, *, model, grf, out, coordinates, markers, external_loads, filter_method, cutoff_hz,
