@@ -328,28 +328,25 @@ def track(
         if drive is not None or method != "trapezoidal" or tune_pd:
             raise ConfigError("--contact runs its own QP controller with the trapezoidal rule: drop --drive, "
                               "--method and --tune-pd")
-        _check_positive("--dt", dt, "s")
         _check_choice("--belt", belt, ("contact", "reference"))
-        from biodyn.pipeline._contact_track import track_with_contact
-
-        track_with_contact(reference=reference, contact_file=contact, out=out, dt=dt, quiet=quiet,
-                           keep_belt=belt == "contact")
-        return
-    if drive is None:
+    elif drive is None:
         raise ConfigError("biodyn track needs --drive (open-loop, pd or ctc), or --contact FILE (a contact model)")
-    drive = drive.replace("_", "-")  # one vocabulary: the set-up's open_loop is the command line's open-loop
-    _check_choice("--drive", drive, ("open-loop", "pd", "ctc"))
+    else:
+        drive = drive.replace("_", "-")  # one vocabulary: the set-up's open_loop is the command line's open-loop
+        _check_choice("--drive", drive, ("open-loop", "pd", "ctc"))
+        _check_positive("--gain", gain, "(1/s²)")
+        _check_positive("--knot-spacing", knot_spacing, "s", zero_ok=True)
+        _check_choice("--reference-kind", consistency, ("bspline", "trapezoidal"))
+        _check_choice("--method", method, ("trapezoidal", "rk4", "semi-implicit-euler"))
+        _check_positive("--tune-pd", tune_pd, "(a number of runs)", zero_ok=True)
+        if tune_pd and drive != "pd":
+            raise ConfigError(f"--tune-pd tunes the PD drive's gains: use it with --drive pd (got --drive {drive})")
     _check_positive("--dt", dt, "s")
-    _check_positive("--gain", gain, "(1/s²)")
-    _check_positive("--knot-spacing", knot_spacing, "s", zero_ok=True)
-    _check_choice("--reference-kind", consistency, ("bspline", "trapezoidal"))
-    _check_choice("--method", method, ("trapezoidal", "rk4", "semi-implicit-euler"))
-    _check_positive("--tune-pd", tune_pd, "(a number of runs)", zero_ok=True)
-    from biodyn.pipeline import track_id_reference
+    from biodyn.pipeline import run_pipeline, track_config  # the pipeline with output.layout = "track"
 
-    track_id_reference(reference=reference, drive=drive, dt=dt, out=out, gain=gain,
-                       knot_spacing_s=knot_spacing if knot_spacing > 0 else None, consistency=consistency,
-                       method=method, tune_pd_runs=tune_pd, quiet=quiet)
+    cfg = track_config(reference, drive=drive, dt=dt, gain=gain, knot_spacing_s=knot_spacing, consistency=consistency,
+                       method=method, tune_pd_runs=tune_pd, contact=contact, belt=belt)
+    run_pipeline(cfg, out=out, quiet=quiet)
 
 
 @app.command("id")

@@ -4,8 +4,8 @@ One pipeline serves every command: ``biodyn run`` (:func:`run_pipeline` on a set
 (:func:`run_batch`, the same run per trial on Dask), ``biodyn id`` (:func:`run_id`: its options resolved into an
 :class:`IdSetup` by :func:`id_setup`, run by :func:`run_id_setup` — :func:`run_pipeline` on :func:`id_config` of
 the set-up, ``output.layout = "id"``: the read, kinematics and dynamics stages of :func:`run_inverse_dynamics`,
-written by :func:`write_id_outputs`) and ``biodyn track``
-(:func:`track_id_reference`: the tracking stage on a ``biodyn id`` directory). The stages are plain functions of the
+written by :func:`write_id_outputs`) and ``biodyn track`` (:func:`run_pipeline` on :func:`track_config` of its
+options, ``output.layout = "track"``: the tracking stage, :func:`track_reference`, on a ``biodyn id`` directory). The stages are plain functions of the
 previous stage's output; a model back end (``model.kind``: ``planar`` — the sagittal chain of Cahouët et al. 2002,
 ``gait18`` — the 18-segment 3D model, ``osim`` — any OpenSim model, on the OpenSim engine) implements kinematics,
 dynamics and tracking for its model, and declares the
@@ -20,7 +20,7 @@ Module map (private implementation modules; import the names from ``biodyn.pipel
 * ``_id`` — the 3D read/kinematics/dynamics stages shared by ``biodyn id`` and the gait18 and osim back ends;
 * ``_tracking`` — the tracking stage (:func:`track_motion` on :func:`biodyn.simulation.run_tracking`, one drive
   vocabulary, :func:`make_drive`); ``_track_command`` —
-  ``biodyn track``; ``_batch`` — many trials on Dask.
+  the stages of ``output.layout = "track"`` (``biodyn track``), ``_contact_track`` its contact-model tracking; ``_batch`` — many trials on Dask.
 
 Each name is imported from its module on first access (``biodyn id`` loads ``_id`` and what it needs, not the
 set-up, batch, tracking and back-end modules).
@@ -118,6 +118,8 @@ _LAZY = {
     "IdReference": "_track_command",
     "read_id_reference": "_track_command",
     "track_id_reference": "_track_command",
+    "track_config": "_track_command",
+    "track_reference": "_track_command",
     "drive_from_config": "_tracking",
     "make_drive": "_tracking",
     "track_motion": "_tracking",
@@ -155,6 +157,7 @@ __all__ = [
     "lab_to_model_rotation", "detect_lab_up", "orient_reactions_upward", "rotate_markers", "rotate_wrenches",
     "resample_wrenches", "analysis_window", "wrenches_to_plates", "DEFAULT_FORCE_RESOLUTION_N",
     "DEFAULT_MOMENT_RESOLUTION_NM", "IK_RMS_WARN_M", "IdReference", "read_id_reference", "track_id_reference",
+    "track_config", "track_reference",
     # batch
     "BatchResult", "run_batch", "run_trial_safely", "trial_files", "SUMMARY_COLUMNS",
 ]

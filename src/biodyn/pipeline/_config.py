@@ -37,6 +37,7 @@ __all__ = [
     "write_config",
     "config_to_dict",
     "check_backend_config",
+    "check_track_layout_keys",
     "canonical_name",
     "BACKEND_MODULES",
 ]
@@ -49,6 +50,7 @@ ID_METHODS = ("top_down", "bottom_up", "optimal")
 #: correction, then bottom-up; ``biodyn id --method corrected``).
 METHOD_CHOICES = ID_METHODS + ("corrected",)
 DRIVES = ("open_loop", "pd", "ctc")
+DEFAULT_DRIVES = list(DRIVES)
 #: ``model.kind`` -> module of its back end; each declares ``CONFIG_KEYS`` (the set-up keys it reads, by section),
 #: ``UNUSED_KEYS`` (why it reads no other) and ``check_config(cfg, source=...)`` (its own value checks).
 BACKEND_MODULES = {"planar": "biodyn.pipeline._backends._planar", "gait18": "biodyn.pipeline._backends._gait18",
@@ -123,6 +125,9 @@ class TrialConfig:
                        "functions ('model') or read from the file ('file')", choices=("model", "file"))
     speeds: str = _f("spline", "osim, trial.coordinates: coordinate speeds as derivatives of the coordinates' spline "
                      "('spline', OpenSim's ID tool) or the file's /speed columns ('file')", choices=("spline", "file"))
+    reference: str = _f("", "output.layout = 'track': the output folder of a `biodyn id` run (id_arrays.npz and "
+                        "results.json) whose motion is tracked, on the model that run built (`biodyn track "
+                        "--reference`)")
 
 
 @dataclass(frozen=True)
@@ -212,7 +217,7 @@ class TrackingConfig:
     """Forward-dynamics tracking of the inverse-dynamics result."""
 
     enabled: bool = _f(True, "run the forward-dynamics tracking stage")
-    drives: list = _f(list(DRIVES), "drives to run: open-loop ID torques, PD + ID torques, computed torque",
+    drives: list = _f(DEFAULT_DRIVES, "drives to run: open-loop ID torques, PD + ID torques, computed torque",
                       choices=DRIVES)
     dt_s: float = _f(0.001, "integration step of the implicit trapezoidal rule", "s")
     pd_kp: float = _f(350.0, "base proportional gain K_p of Cuadrado et al.'s Table I (paper: 350 1/s²); each "
@@ -228,6 +233,25 @@ class TrackingConfig:
                                          "rad")
     fail_on_divergence: bool = _f(False, "a diverged run is an error (SimulationDivergedError) instead of a "
                                   "reported result")
+    integrator: str = _f("trapezoidal", "output.layout = 'track': the integrator (implicit trapezoidal rule as "
+                         "Cuadrado et al., rk4 or semi-implicit Euler; `biodyn track --method`)",
+                         choices=("trapezoidal", "rk4", "semi-implicit-euler"))
+    knot_spacing_s: float = _f(0.05, "output.layout = 'track': knot spacing of the B-spline fitted to the reference "
+                               "motion (0 = the quintic spline through every sample; `biodyn track --knot-spacing`)",
+                               "s")
+    reference_kind: str = _f("bspline", "output.layout = 'track': the reference torques, the inverse dynamics of the "
+                             "fitted spline at each step ('bspline') or the exact discrete torques of the trapezoidal "
+                             "rule ('trapezoidal'; `biodyn track --reference-kind`)",
+                             choices=("bspline", "trapezoidal"))
+    tune_pd_runs: int = _f(0, "output.layout = 'track', drive pd: first tune the ratios of Table I's gains for this "
+                           "trial with at most this many tracking runs (0 = no tuning; `biodyn track --tune-pd`)",
+                           "count")
+    contact_model: str = _f("", "output.layout = 'track': a contact model (.toml of `biodyn fit-contact`) supplying "
+                            "the ground reactions, the joint torques from a per-step QP, the pelvis actuators as "
+                            "penalised residuals, instead of tracking.drives (`biodyn track --contact`)")
+    belt: str = _f("contact", "tracking.contact_model on a treadmill: the belt velocity of the contact file "
+                   "('contact') or the reference's foot-point estimate ('reference'; `biodyn track --belt`)",
+                   choices=("contact", "reference"))
 
 
 @dataclass(frozen=True)
@@ -259,8 +283,10 @@ class OutputConfig:
 
     layout: str = _f("run", "'run' = results.json (and report.html) of `biodyn run`; 'id' = the files of `biodyn id`: "
                      "the generalized forces (.sto), kinematics_q/v/a.sto, id_arrays.npz and its results.json, of "
-                     "the one method of inverse_dynamics.methods (3D models; no tracking, no report)",
-                     choices=("run", "id"))
+                     "the one method of inverse_dynamics.methods (3D models; no tracking, no report); 'track' = "
+                     "the files of `biodyn track`: forward-dynamics tracking of the motion of trial.reference "
+                     "(results.json, tracking.npz or contact_tracking.npz, report.html)",
+                     choices=("run", "id", "track"))
     gen_force_file: str = _f("inverse_dynamics.sto", "output.layout = 'id': name of the generalized-force file (an "
                              "OpenSim ID setup's output_gen_force_file)")
 
@@ -426,7 +452,11 @@ def _check_consistency(cfg: PipelineConfig, source: str) -> None:
 
 
 def _check_layout(cfg: PipelineConfig, source: str) -> None:
-    """``output.layout = "id"``: one method, no tracking or report; the id layout's keys need it."""
+    """The layout's own rules.
+
+    ``output.layout = "id"``: one method, no tracking or report; the id layout's keys need it. ``"track"``:
+    ``trial.reference``, one drive or ``tracking.contact_model`` (:func:`_check_track_layout`).
+    """
     default = PipelineConfig()
     if cfg.output.layout != "id":
         given = [f"{sec}.{f.name} = {_toml_value(getattr(getattr(cfg, sec), f.name))}"
@@ -434,8 +464,10 @@ def _check_layout(cfg: PipelineConfig, source: str) -> None:
                  if f.name != "layout" and getattr(getattr(cfg, sec), f.name) != getattr(getattr(default, sec), f.name)]
         if given:
             raise ConfigError(f"{source}: {', '.join(given)}: a key of the files of output.layout = 'id' (biodyn "
-                              "id's), which output.layout = 'run' does not write; set output.layout = 'id' or remove "
-                              "it")
+                              f"id's), which output.layout = {cfg.output.layout!r} does not write; set output.layout "
+                              "= 'id' or remove it")
+        if cfg.output.layout == "track":
+            _check_track_layout(cfg, source)
         return
     if len(cfg.inverse_dynamics.methods) != 1:
         raise ConfigError(f"{source}: output.layout = 'id' writes the files of one method; inverse_dynamics.methods "
@@ -444,6 +476,93 @@ def _check_layout(cfg: PipelineConfig, source: str) -> None:
     if on:
         raise ConfigError(f"{source}: output.layout = 'id' runs no {' and no '.join(k.split('.')[0] for k in on)} "
                           f"stage: set {' and '.join(f'{k} = false' for k in on)}")
+
+
+def _check_track_layout(cfg: PipelineConfig, source: str) -> None:
+    """``output.layout = "track"``: a reference folder, the tracking stage on, one drive or a contact model."""
+    t = cfg.tracking
+    if not cfg.trial.reference:
+        raise ConfigError(f"{source}: output.layout = 'track' tracks the motion of a `biodyn id` output folder: set "
+                          "trial.reference = 'DIR' (it holds id_arrays.npz and results.json)")
+    if not t.enabled:
+        raise ConfigError(f"{source}: output.layout = 'track' is the tracking stage: set tracking.enabled = true "
+                          "(or output.layout = 'run' without tracking)")
+    if t.contact_model:
+        given = [k for k, v in (("tracking.drives", t.drives != DEFAULT_DRIVES),
+                                ("tracking.integrator", t.integrator != "trapezoidal"),
+                                ("tracking.tune_pd_runs", t.tune_pd_runs != 0),
+                                ("tracking.knot_spacing_s", t.knot_spacing_s != 0.05),
+                                ("tracking.reference_kind", t.reference_kind != "bspline")) if v]
+        if given:
+            raise ConfigError(f"{source}: tracking.contact_model runs its own QP controller with the trapezoidal rule "
+                              f"on a B-spline with 50 ms knots (`biodyn track --contact`): remove {', '.join(given)}")
+        return
+    if len(t.drives) != 1:
+        raise ConfigError(f"{source}: output.layout = 'track' runs one drive; tracking.drives lists {len(t.drives)}: "
+                          f"{t.drives}; give one (e.g. tracking.drives = ['pd']) or set tracking.contact_model")
+    if t.tune_pd_runs < 0:
+        raise ConfigError(f"{source}: tracking.tune_pd_runs must be a number of runs >= 0; found {t.tune_pd_runs}")
+    if t.tune_pd_runs and t.drives != ["pd"]:
+        raise ConfigError(f"{source}: tracking.tune_pd_runs (--tune-pd) tunes the PD drive's gains: use it with "
+                          f"tracking.drives = ['pd'] (--drive pd); found {t.drives}")
+    if not t.knot_spacing_s >= 0:
+        raise ConfigError(f"{source}: tracking.knot_spacing_s must be >= 0 s (0: the spline through every sample); "
+                          f"found {t.knot_spacing_s!r}")
+
+
+#: The keys ``output.layout = "track"`` reads, by section: the reference folder (whose ``biodyn id`` run names the
+#: model and its subject), the model's kind (and an ``.osim`` reference's file), the tracking options.
+TRACK_LAYOUT_KEYS = {"trial": ("reference",), "model": ("kind", "file"),
+                     "tracking": tuple(f.name for f in dataclasses.fields(TrackingConfig)),
+                     "report": ("enabled",), "output": ("layout",)}
+#: The keys only ``output.layout = "track"`` reads, with why the other layouts do not.
+TRACK_ONLY_KEYS = {
+    "trial.reference": "the run and id layouts analyse trial.markers (or trial.coordinates)",
+    "tracking.integrator": "the run layout's tracking stage integrates with the implicit trapezoidal rule",
+    "tracking.knot_spacing_s": "the run layout's tracking stage fits the quintic spline through every IK frame",
+    "tracking.reference_kind": "the run layout's tracking stage takes the inverse dynamics of its spline at each "
+                               "step",
+    "tracking.tune_pd_runs": "the run layout's PD drive takes the gains of tracking.pd_kp and tracking.pd_kd",
+    "tracking.contact_model": "the run layout's tracking stage actuates the pelvis, without ground contact",
+    "tracking.belt": "the run layout's tracking stage has no ground contact",
+}
+
+
+def check_track_layout_keys(cfg: PipelineConfig, /, *, kind: str, source: str) -> None:
+    """Refuse a key set away from its default that the ``kind`` back end does not read in ``cfg``'s layout.
+
+    With ``output.layout = "track"`` the back end reads :data:`TRACK_LAYOUT_KEYS` only (the model and the motion
+    come from ``trial.reference``); with the other layouts it reads none of :data:`TRACK_ONLY_KEYS`.
+
+    Parameters
+    ----------
+    cfg : PipelineConfig
+    kind : str, keyword-only
+        The back end's ``model.kind``, for the message.
+    source : str, keyword-only
+        The set-up file, for the message.
+
+    Raises
+    ------
+    ConfigError
+        Naming the key, its value, the back end, why, and the fix.
+    """
+    default = PipelineConfig()
+    track = cfg.output.layout == "track"
+    for sec in _sections():
+        obj, dobj = getattr(cfg, sec.name), getattr(default, sec.name)
+        for f in _sections(type(obj)):
+            key, value = f"{sec.name}.{f.name}", getattr(obj, f.name)
+            if value == getattr(dobj, f.name):
+                continue
+            if track and f.name not in TRACK_LAYOUT_KEYS.get(sec.name, ()):
+                raise ConfigError(f"{source}: {key} = {_toml_value(value)} is not read by the model.kind = {kind!r} "
+                                  "back end with output.layout = 'track' (it tracks the motion of trial.reference on "
+                                  f"the model its `biodyn id` run built); remove {key}")
+            if not track and key in TRACK_ONLY_KEYS:
+                raise ConfigError(f"{source}: {key} = {_toml_value(value)} is not read by the model.kind = {kind!r} "
+                                  f"back end with output.layout = {cfg.output.layout!r} ({TRACK_ONLY_KEYS[key]}); "
+                                  f"remove {key} (or set output.layout = 'track', `biodyn track`)")
 
 
 def check_backend_config(cfg: PipelineConfig, /, *, source: str = "set-up") -> None:

@@ -1,4 +1,5 @@
-"""``biodyn track --contact FILE``: tracking with the ground reactions from a contact model, not the pelvis actuators.
+"""``biodyn track --contact FILE`` (``tracking.contact_model``): the ground reactions from a contact model, not the pelvis
+actuators.
 
 The trial is a ``biodyn id --model 18seg`` folder; the controller is :mod:`biodyn.simulation.contact_tracking`'s.
 
@@ -35,8 +36,7 @@ from biodyn.simulation.contact_tracking import (
 from biodyn.simulation.reference import fit_tracking_reference
 
 __all__ = ["TRACKING_FRICTION", "DRIVE_DEFAULTS", "SIMULATION_DISSIPATION_BOUNDS", "GAIT_FIT_OPTIONS",
-           "simulate_contact_gait",
-           "track_with_contact", "contact_tracking_figures"]
+           "simulate_contact_gait", "track_contact_reference", "contact_tracking_figures"]
 
 #: Friction of the forward simulation (OpenSim/Falisse et al. 2019 values, a transition velocity of 5 cm/s): the
 #: friction fitted along the measured kinematics regresses the horizontal force on the *apparent* slip of the sole
@@ -187,16 +187,33 @@ def contact_tracking_figures(res: ContactTrackingResult, /, *, title: str = "") 
     return figs
 
 
-def track_with_contact(*, reference, contact_file, out, dt: float = 1e-3, quiet: bool = False,
-                       keep_belt: bool = False) -> dict:
-    """The ``biodyn track --reference DIR --contact FILE`` command; returns the record written to results.json.
+def track_contact_reference(reference, contact_file, /, *, out, dt: float = 1e-3, quiet: bool = False,
+                            keep_belt: bool = False, report: bool = True) -> dict:
+    """The stages of ``output.layout = "track"`` with ``tracking.contact_model`` (``biodyn track --contact FILE``).
 
-    ``keep_belt``: track on the contact file's belt velocity (a model fitted with its belt on this trial, as
-    ``biodyn reproduce contact-gait`` writes it) instead of the reference's foot-point estimate
-    (:func:`simulate_contact_gait`).
+    Parameters
+    ----------
+    reference : path
+        A ``biodyn id --model 18seg`` folder (``trial.reference``).
+    contact_file : path
+        The contact model (``tracking.contact_model``).
+    out : path, keyword-only
+    dt : float [s], keyword-only
+        ``tracking.dt_s``.
+    quiet : bool, keyword-only
+        No progress output and no summary line.
+    keep_belt : bool, keyword-only
+        ``tracking.belt = "contact"``: track on the contact file's belt velocity (a model fitted with its belt on this
+        trial, as ``biodyn reproduce contact-gait`` writes it) instead of the reference's foot-point estimate
+        (:func:`simulate_contact_gait`).
+    report : bool, keyword-only
+        Write ``OUT/report.html`` (``report.enabled``).
+
+    Returns
+    -------
+    dict
+        The record written to ``OUT/results.json``.
     """
-    if not dt > 0:
-        raise ConfigError(f"--dt must be > 0 s; got {dt}")
     contact = read_contact_model_toml(contact_file)
     w0 = _time.perf_counter()
     with progress_counter(description="integration with contact, trapezoidal (steps)", total=None,
@@ -216,12 +233,13 @@ def track_with_contact(*, reference, contact_file, out, dt: float = 1e-3, quiet:
              q_ref=ref.q[:len(sim.time)], residual_force=res.residual_force,
              residual_moment=res.residual_moment, **{f"grf_{k}": g for k, g in res.grf.items()},
              **{f"grf_measured_{k}": g for k, g in (res.grf_measured or {}).items()})
-    keys = ("completed", "max_position_error_m", "max_orientation_error_rad", "residual_force_rms_pct_bw",
-            "residual_moment_rms_Nm", "grf_rms_pct_bw", "realtime_factor")
-    table = table_html([[k, s.get(k)] for k in keys], header=["quantity", "value"])
-    write_report(out / "report.html", title="biodyn track --contact", sections=[
-        Section("Run", table), Section("Figures", "", contact_tracking_figures(res),
-                                       ["Right foot GRF.", "Left foot GRF.", "Residuals and tracking errors."])])
+    if report:
+        keys = ("completed", "max_position_error_m", "max_orientation_error_rad", "residual_force_rms_pct_bw",
+                "residual_moment_rms_Nm", "grf_rms_pct_bw", "realtime_factor")
+        table = table_html([[k, s.get(k)] for k in keys], header=["quantity", "value"])
+        write_report(out / "report.html", title="biodyn track --contact", sections=[
+            Section("Run", table), Section("Figures", "", contact_tracking_figures(res),
+                                           ["Right foot GRF.", "Left foot GRF.", "Residuals and tracking errors."])])
     if not quiet:
         g = s.get("grf_rms_pct_bw", {})
         print(f"biodyn track --contact: {'completed' if s['completed'] else 'stopped at ' + str(s['stopped_at_s'])}; "

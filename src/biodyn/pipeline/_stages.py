@@ -22,6 +22,11 @@ is a plain function of the previous stage's output, so scripts can run any prefi
 their ``biodyn id`` form, one method, then the back end's ``write_id_files`` (``inverse_dynamics.sto``,
 ``kinematics_*.sto``, ``id_arrays.npz``, ``results.json``); no task check, bands, tracking or report.
 
+``biodyn track`` is this pipeline with ``output.layout = "track"`` (:func:`biodyn.pipeline.track_config`): the
+tracking stage alone, on the model and motion of a ``biodyn id`` output folder (``trial.reference``) reloaded as its
+run built them, with the ``[tracking]`` options of the command (:func:`biodyn.pipeline.track_reference`:
+``results.json``, ``tracking.npz`` or ``contact_tracking.npz``, ``report.html``).
+
 Warnings raised by any stage are shown to the user *and* listed under ``notes`` in results.json and the report.
 """
 from __future__ import annotations
@@ -835,7 +840,7 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
     try:
         return _run_stages(cfg, out=out, quiet=quiet)
     except BiodynError as exc:
-        if cfg.output.layout == "id":  # biodyn id writes its files only for a run that completed
+        if cfg.output.layout in ("id", "track"):  # biodyn id and track write their files for a run that completed
             raise
         out.mkdir(parents=True, exist_ok=True)
         write_json(out / "results.json", {"success": False, "error_type": type(exc).__name__, "error": str(exc),
@@ -844,6 +849,11 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
 
 
 def _run_stages(cfg: PipelineConfig, /, *, out: Path, quiet: bool) -> PipelineResult:
+    if cfg.output.layout == "track":  # the tracking stage on the model and motion of a biodyn id run
+        from biodyn.pipeline._track_command import track_reference  # loads the simulation package
+
+        check_backend_config(cfg, source="set-up")
+        return track_reference(cfg, out=out, quiet=quiet)
     notes: list = []
     backend = get_backend(cfg)
     if cfg.output.layout == "id":

@@ -1,13 +1,21 @@
-"""``biodyn track``: forward-dynamics tracking of the motion in a ``biodyn id`` output directory.
+"""``biodyn track``: the pipeline with ``output.layout = "track"``, forward-dynamics tracking of a ``biodyn id`` run.
 
-Reads ``DIR/id_arrays.npz`` (``time``, ``q``, ``tau``, ``model``, ``engine``) and ``DIR/results.json`` (``info``: the
-built-in model's height and mass, or the ``.osim`` file), rebuilds the engine, fits the B-spline reference to ``q``,
-recomputes the model's ID at every integration instant and simulates one drive with the implicit trapezoidal rule
-(or RK4 / semi-implicit Euler, ``--method``). Writes ``OUT/results.json`` (one run record: completion, divergence,
-maximum errors, wall time), ``OUT/tracking.npz`` (time series) and ``OUT/report.html`` (figures in the form of
-Cuadrado et al. Figs. 4–8, :mod:`biodyn.simulation.figures`) when the model's legs follow a known naming
-(:mod:`biodyn.simulation._segments`: the 18-segment model's, OpenSim gait23xx's), which also picks the lumbar frame
-and the lower-limb segments of the errors (any other model: every body).
+:func:`track_config` turns the command's options into the set-up (``trial.reference`` and ``[tracking]``);
+:func:`biodyn.pipeline.run_pipeline` runs it (``biodyn run`` / ``batch`` on a set-up with ``output.layout =
+"track"`` run the same stages). The stages (:func:`track_reference`):
+
+1. reload the reference — ``DIR/id_arrays.npz`` (``time``, ``q``, ``tau``, ``model``, ``engine``) and
+   ``DIR/results.json`` (``info``: the built-in model's height and mass, or the ``.osim`` file), the engine
+   rebuilt as the run built it (:func:`read_id_reference`);
+2. tracking — fit the B-spline reference to ``q`` (``tracking.knot_spacing_s``), recompute the model's ID at every
+   integration instant and simulate the one drive of ``tracking.drives`` with ``tracking.integrator`` (the implicit
+   trapezoidal rule, RK4 or semi-implicit Euler), after tuning Table I's PD ratios when ``tracking.tune_pd_runs``;
+   or, with ``tracking.contact_model``, the contact-model tracking of :mod:`biodyn.pipeline._contact_track`;
+3. the files — ``OUT/results.json`` (one run record: completion, divergence, maximum errors, wall time),
+   ``OUT/tracking.npz`` (time series) and ``OUT/report.html`` (figures in the form of Cuadrado et al. Figs. 4–8,
+   :mod:`biodyn.simulation.figures`) when the model's legs follow a known naming
+   (:mod:`biodyn.simulation._segments`: the 18-segment model's, OpenSim gait23xx's), which also picks the lumbar
+   frame and the lower-limb segments of the errors (any other model: every body).
 
 An ``.osim`` model runs on :class:`~biodyn.engines.OpenSimEngine`: the PD gains take its body masses,
 the reaction-force error its root translations (a ``FreeJoint`` lists them after the rotations; the force is then in
@@ -23,17 +31,25 @@ from typing import Any
 
 import numpy as np
 
-from biodyn.errors import ConfigError, InputFileError
+from biodyn.errors import ConfigError, InputFileError, SimulationDivergedError
+from biodyn.pipeline._config import PipelineConfig, parse_config
+from biodyn.pipeline._contact_track import track_contact_reference
 from biodyn.pipeline._id import reload_model
+from biodyn.pipeline._stages import PipelineResult, run_pipeline
 from biodyn.pipeline._tracking import make_drive
 from biodyn.progress import progress_counter
 from biodyn.results import write_json
+from biodyn.simulation import PDDrive, TableIGains, table_i_gains, tune_table_i_gains
 from biodyn.simulation._segments import find_lower_limb_segments, find_lumbar_frame
+from biodyn.simulation.integrators import DivergenceCriterion
 from biodyn.simulation.reference import fit_tracking_reference
 from biodyn.simulation.tracking import run_tracking
 
-__all__ = ["IdReference", "read_id_reference", "track_id_reference"]
+__all__ = ["IdReference", "read_id_reference", "track_config", "track_reference", "track_id_reference"]
 
+#: ``model.kind`` of the back end that tracks a reference, by the ``model`` its ``id_arrays.npz`` records (any other:
+#: an ``.osim`` model's stem, ``osim``).
+_KIND_OF_MODEL = {"18seg": "gait18"}
 
 
 @dataclass(frozen=True)
@@ -60,8 +76,8 @@ class IdReference:
     path: Path
 
 
-def read_id_reference(directory, /) -> IdReference:
-    """Read a ``biodyn id`` output directory (see the module docstring)."""
+def _read_reference_files(directory, /) -> tuple[Any, dict, Path]:
+    """``DIR/id_arrays.npz`` (opened, its arrays checked) and ``DIR/results.json``'s ``info``; and results.json's path."""
     d = Path(directory)
     npz, res = d / "id_arrays.npz", d / "results.json"
     for p in (npz, res):
@@ -72,88 +88,214 @@ def read_id_reference(directory, /) -> IdReference:
     for key in ("time", "q", "tau", "model"):
         if key not in arrays:
             raise InputFileError(npz, f"lacks the array {key!r}; found {sorted(arrays.files)}")
-    info = json.loads(res.read_text(encoding="utf-8")).get("info", {})
+    return arrays, json.loads(res.read_text(encoding="utf-8")).get("info", {}), res
+
+
+def read_id_reference(directory, /) -> IdReference:
+    """Stage 1 of ``output.layout = "track"``: reload a ``biodyn id`` output directory (see the module docstring)."""
+    arrays, info, res = _read_reference_files(directory)
     model = str(arrays["model"])
     engine = reload_model(model, info, source=res).engine  # as the run built it
     t = np.asarray(arrays["time"], dtype=float)
     q = np.asarray(arrays["q"], dtype=float)
+    npz = Path(directory) / "id_arrays.npz"
     if q.shape != (t.size, engine.nq):
         raise InputFileError(npz, f"q has shape {q.shape}; expected ({t.size}, {engine.nq}) for model {model!r}")
-    return IdReference(engine, t, q, np.asarray(arrays["tau"], dtype=float), model, d)
+    return IdReference(engine, t, q, np.asarray(arrays["tau"], dtype=float), model, Path(directory))
+
+
+def _reference_model(directory, /) -> tuple[str, str]:
+    """The ``model.kind`` and ``model.file`` of the back end that tracks the ``biodyn id`` run in ``directory``."""
+    arrays, info, _ = _read_reference_files(directory)
+    model = str(arrays["model"])
+    if str(info.get("file", "")).endswith(".osim"):
+        return "osim", str(info["file"])
+    return _KIND_OF_MODEL.get(model, model), ""
+
+
+def track_config(reference, /, *, drive: str | None = None, dt: float, gain: float | None = None,
+                 knot_spacing_s: float | None = 0.05, consistency: str = "bspline", method: str = "trapezoidal",
+                 tune_pd_runs: int = 0, contact=None, belt: str = "contact") -> PipelineConfig:
+    """The set-up of ``biodyn track``: ``output.layout = "track"`` on the ``biodyn id`` run in ``reference``.
+
+    ``model.kind`` (and an ``.osim`` model's ``model.file``) are the reference run's; the options fill
+    ``trial.reference`` and ``[tracking]``. ``run_pipeline(track_config(...), out=OUT)`` is the command.
+
+    Parameters
+    ----------
+    reference : path
+        A ``biodyn id`` output directory (``trial.reference``).
+    drive : {"open-loop", "pd", "ctc"}, optional, keyword-only
+        ``tracking.drives = [drive]``; required without ``contact``.
+    dt : float [s], keyword-only
+        ``tracking.dt_s``.
+    gain : float, optional, keyword-only
+        ``ctc``: c_p [1/s²] (``tracking.ctc_gain``, c_d = 2√c_p); ``pd``: Table I's K_p [1/s²]
+        (``tracking.pd_kp``). Default: the set-up's (1e3, 350).
+    knot_spacing_s : float or None, keyword-only
+        B-spline knot spacing [s] (``tracking.knot_spacing_s``; ``None`` or 0: the interpolating quintic spline).
+    consistency : {"bspline", "trapezoidal"}, keyword-only
+        ``tracking.reference_kind`` (:func:`biodyn.simulation.tracking.run_tracking`'s ``consistency``).
+    method : {"trapezoidal", "rk4", "semi-implicit-euler"}, keyword-only
+        ``tracking.integrator`` (:func:`biodyn.simulation.simulate`).
+    tune_pd_runs : int, keyword-only
+        ``tracking.tune_pd_runs``: ``pd`` only, tune the ratios of Table I's form first with that many tracking runs
+        (:func:`biodyn.simulation.tune_table_i_gains`).
+    contact : path, optional, keyword-only
+        ``tracking.contact_model``: a contact model (.toml of ``biodyn fit-contact``) instead of ``drive``.
+    belt : {"contact", "reference"}, keyword-only
+        ``tracking.belt``: with ``contact``, the contact file's belt velocity or the reference's estimate.
+
+    Returns
+    -------
+    PipelineConfig
+
+    Raises
+    ------
+    InputFileError
+        ``reference`` is not a ``biodyn id`` output directory.
+    ConfigError
+        An option the layout or the reference's back end refuses (one line naming it and the fix).
+    """
+    kind, file = _reference_model(reference)
+    tracking: dict[str, Any] = {"dt_s": float(dt), "integrator": method, "reference_kind": consistency,
+                                "knot_spacing_s": 0.0 if knot_spacing_s is None else float(knot_spacing_s),
+                                "tune_pd_runs": int(tune_pd_runs)}
+    if contact is not None:
+        if drive is not None or gain is not None:
+            raise ConfigError("--contact runs its own QP controller (tracking.contact_model): drop --drive and --gain")
+        tracking.update(contact_model=str(contact), belt=belt)
+    elif drive is None:
+        raise ConfigError("biodyn track needs --drive (open-loop, pd or ctc), or --contact FILE (a contact model)")
+    else:
+        tracking["drives"] = [drive]
+        if gain is not None:
+            tracking["pd_kp" if drive == "pd" else "ctc_gain"] = float(gain)
+    data = {"trial": {"reference": str(reference)}, "model": {"kind": kind, **({"file": file} if file else {})},
+            "report": {"enabled": True}, "tracking": tracking, "output": {"layout": "track"}}
+    return parse_config(data, source="biodyn track")
+
+
+def track_reference(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> PipelineResult:
+    """The stages of ``output.layout = "track"`` (:func:`biodyn.pipeline.run_pipeline` calls it).
+
+    Parameters
+    ----------
+    cfg : PipelineConfig
+        ``trial.reference`` and ``[tracking]`` (:func:`track_config`, or a set-up file).
+    out : path, keyword-only
+    quiet : bool, keyword-only
+        No progress output and no summary line.
+
+    Returns
+    -------
+    PipelineResult
+        ``results``: the run record written to ``OUT/results.json``; ``success`` True (a run that diverged is a
+        result, ``completed`` False; ``tracking.fail_on_divergence`` makes it an error).
+
+    Raises
+    ------
+    ConfigError
+        ``model.kind`` / ``model.file`` are not the reference run's; ``tracking.tune_pd_runs`` on an engine without
+        a free-flyer base; a diverged run under ``tracking.fail_on_divergence``.
+    """
+    reference = cfg.path(cfg.trial.reference)
+    assert reference is not None  # parse_config's layout check requires trial.reference
+    _check_reference_model(cfg, reference)
+    out = Path(out)
+    if cfg.tracking.contact_model:
+        contact = cfg.path(cfg.tracking.contact_model)
+        record = track_contact_reference(reference, contact, out=out, dt=cfg.tracking.dt_s, quiet=quiet,
+                                         keep_belt=cfg.tracking.belt == "contact", report=cfg.report.enabled)
+    else:
+        record = _track_drive(cfg, reference, out=out, quiet=quiet)
+    _check_track_divergence(cfg, record, out=out)
+    return PipelineResult(success=True, message="tracking ran", results=record,
+                          summary={k: v for k, v in record.items() if isinstance(v, (bool, int, float, str))},
+                          results_path=out / "results.json",
+                          report_path=out / "report.html" if (out / "report.html").exists() else None)
+
+
+def _check_reference_model(cfg: PipelineConfig, reference, /) -> None:
+    """Refuse a set-up whose ``model.kind`` (``model.file``) is not the model of the reference's ``biodyn id`` run."""
+    kind, file = _reference_model(reference)
+    if kind != cfg.model.kind:
+        raise ConfigError(f"trial.reference = {reference!r} holds a `biodyn id` run of model.kind = {kind!r}; the "
+                          f"set-up says model.kind = {cfg.model.kind!r}: set model.kind = {kind!r}"
+                          + (f" and model.file = {file!r}" if file else ""))
+    if file and Path(cfg.path(cfg.model.file) or "").resolve() != Path(file).resolve():
+        raise ConfigError(f"trial.reference = {reference!r} is a `biodyn id` run of {file!r}; the set-up says "
+                          f"model.file = {cfg.model.file!r}: set model.file = {file!r}")
+
+
+def _check_track_divergence(cfg: PipelineConfig, record: dict, /, *, out: Path) -> None:
+    """With ``tracking.fail_on_divergence``, a run that did not complete is an error (its files are written)."""
+    done = record["tracking"]["completed"] if "tracking" in record else record["completed"]
+    if cfg.tracking.fail_on_divergence and not done:
+        where = record.get("diverged_where") or "see the record"
+        raise SimulationDivergedError(
+            f"{cfg.trial.reference}: tracking did not complete ({where}; {out / 'results.json'}). Use a feedback "
+            "drive (pd, ctc), a smaller tracking.dt_s, or set tracking.fail_on_divergence = false to report "
+            "divergence without failing")
 
 
 def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | None = None,
                        knot_spacing_s: float | None = 0.05, consistency: str = "bspline", method: str = "trapezoidal",
                        tune_pd_runs: int = 0, quiet: bool = False) -> dict:
-    """The ``biodyn track`` command; returns the run record written to ``OUT/results.json``.
+    """The ``biodyn track`` command: ``run_pipeline(track_config(reference, ...), out=out)``; returns the run record.
 
-    Parameters
-    ----------
-    reference : path
-        A ``biodyn id`` output directory.
-    drive : {"open-loop", "pd", "ctc"}
-    dt : float [s]
-    out : path
-    gain : float, optional
-        c_p [1/s²] for ``ctc`` (c_d = 2√c_p); K_p of Table I for ``pd``.
-    knot_spacing_s : float or None
-        B-spline knot spacing (``None``: interpolating quintic spline).
-    consistency : {"bspline", "trapezoidal"}
-        See :func:`biodyn.simulation.tracking.run_tracking`.
-    method : {"trapezoidal", "rk4", "semi-implicit-euler"}
-        Integrator (:func:`biodyn.simulation.simulate`); the seed's is the implicit trapezoidal rule.
-    tune_pd_runs : int
-        ``pd`` only: first tune the ratios of Table I's form for this model, reference and step with that many
-        tracking runs (:func:`biodyn.simulation.tune_table_i_gains`, the seed's PD results as targets, left/right
-        segment pairs sharing ratios); the record's ``pd_tuning`` gives the table and the search.
-    quiet : bool
-        No progress output and no summary line.
+    Parameters are :func:`track_config`'s; ``out`` the output folder, ``quiet`` no progress output and no summary
+    line.
 
     Returns
     -------
     dict
         The run record written to ``OUT/results.json``.
     """
-    if not (dt > 0):
-        raise ConfigError(f"--dt must be > 0 s; got {dt}")
+    cfg = track_config(reference, drive=drive, dt=dt, gain=gain, knot_spacing_s=knot_spacing_s,
+                       consistency=consistency, method=method, tune_pd_runs=tune_pd_runs)
+    return run_pipeline(cfg, out=out, quiet=quiet).results
+
+
+def _track_drive(cfg: PipelineConfig, reference: str, /, *, out: Path, quiet: bool) -> dict:
+    """Stages 1–3 with one drive (see the module docstring); returns the run record written to results.json."""
+    tc = cfg.tracking
+    (drive,) = tc.drives
+    drive = drive.replace("_", "-")  # the record spells the drive as the command line does
+    dt, method, consistency = tc.dt_s, tc.integrator, tc.reference_kind
     idr = read_id_reference(reference)
     eng = idr.engine
     t0 = _time.perf_counter()
-    ref = fit_tracking_reference(eng, idr.time, idr.q, knot_spacing_s=knot_spacing_s)
-    if tune_pd_runs and drive != "pd":
-        raise ConfigError(f"--tune-pd tunes the PD drive's gains: use it with --drive pd (got --drive {drive})")
-    if tune_pd_runs < 0:
-        raise ConfigError(f"--tune-pd must be a number of runs >= 0; got {tune_pd_runs}")
+    ref = fit_tracking_reference(eng, idr.time, idr.q, knot_spacing_s=tc.knot_spacing_s or None)
     free_flyer = eng.has("free_flyer_base")  # Table I's gains and the pelvis-frame residual need a free-flyer base
-    if tune_pd_runs and not free_flyer:
+    if tc.tune_pd_runs and not free_flyer:
         raise ConfigError(f"--tune-pd needs a Pinocchio model (the built-in 18seg); {idr.model!r} runs on "
                           f"{eng.name}: run --drive pd without --tune-pd")
-    drv = make_drive(eng, drive, pd_kp=350.0 if gain is None else float(gain),
-                     ctc_gain=1e3 if gain is None else float(gain))
+    drv = make_drive(eng, drive, pd_kp=tc.pd_kp, pd_kd=tc.pd_kd, pd_coordinates=tc.pd_coordinates,
+                     ctc_gain=tc.ctc_gain)
     seg_names = set(eng.body_names)
     lower = find_lower_limb_segments(seg_names)
     lumbar = find_lumbar_frame(eng.body_names)
+    divergence = DivergenceCriterion(rotation_rad=tc.divergence_threshold_rad)
     tuning = None
-    if tune_pd_runs:
-        from biodyn.simulation import PDDrive, TableIGains, table_i_gains, tune_table_i_gains
-
-        with progress_counter(description="PD gain tuning (tracking runs)", total=int(tune_pd_runs),
+    if tc.tune_pd_runs:
+        with progress_counter(description="PD gain tuning (tracking runs)", total=int(tc.tune_pd_runs),
                               quiet=quiet) as update:
-            tuning = tune_table_i_gains(eng, ref, dt=dt, method=method, max_runs=int(tune_pd_runs),
-                                        start=TableIGains(kp_base=350.0 if gain is None else float(gain)),
+            tuning = tune_table_i_gains(eng, ref, dt=dt, method=method, max_runs=int(tc.tune_pd_runs),
+                                        start=TableIGains(kp_base=tc.pd_kp),
                                         lumbar_frame=lumbar, lower_limb_segments=lower or tuple(seg_names),
                                         progress=update)
         assert isinstance(tuning.table, TableIGains)  # PDTuning.table: the tuned gains
         drv = PDDrive(*table_i_gains(eng, table=tuning.table), coordinates=drv.coordinates)
     with progress_counter(description=f"integration, {method} (steps)", total=None, quiet=quiet) as update:
         run = run_tracking(eng, ref, drv, dt=dt, method=method, consistency=consistency, lumbar_frame=lumbar,
-                           lower_limb_segments=lower or tuple(seg_names), progress=update)
+                           lower_limb_segments=lower or tuple(seg_names), divergence=divergence, progress=update)
     wall = _time.perf_counter() - t0
     e, sim = run.errors, run.simulation
     assert e is not None and sim is not None  # run_tracking with its segment errors (the default) simulates
     record: dict[str, Any] = {
         "drive": drive, "dt_s": float(dt), "gain": None if drive == "open-loop" else
-        float(getattr(drv, "cp", 350.0 if gain is None else gain)),
+        float(getattr(drv, "cp", tc.pd_kp)),
         "reference": consistency, "method": method, "reference_directory": str(Path(reference)), "model": idr.model,
         "completed": bool(sim.completed),
         "diverged_at_fraction_of_cycle": run.diverged_at_fraction_of_cycle,
@@ -184,7 +326,7 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
              orientation_error=e.orientation_error, segment_names=np.array(e.segment_names),
              reaction_force_error=e.reaction_force_error, torque_error=e.torque_error,
              lower_limb_joints=np.array(e.lower_limb_joints))
-    if lower and len(sim.time) > 1:
+    if lower and len(sim.time) > 1 and cfg.report.enabled:
         _write_track_report(out / "report.html", eng, run, record,
                             force_axes="pelvis frame" if free_flyer else "ground axes")
     if not quiet:

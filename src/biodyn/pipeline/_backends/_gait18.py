@@ -29,7 +29,7 @@ import numpy as np
 
 from biodyn.errors import BiodynWarning, ConfigError, DataGapError, UnknownMarkerError
 from biodyn.io._toml import toml_value
-from biodyn.pipeline._config import PipelineConfig
+from biodyn.pipeline._config import PipelineConfig, check_track_layout_keys
 from biodyn.pipeline._id import (
     DEFAULT_FORCE_RESOLUTION_N,
     compute_id_dynamics,
@@ -59,13 +59,14 @@ _METHOD = {"top_down": "top-down", "bottom_up": "bottom-up", "optimal": "optimal
 #: The set-up keys this back end reads, by section (:func:`biodyn.pipeline.check_backend_config` refuses any other
 #: key set away from its default).
 CONFIG_KEYS = {
-    "trial": ("markers", "forces", "time_start_s", "time_end_s", "coordinates", "external_loads"),
+    "trial": ("markers", "forces", "time_start_s", "time_end_s", "coordinates", "external_loads", "reference"),
     "subject": ("name", "mass_kg", "height_m"),
     "model": ("kind", "static", "markerset", "engine", "segment_lengths"),
     "filter": ("marker_cutoff_hz", "force_cutoff_hz", "coordinate_filter", "smoothing", "rate_hz", "force_filter"),
     "inverse_dynamics": ("methods", "force_resolution_n", "moment_resolution_nm", "uncertainty"),
     "tracking": ("enabled", "drives", "dt_s", "pd_kp", "pd_kd", "pd_coordinates", "ctc_gain",
-                 "divergence_threshold_rad", "fail_on_divergence"),
+                 "divergence_threshold_rad", "fail_on_divergence", "integrator", "knot_spacing_s",
+                 "reference_kind", "tune_pd_runs", "contact_model", "belt"),
     "report": ("enabled", "title"),
     "clinical": ("conventions", "moment_frame", "inertia", "flat_foot"),
     "output": ("layout", "gen_force_file"),
@@ -131,6 +132,7 @@ def check_config(cfg, /, *, source: str = "set-up") -> None:
         raise ConfigError(f"{source}: inverse_dynamics.force_resolution_n = {r} has {len(r)} components; model.kind "
                           "= 'gait18' takes the plate force resolution along the model's three axes: give [E_x, "
                           "E_y, E_z] [N], y up (e.g. [1.0, 3.0, 1.0])")
+    check_track_layout_keys(cfg, kind="gait18", source=source)
     check_id_layout_keys(cfg, _ID_LAYOUT_ONLY, kind="gait18", source=source)
 
 

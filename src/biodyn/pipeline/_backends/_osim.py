@@ -33,7 +33,7 @@ import numpy as np
 
 from biodyn.errors import ConfigError
 from biodyn.pipeline._backends._gait18 import _id_layout_prepared, _id_layout_raw, check_id_layout_keys, grf_cutoff_hz
-from biodyn.pipeline._config import PipelineConfig
+from biodyn.pipeline._config import PipelineConfig, check_track_layout_keys
 from biodyn.pipeline._id import (
     DEFAULT_FORCE_RESOLUTION_N,
     IdKinematics,
@@ -67,14 +67,15 @@ _METHOD = {"top_down": "top-down", "bottom_up": "bottom-up", "optimal": "optimal
 #: The set-up keys this back end reads, by section (:func:`biodyn.pipeline.check_backend_config` refuses any other
 #: key set away from its default).
 CONFIG_KEYS = {
-    "trial": ("markers", "forces", "time_start_s", "time_end_s", "coordinates", "external_loads", "angle_unit",
+    "trial": ("markers", "forces", "time_start_s", "time_end_s", "coordinates", "external_loads", "reference", "angle_unit",
               "couplers", "speeds"),
     "subject": ("name", "mass_kg"),
     "model": ("kind", "file", "engine", "ik_setup"),
     "filter": ("marker_cutoff_hz", "force_cutoff_hz", "coordinate_filter", "force_filter"),
     "inverse_dynamics": ("methods", "force_resolution_n", "moment_resolution_nm", "uncertainty"),
     "tracking": ("enabled", "drives", "dt_s", "pd_kp", "pd_kd", "pd_coordinates", "ctc_gain",
-                 "divergence_threshold_rad", "fail_on_divergence"),
+                 "divergence_threshold_rad", "fail_on_divergence", "integrator", "knot_spacing_s",
+                 "reference_kind", "tune_pd_runs"),
     "report": ("enabled", "title"),
     "output": ("layout", "gen_force_file"),
 }
@@ -105,6 +106,9 @@ UNUSED_KEYS = {
     "clinical.moment_frame": "the Plug-in Gait outputs are the built-in gait18 model's",
     "clinical.inertia": "the Plug-in Gait outputs are the built-in gait18 model's",
     "clinical.flat_foot": "the Plug-in Gait outputs are the built-in gait18 model's",
+    "tracking.contact_model": "tracking with a contact model needs the feet of the built-in gait18 model (`biodyn "
+                              "fit-contact` fits its spheres)",
+    "tracking.belt": "tracking with a contact model needs the feet of the built-in gait18 model",
 }
 #: The keys only ``output.layout = "id"`` reads (``biodyn id``'s options), with why the ``run`` layout does not.
 _ID_LAYOUT_ONLY = {
@@ -139,6 +143,7 @@ def check_config(cfg, /, *, source: str = "set-up") -> None:
         raise ConfigError(f"{source}: inverse_dynamics.force_resolution_n = {r} has {len(r)} components; model.kind "
                           "= 'osim' takes the plate force resolution along the model's three ground axes: give "
                           "[E_x, E_y, E_z] [N] (e.g. [1.0, 3.0, 1.0])")
+    check_track_layout_keys(cfg, kind="osim", source=source)
     check_id_layout_keys(cfg, _ID_LAYOUT_ONLY, kind="osim", source=source)
 
 

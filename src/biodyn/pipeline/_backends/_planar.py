@@ -62,6 +62,8 @@ CONFIG_KEYS = {
     "report": ("enabled", "title"),
     "output": ("layout", "gen_force_file"),
 }
+_NO_TRACK_LAYOUT = ("output.layout = 'track' (`biodyn track`) tracks a gait18 or osim `biodyn id` run; the planar "
+                    "chain tracks its own IK in the run layout (tracking.enabled)")
 #: Why the keys this back end does not read are not read (the error of a set-up that sets one).
 UNUSED_KEYS = {
     "model.static": "the planar chain is scaled from subject.height_m and subject.mass_kg; no marker set to calibrate",
@@ -82,6 +84,14 @@ UNUSED_KEYS = {
     "clinical.moment_frame": "the Plug-in Gait outputs are the built-in gait18 model's",
     "clinical.inertia": "the Plug-in Gait outputs are the built-in gait18 model's",
     "clinical.flat_foot": "the Plug-in Gait outputs are the built-in gait18 model's",
+    "trial.reference": _NO_TRACK_LAYOUT,
+    "tracking.integrator": "the planar chain's tracking stage integrates with the implicit trapezoidal rule",
+    "tracking.knot_spacing_s": "the planar chain's tracking stage fits the quintic spline through every IK frame",
+    "tracking.reference_kind": "the planar chain's tracking stage takes the inverse dynamics of its spline at each "
+                               "step",
+    "tracking.tune_pd_runs": "the planar chain's PD drive takes the gains of tracking.pd_kp and tracking.pd_kd",
+    "tracking.contact_model": "the planar chain stands with its feet on the plate (no contact model)",
+    "tracking.belt": "the planar chain stands with its feet on the plate (no contact model)",
 }
 
 
@@ -106,6 +116,9 @@ def check_config(cfg, /, *, source: str = "set-up") -> None:
         raise ConfigError(f"{source}: inverse_dynamics.methods 'corrected' is not a method of the model.kind = "
                           "'planar' back end (the double-support correction is the 3D models'); use top_down, "
                           "bottom_up or optimal")
+    if cfg.output.layout == "track":
+        raise ConfigError(f"{source}: output.layout = 'track' is not a layout of the model.kind = 'planar' back end "
+                          f"({_NO_TRACK_LAYOUT}); set model.kind = 'gait18' or 'osim' as the reference's run")
     if len(cfg.inverse_dynamics.force_resolution_n) != 2:
         raise ConfigError(f"{source}: inverse_dynamics.force_resolution_n must be [E_fx, E_fy] for model.kind = "
                           f"'planar', found {cfg.inverse_dynamics.force_resolution_n}")
