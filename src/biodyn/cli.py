@@ -264,7 +264,8 @@ def demo(
 def batch(
     setup: Path = typer.Argument(..., help="Set-up file (TOML; units stated in it) applied to every trial."),
     trials: List[Path] = typer.Argument(..., help="Marker files: .trc (markers; forces in <stem>.mot beside it) or "
-                                                  ".c3d (markers and force plates)."),
+                                                  ".c3d (markers and force plates); `biodyn id` output folders "
+                                                  "with output.layout = 'track'."),
     out: Path = typer.Option(Path("batch_results"), "--out", help="Output folder: one folder per trial, summary.csv "
                                                                   "and summary.json."),
     workers: int = typer.Option(2, "--workers", help="Number of worker processes run in parallel on this machine "
@@ -274,8 +275,8 @@ def batch(
     quiet: bool = typer.Option(False, "--quiet", help="No progress bars or messages."),
 ):
     """Run many trials through one set-up on Dask distributed; writes OUT/summary.csv and OUT/summary.json."""
-    _check_files(("the set-up file", setup, "a TOML set-up"),
-                 *(("a trial", t, "a .trc or .c3d marker file") for t in trials))
+    _check_files(("the set-up file", setup, "a TOML set-up"),  # a folder: a biodyn id run (output.layout = "track")
+                 *(("a trial", t, "a .trc or .c3d marker file") for t in trials if not t.is_dir()))
     _check_positive("--workers", workers, "(a count)")
     from biodyn.pipeline import run_batch
 

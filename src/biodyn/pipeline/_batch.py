@@ -105,7 +105,8 @@ def run_trial_safely(config: dict, trial: str, out_dir: str, /, *, base_dir: str
     config : dict
         The set-up as plain data (:func:`biodyn.pipeline._config.config_to_dict`), cheap to send to a worker.
     trial : str
-        Marker file of the trial, absolute (its force and truth files are found beside it, :func:`trial_files`).
+        Marker file of the trial, absolute (its force and truth files are found beside it, :func:`trial_files`); with
+        ``output.layout = "track"`` a ``biodyn id`` output folder (``trial.reference``).
     out_dir : str
         Directory of this trial's outputs.
     base_dir : str, keyword-only
@@ -129,7 +130,8 @@ def run_trial_safely(config: dict, trial: str, out_dir: str, /, *, base_dir: str
     row.update(trial=name, out_dir=str(out_dir))
     try:
         cfg = parse_config(config, base_dir=base_dir)
-        cfg = cfg.replace(trial=trial_files(trial), report={"enabled": report and cfg.report.enabled})
+        files = {"reference": trial} if cfg.output.layout == "track" else trial_files(trial)  # a biodyn id folder
+        cfg = cfg.replace(trial=files, report={"enabled": report and cfg.report.enabled})
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = run_pipeline(cfg, out=Path(out_dir), quiet=True)
@@ -166,7 +168,8 @@ def run_batch(setup, trials: Sequence[str], /, *, out, workers: int = 2, schedul
         The set-up file (or an already loaded set-up).
     trials : sequence of str
         Marker files (paths relative to the current directory or absolute); forces and truth are found beside each
-        (:func:`trial_files`).
+        (:func:`trial_files`). With ``output.layout = "track"``: ``biodyn id`` output folders, each tracked as
+        ``biodyn track --reference`` tracks it.
     out : str or Path, keyword-only
         Output directory: one sub-directory per trial plus ``summary.csv`` / ``summary.json``.
     workers : int, keyword-only

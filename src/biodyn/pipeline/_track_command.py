@@ -209,9 +209,10 @@ def track_reference(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipe
                                          keep_belt=cfg.tracking.belt == "contact", report=cfg.report.enabled)
     else:
         record = _track_drive(cfg, reference, out=out, quiet=quiet)
-    _check_track_divergence(cfg, record, out=out)
-    return PipelineResult(success=True, message="tracking ran", results=record,
-                          summary={k: v for k, v in record.items() if isinstance(v, (bool, int, float, str))},
+    done = bool(record["tracking"]["completed"] if "tracking" in record else record["completed"])
+    _check_track_divergence(cfg, done, out=out)
+    return PipelineResult(success=True, message="tracking " + ("completed" if done else "stopped (diverged)"),
+                          results=record, summary={"tracking_completed": done},
                           results_path=out / "results.json",
                           report_path=out / "report.html" if (out / "report.html").exists() else None)
 
@@ -228,13 +229,11 @@ def _check_reference_model(cfg: PipelineConfig, reference, /) -> None:
                           f"model.file = {cfg.model.file!r}: set model.file = {file!r}")
 
 
-def _check_track_divergence(cfg: PipelineConfig, record: dict, /, *, out: Path) -> None:
+def _check_track_divergence(cfg: PipelineConfig, completed: bool, /, *, out: Path) -> None:
     """With ``tracking.fail_on_divergence``, a run that did not complete is an error (its files are written)."""
-    done = record["tracking"]["completed"] if "tracking" in record else record["completed"]
-    if cfg.tracking.fail_on_divergence and not done:
-        where = record.get("diverged_where") or "see the record"
+    if cfg.tracking.fail_on_divergence and not completed:
         raise SimulationDivergedError(
-            f"{cfg.trial.reference}: tracking did not complete ({where}; {out / 'results.json'}). Use a feedback "
+            f"{cfg.trial.reference}: tracking did not complete (see {out / 'results.json'}). Use a feedback "
             "drive (pd, ctc), a smaller tracking.dt_s, or set tracking.fail_on_divergence = false to report "
             "divergence without failing")
 
