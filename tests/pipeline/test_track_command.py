@@ -135,3 +135,45 @@ def test_reproduce_cuadrado_on_subject01_walk1(shared_data, tmp_path):
         assert 1.6 < np.log2(tuned[k] / half[k]) < 2.2
     assert half["met"]
     assert (tmp_path / "report.html").stat().st_size > 100_000
+
+
+_TIMINGS = ("wall_time_s", "integration_wall_time_s", "realtime_factor")
+
+
+def test_track_is_run_pipeline_of_track_config_and_of_a_set_up_file(tmp_path):
+    """`biodyn track`, run_pipeline(track_config(...)) and `biodyn run` of the same set-up written as TOML: one run."""
+    import dataclasses
+
+    from biodyn.pipeline import load_config, run_pipeline, track_config
+
+    ref = write_id_directory(tmp_path / "id", seconds=0.2)
+    cfg = track_config(ref, drive="ctc", dt=0.01, gain=400.0, knot_spacing_s=0.04).replace(report={"enabled": False})
+    assert cfg.output.layout == "track" and cfg.model.kind == "gait18" and cfg.tracking.drives == ["ctc"]
+    assert (cfg.trial.reference, cfg.tracking.ctc_gain, cfg.tracking.knot_spacing_s) == (str(ref), 400.0, 0.04)
+    (tmp_path / "track.toml").write_text(
+        f'[trial]\nreference = "{ref}"\n[model]\nkind = "gait18"\n[tracking]\ndrives = ["ctc"]\nctc_gain = 400\n'
+        'dt_s = 0.01\nknot_spacing_s = 0.04\n[report]\nenabled = false\n[output]\nlayout = "track"\n')
+    from_file = load_config(tmp_path / "track.toml")
+    assert dataclasses.replace(from_file, base_dir=".") == cfg  # the command's set-up is the file's
+    api = run_pipeline(cfg, out=tmp_path / "api", quiet=True)
+    main(["run", str(tmp_path / "track.toml"), "--out", str(tmp_path / "run"), "--quiet"])
+    rec = json.loads((tmp_path / "run" / "results.json").read_text())
+    assert api.success and api.summary == {"tracking_completed": True} and rec["completed"] is True
+    assert {k: v for k, v in rec.items() if k not in _TIMINGS} == \
+        {k: v for k, v in json.loads(json.dumps(api.results)).items() if k not in _TIMINGS}
+    assert rec["gain"] == 400.0 and rec["max_position_error_m"] < 1e-3
+    a, b = np.load(tmp_path / "api" / "tracking.npz"), np.load(tmp_path / "run" / "tracking.npz")
+    assert sorted(a.files) == sorted(b.files) and all(np.array_equal(a[k], b[k]) for k in a.files)
+    assert not (tmp_path / "run" / "report.html").exists()  # report.enabled = false is read by the track layout
+
+
+def test_track_layout_refuses_a_set_up_of_another_model_than_the_reference(tmp_path):
+    from biodyn.errors import ConfigError
+    from biodyn.pipeline import run_pipeline, track_config
+
+    ref = write_id_directory(tmp_path / "id", seconds=0.2)
+    cfg = track_config(ref, drive="pd", dt=0.01)
+    osim = cfg.replace(model={"kind": "osim", "file": "other.osim"})
+    with pytest.raises(ConfigError, match=r"model.kind = 'gait18'.*set model.kind = 'gait18'"):
+        run_pipeline(osim, out=tmp_path / "o", quiet=True)
+    assert not (tmp_path / "o").exists()  # as biodyn id: no files for a run that did not run
