@@ -279,7 +279,7 @@ class ClinicalConfig:
 
 @dataclass(frozen=True)
 class OutputConfig:
-    """What the run writes: biodyn run's results and report, or biodyn id's files."""
+    """What the run writes: biodyn run's results and report, biodyn id's files or biodyn track's."""
 
     layout: str = _f("run", "'run' = results.json (and report.html) of `biodyn run`; 'id' = the files of `biodyn id`: "
                      "the generalized forces (.sto), kinematics_q/v/a.sto, id_arrays.npz and its results.json, of "
@@ -297,6 +297,8 @@ class PipelineConfig:
 
     ``biodyn id`` is the same pipeline with ``output.layout = "id"`` (:func:`biodyn.pipeline.id_config`): read →
     kinematics → dynamics → its files, tracking and report off.
+    ``biodyn track`` is ``output.layout = "track"`` (:func:`biodyn.pipeline.track_config`): the tracking stage on the
+    model and motion of ``trial.reference`` (a ``biodyn id`` folder), with the ``[tracking]`` options.
     """
 
     trial: TrialConfig = field(default_factory=TrialConfig)

@@ -812,6 +812,9 @@ def _failed(exc: BiodynError) -> MethodResult:
 def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> PipelineResult:
     """Run every stage on the trial of ``cfg`` and write ``OUT/results.json`` (and ``OUT/report.html``).
 
+    ``output.layout`` picks the stages: ``"run"`` all of them, ``"id"`` read → kinematics → one method → ``biodyn
+    id``'s files, ``"track"`` the tracking stage on a ``biodyn id`` folder (:func:`biodyn.pipeline.track_reference`).
+
     Parameters
     ----------
     cfg : PipelineConfig
@@ -829,8 +832,8 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
     ------
     BiodynError
         Bad input found by reading or preparation (see :func:`read_trial`, :func:`prepare_trial`); results.json is
-        still written, with ``success: false``, ``error_type`` and ``error`` (not with ``output.layout = "id"``:
-        ``biodyn id`` writes its files only for a run that completed). A method that cannot run on this trial
+        still written, with ``success: false``, ``error_type`` and ``error`` (not with ``output.layout = "id"`` or
+        ``"track"``: ``biodyn id`` and ``biodyn track`` write their files only for a run that completed). A method that cannot run on this trial
         (e.g. bottom-up without a moment channel, a rank-deficient least-squares system) does not stop the pipeline:
         its entry in results.json says ``success: false`` with the error.
     """

@@ -243,8 +243,26 @@ def track_id_reference(*, reference, drive: str, dt: float, out, gain: float | N
                        tune_pd_runs: int = 0, quiet: bool = False) -> dict:
     """The ``biodyn track`` command: ``run_pipeline(track_config(reference, ...), out=out)``; returns the run record.
 
-    Parameters are :func:`track_config`'s; ``out`` the output folder, ``quiet`` no progress output and no summary
-    line.
+    Parameters
+    ----------
+    reference : path, keyword-only
+        A ``biodyn id`` output directory.
+    drive : {"open-loop", "pd", "ctc"}, keyword-only
+    dt : float [s], keyword-only
+    out : path, keyword-only
+        Output folder (created): ``results.json``, ``tracking.npz``, ``report.html``.
+    gain : float, optional, keyword-only
+        c_p [1/s²] for ``ctc`` (c_d = 2√c_p); K_p of Table I [1/s²] for ``pd``.
+    knot_spacing_s : float or None, keyword-only
+        B-spline knot spacing [s] (``None``: interpolating quintic spline).
+    consistency : {"bspline", "trapezoidal"}, keyword-only
+        See :func:`biodyn.simulation.tracking.run_tracking`.
+    method : {"trapezoidal", "rk4", "semi-implicit-euler"}, keyword-only
+        Integrator (:func:`biodyn.simulation.simulate`).
+    tune_pd_runs : int, keyword-only
+        ``pd`` only: tune Table I's ratios first with that many tracking runs (the record's ``pd_tuning``).
+    quiet : bool, keyword-only
+        No progress output and no summary line.
 
     Returns
     -------
