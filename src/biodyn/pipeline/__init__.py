@@ -5,11 +5,11 @@ One pipeline serves every command: ``biodyn run`` (:func:`run_pipeline` on a set
 :class:`IdSetup` by :func:`id_setup`, run by :func:`run_id_setup` — :func:`run_pipeline` on :func:`id_config` of
 the set-up, ``output.layout = "id"``: the read, kinematics and dynamics stages of :func:`run_inverse_dynamics`,
 written by :func:`write_id_outputs`) and ``biodyn track`` (:func:`run_pipeline` on :func:`track_config` of its
-options, ``output.layout = "track"``: the tracking stage, :func:`track_reference`, on a ``biodyn id`` directory). The stages are plain functions of the
-previous stage's output; a model back end (``model.kind``: ``planar`` — the sagittal chain of Cahouët et al. 2002,
-``gait18`` — the 18-segment 3D model, ``osim`` — any OpenSim model, on the OpenSim engine) implements kinematics,
-dynamics and tracking for its model, and declares the
-set-up keys it reads (:data:`BACKEND_CONFIG_KEYS`; any other key in a set-up is refused naming the back end).
+options, ``output.layout = "track"``: the tracking stage, :func:`track_reference`, on a ``biodyn id`` directory).
+The stages are plain functions of the previous stage's output; a model back end (``model.kind``: ``planar`` — the
+sagittal chain of Cahouët et al. 2002, ``gait18`` — the 18-segment 3D model, ``osim`` — any OpenSim model, on the
+OpenSim engine) implements kinematics, dynamics and tracking for its model, and declares the set-up keys it reads
+(:data:`BACKEND_CONFIG_KEYS`; any other key in a set-up is refused naming the back end).
 
 Module map (private implementation modules; import the names from ``biodyn.pipeline``):
 
@@ -20,7 +20,8 @@ Module map (private implementation modules; import the names from ``biodyn.pipel
 * ``_id`` — the 3D read/kinematics/dynamics stages shared by ``biodyn id`` and the gait18 and osim back ends;
 * ``_tracking`` — the tracking stage (:func:`track_motion` on :func:`biodyn.simulation.run_tracking`, one drive
   vocabulary, :func:`make_drive`); ``_track_command`` —
-  the stages of ``output.layout = "track"`` (``biodyn track``), ``_contact_track`` its contact-model tracking; ``_batch`` — many trials on Dask.
+  the stages of ``output.layout = "track"`` (``biodyn track``), ``_contact_track`` its contact-model tracking;
+  ``_batch`` — many trials on Dask.
 
 Each name is imported from its module on first access (``biodyn id`` loads ``_id`` and what it needs, not the
 set-up, batch, tracking and back-end modules).

@@ -1,5 +1,6 @@
-"""``biodyn track --contact FILE`` (``tracking.contact_model``): the ground reactions from a contact model, not the pelvis
-actuators.
+"""``biodyn track --contact FILE`` (``tracking.contact_model``): the ground reactions from a contact model.
+
+The ground reactions come from the contact model, not from the pelvis actuators (six penalised residuals).
 
 The trial is a ``biodyn id --model 18seg`` folder; the controller is :mod:`biodyn.simulation.contact_tracking`'s.
 

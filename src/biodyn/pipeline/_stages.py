@@ -833,9 +833,9 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
     BiodynError
         Bad input found by reading or preparation (see :func:`read_trial`, :func:`prepare_trial`); results.json is
         still written, with ``success: false``, ``error_type`` and ``error`` (not with ``output.layout = "id"`` or
-        ``"track"``: ``biodyn id`` and ``biodyn track`` write their files only for a run that completed). A method that cannot run on this trial
-        (e.g. bottom-up without a moment channel, a rank-deficient least-squares system) does not stop the pipeline:
-        its entry in results.json says ``success: false`` with the error.
+        ``"track"``: ``biodyn id`` and ``biodyn track`` write their files only for a run that completed). A method
+        that cannot run on this trial (e.g. bottom-up without a moment channel, a rank-deficient least-squares
+        system) does not stop the pipeline: its entry in results.json says ``success: false`` with the error.
     """
     from biodyn.pipeline._config import config_to_dict
 

@@ -77,7 +77,7 @@ class IdReference:
 
 
 def _read_reference_files(directory, /) -> tuple[Any, dict, Path]:
-    """``DIR/id_arrays.npz`` (opened, its arrays checked) and ``DIR/results.json``'s ``info``; and results.json's path."""
+    """``DIR/id_arrays.npz`` (opened, its arrays checked), ``DIR/results.json``'s ``info`` and results.json's path."""
     d = Path(directory)
     npz, res = d / "id_arrays.npz", d / "results.json"
     for p in (npz, res):

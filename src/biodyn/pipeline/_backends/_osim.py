@@ -67,8 +67,8 @@ _METHOD = {"top_down": "top-down", "bottom_up": "bottom-up", "optimal": "optimal
 #: The set-up keys this back end reads, by section (:func:`biodyn.pipeline.check_backend_config` refuses any other
 #: key set away from its default).
 CONFIG_KEYS = {
-    "trial": ("markers", "forces", "time_start_s", "time_end_s", "coordinates", "external_loads", "reference", "angle_unit",
-              "couplers", "speeds"),
+    "trial": ("markers", "forces", "time_start_s", "time_end_s", "coordinates", "external_loads", "reference",
+              "angle_unit", "couplers", "speeds"),
     "subject": ("name", "mass_kg"),
     "model": ("kind", "file", "engine", "ik_setup"),
     "filter": ("marker_cutoff_hz", "force_cutoff_hz", "coordinate_filter", "force_filter"),
