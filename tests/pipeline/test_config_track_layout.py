@@ -65,6 +65,9 @@ def test_the_track_layout_refuses_what_it_does_not_read():
     ({"contact_model": "c.toml", "integrator": "rk4"}, r"runs its own QP controller .*: remove tracking.drives, "
                                                        r"tracking.integrator"),
     ({"enabled": False}, r"set tracking.enabled = true"),
+    ({"contact_model": "c.toml", "drives": ["open_loop", "pd", "ctc"], "pd_kp": 100.0},
+     r"runs its own QP controller .*: remove tracking.pd_kp$"),
+    ({"belt": "reference"}, r"tracking.belt = 'reference' is read with tracking.contact_model only"),
 ])
 def test_the_track_layout_checks_its_tracking_options(tracking, message):
     with pytest.raises(ConfigError, match=message):

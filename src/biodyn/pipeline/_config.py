@@ -489,16 +489,18 @@ def _check_track_layout(cfg: PipelineConfig, source: str) -> None:
     if not t.enabled:
         raise ConfigError(f"{source}: output.layout = 'track' is the tracking stage: set tracking.enabled = true "
                           "(or output.layout = 'run' without tracking)")
-    if t.contact_model:
-        given = [k for k, v in (("tracking.drives", t.drives != DEFAULT_DRIVES),
-                                ("tracking.integrator", t.integrator != "trapezoidal"),
-                                ("tracking.tune_pd_runs", t.tune_pd_runs != 0),
-                                ("tracking.knot_spacing_s", t.knot_spacing_s != 0.05),
-                                ("tracking.reference_kind", t.reference_kind != "bspline")) if v]
+    dt = TrackingConfig()
+    if t.contact_model:  # the contact controller's own gains, spline and divergence test
+        given = [f"tracking.{k}" for k in ("drives", "integrator", "tune_pd_runs", "knot_spacing_s", "reference_kind",
+                                           "pd_kp", "pd_kd", "pd_coordinates", "ctc_gain", "divergence_threshold_rad")
+                 if getattr(t, k) != getattr(dt, k)]
         if given:
             raise ConfigError(f"{source}: tracking.contact_model runs its own QP controller with the trapezoidal rule "
                               f"on a B-spline with 50 ms knots (`biodyn track --contact`): remove {', '.join(given)}")
         return
+    if t.belt != dt.belt:
+        raise ConfigError(f"{source}: tracking.belt = {t.belt!r} is read with tracking.contact_model only (the belt of "
+                          "the contact model's floor): remove tracking.belt or set tracking.contact_model")
     if len(t.drives) != 1:
         raise ConfigError(f"{source}: output.layout = 'track' runs one drive; tracking.drives lists {len(t.drives)}: "
                           f"{t.drives}; give one (e.g. tracking.drives = ['pd']) or set tracking.contact_model")
