@@ -33,7 +33,6 @@ import numpy as np
 
 from biodyn.errors import ConfigError, InputFileError, SimulationDivergedError
 from biodyn.pipeline._config import PipelineConfig, parse_config
-from biodyn.pipeline._contact_track import track_contact_reference
 from biodyn.pipeline._id import reload_model
 from biodyn.pipeline._stages import PipelineResult, run_pipeline
 from biodyn.pipeline._tracking import make_drive
@@ -204,6 +203,8 @@ def track_reference(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipe
     _check_reference_model(cfg, reference)
     out = Path(out)
     if cfg.tracking.contact_model:
+        from biodyn.pipeline._contact_track import track_contact_reference  # the contact model and its QP
+
         contact = cfg.path(cfg.tracking.contact_model)
         record = track_contact_reference(reference, contact, out=out, dt=cfg.tracking.dt_s, quiet=quiet,
                                          keep_belt=cfg.tracking.belt == "contact", report=cfg.report.enabled)
