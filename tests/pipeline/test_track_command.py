@@ -177,3 +177,15 @@ def test_track_layout_refuses_a_set_up_of_another_model_than_the_reference(tmp_p
     with pytest.raises(ConfigError, match=r"model.kind = 'gait18'.*set model.kind = 'gait18'"):
         run_pipeline(osim, out=tmp_path / "o", quiet=True)
     assert not (tmp_path / "o").exists()  # as biodyn id: no files for a run that did not run
+
+
+def test_track_refuses_a_reference_whose_model_cannot_be_rebuilt(tmp_path, capsys):
+    ref = tmp_path / "id_planar"
+    ref.mkdir()
+    np.savez(ref / "id_arrays.npz", time=np.arange(5) * 0.01, q=np.zeros((5, 3)), tau=np.zeros((5, 3)),
+             model=np.array("planar"), engine=np.array("pinocchio"))
+    (ref / "results.json").write_text(json.dumps({"info": {}}))
+    with pytest.raises(SystemExit) as exc:
+        main(["track", "--reference", str(ref), "--drive", "pd", "--dt", "0.01", "--out", str(tmp_path / "o")])
+    assert exc.value.code == 2 and "cannot rebuild model 'planar'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

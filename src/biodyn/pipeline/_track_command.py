@@ -105,10 +105,12 @@ def read_id_reference(directory, /) -> IdReference:
 
 def _reference_model(directory, /) -> tuple[str, str]:
     """The ``model.kind`` and ``model.file`` of the back end that tracks the ``biodyn id`` run in ``directory``."""
-    arrays, info, _ = _read_reference_files(directory)
+    arrays, info, res = _read_reference_files(directory)
     model = str(arrays["model"])
     if str(info.get("file", "")).endswith(".osim"):
         return "osim", str(info["file"])
+    if model not in _KIND_OF_MODEL:
+        reload_model(model, info, source=res)  # refuses a run whose model cannot be rebuilt (planar), naming it
     return _KIND_OF_MODEL.get(model, model), ""
 
 
