@@ -84,3 +84,22 @@ def test_batch_on_an_existing_scheduler_address(trials):
         assert res.success and res.rows[0]["status"] == "ok"
         with Client(cluster.scheduler_address) as c:  # the cluster is still there after the batch
             assert c.submit(lambda x: x + 1, 1).result() == 2
+
+
+def test_a_batch_trial_of_the_track_layout_is_a_biodyn_id_folder(tmp_path):
+    """run_trial_safely (what each Dask worker runs) with output.layout = "track": the trial is trial.reference."""
+    from _id_directory import write_id_directory
+    from biodyn.pipeline import config_to_dict, run_trial_safely, track_config
+
+    ref = write_id_directory(tmp_path / "id", seconds=0.2)
+    cfg = track_config(ref, drive="pd", dt=0.01)
+    direct = run_pipeline(cfg.replace(report={"enabled": False}), out=tmp_path / "direct", quiet=True)
+    other = track_config(write_id_directory(tmp_path / "other", seconds=0.1), drive="pd", dt=0.01)
+    row = run_trial_safely(config_to_dict(other), str(ref), str(tmp_path / "batch"), base_dir=".", name="id",
+                           report=False)
+    assert row["status"] == "ok" and row["tracking_completed"] is True and row["error"] is None
+    rec = json.loads((tmp_path / "batch" / "results.json").read_text())
+    timings = ("wall_time_s", "integration_wall_time_s", "realtime_factor")
+    assert rec["reference_directory"] == str(ref)  # the batch trial replaced the set-up's reference
+    assert {k: v for k, v in rec.items() if k not in timings} == \
+        {k: v for k, v in json.loads(json.dumps(direct.results)).items() if k not in timings}
