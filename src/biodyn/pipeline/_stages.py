@@ -22,6 +22,11 @@ is a plain function of the previous stage's output, so scripts can run any prefi
 their ``biodyn id`` form, one method, then the back end's ``write_id_files`` (``inverse_dynamics.sto``,
 ``kinematics_*.sto``, ``id_arrays.npz``, ``results.json``); no task check, bands, tracking or report.
 
+``biodyn track`` is this pipeline with ``output.layout = "track"`` (:func:`biodyn.pipeline.track_config`): the
+tracking stage alone, on the model and motion of a ``biodyn id`` output folder (``trial.reference``) reloaded as its
+run built them, with the ``[tracking]`` options of the command (:func:`biodyn.pipeline.track_reference`:
+``results.json``, ``tracking.npz`` or ``contact_tracking.npz``, ``report.html``).
+
 Warnings raised by any stage are shown to the user *and* listed under ``notes`` in results.json and the report.
 """
 from __future__ import annotations
@@ -807,6 +812,9 @@ def _failed(exc: BiodynError) -> MethodResult:
 def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> PipelineResult:
     """Run every stage on the trial of ``cfg`` and write ``OUT/results.json`` (and ``OUT/report.html``).
 
+    ``output.layout`` picks the stages: ``"run"`` all of them, ``"id"`` read → kinematics → one method → ``biodyn
+    id``'s files, ``"track"`` the tracking stage on a ``biodyn id`` folder (:func:`biodyn.pipeline.track_reference`).
+
     Parameters
     ----------
     cfg : PipelineConfig
@@ -824,10 +832,10 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
     ------
     BiodynError
         Bad input found by reading or preparation (see :func:`read_trial`, :func:`prepare_trial`); results.json is
-        still written, with ``success: false``, ``error_type`` and ``error`` (not with ``output.layout = "id"``:
-        ``biodyn id`` writes its files only for a run that completed). A method that cannot run on this trial
-        (e.g. bottom-up without a moment channel, a rank-deficient least-squares system) does not stop the pipeline:
-        its entry in results.json says ``success: false`` with the error.
+        still written, with ``success: false``, ``error_type`` and ``error`` (not with ``output.layout = "id"`` or
+        ``"track"``: ``biodyn id`` and ``biodyn track`` write their files only for a run that completed). A method
+        that cannot run on this trial (e.g. bottom-up without a moment channel, a rank-deficient least-squares
+        system) does not stop the pipeline: its entry in results.json says ``success: false`` with the error.
     """
     from biodyn.pipeline._config import config_to_dict
 
@@ -835,7 +843,7 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
     try:
         return _run_stages(cfg, out=out, quiet=quiet)
     except BiodynError as exc:
-        if cfg.output.layout == "id":  # biodyn id writes its files only for a run that completed
+        if cfg.output.layout in ("id", "track"):  # biodyn id and track write their files for a run that completed
             raise
         out.mkdir(parents=True, exist_ok=True)
         write_json(out / "results.json", {"success": False, "error_type": type(exc).__name__, "error": str(exc),
@@ -844,6 +852,11 @@ def run_pipeline(cfg: PipelineConfig, /, *, out, quiet: bool = False) -> Pipelin
 
 
 def _run_stages(cfg: PipelineConfig, /, *, out: Path, quiet: bool) -> PipelineResult:
+    if cfg.output.layout == "track":  # the tracking stage on the model and motion of a biodyn id run
+        from biodyn.pipeline._track_command import track_reference  # loads the simulation package
+
+        check_backend_config(cfg, source="set-up")
+        return track_reference(cfg, out=out, quiet=quiet)
     notes: list = []
     backend = get_backend(cfg)
     if cfg.output.layout == "id":
