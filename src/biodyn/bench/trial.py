@@ -30,6 +30,7 @@ and optimal ID, no tracking, no report) on a local Dask cluster of 2 workers; ``
 """
 from __future__ import annotations
 
+import csv
 import os
 import platform
 import resource
@@ -41,6 +42,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+from biodyn.datasets import data_dir as _data_dir
+from biodyn.io import read_sto
+from biodyn.io.opensim_setup import read_scale_subject as read_subject
 from biodyn.results import write_json
 
 __all__ = ["run", "measure_trial_benchmark", "FLOORS"]
@@ -113,8 +117,6 @@ def _opensim_files(data: Path, folder: Path) -> tuple[Path, Path]:
 
 def _batch_setup(data: Path, folder: Path, n: int) -> tuple[Path, list[Path]]:
     """A gait18 set-up (no tracking, no report) and ``n`` copies of the trial (links) with their GRF beside them."""
-    from biodyn.io.opensim_setup import read_scale_subject as read_subject
-
     walk = data / "opensim_subject01_walk1"
     h, m = read_subject(walk / "gait2354" / "subject01_Setup_Scale.xml")
     setup = folder / "batch.toml"
@@ -142,9 +144,6 @@ enabled = false
 
 def measure_trial_benchmark(*, data_dir=None, repeats: int = 3, batch_trials: int = 8, opensim: bool = True) -> dict:
     """The figures of the module docstring as a dict."""
-    from biodyn.datasets import data_dir as _data_dir
-    from biodyn.io.opensim_setup import read_scale_subject as read_subject
-
     data = Path(data_dir if data_dir is not None else _data_dir())
     walk = data / "opensim_subject01_walk1"
     exp = walk / "experimental"
@@ -179,8 +178,6 @@ def measure_trial_benchmark(*, data_dir=None, repeats: int = 3, batch_trials: in
             out["opensim_tools_cpu_s"] = min(r["cpu_s"] for r in runs["opensim_tools"])
             out["speedup_vs_opensim_tools"] = out["opensim_tools_wall_s"] / out["biodyn_wall_s"]
             out["speedup_cpu"] = out["opensim_tools_cpu_s"] / out["biodyn_cpu_s"]
-            from biodyn.io import read_sto
-
             out["opensim_id_rows"] = int(read_sto(tmp / "id.sto", rotational=()).n_samples)
             out["pass"] = {"speedup_vs_opensim_tools":
                            bool(out["speedup_vs_opensim_tools"] >= FLOORS["speedup_vs_opensim_tools"])}
@@ -193,8 +190,6 @@ def measure_trial_benchmark(*, data_dir=None, repeats: int = 3, batch_trials: in
             p = subprocess.run([biodyn, "batch", str(setup), *map(str, trials), "--workers", "2", "--out",
                                 str(bdir / "out"), "--quiet"], cwd=bdir, capture_output=True, text=True, env=env)
             wall = time.perf_counter() - t0
-            import csv
-
             summary = bdir / "out" / "summary.csv"
             rows = list(csv.DictReader(summary.read_text().splitlines())) if summary.exists() else []
             out["batch"] = {"trials": batch_trials, "workers": 2, "wall_s": wall, "exit_code": p.returncode,

@@ -14,10 +14,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
-from biodyn.anthropometry.vaughan import LowerLimbMeasurements
 from biodyn.models.segments18 import Geometry, ModelSpec, segments18_spec
 
 if TYPE_CHECKING:  # pragma: no cover
+    from biodyn.anthropometry.vaughan import LowerLimbMeasurements
     from biodyn.engines._pinocchio import PinocchioEngine
     from biodyn.models.planar import PlanarChainModel
 

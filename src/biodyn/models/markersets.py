@@ -299,11 +299,27 @@ def _builtin_path(name: str) -> Path:
     return Path(__file__).parent.parent / "data" / "markersets" / f"{name}.toml"
 
 
+#: The parsed built-in marker set files (package data), read once per process: :func:`detect_markerset` reads
+#: ``plug_in_gait`` as a candidate and as the base of ``plug_in_gait_lower``. Only read, never changed.
+_BUILTIN_DOCS: dict[str, dict] = {}
+
+
+def _read_doc(path: Path, /) -> dict:
+    """The TOML document of ``path``, parsed once per process for the built-in files (:func:`_builtin_path`)."""
+    builtin = path.parent == _builtin_path("").parent and path.stem in BUILTIN_MARKERSETS
+    doc = _BUILTIN_DOCS.get(path.stem) if builtin else None
+    if doc is None:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        if builtin:
+            _BUILTIN_DOCS[path.stem] = doc
+    return doc
+
+
 def read_markerset_toml(path, /) -> MarkerSet:
     """Read a marker set TOML file (full set, or a ``base`` + ``[labels]`` mapping; see the module docstring)."""
     path = Path(path)
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        doc = _read_doc(path)
     except FileNotFoundError:
         raise InputFileError(path, "marker set file not found") from None
     except tomllib.TOMLDecodeError as exc:

@@ -44,13 +44,16 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from biodyn._deprecation import moved
 from biodyn.anthropometry.deleva import ScaledSegment, scale_deleva_segments
-from biodyn.anthropometry.vaughan import LowerLimbMeasurements, estimate_lower_limb_segments
 from biodyn.errors import ConfigError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from biodyn.anthropometry.vaughan import LowerLimbMeasurements
 
 __all__ = [
     "Segment",
@@ -405,8 +408,11 @@ def segments18_spec(*, height_m: float, mass_kg: float, sex: str = "male",
     dl = scale_deleva_segments(height_m=H, mass_kg=mass_kg, sex=sex,
                                names=("head", "head_2", "upper_trunk", "middle_trunk", "lower_trunk", "upper_arm",
                                       "forearm", "hand", "thigh", "shank_2", "foot"))
-    if isinstance(measurements, LowerLimbMeasurements):
-        measurements = (measurements, measurements)
+    if measurements is not None:  # Vaughan's regressions, loaded only when measurements are given
+        from biodyn.anthropometry.vaughan import LowerLimbMeasurements, estimate_lower_limb_segments
+
+        if isinstance(measurements, LowerLimbMeasurements):
+            measurements = (measurements, measurements)
     if leg_lengths is not None:
         if measurements is not None:
             raise ConfigError("segments18_spec: give leg_lengths (joint-centre lengths) or measurements (Vaughan's "

@@ -46,7 +46,7 @@ from contextlib import contextmanager
 from contextvars import ContextVar
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -69,7 +69,6 @@ from biodyn.kinematics.lab_frame import (
     rotate_wrenches,
 )
 from biodyn.kinematics.lab_frame import read_markers as _read_markers_file
-from biodyn.models.marker_model import SubjectMeasurements, joint_centre_lengths, joint_centres
 from biodyn.models.markersets import Marker
 from biodyn.models.segments18 import LegLengths, lengths_from_info
 from biodyn.pipeline._config import (
@@ -87,6 +86,9 @@ from biodyn.pipeline._config import (
 from biodyn.results import Result, write_json
 from biodyn.timeseries import TimeSeries
 from biodyn.trial import ForcePlate, Wrench
+
+if TYPE_CHECKING:  # pragma: no cover
+    from biodyn.models.marker_model import SubjectMeasurements
 
 __all__ = [
     "LoadedModel",
@@ -349,6 +351,8 @@ def _static_joint_centres(static, markers: TimeSeries, /, *, mass_kg) -> tuple[d
     """Mean marker-defined hip/knee/ankle centres [m] of the static window ``markers`` (model axes), or (None, why)."""
     if isinstance(static, TimeSeries) or Path(static).suffix.lower() != ".c3d":
         return None, "the static trial is not a C3D"
+    from biodyn.models.marker_model import joint_centres  # here: only a C3D static reads it (`biodyn id` loads less)
+
     try:
         meas = _pig_measurements(_read_c3d(static), Path(static).name, mass_kg=mass_kg)
         jc, _ = joint_centres(markers, meas)
@@ -380,6 +384,8 @@ def _with_centre_labels(markers: TimeSeries, centres: dict, /) -> TimeSeries:
 
 def _pig_measurements(trial, name: str, /, *, mass_kg) -> SubjectMeasurements:
     """The Plug-in Gait subject measurements of a C3D's ``PROCESSING``, ``mass_kg`` for a missing ``Bodymass``."""
+    from biodyn.models.marker_model import SubjectMeasurements  # here: C3D statics only (`biodyn id` loads less)
+
     values = dict(trial.subject.extra)
     if mass_kg is not None and not values.get("Bodymass"):
         values["Bodymass"] = float(mass_kg)
@@ -402,6 +408,8 @@ def _marker_defined_lengths(source, /, *, static: bool, mass_kg: float | None = 
         source = source.meta.get("source")
     if source is None or Path(source).suffix.lower() != ".c3d":
         return None, None
+    from biodyn.models.marker_model import joint_centre_lengths  # here: C3D sources only (`biodyn id` loads less)
+
     name = Path(source).name
     try:
         trial = _read_c3d(source)
