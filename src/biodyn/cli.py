@@ -2,8 +2,12 @@
 
 Each command parses options and delegates to a library function; the heavy imports happen inside the
 commands so that ``biodyn --help`` is instant.
+
+No ``from __future__ import annotations`` here: typer reads every command's parameter annotations when it builds
+the command group (all commands, at each call); evaluated at definition they are objects, not strings that
+``typing.get_type_hints`` compiles one by one (≈ 3 ms of each ``biodyn`` call). Annotate with names imported at
+module level only.
 """
-from __future__ import annotations
 
 import gc
 import importlib
