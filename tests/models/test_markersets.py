@@ -241,3 +241,24 @@ def test_plug_in_gait_static_calibration_tracks_the_walk(shared_data):
         q = f.q
         rms.append(f.rms_m)
     assert len(rms) >= 9 and max(rms) < 0.015, rms  # measured 0.7–1.0 cm
+
+
+def test_a_builtin_set_read_again_is_the_same_and_a_user_copy_is_read_from_its_own_file(tmp_path):
+    """The built-in files are parsed once per process (plug_in_gait is also plug_in_gait_lower's base); reading
+    them again gives the same sets, and a user's edited copy of a built-in file is read from that copy."""
+    from biodyn.models import markersets as msm
+
+    first = load_markerset("plug_in_gait")
+    lower = load_markerset("plug_in_gait_lower")  # its base, plug_in_gait, from the parsed document
+    assert load_markerset("plug_in_gait") == first and load_markerset("plug_in_gait_lower") == lower
+    assert "plug_in_gait" in msm._BUILTIN_DOCS
+    x0 = first.marker("RASI").position
+    src = msm._builtin_path("plug_in_gait")
+    text = src.read_text(encoding="utf-8")
+    mine = tmp_path / "plug_in_gait.toml"  # same file name as the built-in one, another folder
+    mine.write_text(text.replace("[markers]", "[markers]\nRXTRA = { segment = \"pelvis\", position = [0.01, 0.02, "
+                                 "0.03] }", 1), encoding="utf-8")
+    got = read_markerset_toml(mine)
+    assert got.marker("RXTRA").position == pytest.approx((0.01, 0.02, 0.03))
+    assert "RXTRA" not in load_markerset("plug_in_gait")  # the built-in set is unchanged
+    assert got.marker("RASI").position == pytest.approx(x0)
