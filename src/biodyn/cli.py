@@ -469,7 +469,8 @@ def inverse_dynamics(
                  ("--model", model if model is not None and model.lower().endswith(".osim") else None,
                   "an OpenSim .osim model"),
                  ("--markerset", markerset if markerset.lower().endswith(".toml") else None, "a marker-set .toml"))
-    from biodyn.pipeline._id import _METHODS, run_id
+    from biodyn.pipeline._id import run_id
+    from biodyn.pipeline._id_dynamics import _METHODS
 
     method = method.replace("_", "-")  # one vocabulary: the set-up's top_down is the command line's top-down
     _check_choice("--method", method, _METHODS)

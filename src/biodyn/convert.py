@@ -132,7 +132,7 @@ def _foot_markers(mk, foot_markers):
             raise ConfigError(f"--foot-markers: give r=... and l=... with labels of the trial; not in it: {missing}")
         return feet, "given (--foot-markers)"
     from biodyn.models.markersets import load_markerset
-    from biodyn.pipeline._id import _choose_markerset, _usable_labels
+    from biodyn.pipeline._id_subject import _choose_markerset, _usable_labels
 
     try:
         ms, choice = _choose_markerset("auto", mk)
@@ -311,7 +311,7 @@ def convert_c3d(c3d, /, *, out, model=None, foot_markers: Mapping[str, Sequence[
     from biodyn.dynamics.plate_contact import detect_foot_contact, frame_intervals
     from biodyn.io import ExternalForceSpec, ExternalLoadsSpec, write_external_loads, write_mot, write_trc
     from biodyn.kinematics.opensim_ik import markers_in_opensim_ground
-    from biodyn.pipeline._id import (
+    from biodyn.pipeline._id_read import (
         _read_c3d,
         _read_markers,
         orient_reactions_upward,
@@ -329,7 +329,7 @@ def convert_c3d(c3d, /, *, out, model=None, foot_markers: Mapping[str, Sequence[
     mk = _read_markers(c3d)
     raw = read_ground_reactions(c3d)
     if time_range is not None:
-        from biodyn.pipeline._id import analysis_window
+        from biodyn.pipeline._id_read import analysis_window
 
         lo, hi = analysis_window(mk.time, time_range, source=c3d)
         half = 0.5 * float(np.median(np.diff(mk.time)))
@@ -370,7 +370,7 @@ def convert_c3d(c3d, /, *, out, model=None, foot_markers: Mapping[str, Sequence[
         from biodyn.engines import OpenSimEngine, load_opensim_model
         from biodyn.io import read_mot
         from biodyn.kinematics.opensim_ik import run_opensim_ik
-        from biodyn.pipeline._id import resample_wrenches, wrenches_to_plates
+        from biodyn.pipeline._id_read import resample_wrenches, wrenches_to_plates
 
         model = Path(model)
         if model.suffix.lower() != ".osim" or not model.is_file():

@@ -124,7 +124,8 @@ def test_opensim_first_frame_at_minus_4e7_is_included(shared_data, tmp_path):
     reference's own window (id_setup.xml: 0–0.72 s) biodyn gives the same 109 frames at the same times."""
     d = shared_data / RUN
     ref = read_sto(d / "ID" / "results" / "inverse_dynamics.sto", rotational=())
-    from biodyn.pipeline._id import _opensim_kinematics, load_model
+    from biodyn.pipeline._id_kinematics import _opensim_kinematics
+    from biodyn.pipeline._id_models import load_model
 
     lm = load_model(str(d / "Scale" / "Rajagopal2015_scaled.osim"), engine="opensim")
     t, q, *_ = _opensim_kinematics(lm.engine, d / "IK" / "results" / "ik_output_run.mot", cutoff_hz=6.0,

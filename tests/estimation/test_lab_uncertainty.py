@@ -180,7 +180,10 @@ def test_rajagopal_running_at_1khz_optimal_residual_within_10_percent_of_bottom_
     from scipy.interpolate import CubicSpline
 
     from biodyn.io import read_sto, write_mot
-    from biodyn.pipeline._id import compute_id_dynamics, compute_id_kinematics, load_model, read_id_inputs
+    from biodyn.pipeline._id_dynamics import compute_id_dynamics
+    from biodyn.pipeline._id_kinematics import compute_id_kinematics
+    from biodyn.pipeline._id_models import load_model
+    from biodyn.pipeline._id_read import read_id_inputs
     from biodyn.timeseries import TimeSeries
 
     d = shared_data / RUN
@@ -213,7 +216,10 @@ def test_gait18_subject01_lab_weights_keep_the_residual_small_and_the_moments(sh
     """60 Hz walking on the 18-segment model: lab weights leave 3.1 % / 1.3 % of bottom-up's residual (sensor:
     1.6 % / 1.1 %) — the plates' calibration and the segment masses now share the inconsistency — and move the
     joint moments by less than 0.3 N·m RMS from the sensor-weighted ones."""
-    from biodyn.pipeline._id import compute_id_dynamics, compute_id_kinematics, load_model, read_id_inputs
+    from biodyn.pipeline._id_dynamics import compute_id_dynamics
+    from biodyn.pipeline._id_kinematics import compute_id_kinematics
+    from biodyn.pipeline._id_models import load_model
+    from biodyn.pipeline._id_read import read_id_inputs
 
     d = shared_data / "opensim_subject01_walk1" / "experimental"
     with warnings.catch_warnings():

@@ -143,8 +143,8 @@ def test_native_backend_refused_where_the_kernel_does_not_apply(biped, native_ke
 @pytest.mark.data
 def test_subject01_walk1_native_equals_python_and_is_converged(shared_data, native_kernel):
     """The 18-segment model on OpenSim's subject01_walk1 (41 markers, 151 frames, 20 mm RMS residual)."""
-    from biodyn.pipeline._id import (_read_markers, detect_lab_up, lab_to_model_rotation, load_model,
-                                             rotate_markers)
+    from biodyn.pipeline._id_models import load_model
+    from biodyn.pipeline._id_read import _read_markers, detect_lab_up, lab_to_model_rotation, rotate_markers
     from biodyn.reproduce.gait_18seg import read_subject
 
     folder = shared_data / "opensim_subject01_walk1"

@@ -234,7 +234,8 @@ def test_static_lengths_are_the_ones_plug_in_gait_wrote(shared_data):
     the ankle centres stand 55–70 mm above the floor (z = 0, the plates' surface)."""
     from biodyn.io.c3d import read_c3d
     from biodyn.models.marker_model import joint_centre_lengths
-    from biodyn.pipeline._id import _read_markers, select_stillest_window
+    from biodyn.pipeline._id_read import _read_markers
+    from biodyn.pipeline._id_subject import select_stillest_window
 
     path = shared_data / "c3d_gait_samples/btk_others/FunctionalStatic.c3d"
     with warnings.catch_warnings():

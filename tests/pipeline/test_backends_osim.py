@@ -16,7 +16,7 @@ from biodyn.cli import main
 from biodyn.errors import ConfigError
 from biodyn.io import read_sto
 from biodyn.pipeline import PipelineConfig, get_backend, run_pipeline
-from biodyn.pipeline._id import compute_id_dynamics
+from biodyn.pipeline._id_dynamics import compute_id_dynamics
 
 WALK = "opensim_subject01_walk1"
 MODEL = "gait2354/OutputReference/subject01_simbody.osim"

@@ -189,7 +189,8 @@ def test_id_reads_each_input_file_once_and_hands_out_copies(shared_data, tmp_pat
     """`biodyn id` with markers, a static trial and a GRF .mot reads each file once (the lab vertical and the stages
     share the reading); each reader of a file gets its own copy, so changing one changes no other."""
     import biodyn.io
-    from biodyn.pipeline._id import _read_markers, _reading_each_file_once, run_id
+    from biodyn.pipeline._id import run_id
+    from biodyn.pipeline._id_read import _read_markers, _reading_each_file_once
 
     exp = shared_data / WALK / "experimental"
     reads: list[str] = []
@@ -256,7 +257,7 @@ def test_the_model_kind_comes_from_the_model_name_in_one_place(tmp_path):
     """`--model` names its kind once (`_model_ops_for`): an .osim file, 18seg, planar; anything else is refused with
     the known names, before any file is read."""
     from biodyn.pipeline import id_setup, run_id_setup
-    from biodyn.pipeline._id import _model_ops_for
+    from biodyn.pipeline._id_models import _model_ops_for
 
     assert [_model_ops_for(m).engine_name for m in ("x.osim", "18seg", "planar")] == ["opensim", "pinocchio",
                                                                                       "planar"]
@@ -300,7 +301,7 @@ def test_each_model_kind_refuses_the_options_it_would_ignore(tmp_path):
     """An option the model does not read, given away from its default, is refused naming the option, the model and
     why, before any file is read; the same option at its default says nothing."""
     from biodyn.pipeline import id_setup, run_id_setup
-    from biodyn.pipeline._id import _model_ops_for
+    from biodyn.pipeline._id_models import _model_ops_for
 
     common = {"markers": tmp_path / "walk.trc", "grf": tmp_path / "walk.mot", "out": tmp_path / "out"}
     refused = [("18seg", {"ik_setup": "ik.xml"}, r"--ik-setup ik\.xml is not read by --model 18seg \(OpenSim's IK"),

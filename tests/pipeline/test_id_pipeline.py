@@ -11,15 +11,12 @@ import pytest
 from biodyn.errors import ConfigError
 from biodyn.pipeline import PipelineConfig, format_config, parse_config
 from biodyn.pipeline._config import check_backend_config
-from biodyn.pipeline._id import (
-    id_config,
-    id_setup,
-    load_model,
-    run_id,
-    run_inverse_dynamics,
-    trial_model_arguments,
-    write_id_outputs,
-)
+from biodyn.pipeline._id import id_config, run_id
+from biodyn.pipeline._id_dynamics import run_inverse_dynamics
+from biodyn.pipeline._id_models import load_model
+from biodyn.pipeline._id_setup import id_setup
+from biodyn.pipeline._id_subject import trial_model_arguments
+from biodyn.pipeline._id_write import write_id_outputs
 from biodyn.pipeline._stages import run_pipeline
 
 WALK = "opensim_subject01_walk1"
@@ -190,7 +187,8 @@ def test_biodyn_id_on_the_planar_model_is_the_pipeline(tmp_path):
     end's own ID of the same set-up gives the moments of inverse_dynamics.sto."""
     from biodyn.io import read_sto
     from biodyn.pipeline._backends._planar import build_backend
-    from biodyn.pipeline._id import planar_id_config, run_planar_id
+    from biodyn.pipeline._id import run_planar_id
+    from biodyn.pipeline._id_setup import planar_id_config
     from biodyn.pipeline._stages import prepare_trial, read_trial
     from biodyn.synthetic import write_synthetic_trial
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from biodyn.io import read_c3d
-from biodyn.pipeline._id import load_model
+from biodyn.pipeline._id_models import load_model
 
 PIG = "c3d_gait_samples/btk_PiG"
 WALK = "opensim_subject01_walk1/experimental"
@@ -73,7 +73,7 @@ def test_a_trc_trial_keeps_the_height_scaled_model_and_says_nothing_new(shared_d
 @pytest.mark.data
 def test_a_c3d_without_the_plug_in_gait_set_says_the_lengths_come_from_the_height(shared_data):
     """A C3D without the Plug-in Gait landmarks/measurements: the height model, and why, in ``segment_lengths``."""
-    from biodyn.pipeline._id import _marker_defined_lengths
+    from biodyn.pipeline._id_subject import _marker_defined_lengths
 
     lengths, info = _marker_defined_lengths(shared_data / "c3d_gait_samples/c3dorg_sample01/Eb015pi.c3d",
                                             static=False)

@@ -14,7 +14,7 @@ OLD_PATHS = {
     "biodyn.pipeline_gait18": ("find_undetermined_segments", "biodyn.pipeline._backends._gait18"),
     "biodyn.pipeline_tracking": ("make_drive", "biodyn.pipeline._tracking"),
     "biodyn._pipeline_read": ("PLATE_ROWS", "biodyn.pipeline._read"),
-    "biodyn.dynamics.id_pipeline": ("run_inverse_dynamics", "biodyn.pipeline._id"),
+    "biodyn.dynamics.id_pipeline": ("run_inverse_dynamics", "biodyn.pipeline._id_dynamics"),
     "biodyn.simulation.command": ("track_id_reference", "biodyn.pipeline._track_command"),
 }
 

@@ -46,7 +46,7 @@ def _trial(data_dir):
     from biodyn.io.opensim_setup import read_scale_subject as read_subject
     from biodyn.kinematics.lab_frame import detect_lab_up, lab_to_model_rotation, rotate_markers
     from biodyn.kinematics.lab_frame import read_markers as _read_markers
-    from biodyn.pipeline._id import load_model
+    from biodyn.pipeline._id_models import load_model
 
     folder = Path(data_dir) / "opensim_subject01_walk1"
     exp = folder / "experimental"

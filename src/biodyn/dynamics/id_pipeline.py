@@ -6,7 +6,9 @@ Import the names from ``biodyn.pipeline`` instead; this module forwards every at
 import importlib as _importlib
 import warnings as _warnings
 
-_NEW = "biodyn.pipeline._id"
+#: the modules of biodyn.pipeline that hold the old module's names now (``biodyn id`` split by stage)
+_NEW = tuple(f"biodyn.pipeline._id{m}" for m in ("", "_models", "_setup", "_write", "_dynamics", "_kinematics",
+                                                  "_subject", "_read"))
 
 
 def __getattr__(name):
@@ -16,4 +18,7 @@ def __getattr__(name):
         f"biodyn.dynamics.id_pipeline is deprecated: import {name} from biodyn.pipeline (run_id, "
         f"run_inverse_dynamics, load_model, ...) instead",
         DeprecationWarning, stacklevel=2)
-    return getattr(_importlib.import_module(_NEW), name)
+    for module in map(_importlib.import_module, _NEW):
+        if hasattr(module, name):
+            return getattr(module, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

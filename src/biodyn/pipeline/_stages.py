@@ -232,7 +232,7 @@ class Kinematics:
         What results.json reports of the kinematics (marker errors, filters ...).
     model_kinematics : object or None
         The back end's full kinematics, what its dynamics and tracking stages take (gait18:
-        :class:`~biodyn.pipeline._id.IdKinematics`, q (N, nq), v and a (N, nv)); None when ``q`` is all of it
+        :class:`~biodyn.pipeline.IdKinematics`, q (N, nq), v and a (N, nv)); None when ``q`` is all of it
         (planar).
     notes : list of str
         What the kinematics stage did (filters), added to the run's notes.

@@ -33,7 +33,7 @@ import numpy as np
 
 from biodyn.errors import ConfigError, InputFileError, SimulationDivergedError
 from biodyn.pipeline._config import PipelineConfig, parse_config
-from biodyn.pipeline._id import reload_model
+from biodyn.pipeline._id_models import reload_model
 from biodyn.pipeline._stages import PipelineResult, run_pipeline
 from biodyn.pipeline._tracking import make_drive
 from biodyn.progress import progress_counter

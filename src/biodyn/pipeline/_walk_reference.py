@@ -208,7 +208,8 @@ def _subject(folder: Path) -> tuple[float, float]:
 
 def _id_helper_kinematics(folder: Path, *, mass: float, height: float):
     """IK (markers → 18-segment model, static-calibrated marker set) and bottom-up ID of ``biodyn id``."""
-    from biodyn.pipeline._id import load_model, run_inverse_dynamics
+    from biodyn.pipeline._id_dynamics import run_inverse_dynamics
+    from biodyn.pipeline._id_models import load_model
 
     exp = folder / "experimental"
     lm = load_model("18seg", height_m=height, mass_kg=mass, static=exp / "subject01_static.trc")

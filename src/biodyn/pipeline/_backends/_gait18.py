@@ -4,12 +4,12 @@ The stages call the 3D stages of :mod:`biodyn.pipeline._id`, the same functions 
 
 * the model — :func:`~biodyn.pipeline.load_model` (``18seg``, scaled from the subject's height and mass, marker set
   calibrated on ``model.static`` when given);
-* preparation — :func:`~biodyn.pipeline._id.read_id_inputs` (lab vertical, markers and plates in the model's axes)
-  and :func:`~biodyn.pipeline._id.choose_id_window`, plates resampled at the analysed instants after a
+* preparation — :func:`~biodyn.pipeline.read_id_inputs` (lab vertical, markers and plates in the model's axes)
+  and :func:`~biodyn.pipeline.choose_id_window`, plates resampled at the analysed instants after a
   ``filter.force_cutoff_hz`` low-pass;
-* inverse kinematics — :func:`~biodyn.pipeline._id.compute_id_kinematics` on the prepared markers (global IK,
+* inverse kinematics — :func:`~biodyn.pipeline.compute_id_kinematics` on the prepared markers (global IK,
   coordinate smoothing at ``filter.marker_cutoff_hz``);
-* inverse dynamics — :func:`~biodyn.pipeline._id.compute_id_dynamics` with ``top-down``, ``bottom-up`` and
+* inverse dynamics — :func:`~biodyn.pipeline.compute_id_dynamics` with ``top-down``, ``bottom-up`` and
   ``optimal`` on those kinematics (plates assigned to the feet);
 * tracking — :func:`biodyn.pipeline.track_motion` (:func:`biodyn.simulation.run_tracking`) on the same Pinocchio
   engine.
@@ -30,17 +30,13 @@ import numpy as np
 from biodyn.errors import BiodynWarning, ConfigError, DataGapError, UnknownMarkerError
 from biodyn.io._toml import toml_value
 from biodyn.pipeline._config import PipelineConfig, check_track_layout_keys
-from biodyn.pipeline._id import (
-    DEFAULT_FORCE_RESOLUTION_N,
-    compute_id_dynamics,
-    compute_id_kinematics,
-    id_layout_files,
-    load_model,
-    print_id_summary,
-    read_id_inputs,
-    trial_model_arguments,
-    write_id_files,
-)
+from biodyn.pipeline._id_dynamics import DEFAULT_FORCE_RESOLUTION_N, compute_id_dynamics, grf_filter_record
+from biodyn.pipeline._id_kinematics import IdKinematics, analysis_instants, choose_id_window, compute_id_kinematics
+from biodyn.pipeline._id_models import load_model
+from biodyn.pipeline._id_read import _read_markers, read_id_inputs, resample_wrenches
+from biodyn.pipeline._id_setup import id_layout_files
+from biodyn.pipeline._id_subject import trial_model_arguments
+from biodyn.pipeline._id_write import print_id_summary, write_id_files
 from biodyn.pipeline._stages import Kinematics, MethodResult, PreparedTrial, RawTrial
 from biodyn.progress import progress_bar, status
 from biodyn.results import write_json
@@ -324,8 +320,6 @@ class Gait18Backend:
     # ---------------------------------------------------------------- stages 1-2
     def read_trial(self, cfg: PipelineConfig, /) -> RawTrial:
         """Markers (TRC/C3D) as read by the 3D stages; the plates are read by :meth:`prepare_trial`."""
-        from biodyn.pipeline._id import _read_markers
-
         if self.id_layout:
             return _id_layout_raw(cfg)
         if not cfg.trial.markers:
@@ -344,14 +338,12 @@ class Gait18Backend:
         """The trial in the model's axes on its analysis instants, with the plates as labelled wrenches.
 
         Reads the ground reactions of ``raw.files["forces"]``, detects the lab's vertical and turns markers and
-        wrenches into the model's axes (y up) (:func:`~biodyn.pipeline._id.read_id_inputs`); chooses the marker set
+        wrenches into the model's axes (y up) (:func:`~biodyn.pipeline.read_id_inputs`); chooses the marker set
         and the window (``trial.time_start_s`` / ``trial.time_end_s``, else the frames where every foot is in
-        swing or on a live plate, :func:`~biodyn.pipeline._id.choose_id_window`); resamples the plates at the
+        swing or on a live plate, :func:`~biodyn.pipeline.choose_id_window`); resamples the plates at the
         marker instants of the window after a ``filter.force_cutoff_hz`` low-pass. ``wrenches``: the plates'
         wrenches at the COP, in ground (``applied_to`` assigned to a foot by the dynamics stage).
         """
-        from biodyn.pipeline._id import analysis_instants, choose_id_window, resample_wrenches
-
         if self.id_layout:
             return _id_layout_prepared(self.loaded, raw)
         t0, t1 = cfg.trial.time_start_s, cfg.trial.time_end_s
@@ -405,7 +397,7 @@ class Gait18Backend:
         -------
         Kinematics
             ``q``: display angles (N, 6) [rad], the ``rz`` tangent components from the neutral pose;
-            ``model_kinematics``: the full :class:`~biodyn.pipeline._id.IdKinematics` (q (N, nq), v, a (N, nv));
+            ``model_kinematics``: the full :class:`~biodyn.pipeline.IdKinematics` (q (N, nq), v, a (N, nv));
             ``diagnostics``: marker RMS errors, filters, segments the markers leave under-determined.
 
         Raises
@@ -416,8 +408,6 @@ class Gait18Backend:
             Analysed frames with fewer than three markers (:func:`check_ik_frames`).
         """
         import time
-
-        from biodyn.pipeline._id import grf_filter_record
 
         data = trial.backend_data
         if "inputs" not in data:
@@ -458,8 +448,6 @@ class Gait18Backend:
 
     @staticmethod
     def _model_kinematics(kinematics):
-        from biodyn.pipeline._id import IdKinematics
-
         mk = getattr(kinematics, "model_kinematics", None)
         if not isinstance(mk, IdKinematics):
             raise ConfigError("the gait18 inverse dynamics and tracking take the Kinematics returned by "
@@ -561,7 +549,7 @@ def grf_cutoff_hz(cfg, /) -> float | None:
 
 
 def _id_layout_raw(cfg, /) -> RawTrial:
-    """Stage 1 of ``output.layout = "id"``: the files, read by :func:`~biodyn.pipeline._id.read_id_inputs`."""
+    """Stage 1 of ``output.layout = "id"``: the files, read by :func:`~biodyn.pipeline.read_id_inputs`."""
     files = id_layout_files(cfg)
     names = [Path(files[k]).name for k in ("markers", "coordinates", "grf") if files[k]]
     return RawTrial(markers=TimeSeries(np.zeros(0), np.zeros((0, 0, 3))), source=" + ".join(dict.fromkeys(names)),
@@ -569,7 +557,7 @@ def _id_layout_raw(cfg, /) -> RawTrial:
 
 
 def _id_layout_prepared(loaded, raw: RawTrial, /) -> PreparedTrial:
-    """Stage 2 of ``output.layout = "id"``: :func:`~biodyn.pipeline._id.read_id_inputs`, the model's axes.
+    """Stage 2 of ``output.layout = "id"``: :func:`~biodyn.pipeline.read_id_inputs`, the model's axes.
 
     The window and the plates' resampling are the kinematics' and the dynamics' (as ``biodyn id``).
     """

@@ -5,13 +5,13 @@ The stages call the 3D stages of :mod:`biodyn.pipeline._id` on the OpenSim engin
 
 * the model — :func:`~biodyn.pipeline.load_model` of ``model.file`` (:class:`~biodyn.engines.OpenSimEngine`: the
   model's own bodies, masses and coordinates, no scaling);
-* preparation — :func:`~biodyn.pipeline._id.read_id_inputs` (markers and plates taken in the model's ground, as
+* preparation — :func:`~biodyn.pipeline.read_id_inputs` (markers and plates taken in the model's ground, as
   OpenSim does), the analysed instants the marker frames of ``trial.time_start_s`` .. ``trial.time_end_s``, the plates
   resampled there after a ``filter.force_cutoff_hz`` low-pass;
-* inverse kinematics — :func:`~biodyn.pipeline._id.compute_id_kinematics`: OpenSim's IK tool on the marker file
+* inverse kinematics — :func:`~biodyn.pipeline.compute_id_kinematics`: OpenSim's IK tool on the marker file
   (the model's markers, default weights), then OpenSim's ID processing of the coordinates (its low-pass at
   ``filter.marker_cutoff_hz``);
-* inverse dynamics — :func:`~biodyn.pipeline._id.compute_id_dynamics` with ``top-down``, ``bottom-up`` and
+* inverse dynamics — :func:`~biodyn.pipeline.compute_id_dynamics` with ``top-down``, ``bottom-up`` and
   ``optimal`` (plates assigned to the feet by their COP);
 * tracking — :func:`biodyn.pipeline.track_motion` on the same OpenSim engine (PD gains on the joint coordinates).
 
@@ -34,21 +34,11 @@ import numpy as np
 from biodyn.errors import ConfigError
 from biodyn.pipeline._backends._gait18 import _id_layout_prepared, _id_layout_raw, check_id_layout_keys, grf_cutoff_hz
 from biodyn.pipeline._config import PipelineConfig, check_track_layout_keys
-from biodyn.pipeline._id import (
-    DEFAULT_FORCE_RESOLUTION_N,
-    IdKinematics,
-    _in_window,
-    _read_markers,
-    analysis_window,
-    compute_id_dynamics,
-    compute_id_kinematics,
-    grf_filter_record,
-    load_model,
-    print_id_summary,
-    read_id_inputs,
-    resample_wrenches,
-    write_id_files,
-)
+from biodyn.pipeline._id_dynamics import DEFAULT_FORCE_RESOLUTION_N, compute_id_dynamics, grf_filter_record
+from biodyn.pipeline._id_kinematics import IdKinematics, compute_id_kinematics
+from biodyn.pipeline._id_models import load_model
+from biodyn.pipeline._id_read import _in_window, _read_markers, analysis_window, read_id_inputs, resample_wrenches
+from biodyn.pipeline._id_write import print_id_summary, write_id_files
 from biodyn.pipeline._stages import Kinematics, MethodResult, PreparedTrial, RawTrial, _no_force_data
 from biodyn.progress import status
 from biodyn.signal.opensim_processing import process_coordinates_like_opensim_id
@@ -265,10 +255,10 @@ class OsimBackend:
         """The plates as labelled wrenches in the model's ground at the kinematic instants of the window.
 
         The window is ``trial.time_start_s`` .. ``trial.time_end_s`` (default: the whole marker file,
-        :func:`~biodyn.pipeline._id.analysis_window`); the instants are those of OpenSim's ID processing of the
+        :func:`~biodyn.pipeline.analysis_window`); the instants are those of OpenSim's ID processing of the
         IK coordinates (a uniform grid of the marker frames' span at their smallest interval,
         :func:`~biodyn.signal.opensim_processing.process_coordinates_like_opensim_id`) within it; the plates are
-        low-passed at ``filter.force_cutoff_hz`` and resampled there (:func:`~biodyn.pipeline._id.resample_wrenches`).
+        low-passed at ``filter.force_cutoff_hz`` and resampled there (:func:`~biodyn.pipeline.resample_wrenches`).
         """
         if self.id_layout:
             return _id_layout_prepared(self.loaded, raw)
@@ -305,7 +295,7 @@ class OsimBackend:
         -------
         Kinematics
             ``q``: the display coordinates (N, k) [rad]; ``model_kinematics``: the full
-            :class:`~biodyn.pipeline._id.IdKinematics` (q, v, a (N, nv)); ``diagnostics``: IK settings, markers
+            :class:`~biodyn.pipeline.IdKinematics` (q, v, a (N, nv)); ``diagnostics``: IK settings, markers
             used and missing, filters.
         """
         data = trial.backend_data
