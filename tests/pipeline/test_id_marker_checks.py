@@ -138,7 +138,7 @@ def test_foot_contact_and_window_on_a_synthetic_walk():
 @pytest.mark.data
 def test_foot_contact_agrees_with_the_vicon_events(shared_data):
     """Foot-on-ground from the PiG heel/toe markers vs the foot-strike / foot-off events Vicon Nexus stored."""
-    import biodyn.pipeline._id as ip
+    import biodyn.pipeline._id_read as ip
 
     mk = ip._read_markers(shared_data / PIG)
     ev = mk.meta["events"]
