@@ -3,8 +3,7 @@
 :func:`run_id` = :func:`run_id_setup` of :func:`~biodyn.pipeline._id_setup.id_setup`: the options resolved into an
 :class:`~biodyn.pipeline.IdSetup`, then :func:`~biodyn.pipeline.run_pipeline` on :func:`id_config` of it
 (``output.layout = "id"``), each step done by the model's kind (:func:`~biodyn.pipeline._id_models._model_ops_for`).
-The stages, each a function so that scripts can run any prefix, live in modules named after them (each imports
-only the ones before it):
+The stages, each a function so that scripts can run any prefix, live in modules named after them:
 
 1. ``_id_models`` — :func:`~biodyn.pipeline.load_model`: an ``.osim`` file (OpenSim engine) or the built-in
    ``18seg`` (Pinocchio; scaled from height and mass, marker set calibrated from a static trial when one is given;
@@ -27,7 +26,9 @@ only the ones before it):
    ``results.json`` and ``id_arrays.npz`` in ``DIR`` (described there).
 
 ``_id_setup`` holds :class:`~biodyn.pipeline.IdSetup` and the set-up pieces the model kinds build their
-:class:`~biodyn.pipeline.PipelineConfig` from.
+:class:`~biodyn.pipeline.PipelineConfig` from. Imports go one way: ``_id_read`` → ``_id_subject`` →
+``_id_kinematics`` → ``_id_dynamics`` → ``_id_write``; ``_id_setup``; ``_id_models`` (each kind's part in every
+stage, which the stages reach through the model they are given, ``lm.ops``, never by importing it); this module.
 """
 from __future__ import annotations
 
