@@ -27,9 +27,12 @@ lint: $(STAMP)
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q
 
-# unit, property and small integration tests: without the tests marked `slow`, Hypothesis' `fast` profile
+# unit, property and small integration tests: without the tests marked `slow`, Hypothesis' `fast` profile, on
+# pytest-xdist workers, one per core and at most 4 (each worker imports and collects the suite, about 3 s of CPU);
+# `make test-fast WORKERS=0` runs them in this one process
+WORKERS ?= auto
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow" --hypothesis-profile=fast
+	$(BIN)/python -m pytest -q -m "not slow" --hypothesis-profile=fast -n $(WORKERS) --maxprocesses=4
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
