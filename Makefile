@@ -25,17 +25,18 @@ lint: $(STAMP)
 
 # the lint, then the whole suite, long integration tests and reproductions included, in one process (CI's command;
 # not measured on xdist workers). PYTEST_ARGS adds pytest options to the three test targets, e.g.
-# `make test PYTEST_ARGS="-n 2 --dist loadfile"` (each file on one worker, so a module's fixtures are built once)
+# `make test PYTEST_ARGS="-n 2 --dist loadgroup"` (a module's fixtures built once, as for test-fast)
 PYTEST_ARGS ?=
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
 # unit, property and small integration tests: without the tests marked `slow`, Hypothesis' `fast` profile, on
 # pytest-xdist workers, one per core and at most 4 (each worker imports and collects the suite, about 3 s of CPU);
-# `make test-fast WORKERS=0` runs them in this one process
+# `loadgroup`: the tests of a file that share a module-scoped fixture run on one worker (tests/conftest.py groups
+# them), the others go to whichever worker is free. `make test-fast WORKERS=0` runs them in this one process
 WORKERS ?= auto
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow" --hypothesis-profile=fast -n $(WORKERS) --maxprocesses=4 $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -m "not slow" --hypothesis-profile=fast -n $(WORKERS) --maxprocesses=4 --dist loadgroup $(PYTEST_ARGS)
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow $(PYTEST_ARGS)

@@ -74,6 +74,23 @@ def pytest_collection_modifyitems(config, items):
         names = SLOW_ELSEWHERE.get(item.path.name)
         if names and ("*" in names or item.name in names or getattr(item, "originalname", None) in names):
             item.add_marker(pytest.mark.slow)
+    if config.pluginmanager.hasplugin("xdist"):
+        _group_module_fixture_users(items)
+
+
+def _group_module_fixture_users(items):
+    """Put the tests of a file that share a module- or class-scoped fixture in one pytest-xdist group (the file's
+    path): under `--dist loadgroup` they run on one worker, which builds the fixture once, while the file's other
+    tests go to whichever worker is free. Without `--dist loadgroup` the marker changes nothing."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        for name in info.names_closure:
+            defs = info.name2fixturedefs.get(name)
+            if defs and defs[-1].scope in ("module", "class"):
+                item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+                break
 
 
 def pytest_collection_finish(session):
