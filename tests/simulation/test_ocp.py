@@ -30,7 +30,6 @@ from biodyn.simulation.ocp import (
     resimulate,
     solve_tracking_problem,
 )
-from biodyn.simulation.predict import _SaturatedStep
 
 MASS = 10.0
 G = 9.81
@@ -173,36 +172,6 @@ def test_step_derivatives_match_central_differences_in_sliding_contact(block):
     x[13:] = rng.normal(scale=5.0, size=6)
     u = rng.normal(scale=5.0, size=6)
     _check_model_derivatives(pb, 1, x, u, rtol=2e-6)
-
-
-def test_saturated_step_applies_a_bounded_torque_and_its_derivatives_match_central_differences(block):
-    """The weak-joint saturation of ``biodyn predict`` (``τ_i = τ_max tanh(u_i / τ_max)``) on the block's step:
-    whatever the control, the applied actuation (the next state's) is inside the bound; the step's and the cost's
-    derivatives (chain rule through ``s'``, the excess residual) match central differences, in the saturation's
-    knee (``s' ≈ 0.4``) and inside it; and ``a⁻¹`` inverts ``a``."""
-    eng, contact, ref, y = block
-    contact = _contact(friction=0.8, transition_velocity=0.1)
-    pb = build_tracking_problem(ref, contact, t0=0.0, t1=0.1, options=OCPOptions(dt=0.02))
-    i, lim = 4, 3.0  # a rotation coordinate of the root, bound at 3 N·m
-    pb.models = [_SaturatedStep(m, i, lim, 0.7) if not m.terminal else m for m in pb.models]
-    m = pb.models[1]
-    for big in (-1e3, -40.0, 40.0, 1e3):
-        u = np.zeros(6)
-        u[i] = big
-        d = m.createData()
-        m.calc(d, pb.xs_init[1], u)
-        assert abs(np.array(d.xnext)[13 + i]) <= lim and abs(m.applied(u)[i]) <= lim
-    rng = np.random.default_rng(0)
-    x = pb.xs_init[1].copy()  # the state of the sliding-contact derivative test above
-    x[:7] = eng.integrate(x[:7], np.r_[0.0, -0.003, 0.0, 0.05, 0.02, -0.04])
-    x[7:13] = np.r_[0.3, -0.05, 0.1, 0.5, -0.2, 0.3]
-    x[13:] = rng.normal(scale=5.0, size=6)
-    x[13 + i] = 0.5 * lim
-    for ui in (0.3 * lim, 1.3 * lim):
-        u = rng.normal(scale=5.0, size=6)
-        u[i] = ui
-        np.testing.assert_allclose(m.applied(m.control_of(m.applied(u))), m.applied(u), rtol=1e-12)
-        _check_model_derivatives(pb, 1, x, u, rtol=2e-6)
 
 
 @pytest.fixture(scope="module")

@@ -532,10 +532,6 @@ class TrapezoidalContactModel(crocoddyl.ActionModelAbstract):
         return _StepData(self)
 
     # ------------------------------------------------------------------ dynamics
-    def applied(self, u, /) -> np.ndarray:
-        """The end actuation ``τ_{k+1}`` (nv,) [N, N·m] the control ``u`` applies: ``u`` itself here."""
-        return np.asarray(u, dtype=float)
-
     def step(self, q, v, tau, u, guess=None, jacobian=None):
         """``(q₁, v₁, δ, a₀, a₁, converged)`` of the trapezoidal step from ``(q, v, τ)`` with end actuation ``u``.
 
@@ -1107,10 +1103,6 @@ class OCPSolution(Result):
     #: ``(N, nv, 3 nv)`` FDDP's feedback gains ``K_k`` at the returned trajectory (:func:`policy_gains`); ``None``
     #: when not computed (``solve_tracking_problem(feedback_gains=False)``, a solution read back from arrays)
     feedback_gains: np.ndarray | None = None
-    #: ``(N, nu)`` the solver's controls; ``u_k = τ_{k+1}`` unless a step maps its control to the applied actuation
-    #: (a saturated coordinate of a prediction: ``τ_{k+1} = model.applied(u_k)``); ``None`` for a solution read back
-    #: from arrays (then ``u_k = τ_{k+1}`` is assumed)
-    controls: np.ndarray | None = None
 
 
 class _Progress(crocoddyl.CallbackAbstract):
@@ -1184,8 +1176,7 @@ def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us
                                     "solve_cpu_s": float(cpu),
                                     "dt_s": float(pb.h)},
                        time=pb.time.copy(), q=Q, v=V, a=A, tau=TAU, grf=grf, iterations=int(solver.iter),
-                       solve_time_s=wall, converged=converged, history=history, problem=pb, feedback_gains=gains,
-                       controls=np.array(solver.us, dtype=float))
+                       solve_time_s=wall, converged=converged, history=history, problem=pb, feedback_gains=gains)
 
 
 def _grf_along(dyn: _Dynamics, Q, V) -> dict:
@@ -1385,7 +1376,7 @@ def policy_gains(sol: OCPSolution, /) -> np.ndarray:
     pb = sol.problem
     solver = crocoddyl.SolverBoxFDDP(pb.problem) if pb.options.torque_bounds else crocoddyl.SolverFDDP(pb.problem)
     xs = [np.concatenate([q, v, t]) for q, v, t in zip(sol.q, sol.v, sol.tau)]
-    us = [np.array(t) for t in (sol.tau[1:] if sol.controls is None else sol.controls)]
+    us = [np.array(t) for t in sol.tau[1:]]
     with _single_threaded_blas():
         solver.setCandidate(xs, us, False)
         solver.computeDirection(True)
@@ -1461,8 +1452,7 @@ def replay_policy(sol: OCPSolution, /, *, substeps: int = 1, newton: NewtonOptio
     for k in range(N):
         x = np.concatenate([q, v, tau])
         x_opt = np.concatenate([sol.q[k], sol.v[k], sol.tau[k]])
-        u_opt = sol.tau[k + 1] if sol.controls is None else sol.controls[k]
-        u = pb.models[k].applied(u_opt - K[k] @ pb.state.diff(x_opt, x))  # the applied actuation of the policy
+        u = sol.tau[k + 1] - K[k] @ pb.state.diff(x_opt, x)
         dq = ops.difference(sol.q[k], sol.q[k + 1])
         Qk = np.array([ops.integrate(sol.q[k], si * dq) for si in s])
         Vk = sol.v[k][None, :] * (1 - s)[:, None] + sol.v[k + 1][None, :] * s[:, None]

@@ -67,7 +67,7 @@ from matplotlib.figure import Figure
 
 from biodyn.dynamics.contact import ContactModel, read_contact_model_toml
 from biodyn.dynamics.contact_fit import STANCE_N, ContactReference, read_contact_reference
-from biodyn.errors import ConfigError, SimulationDivergedError
+from biodyn.errors import ConfigError
 from biodyn.io._toml import read_toml
 from biodyn.report.html import Section, table_html, write_report
 from biodyn.results import write_json
@@ -81,7 +81,6 @@ from biodyn.simulation.ocp import (
     build_tracking_problem,
     compute_ocp_metrics,
     default_contact_model,
-    policy_gains,
     solve_tracking_problem,
     track_gait_cycle,
 )
@@ -236,107 +235,29 @@ def read_change_toml(path, /) -> PredictionChange:
     return PredictionChange(factor, grf, bound, orth, str(p))
 
 
-class _SaturatedStep(TrapezoidalContactModel):
-    """The OCP step with one coordinate's end actuation saturated: ``τ_{k+1,i} = s(u_i) = τ_max tanh(u_i / τ_max)``.
+class _BoundedStep(TrapezoidalContactModel):
+    """The OCP step with a quadratic barrier on one coordinate's control (see the module docstring)."""
 
-    The solver's control ``u`` is the actuation on every coordinate but ``i``, where it is the saturation's
-    argument; the step, its cost and the next state's actuation use the applied ``a(u)`` (``u`` with ``a_i = s(u_i)``),
-    so ``|τ_i| < τ_max`` at every node the solver sets, whatever ``u``. Derivatives: the wrapped step's at ``a(u)``,
-    column ``i`` of ``Fu``, ``Lxu`` and row/column ``i`` of ``Lu``, ``Luu`` times ``s'(u_i) = 1 − tanh²(u_i/τ_max)``
-    (Gauss–Newton: the ``s''`` term is dropped). The effort and smoothness costs stay on the applied actuation (the
-    state's ``τ``); one more residual ``√w_s (u_i − s(u_i)) / τ_max`` (zero to third order inside the bound) keeps
-    ``u_i`` finite where the bound is active (``Luu`` would vanish with ``s'``).
-    """
-
-    def __init__(self, base: TrapezoidalContactModel, index: int, limit: float, sqrt_weight: float, /):
+    def __init__(self, base: TrapezoidalContactModel, index: int | None, limit: float, /):
         super().__init__(base.st, base.dyn, base.tg, base.h, base.opt)
         self.v_guess = base.v_guess
-        self.index, self.limit = int(index), float(limit)
-        self.sqrt_weight = float(sqrt_weight)
+        self.index, self.limit = index, float(limit)
+        self.sqrt_weight = 0.0
 
-    def applied(self, u, /) -> np.ndarray:
-        """``a(u)`` (nv,): ``u`` with ``a_i = τ_max tanh(u_i / τ_max)`` [N·m]."""
-        a = np.array(u, dtype=float)
-        a[self.index] = self.limit * np.tanh(a[self.index] / self.limit)
-        return a
-
-    def control_of(self, tau, /) -> np.ndarray:
-        """``a⁻¹(τ)`` (nv,) for ``|τ_i| < τ_max`` (``τ_i`` clipped to ``±(1 − 1e-12) τ_max`` first)."""
-        u = np.array(tau, dtype=float)
-        r = np.clip(u[self.index] / self.limit, -1.0 + 1e-12, 1.0 - 1e-12)
-        u[self.index] = self.limit * np.arctanh(r)
-        return u
-
-    def _excess(self, u):
+    def residuals(self, q, v, tau, u, derivatives=False, contact=None):
+        """The tracking residuals and the barrier's (one row, zero when the bound holds)."""
+        out = super().residuals(q, v, tau, u, derivatives=derivatives, contact=contact)
+        if self.terminal or self.index is None:
+            return out
         x = float(u[self.index])
-        return self.sqrt_weight * (x - self.limit * np.tanh(x / self.limit)) / self.limit
-
-    def _calc(self, data, x, u=None):
-        if self.terminal or u is None:
-            return super()._calc(data, x, u)
-        u = np.asarray(u)
-        a = self.applied(u)
-        c = data.cache
-        if c is not None and np.array_equal(c[0], x) and np.array_equal(c[1], a):
-            return  # the same input: the cost (with the excess term) is already set
-        super()._calc(data, x, a)
-        if data.cost < 1e29:
-            data.cost += 0.5 * self._excess(u) ** 2
-
-    def _calc_diff(self, data, x, u=None):
-        if self.terminal or u is None:
-            return super()._calc_diff(data, x, u)
-        u = np.asarray(u)
-        self._calc(data, x, u)  # the cache at (x, a(u)): the wrapped linearization does not re-run the step
-        super()._calc_diff(data, x, self.applied(u))
-        i = self.index
-        ds = 1.0 - np.tanh(float(u[i]) / self.limit) ** 2
-        Fu, Lu, Luu, Lxu = (np.array(a, dtype=float) for a in (data.Fu, data.Lu, data.Luu, data.Lxu))
-        Fu[:, i] *= ds
-        Lxu[:, i] *= ds
-        Lu[i] *= ds
-        Luu[i, :] *= ds
-        Luu[:, i] *= ds
-        r = self._excess(u)
-        dr = self.sqrt_weight * (1.0 - ds) / self.limit
-        Lu[i] += dr * r
-        Luu[i, i] += dr * dr
-        data.Fu, data.Lu, data.Luu, data.Lxu = Fu, Lu, Luu, Lxu
-
-
-def _closed_loop_warm_start(models, x0, prev: OCPSolution, state, /):
-    """``(xs, us)``: ``prev``'s optimal policy rolled out through ``models`` (a trajectory of their dynamics, no gap).
-
-    From ``x_0``, node by node: the actuation the policy of ``prev`` asks for, ``τ_d = a_prev(u*_k − K_k (x_k ⊖
-    x*_k))`` (``prev``'s controls, feedback gains and applied map), clipped to ``±0.999 τ_max`` on the saturated
-    coordinate, ``u_k = a⁻¹(τ_d)`` of the new step and ``x_{k+1}`` the new step's. The feedback redistributes a
-    lowered bound's deficit over the other joints as the motion departs from ``prev``'s.
-
-    Raises
-    ------
-    SimulationDivergedError
-        A step of the rollout has no root (the implicit contact step's Newton iteration fails).
-    """
-    pm = prev.problem.models
-    K = np.asarray(prev.feedback_gains, dtype=float)
-    ctrl = prev.controls if prev.controls is not None else prev.tau[1:]
-    X = [np.concatenate([q, v, t]) for q, v, t in zip(prev.q, prev.v, prev.tau)]
-    xs, us = [np.array(x0, dtype=float)], []
-    with _single_threaded_blas():
-        for k, m in enumerate(models[:-1]):
-            want = pm[k].applied(ctrl[k] - K[k] @ state.diff(X[k], xs[-1]))
-            i, lim = m.index, m.limit
-            want[i] = np.clip(want[i], -0.999 * lim, 0.999 * lim)
-            u = m.control_of(want)
-            d = m.createData()
-            m.calc(d, xs[-1], u)
-            if not (d.cache is not None and d.cache[-1]) or m.error is not None:
-                raise SimulationDivergedError(f"prediction: the policy rollout with |τ| < {lim:.1f} N·m has no "
-                                              f"solution of the implicit contact step at node {k}; lower the bound "
-                                              "in smaller stages (bound_stages)")
-            xs.append(np.array(d.xnext, dtype=float))
-            us.append(u)
-    return xs, us
+        ex = max(0.0, x - self.limit) + min(0.0, x + self.limit)
+        w = self.sqrt_weight
+        if not derivatives:
+            return np.append(out, w * ex)
+        r, Rx, Ru = out
+        ru = np.zeros((1, self.nu))
+        ru[0, self.index] = w if ex != 0.0 else 0.0
+        return np.append(r, w * ex), np.vstack([Rx, np.zeros((1, Rx.shape[1]))]), np.vstack([Ru, ru])
 
 
 def warm_start_from_solution(pb: OCPProblem, sol: OCPSolution, /, *, bound: tuple | None = None,
@@ -419,7 +340,7 @@ def _flexion(engine, Q, joint, axis="z"):
 def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: PredictionChange, /, *,
                        tracking: OCPSolution, weights: OCPWeights = OCPWeights(),
                        options: OCPOptions | None = None, progress=None, out=None,
-                       bound_stages: int = 8, bound_excess_weight: float = 1.0) -> dict:
+                       bound_weights: tuple = BOUND_WEIGHTS) -> dict:
     """Solve the changed problem from the tracking solution; the figures of the prediction.
 
     Parameters
@@ -494,35 +415,26 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
                               "actuator; bound a joint coordinate")
         peak_id = float(np.abs(tp.reference.tau[:, idx]).max())
         limit = float(b.limit_Nm) if b.limit_Nm is not None else float(b.fraction_of_id_peak or 0.0) * peak_id
-    base_models = pb.models
+    models = [_BoundedStep(m, idx, limit) if not m.terminal else m for m in pb.models]
     x0, xs, us = warm_start_from_solution(pb, tracking, bound=None if idx is None else (idx, limit),
                                           same_dynamics=orth is None)
+    for m, mo in zip(models, pb.models):
+        m.v_guess = mo.v_guess
+    pb.models = models
+    pb.problem = crocoddyl.ShootingProblem(x0, models[:-1], models[-1])
+    pb.xs_init, pb.us_init = xs, us
+    stages = tuple(bound_weights) if idx is not None else (0.0,)
     T = t1 - t0
-    prev = tracking
-    if idx is not None and prev.feedback_gains is None:
-        prev = replace(prev, feedback_gains=policy_gains(prev))
-    stages = range(int(bound_stages)) if idx is not None else range(1)
     history: list = []
     stage_log: list = []
     wall = cpu = 0.0
     sol = None
     total = len(stages)
-    X0 = [np.concatenate([q, v, t]) for q, v, t in zip(tracking.q, tracking.v, tracking.tau)]
-    peak = float(np.abs(np.array(xs)[1:, engine.nq + engine.nv + idx]).max()) if idx is not None else 0.0
-    del X0
-    for j in stages:
-        lim_j = max(limit, peak / 0.995) if idx is not None else float("inf")
-        if idx is None:
-            models = base_models
-        else:
-            sw = float(np.sqrt(bound_excess_weight) * np.sqrt(pb.h / T))
-            models = [_SaturatedStep(m, idx, lim_j, sw) if not m.terminal else m for m in base_models]
-            for m, mo in zip(models, base_models):
-                m.v_guess = mo.v_guess
-            us = [models[0].control_of(x[engine.nq + engine.nv:]) for x in xs[1:]]  # exact: |τ| < τ_max
-        pb.models = models
-        pb.problem = crocoddyl.ShootingProblem(x0, models[:-1], models[-1])
-        pb.xs_init, pb.us_init = xs, us
+    for j, wgt in enumerate(stages):
+        for m in models[:-1]:
+            m.sqrt_weight = float(np.sqrt(wgt) * np.sqrt(pb.h / T))
+        for d in pb.problem.runningDatas:
+            d.cache = None  # the cached cost belongs to the last stage's weight
 
         def stage_progress(row, j=j):
             row = dict(row, stage=j + 1, stages=total)
@@ -530,16 +442,12 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
             if progress is not None:
                 progress(row)
 
-        sol = solve_tracking_problem(pb, progress=stage_progress, xs_init=xs, us_init=us,
-                                     feedback_gains=False)
-        prev = sol
+        sol = solve_tracking_problem(pb, progress=stage_progress, xs_init=xs, us_init=us)
         wall += sol.solve_time_s
         cpu += float(sol.diagnostics.get("solve_cpu_s", 0.0))
-        stage_log.append(_stage_summary(sol, "saturation", lim_j, idx, limit))
+        stage_log.append(_stage_summary(sol, "barrier", wgt, idx, limit))
         xs = [np.concatenate([q, v, t]) for q, v, t in zip(sol.q, sol.v, sol.tau)]
         us = [t.copy() for t in sol.tau[1:]]
-        if idx is not None:
-            peak = float(np.abs(sol.tau[1:, idx]).max())
     assert sol is not None
     sol = replace(sol, solve_time_s=wall, history=history, diagnostics=dict(sol.diagnostics, solve_cpu_s=cpu))
     met = compute_ocp_metrics(sol)
