@@ -67,9 +67,26 @@ def test_the_foot_is_in_the_switch_transition(standing):
     assert 0.2 < st["switch"] < 0.8 and abs(st["torque"]) > 10.0  # [1], [N·m]: every term of the law acts
 
 
-def test_generalized_force_derivatives_match_central_differences(standing):
+def test_the_heel_trigger_is_the_heel_spheres_force(standing):
+    """``lock_trigger = "heel"``: ``F_n`` is the normal force of the foot's ``heel*`` spheres alone (the whole foot's
+    trigger on a contact model that has only them), below the whole foot's; a model without one is refused."""
     eng, contact, q, v = standing
-    dev = KneeOrthosis(_spec(), eng, contact, FEET["r"], -0.1)
+    heel_only = type(contact)(tuple(s for s in contact.spheres if s.name == "heel_r"), floor=contact.floor)
+    f_heel = KneeOrthosis(_spec(lock_trigger="heel"), eng, contact, FEET["r"], 0.0).normal_force(q, v)
+    f_ref = KneeOrthosis(_spec(lock_trigger="foot"), eng, heel_only, FEET["r"], 0.0).normal_force(q, v)
+    f_foot = KneeOrthosis(_spec(lock_trigger="foot"), eng, contact, FEET["r"], 0.0).normal_force(q, v)
+    assert f_heel == pytest.approx(f_ref, rel=1e-12) and 0.0 < f_heel < f_foot
+    no_heel = type(contact)(tuple(s for s in contact.spheres if s.name != "heel_r"), floor=contact.floor)
+    with pytest.raises(ConfigError, match=r"lock_trigger = \"heel\" needs a contact sphere named heel\*"):
+        KneeOrthosis(_spec(lock_trigger="heel"), eng, no_heel, FEET["r"], 0.0)
+    with pytest.raises(ConfigError, match="lock_trigger 'toe'"):
+        KneeOrthosis(_spec(lock_trigger="toe"), eng, contact, FEET["r"], 0.0)
+
+
+@pytest.mark.parametrize("trigger", ["heel", "foot"])
+def test_generalized_force_derivatives_match_central_differences(standing, trigger):
+    eng, contact, q, v = standing
+    dev = KneeOrthosis(_spec(lock_trigger=trigger), eng, contact, FEET["r"], -0.1)
     ops = eng.ops()
     tau, dq, dv = dev.generalized_force_derivatives(q, v)
     np.testing.assert_allclose(tau, dev.generalized_forces(q, v), rtol=0, atol=1e-12)

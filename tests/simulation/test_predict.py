@@ -43,8 +43,10 @@ def test_a_change_file_reads_with_its_units(tmp_path):
     o = ch.orthosis
     assert (o.knee, o.stiffness_Nm_per_rad, o.damping_Nms_per_rad, o.lock_angle_deg, o.mass_kg, o.com_m) == \
         ("knee_r", 250.0, 2.5, -10.0, 1.2, (0.0, -0.15, 0.0))
-    p.write_text("[tracking]\nfactor = 0.5\n[orthosis]\n")
+    assert o.lock_trigger == "heel"  # the default
+    p.write_text("[tracking]\nfactor = 0.5\n[orthosis]\nlock_trigger = \"foot\"\n")
     assert read_change_toml(p).orthosis.lock_angle_deg is None  # default "strike"
+    assert read_change_toml(p).orthosis.lock_trigger == "foot"
 
 
 @pytest.mark.parametrize("text, match", [
@@ -58,6 +60,7 @@ def test_a_change_file_reads_with_its_units(tmp_path):
     ("[tracking]\nfactor = 0.1\n[orthosis]\nside = 'x'\n", r"side = 'x'; expected \"r\" or \"l\""),
     ("[tracking]\nfactor = 0.1\n[orthosis]\ncom_m = [1, 2]\n", r"com_m = \[1, 2\]; expected 3 numbers \[m\]"),
     ("[tracking]\nfactor = 0.1\n[orthosis]\nlock_angle_deg = 'heel'\n", r"lock_angle_deg = 'heel'.*\"strike\""),
+    ("[tracking]\nfactor = 0.1\n[orthosis]\nlock_trigger = 'toe'\n", r"lock_trigger = 'toe'; expected \"heel\""),
     ("[tracking]\nfactor = 0.1\n[torque_bound]\ncoordinate = 'knee_r_rz'\n", r"exactly one of fraction_of_id_peak"),
     ("[tracking]\nfactor = 0.1\n[torque_bound]\nlimit_Nm = 20\n", r"\[torque_bound\] coordinate missing"),
     ("[tracking]\nfactor = 0.1\n[torque_bound]\ncoordinate = 'k'\nlimit_Nm = -2\n", r"limit_Nm = -2.0; expected > 0"),
@@ -151,7 +154,7 @@ def test_an_active_bound_is_met_and_changes_the_motion(trial):
 def test_orthosis_step_derivatives_match_central_differences(trial):
     ref, contact, sol = trial
     spec = OrthosisSpec(stiffness_Nm_per_rad=300.0, damping_Nms_per_rad=5.0, contact_threshold_N=600.0,
-                        switch_width_N=200.0)
+                        switch_width_N=200.0, lock_trigger="foot")  # the window is after heel-off
     dev = KneeOrthosis(spec, ref.engine, contact, ref.feet["r"], -0.3)
     pb = build_tracking_problem(ref, contact, t0=T0, t1=T1, options=OPTS, extra_force=dev)
     m, st = pb.models[1], pb.state
@@ -186,7 +189,8 @@ def test_orthosis_step_derivatives_match_central_differences(trial):
 @pytest.mark.slow
 def test_orthosis_prediction_outputs_and_device_energy(trial, tmp_path):
     ref, contact, sol = trial
-    spec = OrthosisSpec(stiffness_Nm_per_rad=300.0, damping_Nms_per_rad=3.0, mass_kg=1.0, lock_angle_deg=-15.0)
+    spec = OrthosisSpec(stiffness_Nm_per_rad=300.0, damping_Nms_per_rad=3.0, mass_kg=1.0, lock_angle_deg=-15.0,
+                        lock_trigger="foot")  # the window (mid-stance to push-off) is after heel-off
     res = predict_gait_cycle(ref, contact, PredictionChange(0.1, 0.1, orthosis=spec), tracking=sol,
                              options=OCPOptions(dt=OPTS.dt, max_iter=10), out=tmp_path)
     pr, dev, p = res["prediction"], res["device"], res["solution"]

@@ -11,8 +11,14 @@ The torque law: a spring-damper about a lock angle ``θ₀``, engaged by the con
 
     T = −σ(F_n) (K (θ − θ₀) + D θ̇),      σ(F_n) = ½ (1 + tanh((F_n − F_on) / F_w))
 
-``F_n`` [N] the normal component of the contact model's force on that foot (the floor normal; all its spheres), so
-the lock is stiff in stance and the knee free in swing, switching smoothly. ``T`` [N·m] is the moment about the
+``F_n`` [N] the normal component (the floor normal) of the contact model's force on the trigger of that foot, so the
+lock is stiff in stance and the knee free in swing, switching smoothly. The trigger (``lock_trigger``) is the heel
+(``"heel"``: the foot's contact spheres named ``heel*``) or the whole foot (``"foot"``: all its spheres). A
+stance-control KAFO's lock is engaged by the heel or the ankle (heel load, or the ankle's dorsiflexion) and released
+in terminal stance, so that the knee can flex in pre-swing while the forefoot is still loaded; keyed on the whole
+foot's force, the lock holds the knee until toe-off and the body's knee torque fights it in pre-swing.
+
+``T`` [N·m] is the moment about the
 flexion axis conjugate to ``θ``; its generalized force on the knee's velocity coordinates is ``τ_d = T g`` (the
 other coordinates: 0), so the device's power is ``τ_d·v = T θ̇`` [W].
 
@@ -62,7 +68,7 @@ class OrthosisSpec:
     lock_angle_deg : float or None [deg]
         ``θ₀``; ``None``: the measured knee angle at that foot's strike in the window.
     contact_threshold_N : float [N]
-        ``F_on``: the foot's normal contact force at which the lock is half engaged.
+        ``F_on``: the trigger's normal contact force at which the lock is half engaged.
     switch_width_N : float [N]
         ``F_w`` of the tanh switch.
     mass_kg : float [kg]
@@ -71,6 +77,9 @@ class OrthosisSpec:
         Device centre of mass in the shank frame; ``None``: the shank's own centre of mass.
     inertia_kg_m2 : (3,) tuple or None [kg·m²]
         Principal inertia of the device about its centre of mass, shank axes; ``None``: a point mass.
+    lock_trigger : str
+        ``"heel"`` (the foot's spheres named ``heel*``) or ``"foot"`` (all the foot's spheres): whose normal contact
+        force engages the lock.
     """
 
     side: str = "r"
@@ -84,6 +93,7 @@ class OrthosisSpec:
     mass_kg: float = 0.0
     com_m: tuple | None = None
     inertia_kg_m2: tuple | None = None
+    lock_trigger: str = "heel"
 
     @property
     def knee(self) -> str:
@@ -153,7 +163,7 @@ class KneeOrthosis:
     engine : PinocchioEngine
     contact : ContactModel
     foot : tuple of str
-        The bodies of the foot of ``spec.side`` (its contact spheres give ``F_n``).
+        The bodies of the foot of ``spec.side`` (its contact spheres, or its ``heel*`` ones, give ``F_n``).
     lock_angle_rad : float [rad]
         ``θ₀``.
     """
@@ -168,6 +178,16 @@ class KneeOrthosis:
         self.lock = float(lock_angle_rad)
         _quat_slice(engine, spec.knee)
         self.vs = np.arange(self.nv)[engine.joint_groups[spec.knee]]
+        if spec.lock_trigger not in ("heel", "foot"):
+            raise ConfigError(f"orthosis: lock_trigger {spec.lock_trigger!r}; expected \"heel\" or \"foot\"")
+        if spec.lock_trigger == "heel":
+            heel = tuple(s for s in contact.spheres if s.body in tuple(foot) and s.name.startswith("heel"))
+            if not heel:
+                raise ConfigError(f"orthosis: lock_trigger = \"heel\" needs a contact sphere named heel* on the "
+                                  f"{spec.side!r} foot {tuple(foot)}; the model has "
+                                  f"{[s.name for s in contact.spheres]} — name the heel sphere or set lock_trigger "
+                                  "= \"foot\"")
+            contact = replace(contact, spheres=heel)
         self._foot = _Dynamics(engine, contact, {spec.side: tuple(foot)})
         self._n = np.asarray(contact.floor.normal, float)
 

@@ -49,7 +49,8 @@ Change file (TOML), every table optional but at least the ``[tracking]`` one::
     stiffness_Nm_per_rad = 300.0 # [N·m/rad] stance lock
     damping_Nms_per_rad = 3.0    # [N·m·s/rad]
     lock_angle_deg = "strike"    # "strike": the measured knee angle at that foot's strike; or a number [deg]
-    contact_threshold_N = 50.0   # [N] normal force of that foot at which the lock is half engaged
+    lock_trigger = "heel"        # "heel": the foot's heel* spheres' normal force engages the lock; "foot": all its
+    contact_threshold_N = 50.0   # [N] normal force of the trigger at which the lock is half engaged
     switch_width_N = 20.0        # [N] width of the tanh switch
     mass_kg = 1.0                # [kg] added to the shank
     com_m = [0.0, -0.15, 0.0]    # [m] optional, shank frame (default: the shank's centre of mass)
@@ -131,7 +132,8 @@ class PredictionChange:
 _TABLES = {"tracking": {"factor", "grf_factor"},
            "torque_bound": {"coordinate", "fraction_of_id_peak", "limit_Nm"},
            "orthosis": {"side", "joint", "axis", "stiffness_Nm_per_rad", "damping_Nms_per_rad", "lock_angle_deg",
-                        "contact_threshold_N", "switch_width_N", "mass_kg", "com_m", "inertia_kg_m2"}}
+                        "contact_threshold_N", "switch_width_N", "mass_kg", "com_m", "inertia_kg_m2",
+                        "lock_trigger"}}
 
 
 def _number(p, table, key, value, *, lo=None, lo_open=False, hi=None, unit=""):
@@ -204,7 +206,7 @@ def read_change_toml(path, /) -> PredictionChange:
         if side not in ("r", "l"):
             raise ConfigError(f"{p}: [orthosis] side = {side!r}; expected \"r\" or \"l\"")
         kw: dict = {"side": side}
-        for key in ("joint", "axis"):
+        for key in ("joint", "axis", "lock_trigger"):
             if key in o:
                 if not isinstance(o[key], str):
                     raise ConfigError(f"{p}: [orthosis] {key} = {o[key]!r}; expected a string")
@@ -212,6 +214,9 @@ def read_change_toml(path, /) -> PredictionChange:
         if kw.get("axis", "z") not in ("x", "y", "z"):
             raise ConfigError(f"{p}: [orthosis] axis = {kw['axis']!r}; expected \"x\", \"y\" or \"z\" (the knee's "
                               "flexion axis; \"z\" in the 18-segment model)")
+        if kw.get("lock_trigger", "heel") not in ("heel", "foot"):
+            raise ConfigError(f"{p}: [orthosis] lock_trigger = {kw['lock_trigger']!r}; expected \"heel\" (the "
+                              "heel's contact force engages the lock) or \"foot\" (the whole foot's)")
         units = {"stiffness_Nm_per_rad": " [N·m/rad]", "damping_Nms_per_rad": " [N·m·s/rad]",
                  "contact_threshold_N": " [N]", "mass_kg": " [kg]"}
         for key, unit in units.items():
