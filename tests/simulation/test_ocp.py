@@ -30,6 +30,7 @@ from biodyn.simulation.ocp import (
     resimulate,
     solve_tracking_problem,
 )
+from biodyn.simulation.predict import _BoundedStep
 
 MASS = 10.0
 G = 9.81
@@ -172,6 +173,33 @@ def test_step_derivatives_match_central_differences_in_sliding_contact(block):
     x[13:] = rng.normal(scale=5.0, size=6)
     u = rng.normal(scale=5.0, size=6)
     _check_model_derivatives(pb, 1, x, u, rtol=2e-6)
+
+
+def test_the_bound_barrier_is_zero_inside_and_its_derivatives_match_central_differences(block):
+    """The weak-joint bound of ``biodyn predict`` (a quadratic barrier on one coordinate's control) on the block's
+    step: inside the bound the cost is the unbounded step's (a bound never active changes nothing); outside it
+    adds ``½ w (|u_i| − τ_max)²``; the cost's and the step's derivatives match central differences on both sides."""
+    eng, _, ref, y = block
+    contact = _contact(friction=0.8, transition_velocity=0.1)
+    pb = build_tracking_problem(ref, contact, t0=0.0, t1=0.1, options=OCPOptions(dt=0.02))
+    i, lim, sw = 4, 3.0, 0.7
+    base = pb.models[1]
+    pb.models = [_BoundedStep(m, i, lim) if not m.terminal else m for m in pb.models]
+    for m in pb.models[:-1]:
+        m.sqrt_weight = sw
+    rng = np.random.default_rng(0)
+    x = pb.xs_init[1].copy()  # the state of the sliding-contact derivative test above
+    x[:7] = eng.integrate(x[:7], np.r_[0.0, -0.003, 0.0, 0.05, 0.02, -0.04])
+    x[7:13] = np.r_[0.3, -0.05, 0.1, 0.5, -0.2, 0.3]
+    x[13:] = rng.normal(scale=5.0, size=6)
+    u = rng.normal(scale=5.0, size=6)
+    for ui, excess in ((0.5 * lim, 0.0), (-1.5 * lim, -0.5 * lim)):
+        u[i] = ui
+        d0, d1 = base.createData(), pb.models[1].createData()
+        base.calc(d0, x, u)
+        pb.models[1].calc(d1, x, u)
+        assert d1.cost == pytest.approx(d0.cost + 0.5 * (sw * excess) ** 2, rel=1e-12)
+        _check_model_derivatives(pb, 1, x, u, rtol=2e-6)
 
 
 @pytest.fixture(scope="module")
