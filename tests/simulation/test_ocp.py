@@ -175,6 +175,7 @@ def test_step_derivatives_match_central_differences_in_sliding_contact(block):
     _check_model_derivatives(pb, 1, x, u, rtol=2e-6)
 
 
+@pytest.mark.slow
 def test_the_bound_barrier_is_zero_inside_and_its_derivatives_match_central_differences(block):
     """The weak-joint bound of ``biodyn predict`` (a quadratic barrier on one coordinate's control) on the block's
     step: inside the bound the cost is the unbounded step's (a bound never active changes nothing); outside it
