@@ -55,7 +55,8 @@ WEAK_FRACTION = 0.3
 WEAK_TRACKING = 0.1  # the weakened tracking cost of the predictions (coordinate, velocity and GRF weights × 0.1)
 PREDICT_ITER = 10  # FDDP iterations per stage of a bounded prediction (the bound's continuation: BOUND_WEIGHTS)
 ORTHOSIS_ITER = 60  # FDDP iterations of the orthosis prediction (no bound: one stage)
-#: The KAFO of part 2b, on the right leg: a stance lock at the knee angle of the right foot strike, 1 kg on the shank.
+#: The KAFO of part 2b, on the right leg: a stance lock at the knee angle of the right foot strike, engaged by the
+#: right heel's contact force (a stance-control KAFO's heel-triggered lock), 1 kg on the shank.
 ORTHOSIS_TOML = """# biodyn predict change file: a stance-control knee-ankle-foot orthosis on the right leg
 [tracking]
 factor = 0.1                  # [1] the weakened tracking cost
@@ -65,7 +66,8 @@ side = "r"
 stiffness_Nm_per_rad = 300.0  # [N·m/rad] stance lock
 damping_Nms_per_rad = 3.0     # [N·m·s/rad]
 lock_angle_deg = "strike"     # the measured right knee angle at the right foot strike
-contact_threshold_N = 50.0    # [N] right-foot normal contact force at half engagement
+lock_trigger = "heel"         # the right heel's contact force engages the lock (released at heel-off)
+contact_threshold_N = 50.0    # [N] right-heel normal contact force at half engagement
 switch_width_N = 20.0         # [N]
 mass_kg = 1.0                 # [kg] added to the right shank at its centre of mass
 """

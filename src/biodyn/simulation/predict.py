@@ -22,7 +22,15 @@ gets 20, the Newton iteration fails, the step's state is NaN, and its linearizat
    the line search is a rollout of the dynamics with some actuation, so no step is forced to a torque it cannot
    solve with; a trial whose step has no root is rejected by its cost, not by an error.
 
-The bound is then met to the barrier's residual violation (reported as ``bound_violation_Nm``). When no trial
+The bound is then met to the barrier's residual violation (reported as ``bound_violation_Nm``). Enforcing it by
+construction instead — the applied torque ``τ_max tanh(u/τ_max)`` of an unbounded control inside the step, plain
+FDDP — needs a warm start inside the bound, and none is a trajectory of the dynamics: measured on subject01_walk1's
+gait cycle, the steps of the tracking solution with the knee torque clipped into the bound have no root at 7
+stance nodes (a homotopy from the tracking root in the clipped torque folds at 70–96 % of the clip: the motion has
+to change before those nodes, which the continuation does), so FDDP accepts no trial; a closed-loop rollout of
+the last stage's policy with the clipped torque diverges (a Newton start 100 rad/s off at node 32, even for a
+17.5 → 15.8 N·m clip); and a saturation limit lowered in stages just above the peak (an exact warm start, no gap)
+lowers the peak from 47.3 to 44.1 N·m in 64 iterations, against 17.5 N·m for the barrier's 90. When no trial
 step can be solved (the implicit contact step's Newton iteration fails for every line-search trial, counted in
 ``newton_failures``), the solver stays at the tracking solution and the result says so: ``bound_respected`` false,
 and ``biodyn predict`` exits 1.
