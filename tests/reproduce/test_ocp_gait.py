@@ -99,18 +99,20 @@ def test_the_optimum_satisfies_the_transcription(results):
 
 
 @pytest.mark.xfail(strict=True, reason="measured on the gait-layout contact model from the 60-iteration tracking "
-                   "solution: the bound (15.8 N·m, 30 % of the 52.8 N·m ID peak) is active at 48 of 74 nodes; the "
-                   "9 barrier stages (weights 1e-1..1e7) x 10 FDDP iterations bring the weak knee from 43.4 to "
-                   "16.5 N·m (4.3 % over; 18.4 N·m after the first 6 stages); FDDP stops at every stage by the "
-                   "iteration limit, far from stationary (FDDP stop ~ cost, step lengths 1/64-1/8: the stiff "
-                   "contact's rollouts reject longer steps); a final Box-FDDP stage accepts no trial (from the "
-                   "violating start every trial is clipped to the bound; from the start clipped into the box, gaps "
-                   "0.83, no trial either, step 1/512, also on the stance window); Box-FDDP from the tracking "
-                   "solution fails at once (clipped steps with no root, cost 1e31); tracking factor 0.01 instead of "
-                   "0.1 lowers the knee faster (16.8 against 17.5 N·m after 8 iterations at 1e4); with the orthosis "
-                   "the body's knee torque starts at 160 N·m (it holds the knee against the stance lock, most at "
-                   "pre-swing, where the foot is still loaded above the 50 N switch) and stalls at 88.2 N·m (5.6x "
-                   "the bound, step 1/512 from weight 1e6 on, knee angle 4.1 deg RMS change)")
+                   "solution: the bound (15.8 N·m, 30 % of the 52.8 N·m ID peak) is active over most of stance; the "
+                   "9 barrier stages (weights 1e-1..1e7) x 10 FDDP iterations bring the weak knee from 47.3 to "
+                   "17.5 N·m (10 % over), every stage stopped by the iteration limit at step lengths 1/64-1/16 (the "
+                   "stiff contact's rollouts reject longer steps); Box-FDDP fails (from the violating start every "
+                   "trial is clipped to the bound; from the start clipped into the box no trial is accepted, step "
+                   "1/512; from the tracking solution clipped steps with no root, cost 1e31); the bound by "
+                   "construction (applied torque tau_max tanh(u/tau_max), plain FDDP) fails the same way: with the "
+                   "knee torque clipped into the bound 7 stance steps (nodes 23-32) have no root (a homotopy in the "
+                   "clipped torque from the tracking root folds at 70-96 %), a closed-loop policy rollout with the "
+                   "clipped torque diverges even for 17.5 -> 15.8 N·m, and a saturation limit lowered in stages "
+                   "just above the peak (exact warm start) gets 47.3 -> 44.1 N·m in 64 iterations; with the "
+                   "heel-triggered orthosis the body's knee starts at 103 N·m (it holds the knee against the "
+                   "stance lock in loading response) and ends at 43.3 N·m (2.7x the bound, knee angle 3.3 deg RMS "
+                   "change; 67.7 N·m with the lock keyed on the whole foot's force)")
 def test_weak_knee_bound_is_respected(results):
     """Part 2a: the bound (30 % of the ID peak) holds at every node the solver sets, and it is active."""
     for case in ("weak_knee", "weak_knee_with_orthosis"):

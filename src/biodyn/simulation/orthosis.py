@@ -18,9 +18,8 @@ stance-control KAFO's lock is engaged by the heel or the ankle (heel load, or th
 in terminal stance, so that the knee can flex in pre-swing while the forefoot is still loaded; keyed on the whole
 foot's force, the lock holds the knee until toe-off and the body's knee torque fights it in pre-swing.
 
-``T`` [N·m] is the moment about the
-flexion axis conjugate to ``θ``; its generalized force on the knee's velocity coordinates is ``τ_d = T g`` (the
-other coordinates: 0), so the device's power is ``τ_d·v = T θ̇`` [W].
+``T`` [N·m] is the moment about the flexion axis conjugate to ``θ``; its generalized force on the knee's velocity
+coordinates is ``τ_d = T g`` (the other coordinates: 0), so the device's power is ``τ_d·v = T θ̇`` [W].
 
 Energy (:func:`device_energy`): with the stored energy ``E_s = ½ σ K (θ − θ₀)²``,
 
