@@ -22,7 +22,15 @@ gets 20, the Newton iteration fails, the step's state is NaN, and its linearizat
    the line search is a rollout of the dynamics with some actuation, so no step is forced to a torque it cannot
    solve with; a trial whose step has no root is rejected by its cost, not by an error.
 
-The bound is then met to the barrier's residual violation (reported as ``bound_violation_Nm``). When no trial
+The bound is then met to the barrier's residual violation (reported as ``bound_violation_Nm``). Enforcing it by
+construction instead — the applied torque ``τ_max tanh(u/τ_max)`` of an unbounded control inside the step, plain
+FDDP — needs a warm start inside the bound, and none is a trajectory of the dynamics: measured on subject01_walk1's
+gait cycle, the steps of the tracking solution with the knee torque clipped into the bound have no root at 7
+stance nodes (a homotopy from the tracking root in the clipped torque folds at 70–96 % of the clip: the motion has
+to change before those nodes, which the continuation does), so FDDP accepts no trial; a closed-loop rollout of
+the last stage's policy with the clipped torque diverges (a Newton start 100 rad/s off at node 32, even for a
+17.5 → 15.8 N·m clip); and a saturation limit lowered in stages just above the peak (an exact warm start, no gap)
+lowers the peak from 47.3 to 44.1 N·m in 64 iterations, against 17.5 N·m for the barrier's 90. When no trial
 step can be solved (the implicit contact step's Newton iteration fails for every line-search trial, counted in
 ``newton_failures``), the solver stays at the tracking solution and the result says so: ``bound_respected`` false,
 and ``biodyn predict`` exits 1.
@@ -49,7 +57,8 @@ Change file (TOML), every table optional but at least the ``[tracking]`` one::
     stiffness_Nm_per_rad = 300.0 # [N·m/rad] stance lock
     damping_Nms_per_rad = 3.0    # [N·m·s/rad]
     lock_angle_deg = "strike"    # "strike": the measured knee angle at that foot's strike; or a number [deg]
-    contact_threshold_N = 50.0   # [N] normal force of that foot at which the lock is half engaged
+    lock_trigger = "heel"        # "heel": the foot's heel* spheres' normal force engages the lock; "foot": all its
+    contact_threshold_N = 50.0   # [N] normal force of the trigger at which the lock is half engaged
     switch_width_N = 20.0        # [N] width of the tanh switch
     mass_kg = 1.0                # [kg] added to the shank
     com_m = [0.0, -0.15, 0.0]    # [m] optional, shank frame (default: the shank's centre of mass)
@@ -131,7 +140,8 @@ class PredictionChange:
 _TABLES = {"tracking": {"factor", "grf_factor"},
            "torque_bound": {"coordinate", "fraction_of_id_peak", "limit_Nm"},
            "orthosis": {"side", "joint", "axis", "stiffness_Nm_per_rad", "damping_Nms_per_rad", "lock_angle_deg",
-                        "contact_threshold_N", "switch_width_N", "mass_kg", "com_m", "inertia_kg_m2"}}
+                        "contact_threshold_N", "switch_width_N", "mass_kg", "com_m", "inertia_kg_m2",
+                        "lock_trigger"}}
 
 
 def _number(p, table, key, value, *, lo=None, lo_open=False, hi=None, unit=""):
@@ -204,7 +214,7 @@ def read_change_toml(path, /) -> PredictionChange:
         if side not in ("r", "l"):
             raise ConfigError(f"{p}: [orthosis] side = {side!r}; expected \"r\" or \"l\"")
         kw: dict = {"side": side}
-        for key in ("joint", "axis"):
+        for key in ("joint", "axis", "lock_trigger"):
             if key in o:
                 if not isinstance(o[key], str):
                     raise ConfigError(f"{p}: [orthosis] {key} = {o[key]!r}; expected a string")
@@ -212,6 +222,9 @@ def read_change_toml(path, /) -> PredictionChange:
         if kw.get("axis", "z") not in ("x", "y", "z"):
             raise ConfigError(f"{p}: [orthosis] axis = {kw['axis']!r}; expected \"x\", \"y\" or \"z\" (the knee's "
                               "flexion axis; \"z\" in the 18-segment model)")
+        if kw.get("lock_trigger", "heel") not in ("heel", "foot"):
+            raise ConfigError(f"{p}: [orthosis] lock_trigger = {kw['lock_trigger']!r}; expected \"heel\" (the "
+                              "heel's contact force engages the lock) or \"foot\" (the whole foot's)")
         units = {"stiffness_Nm_per_rad": " [N·m/rad]", "damping_Nms_per_rad": " [N·m·s/rad]",
                  "contact_threshold_N": " [N]", "mass_kg": " [kg]"}
         for key, unit in units.items():
