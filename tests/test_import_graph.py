@@ -32,7 +32,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 #: clinical and speed work moved imports to module level), 191 with `biodyn ocp-track`'s import of
 #: biodyn.simulation.ocp inside the command (it loads Crocoddyl and Pinocchio; `biodyn --help` must not), 192 with
 #: `biodyn predict`'s import of biodyn.simulation.predict (the same reason), 191 after the speed work moved one to module level. May only go down.
-FUNCTION_LEVEL_RATCHET = 189
+FUNCTION_LEVEL_RATCHET = 184
 
 
 @dataclass(frozen=True)
