@@ -48,8 +48,27 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from biodyn.dynamics.inverse3d import _default_feet, assign_plates_to_feet
+from biodyn.dynamics.plate_contact import detect_foot_contact, frame_intervals
+from biodyn.engines import OpenSimEngine, load_opensim_model
+from biodyn.engines._opensim import _import_opensim
 from biodyn.errors import BiodynWarning, ConfigError, InputFileError
+from biodyn.io import ExternalForceSpec, ExternalLoadsSpec, read_mot, write_external_loads, write_mot, write_trc
+from biodyn.kinematics.opensim_ik import markers_in_opensim_ground, run_opensim_ik
+from biodyn.models.markersets import load_markerset
+from biodyn.pipeline._id_read import (
+    _read_c3d,
+    _read_markers,
+    analysis_window,
+    orient_reactions_upward,
+    read_ground_reactions,
+    resample_wrenches,
+    rotate_wrenches,
+    wrenches_to_plates,
+)
+from biodyn.pipeline._id_subject import _choose_markerset, _usable_labels
 from biodyn.results import Result, write_json
+from biodyn.timeseries import TimeSeries
 
 __all__ = ["ConvertResult", "convert_c3d", "feet_ground_reactions", "LOAD_MIN_N", "FOOT_COLUMNS"]
 
@@ -131,8 +150,6 @@ def _foot_markers(mk, foot_markers):
         if any(missing.values()) or set(feet) != {"r", "l"}:
             raise ConfigError(f"--foot-markers: give r=... and l=... with labels of the trial; not in it: {missing}")
         return feet, "given (--foot-markers)"
-    from biodyn.models.markersets import load_markerset
-    from biodyn.pipeline._id_subject import _choose_markerset, _usable_labels
 
     try:
         ms, choice = _choose_markerset("auto", mk)
@@ -221,8 +238,6 @@ def _rel(path: Path, start: Path) -> str:
 
 
 def _write_setups(out: Path, stem: str, *, model, markers_in_trc, t0, t1, half) -> dict:
-    from biodyn.engines._opensim import _import_opensim
-
     osim = _import_opensim()
     model_file = _rel(model, out) if model is not None else "Unassigned"
     ik = osim.InverseKinematicsTool()
@@ -308,18 +323,6 @@ def convert_c3d(c3d, /, *, out, model=None, foot_markers: Mapping[str, Sequence[
         No force platforms; fewer than 3 frames; feet that neither the labels, ``foot_markers`` nor the model name;
         frames where OpenSim's IK has fewer than 3 of the model's markers.
     """
-    from biodyn.dynamics.plate_contact import detect_foot_contact, frame_intervals
-    from biodyn.io import ExternalForceSpec, ExternalLoadsSpec, write_external_loads, write_mot, write_trc
-    from biodyn.kinematics.opensim_ik import markers_in_opensim_ground
-    from biodyn.pipeline._id_read import (
-        _read_c3d,
-        _read_markers,
-        orient_reactions_upward,
-        read_ground_reactions,
-        rotate_wrenches,
-    )
-    from biodyn.timeseries import TimeSeries
-
     c3d = Path(c3d)
     if c3d.suffix.lower() != ".c3d" or not c3d.is_file():
         raise InputFileError(c3d, "expected an existing .c3d file (markers and force plates)")
@@ -329,8 +332,6 @@ def convert_c3d(c3d, /, *, out, model=None, foot_markers: Mapping[str, Sequence[
     mk = _read_markers(c3d)
     raw = read_ground_reactions(c3d)
     if time_range is not None:
-        from biodyn.pipeline._id_read import analysis_window
-
         lo, hi = analysis_window(mk.time, time_range, source=c3d)
         half = 0.5 * float(np.median(np.diff(mk.time)))
         mk = mk.slice_time(lo - 1e-9, hi + 1e-9)
@@ -366,12 +367,6 @@ def convert_c3d(c3d, /, *, out, model=None, foot_markers: Mapping[str, Sequence[
     foot_bodies = dict(_DEFAULT_FEET)
     ik_markers = None
     if model is not None:
-        from biodyn.dynamics.inverse3d import _default_feet, assign_plates_to_feet
-        from biodyn.engines import OpenSimEngine, load_opensim_model
-        from biodyn.io import read_mot
-        from biodyn.kinematics.opensim_ik import run_opensim_ik
-        from biodyn.pipeline._id_read import resample_wrenches, wrenches_to_plates
-
         model = Path(model)
         if model.suffix.lower() != ".osim" or not model.is_file():
             raise InputFileError(model, "expected an existing OpenSim .osim model")
