@@ -13,6 +13,13 @@ import time
 
 import numpy as np
 
+from biodyn.engines import (
+    OpenSimEngine,
+    build_opensim_model,
+    compute_opensim_velocity_map,
+    convert_pinocchio_state_to_opensim,
+)
+from biodyn.engines._opensim import _import_opensim
 from biodyn.errors import ShapeError
 
 __all__ = ["time_opensim_id", "solve_opensim_id"]
@@ -20,9 +27,6 @@ __all__ = ["time_opensim_id", "solve_opensim_id"]
 
 def _prepare(spec, q, v, a):
     """(state, solver, frames as prebuilt opensim Vectors, engine) for the frames ``(q, v, a)``."""
-    from biodyn.engines import OpenSimEngine, build_opensim_model, convert_pinocchio_state_to_opensim
-    from biodyn.engines._opensim import _import_opensim
-
     q, v, a = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, v, a))
     if not (q.shape[0] == v.shape[0] == a.shape[0]) or v.shape != a.shape:
         raise ShapeError(f"q, v, a must have the same number of frames and v, a the same shape; found {q.shape}, "
@@ -47,8 +51,6 @@ def solve_opensim_id(spec, q, v, a, /) -> np.ndarray:
 
     The computation :func:`time_opensim_id` times; ``tau_pin = Tᵀ tau_os`` (:func:`compute_opensim_velocity_map`).
     """
-    from biodyn.engines import compute_opensim_velocity_map
-
     state, solver, frames, engine = _prepare(spec, q, v, a)
     q = np.atleast_2d(np.asarray(q, dtype=float))
     out = []

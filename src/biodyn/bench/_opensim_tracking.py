@@ -19,6 +19,9 @@ import time
 
 import numpy as np
 
+from biodyn.engines import OpenSimEngine, build_opensim_model, convert_pinocchio_state_to_opensim
+from biodyn.engines._opensim import _import_opensim
+
 __all__ = ["run_opensim_ctc"]
 
 
@@ -43,9 +46,6 @@ def run_opensim_ctc(spec, reference, /, *, cp: float, dt: float):
         Largest |q_ref − q| over the Euler-angle coordinates along the run (a sanity check that the run tracks).
     completed : bool
     """
-    from biodyn.engines import OpenSimEngine, build_opensim_model, convert_pinocchio_state_to_opensim
-    from biodyn.engines._opensim import _import_opensim
-
     osim = _import_opensim()
     osim.Logger.setLevelString("error")
     slots = OpenSimEngine(build_opensim_model(spec))

@@ -16,7 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from biodyn.demo import write_demo_setup
 from biodyn.errors import ConfigError
+from biodyn.pipeline import run_batch
 from biodyn.results import write_json
 
 __all__ = ["run", "measure_batch_speedup", "FLOOR"]
@@ -26,6 +28,7 @@ FLOOR = 1.7
 
 
 def _warm_up() -> bool:
+    # run in each Dask worker before the clock starts: these imports are the warm-up, so they stay here
     import matplotlib.figure  # noqa: F401
     import pinocchio  # noqa: F401
     import scipy.interpolate  # noqa: F401
@@ -39,8 +42,6 @@ def _warm_up() -> bool:
 
 def _time_batch(setup: Path, trials: list, out: Path, workers: int) -> float:
     from distributed import Client, LocalCluster
-
-    from biodyn.pipeline import run_batch
 
     with LocalCluster(n_workers=workers, processes=True, threads_per_worker=1, dashboard_address=None) as cluster, \
             Client(cluster) as client:
@@ -74,8 +75,6 @@ def measure_batch_speedup(*, n_trials: int = 8, duration_s: float = 8.0, repeats
         ``speedup_2_workers``, ``wall_1_worker_s``, ``wall_2_workers_s``, ``n_trials``, ``mean_trial_s``, ``floor``.
     """
     import json
-
-    from biodyn.demo import write_demo_setup
 
     if n_trials < 1:
         raise ConfigError(f"n_trials must be >= 1, found {n_trials!r}")

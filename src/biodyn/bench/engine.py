@@ -18,7 +18,9 @@ import time
 
 import numpy as np
 
+from biodyn.engines import ExternalWrench, build_18seg
 from biodyn.results import write_json
+from biodyn.trial import Wrench
 
 __all__ = ["run", "measure_engine"]
 
@@ -52,9 +54,6 @@ def measure_engine(*, n_frames: int = 600, repeats: int = 5, seed: int = 0) -> d
         per-frame results of the same frames).
     """
     import pinocchio as pin
-
-    from biodyn.engines import ExternalWrench, build_18seg
-    from biodyn.trial import Wrench
 
     eng = build_18seg(height_m=1.82, mass_kg=85.0)
     rng = np.random.default_rng(seed)

@@ -37,7 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
+from biodyn.dynamics.inverse3d import compute_inverse_dynamics_3d
+from biodyn.estimation.optimal3d import estimate_optimal_accelerations_3d, plate_wrench_covariance
+from biodyn.models.segments18 import standing_configuration
 from biodyn.results import write_json
+from biodyn.trial import Wrench
 
 __all__ = ["run", "measure_id_benchmark", "FLOORS"]
 
@@ -48,8 +52,7 @@ def _frames(n: int, seed: int = 2002):
     """q (n, 75), v, a (n, 57) of a smooth gait-like path on the 18-segment model; and the engine."""
     import pinocchio as pin
 
-    from biodyn.engines import build_18seg
-    from biodyn.models.segments18 import standing_configuration
+    from biodyn.engines import build_18seg  # here: it loads Pinocchio, after measure_id_benchmark set OMP_WAIT_POLICY
 
     eng = build_18seg(height_m=1.80, mass_kg=75.0)
     m = eng.model
@@ -105,10 +108,6 @@ def measure_id_benchmark(*, n_frames: int = 500, repeats: int = 7, opensim: bool
     else:
         policy = os.environ.get("OMP_WAIT_POLICY", "libgomp default (pinocchio was loaded before the benchmark)")
     import pinocchio as pin
-
-    from biodyn.dynamics.inverse3d import compute_inverse_dynamics_3d
-    from biodyn.estimation.optimal3d import estimate_optimal_accelerations_3d, plate_wrench_covariance
-    from biodyn.trial import Wrench
 
     eng, t, q, v, a = _frames(n_frames)
     m = eng.model

@@ -32,6 +32,17 @@ from pathlib import Path
 
 import numpy as np
 
+from biodyn.datasets import data_dir as _data_dir
+from biodyn.engines import build_opensim_model
+from biodyn.engines._native import kernel_status
+from biodyn.engines._opensim import _import_opensim
+from biodyn.io import write_trc
+from biodyn.io.opensim_setup import read_scale_subject as read_subject
+from biodyn.kinematics.ik import _MarkerKinematics, marker_table, solve_ik
+from biodyn.kinematics.lab_frame import detect_lab_up, lab_to_model_rotation, rotate_markers
+from biodyn.kinematics.lab_frame import read_markers as _read_markers
+from biodyn.kinematics.opensim_ik import marker_task_set
+from biodyn.pipeline._id_models import load_model
 from biodyn.results import write_json
 
 __all__ = ["run", "measure_ik_benchmark", "FLOORS", "PRIOR_WEIGHT"]
@@ -43,11 +54,6 @@ DEFAULT_PRIOR_WEIGHT = 1e-4  # biodyn id's
 
 def _trial(data_dir):
     """(engine, marker subset, markers in model axes) of subject01_walk1 on the calibrated 18-segment model."""
-    from biodyn.io.opensim_setup import read_scale_subject as read_subject
-    from biodyn.kinematics.lab_frame import detect_lab_up, lab_to_model_rotation, rotate_markers
-    from biodyn.kinematics.lab_frame import read_markers as _read_markers
-    from biodyn.pipeline._id_models import load_model
-
     folder = Path(data_dir) / "opensim_subject01_walk1"
     exp = folder / "experimental"
     h, m = read_subject(folder / "gait2354" / "subject01_Setup_Scale.xml")
@@ -61,12 +67,6 @@ def _trial(data_dir):
 
 def _opensim_setup(engine, marker_set, markers, folder: Path):
     """The OpenSim model with the markers, the ``.trc`` and the IK tool ready to ``run()``; (tool, model)."""
-    from biodyn.engines import build_opensim_model
-    from biodyn.engines._opensim import _import_opensim
-    from biodyn.io import write_trc
-    from biodyn.kinematics.ik import _MarkerKinematics, marker_table
-    from biodyn.kinematics.opensim_ik import marker_task_set
-
     osim = _import_opensim()
     model = engine.model
     spec = engine.spec
@@ -110,8 +110,6 @@ def _opensim_setup(engine, marker_set, markers, folder: Path):
 
 def _opensim_marker_rms(om, motion_file, markers, names) -> tuple[float, np.ndarray]:
     """Marker RMS [m] of OpenSim's IK solution and its model marker positions (N, M, 3)."""
-    from biodyn.engines._opensim import _import_opensim
-
     osim = _import_opensim()
     table = osim.TimeSeriesTable(str(motion_file))
     labels = list(table.getColumnLabels())
@@ -137,11 +135,6 @@ def _opensim_marker_rms(om, motion_file, markers, names) -> tuple[float, np.ndar
 
 def measure_ik_benchmark(*, data_dir=None, repeats: int = 3, opensim: bool = True) -> dict:
     """The figures of the module docstring as a dict."""
-    import biodyn.engines._opensim  # noqa: F401  (OpenSim before the timing, as both sides load it)
-    from biodyn.datasets import data_dir as _data_dir
-    from biodyn.engines._native import kernel_status
-    from biodyn.kinematics.ik import solve_ik
-
     engine, sub, mk = _trial(data_dir if data_dir is not None else _data_dir())
     n = mk.n_samples
     best, best_default, res = np.inf, np.inf, None
@@ -164,8 +157,6 @@ def measure_ik_benchmark(*, data_dir=None, repeats: int = 3, opensim: bool = Tru
            "machine": {"python": platform.python_version(), "processor": platform.machine(),
                        "cpus": os.cpu_count()}}
     if opensim:
-        from biodyn.engines._opensim import _import_opensim
-
         _import_opensim().Logger.setLevelString("warn")
         with tempfile.TemporaryDirectory() as tmp:
             tool, om, names = _opensim_setup(engine, sub, mk, Path(tmp))
@@ -175,7 +166,6 @@ def measure_ik_benchmark(*, data_dir=None, repeats: int = 3, opensim: bool = Tru
                 tool.run()
                 ob = min(ob, time.perf_counter() - t0)
             rms_os, P = _opensim_marker_rms(om, Path(tmp) / "opensim_ik.mot", mk, names)
-        from biodyn.kinematics.ik import _MarkerKinematics, marker_table
 
         kin = _MarkerKinematics(engine.model, marker_table(sub), res.marker_names)
         Pb = np.array([kin.positions(q, False)[0] for q in res.q])

@@ -29,10 +29,13 @@ from typing import Any
 
 import numpy as np
 
+from biodyn.datasets import dataset_path
 from biodyn.dynamics.contact_fit import fit_contact_model, read_contact_reference
 from biodyn.pipeline._contact_track import GAIT_FIT_OPTIONS, simulate_contact_gait
 from biodyn.pipeline._id import run_id
+from biodyn.pipeline._walk_reference import DATASET, build_reference
 from biodyn.results import write_json
+from biodyn.simulation import ComputedTorqueDrive, PDDrive, simulate, table_i_gains
 
 __all__ = ["REPEATS", "measure", "run"]
 
@@ -55,9 +58,6 @@ def _best(fn, repeats):
 def measure(*, data=None, repeats: int = REPEATS, quiet: bool = True) -> dict:
     """Run the timings; returns the results dict (see the module docstring)."""
     from biodyn.bench._opensim_tracking import run_opensim_ctc
-    from biodyn.datasets import dataset_path
-    from biodyn.pipeline._walk_reference import DATASET, build_reference
-    from biodyn.simulation import ComputedTorqueDrive, PDDrive, simulate, table_i_gains
 
     folder = Path(data) if data is not None else dataset_path(DATASET)
     import tempfile

@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from biodyn.datasets import data_dir as _data_dir
+from biodyn.engines._opensim import _import_opensim
 from biodyn.io import read_sto
 from biodyn.io.opensim_setup import read_scale_subject as read_subject
 from biodyn.results import write_json
@@ -77,7 +78,6 @@ def _child_env(tmp: Path) -> dict:
 def _opensim_files(data: Path, folder: Path) -> tuple[Path, Path]:
     """The exported model, markers, ExternalLoads and the IK / ID set-ups for the OpenSim process."""
     from biodyn.bench.ik import _opensim_setup, _trial
-    from biodyn.engines._opensim import _import_opensim
 
     osim = _import_opensim()
     engine, sub, mk = _trial(data)
