@@ -1,6 +1,7 @@
 """HTML report of the Cuadrado et al. reproduction: figures equivalent to the seed's Figs. 4–8 and the run table."""
 from __future__ import annotations
 
+from biodyn.report.html import Section, table_html, write_report
 from biodyn.simulation.figures import plot_actuation_errors, plot_position_errors, plot_sagittal_angles
 
 __all__ = ["write_cuadrado_report"]
@@ -30,8 +31,6 @@ def _fig_sweep(records):
 
 
 def _table(records):
-    from biodyn.report.html import table_html
-
     rows = []
     for r in records:
         div = "—" if r["diverged_at_fraction_of_cycle"] is None else (
@@ -76,7 +75,6 @@ def _outcome(r):
 
 def _comparison_html(records):
     """The seed's statements beside the measured runs (B-spline reference, trapezoidal rule)."""
-    from biodyn.report.html import table_html
 
     def get(drive, dt, gain=None, method="trapezoidal", table="table_i"):
         for r in records:
@@ -151,8 +149,6 @@ def _errors(m):
 def write_cuadrado_report(path, results, runs, cycle, engine, /):
     """Write the self-contained report (figures embedded) to ``path``."""
     import html
-
-    from biodyn.report.html import Section, write_report
 
     engine_runs, eng = runs, engine
     records = results["runs"]

@@ -72,6 +72,7 @@ from biodyn.models.planar import (
     compute_segment_kinematics,
 )
 from biodyn.progress import progress_counter
+from biodyn.report.cahouet_figures import write_cahouet_report
 from biodyn.results import write_json
 from biodyn.signal import filter_butterworth
 
@@ -916,8 +917,6 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False, error_model: st
     :data:`WEIGHTINGS`, ``sensitivity_arms_hanging`` (the same with the arms starting vertical), and the paper's
     figures under ``seed_paper``.
     """
-    from biodyn.report.cahouet_figures import write_cahouet_report
-
     if error_model not in ERROR_MODELS:
         raise ConfigError(f"--error-model must be one of {', '.join(ERROR_MODELS)}, found {error_model!r}")
     lab = error_model == "lab"

@@ -49,6 +49,15 @@ from biodyn.datasets import dataset_path
 from biodyn.pipeline._walk_reference import DATASET, KNOT_SPACING_S, build_reference
 from biodyn.progress import progress_bar, progress_counter
 from biodyn.results import write_json
+from biodyn.simulation import (
+    ComputedTorqueDrive,
+    OpenLoopDrive,
+    PDDrive,
+    TableIGains,
+    table_i_gains,
+    tune_table_i_gains,
+)
+from biodyn.simulation.tracking import run_tracking
 from biodyn.simulation.tuning import SEED_PD_TARGETS
 
 __all__ = ["DATASET", "CTC_GAINS", "FLOORS", "KNOT_SPACING_S", "PD_CONVERGENCE_STEPS", "DAMPED_TABLE_DESCRIPTION",
@@ -86,8 +95,6 @@ TUNING_RUNS = 40
 
 
 def _tuning_start():
-    from biodyn.simulation import TableIGains
-
     base, x = TableIGains(), TUNING_START_LOG10
     fp, fd = 10.0 ** x["lumbar_kp_multiplier"], 10.0 ** x["lumbar_kd_multiplier"]
     return TableIGains(force_ratios_kp={k: v * fp for k, v in base.force_ratios_kp.items()},
@@ -104,16 +111,12 @@ def tune_pd_table(engine, cycle, reference, /, *, max_runs: int = TUNING_RUNS):
     systematically (:func:`biodyn.simulation.tune_table_i_gains`, groups :data:`TUNING_GROUPS`), from the best
     table of an offline search (:data:`TUNING_START_LOG10`). It is tuned on the run it is evaluated on.
     """
-    from biodyn.simulation import tune_table_i_gains
-
     return tune_table_i_gains(engine, reference, dt=0.001, t_start=cycle.start_s, t_end=_simulated_end(cycle),
                               cycle=(cycle.start_s, cycle.end_s), targets=FLOORS["pd_1ms"], groups=TUNING_GROUPS,
                               start=_tuning_start(), max_runs=max_runs, step_decades=0.1)
 
 
 def _damped_table():
-    from biodyn.simulation import TableIGains
-
     return TableIGains(kd_base=2.0 * float(np.sqrt(350.0)), segment_ratios={"neck": (0.027, 0.003)})
 
 
@@ -140,9 +143,6 @@ def run_experiment(engine, cycle, reference, /, *, quiet: bool = True, reference
     one with ``tuned_table`` (a ``TableIGains``, ``gain_table = "table_i_tuned"``; :func:`tune_pd_table`) are in
     ``records`` only.
     """
-    from biodyn.simulation import ComputedTorqueDrive, OpenLoopDrive, PDDrive, table_i_gains
-    from biodyn.simulation.tracking import run_tracking
-
     kp, kd = table_i_gains(engine)
     pd = PDDrive(kp, kd)
     plan: list[tuple] = []  # (reference, drive name, dt, gain, drive, method, gain table)

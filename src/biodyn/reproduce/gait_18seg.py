@@ -70,9 +70,15 @@ from typing import Any
 import numpy as np
 
 from biodyn.datasets import dataset_path
+from biodyn.dynamics.inverse3d import compute_inverse_dynamics_3d
+from biodyn.engines import ExternalWrench, load_opensim_model
 from biodyn.errors import TimeAxisError
+from biodyn.io import read_mot
 from biodyn.io.opensim_setup import read_ik_task_weights, read_scale_subject
+from biodyn.models.markersets import load_markerset, write_markerset_toml
+from biodyn.pipeline import load_model, run_inverse_dynamics
 from biodyn.progress import progress_counter
+from biodyn.report.html import Section, table_html, write_report
 from biodyn.results import write_json
 
 __all__ = ["run", "compute_gait_18seg", "read_ik_task_weights", "read_subject", "FLOORS", "compute_joint_wrenches",
@@ -118,8 +124,6 @@ def compute_joint_wrenches(engine, q, v, a, /, *, wrenches, joints) -> dict:
     frame; the joint's generalized force is its angular part, so ``R_childᵀ moment`` equals the joint's slice of
     ``tau`` (the joint moments biodyn reports).
     """
-    from biodyn.engines import ExternalWrench
-
     model, data = engine.model, engine.data
     ids = {j: model.getJointId(j) for j in joints}
     n = np.asarray(q).shape[0]
@@ -166,8 +170,6 @@ def compute_opensim_coordinate_twists(model_path, coordinates, /, *, children, s
     central differences of step ``h``: ``(X(c + h) − X(c − h)) / 2h`` (error O(h²)). For a custom joint whose child
     translates with the coordinate (gait2354's knee) ``v_P ≠ 0``.
     """
-    from biodyn.engines import load_opensim_model
-
     model = load_opensim_model(model_path)
     state = model.initSystem()
     cs = model.getCoordinateSet()
@@ -252,8 +254,6 @@ def compare_on_opensim_coordinates(engine, run, ref, folder, /) -> dict:
         interpolated linearly, as in the headline).
     """
     from scipy.spatial.transform import Rotation
-
-    from biodyn.io import read_mot
 
     gait = folder / "gait2354" / "OutputReference"
     joints = [f"{j}_{s}" for s in ("r", "l") for j in _FLEXION.values()]
@@ -352,8 +352,6 @@ def weigh_landmarks(markerset, placer_weights, /):
 
 def _run_chain(folder, task, /, *, markerset="opensim_gait"):
     """Steps 1–5 of the module docstring: (LoadedModel, IdRun)."""
-    from biodyn.pipeline import load_model, run_inverse_dynamics
-
     exp = folder / "experimental"
     height_m, mass_kg = read_subject(folder / "gait2354" / "subject01_Setup_Scale.xml")
     lm = load_model("18seg", height_m=height_m, mass_kg=mass_kg, static=exp / "subject01_static.trc",
@@ -382,10 +380,6 @@ def _ik_window_errors(run, task, /):
 def compute_gait_18seg(data=None, /):
     """Run the chain of the module docstring; returns (results dict, IdRun, OpenSim reference TimeSeries)."""
     import tempfile
-
-    from biodyn.dynamics.inverse3d import compute_inverse_dynamics_3d
-    from biodyn.io import read_mot
-    from biodyn.models.markersets import load_markerset, write_markerset_toml
 
     folder = Path(data) if data is not None else dataset_path(DATASET)
     task = read_ik_task_weights(folder / "gait2354" / "subject01_Setup_IK.xml")
@@ -495,8 +489,6 @@ def _write_report(out, results, idrun, ref):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from biodyn.report.html import Section, table_html, write_report
 
     fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
     for row, side in enumerate(("r", "l")):

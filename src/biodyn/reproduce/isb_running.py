@@ -47,6 +47,8 @@ from biodyn.datasets import dataset_path
 from biodyn.dynamics.planar_segments import PlanarSegment, solve_chain_bottom_up
 from biodyn.errors import ConfigError, DataNotFoundError, InputFileError, MissingChannelError
 from biodyn.progress import progress_bar
+from biodyn.report.figures import plot_joint_moments
+from biodyn.report.html import Section, table_html, write_report
 from biodyn.results import write_json
 from biodyn.signal import filter_butterworth, select_cutoff_residual
 
@@ -272,9 +274,6 @@ def _summarise(trials: list) -> dict:
 
 
 def _write_report(out: Path, data: IsbRunningData, clean_moments, noisy_trials, results) -> Path:
-    from biodyn.report.figures import plot_joint_moments
-    from biodyn.report.html import Section, table_html, write_report
-
     labels = list(JOINTS)
     fig_clean = plot_joint_moments(data.time, {"bottom_up": clean_moments}, labels=labels, truth=data.true_moments)
     stack = np.stack([t["moments"] for t in noisy_trials])

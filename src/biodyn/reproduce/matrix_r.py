@@ -29,8 +29,17 @@ from pathlib import Path
 
 import numpy as np
 
+from biodyn.engines import compute_pinocchio_configuration, compute_pinocchio_velocity_map, compute_velocity_transform
+from biodyn.models.natural_coordinates import (
+    compute_constraint_bias,
+    compute_constraint_jacobian,
+    compute_constraints,
+    solve_positions,
+)
 from biodyn.progress import progress_bar, progress_counter
+from biodyn.report.html import Section, table_html, write_report
 from biodyn.results import write_json
+from biodyn.simulation import ComputedTorqueDrive, OpenLoopDrive, ReferenceSamples, simulate
 from biodyn.simulation.engine_comparison import (  # the pieces shared with biodyn.bench.matrix_r
     CTC_CP,
     HEIGHT_M,
@@ -60,8 +69,6 @@ def compare_projection(engine, pin_engine, z, zd, /) -> tuple[float, float]:
     Returns ``(max|M̄ − Gᵀ M_pin G| / max|Gᵀ M_pin G|, max|Q̄ − Q̄_pin| / max|Q̄_pin|)`` with
     ``Q̄_pin = −Gᵀ (h_pin(q, G ż) + M_pin Ġż)``.
     """
-    from biodyn.engines import compute_pinocchio_configuration, compute_pinocchio_velocity_map
-
     model = engine.natural_model
     Mbar, Qbar, _, _ = engine.project(z, zd)
     qp = compute_pinocchio_configuration(model, z)
@@ -95,8 +102,6 @@ def compare_tracking(engine, pin_engine, ref_z, ref_p, drive, /, *, dt: float, m
     Returns a dict with the simulations (``sim_matrix_r``, ``sim_pinocchio``), ``motion_max_diff_rad``,
     ``position_max_diff_m``, ``steps``, and the per-instant ``motion_diff_rad`` (K,) with its ``time`` (K,).
     """
-    from biodyn.simulation import simulate
-
     sim_z = simulate(engine, ref_z, drive, method=method, dt=dt)
     sim_p = simulate(pin_engine, ref_p, drive, method=method, dt=dt)
     n = min(len(sim_z.time), len(sim_p.time))
@@ -116,14 +121,6 @@ def measure_constraint_drift(engine, z_traj, zd_traj, zdd_traj, /) -> dict:
         largest difference between the Newton–Raphson position analysis (warm-started from the previous step) and
         the closed form.
     """
-    from biodyn.engines import compute_velocity_transform
-    from biodyn.models.natural_coordinates import (
-        compute_constraint_bias,
-        compute_constraint_jacobian,
-        compute_constraints,
-        solve_positions,
-    )
-
     model = engine.natural_model
     pos = vel = acc = newton = 0.0
     q_prev = None
@@ -143,8 +140,6 @@ def measure_constraint_drift(engine, z_traj, zd_traj, zdd_traj, /) -> dict:
 
 def _write_report(path, results: dict, ctc, ol) -> None:
     from matplotlib.figure import Figure
-
-    from biodyn.report.html import Section, table_html, write_report
 
     rows = [(k, results[k]) for k in ("mass_matrix_rel_diff", "bias_rel_diff", "constraint_drift_max",
                                       "ctc_motion_max_diff_rad", "ctc_motion_diff_observed_order",
@@ -168,8 +163,6 @@ def _write_report(path, results: dict, ctc, ol) -> None:
 
 
 def _head(ref, n: int):
-    from biodyn.simulation import ReferenceSamples
-
     return ReferenceSamples(*(getattr(ref, f)[:n] for f in ("time", "q", "v", "a", "tau")))
 
 
@@ -197,8 +190,6 @@ def run(*, out, data=None, seeds: int = 20, quiet: bool = False, n_states: int =
         Lengths of the computed-torque and open-loop runs (the open loop is unstable: keep it short), and the step;
         every run is repeated at ``dt / 2`` to show the difference between the engines is integration error.
     """
-    from biodyn.simulation import ComputedTorqueDrive, OpenLoopDrive
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     engine, pin_engine = build_engines()

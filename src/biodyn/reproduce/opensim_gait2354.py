@@ -36,10 +36,13 @@ from pathlib import Path
 import numpy as np
 
 from biodyn.datasets import dataset_path
+from biodyn.dynamics.opensim_id import solve_inverse_dynamics_like_opensim
+from biodyn.engines import OpenSimEngine
 from biodyn.errors import ConfigError, DataNotFoundError, InputFileError
 from biodyn.io.external_loads import build_external_wrenches, read_external_loads
 from biodyn.io.opensim_files import read_mot
 from biodyn.progress import progress_counter
+from biodyn.report.html import Section, table_html, write_report
 from biodyn.results import write_json
 from biodyn.signal import filter_butterworth
 
@@ -164,9 +167,6 @@ def compute_inverse_dynamics(data=None, /, *, case: str = "gait2354", cutoff_hz=
     labels : tuple of str
         OpenSim column names (``<coordinate>_moment`` / ``<coordinate>_force``), model coordinate order.
     """
-    from biodyn.dynamics.opensim_id import solve_inverse_dynamics_like_opensim
-    from biodyn.engines import OpenSimEngine
-
     if case not in CASES:
         raise ConfigError(f"case must be one of {', '.join(CASES)}, found {case!r}")
     files = CASES[case]
@@ -306,8 +306,6 @@ def _write_report(out, results, time, tau, labels, reference):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from biodyn.report.html import Section, table_html, write_report
 
     rows = [[lab, results["rms_diff_pct_of_peak"][lab], results["peak_abs_opensim"][lab]] for lab in labels]
     show = [lab for lab in labels if lab.endswith(("flexion_r_moment", "knee_angle_r_moment", "ankle_angle_r_moment",

@@ -53,10 +53,20 @@ from typing import Any
 import numpy as np
 
 from biodyn.datasets import dataset_path
+from biodyn.dynamics.clinical_gait import compute_clinical_gait
 from biodyn.errors import DataNotFoundError, ResampledWarning
+from biodyn.io.c3d import read_c3d
 from biodyn.kinematics.jcs import jcs_axes
-from biodyn.models.marker_model import UPPER_BODY_MARKERS, UPPER_BODY_PRIORS_MM, declared_cgm_model
+from biodyn.models.marker_model import (
+    UPPER_BODY_MARKERS,
+    UPPER_BODY_PRIORS_MM,
+    SubjectMeasurements,
+    calibrate_foot_offsets,
+    declared_cgm_model,
+)
+from biodyn.report.clinical_figures import write_clinical_figures
 from biodyn.results import write_json
+from biodyn.signal import filter_butterworth
 
 __all__ = ["CUTOFF_HZ", "FLOORS", "TRIALS", "analyse_trial", "run"]
 
@@ -86,8 +96,6 @@ _COMPONENTS = ("X", "Y", "Z")
 
 
 def _read(path: Path, *, with_model: bool = False):
-    from biodyn.io.c3d import read_c3d
-
     if path.suffix == ".zip":
         with zipfile.ZipFile(path) as z, tempfile.TemporaryDirectory() as tmp:
             names = [n for n in z.namelist() if n.lower().endswith(".c3d")]
@@ -106,8 +114,6 @@ def declared_model(path, /) -> dict:
 
     See :func:`~biodyn.models.marker_model.declared_cgm_model`.
     """
-    from biodyn.io.c3d import read_c3d
-
     subject = read_c3d(path).subject
     return declared_cgm_model(subject.marker_sets, parameters=subject.extra)
 
@@ -161,10 +167,6 @@ def analyse_trial(path, /, *, static=None, flat_foot: bool = False, angle_suffix
         ``joint_centre_distance_mm``, ``angles``, ``moments``, ``moments_vs_pig_lowpass``, ``powers`` (side →
         joint → component stats), the measurements and methods used, the plate assignment, ``gait_cycles``.
     """
-    from biodyn.dynamics.clinical_gait import compute_clinical_gait
-    from biodyn.models.marker_model import SubjectMeasurements, calibrate_foot_offsets
-    from biodyn.signal import filter_butterworth
-
     path = Path(path)
     trial_name = name or path.stem
     with warnings.catch_warnings():
@@ -177,8 +179,6 @@ def analyse_trial(path, /, *, static=None, flat_foot: bool = False, angle_suffix
                                                         source=f"{path.name} PROCESSING + override")
     st = None
     if static is not None:
-        from biodyn.io.c3d import read_c3d
-
         st = read_c3d(static).markers
     cg = compute_clinical_gait(trial, static=st, flat_foot=flat_foot, inertia=inertia, cutoff_hz=cutoff_hz,
                                model=chosen["model"], measurements=measurements)
@@ -324,8 +324,6 @@ def _figures(cg, outputs, sel, same_load, angle_suffix, directory, name, model) 
 
     Same frames, N·m/kg, W/kg; moments and powers NaN where PiG loaded the foot differently.
     """
-    from biodyn.report.clinical_figures import write_clinical_figures
-
     ref = {}
     for s in ("L", "R"):
         for j in _JOINTS:
