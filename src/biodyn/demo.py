@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from biodyn.pipeline import PipelineConfig, load_config, write_config
+from biodyn.pipeline import PipelineConfig, load_config, run_pipeline, write_config
+from biodyn.synthetic import write_synthetic_trial
 
 __all__ = ["write_demo_setup", "run_demo"]
 
@@ -28,8 +29,6 @@ def write_demo_setup(out, /, *, duration_s: float = 3.0, seed: int = 20021, **ch
     **changes : dict
         Set-up sections to change, e.g. ``tracking={"enabled": False}`` (see :meth:`PipelineConfig.replace`).
     """
-    from biodyn.synthetic import write_synthetic_trial
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = write_synthetic_trial(out / "trial", duration_s=duration_s, seed=seed)
@@ -56,7 +55,5 @@ def run_demo(*, out, quiet: bool = False):
     -------
     biodyn.pipeline.PipelineResult
     """
-    from biodyn.pipeline import run_pipeline
-
     setup = write_demo_setup(out)
     return run_pipeline(load_config(setup), out=Path(out), quiet=quiet)

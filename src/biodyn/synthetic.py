@@ -24,7 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
+from biodyn.dynamics.planar import compute_inverse_dynamics_top_down
 from biodyn.errors import ConfigError
+from biodyn.io.opensim_files import write_mot, write_trc
+from biodyn.models.cahouet import build_cahouet_model
+from biodyn.models.planar import compute_plate_from_ankle_wrench, compute_segment_kinematics
 from biodyn.timeseries import TimeSeries
 
 __all__ = ["SyntheticTrial", "simulate_arm_swing_trial", "write_synthetic_trial", "GRF_LABELS"]
@@ -94,10 +98,6 @@ def simulate_arm_swing_trial(*, height_m: float = 1.82, mass_kg: float = 70.0, d
     -------
     SyntheticTrial
     """
-    from biodyn.dynamics.planar import compute_inverse_dynamics_top_down
-    from biodyn.models.cahouet import build_cahouet_model
-    from biodyn.models.planar import compute_plate_from_ankle_wrench, compute_segment_kinematics
-
     if not (duration_s > 0 and marker_rate_hz > 0 and plate_rate_hz > 0):
         raise ConfigError(f"duration and rates must be > 0, found {duration_s}, {marker_rate_hz}, {plate_rate_hz}")
     model, _ = build_cahouet_model(height_m, mass_kg)
@@ -147,8 +147,6 @@ def write_synthetic_trial(directory, /, *, name: str = "arm_swing", **options) -
     dict
         ``{"markers": <name>.trc, "forces": <name>_grf.mot, "truth": <name>_truth.mot}`` (Paths).
     """
-    from biodyn.io.opensim_files import write_mot, write_trc
-
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     trial = simulate_arm_swing_trial(**options)

@@ -18,6 +18,13 @@ from time import perf_counter
 
 import numpy as np
 
+from biodyn.engines import (
+    MatrixREngine,
+    PinocchioEngine,
+    compute_pinocchio_configuration,
+    compute_pinocchio_velocity_map,
+)
+from biodyn.models.segments18 import segments18_spec
 from biodyn.simulation.drives import ComputedTorqueDrive
 from biodyn.simulation.integrators import simulate
 from biodyn.simulation.reference import ReferenceSamples
@@ -39,9 +46,6 @@ CTC_CP = 400.0  # computed-torque gain [1/s²] (c_d = 2√c_p = 40 1/s)
 
 def build_engines(*, height_m: float = HEIGHT_M, mass_kg: float = MASS_KG):
     """A MatrixREngine and a PinocchioEngine on the same :func:`~biodyn.models.segments18_spec` (H [m], M [kg])."""
-    from biodyn.engines import MatrixREngine, PinocchioEngine
-    from biodyn.models.segments18 import segments18_spec
-
     spec = segments18_spec(height_m=height_m, mass_kg=mass_kg)
     return MatrixREngine(spec), PinocchioEngine.from_spec(spec)
 
@@ -139,8 +143,6 @@ def compute_reference_samples(engine, pin_engine, motion, time, /):
     -------
     ref_matrix_r, ref_pinocchio : ReferenceSamples
     """
-    from biodyn.engines import compute_pinocchio_configuration, compute_pinocchio_velocity_map
-
     model = engine.natural_model
     z, zd, zdd = motion(time)
     tau_z = np.array([engine.inverse_dynamics(z[k], zd[k], zdd[k]) for k in range(len(time))])
@@ -195,8 +197,6 @@ def measure_cost_ratio(engine=None, pin_engine=None, /, *, duration_s: float = 0
         ``cost_ratio_vs_pinocchio`` (per step), ``step_time_s`` per engine, ``fd_call_ratio``, ``fd_call_time_s``
         per engine, ``steps``.
     """
-    from biodyn.engines import compute_pinocchio_configuration, compute_pinocchio_velocity_map
-
     if engine is None or pin_engine is None:
         engine, pin_engine = build_engines()
     t = np.arange(int(round(duration_s / dt)) + 1) * dt
