@@ -38,6 +38,8 @@ from typing import Any
 import numpy as np
 
 from biodyn.errors import BiodynWarning, ConfigError, MissingChannelError
+from biodyn.io.opensim_files import declared_angle_unit, read_mot
+from biodyn.io.units import resolve_angle_unit
 
 __all__ = ["ModelCoordinates", "read_model_coordinates", "coordinate_of_label", "COUPLER_TOLERANCE",
            "COUPLER_MODES"]
@@ -125,9 +127,6 @@ def read_model_coordinates(engine, path, /, *, angle_unit: str | None = None, co
     ConfigError
         A bad ``angle_unit`` or ``couplers``.
     """
-    from biodyn.io.opensim_files import declared_angle_unit, read_mot
-    from biodyn.io.units import resolve_angle_unit
-
     if couplers not in COUPLER_MODES:
         raise ConfigError(f"--couplers must be one of {', '.join(COUPLER_MODES)}, found {couplers!r}")
     if angle_unit is not None and angle_unit not in ("deg", "rad"):

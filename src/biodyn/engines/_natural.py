@@ -41,11 +41,13 @@ from biodyn.models.natural_coordinates import (
     compute_angle_constraint_partials,
     compute_constraint_bias,
     compute_constraint_jacobian,
+    compute_euler_angles,
     compute_euler_rate_matrix,
     compute_euler_rate_matrix_derivative,
     compute_euler_rotation,
     compute_natural_coordinates,
 )
+from biodyn.models.segments18 import segments18_spec
 
 __all__ = [
     "MatrixREngine",
@@ -291,8 +293,6 @@ def compute_independent_coordinates(model: NaturalModel, q_pin, /) -> np.ndarray
         trajectory, unwrap ``α`` and ``γ`` over time (``np.unwrap``) to keep ``z`` continuous.
     """
     from scipy.spatial.transform import Rotation
-
-    from biodyn.models.natural_coordinates import compute_euler_angles
 
     nb = model.n_bodies
     q_pin = check_vector(q_pin, 7 + 4 * (nb - 1), "q_pin", context=" (a Pinocchio configuration)")
@@ -599,6 +599,4 @@ class MatrixREngine(Engine):
 
 def build_matrix_r_18seg(*, height_m: float, mass_kg: float, **kwargs) -> MatrixREngine:
     """The seed-1 18-segment model on the matrix-R engine (keywords of :func:`biodyn.models.segments18_spec`)."""
-    from biodyn.models.segments18 import segments18_spec
-
     return MatrixREngine(segments18_spec(height_m=height_m, mass_kg=mass_kg, **kwargs))

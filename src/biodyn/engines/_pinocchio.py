@@ -33,6 +33,7 @@ import pinocchio as pin
 
 from biodyn.engines._base import Engine, EngineOps, ExternalWrench, wrench_vectors
 from biodyn.errors import ConfigError, DataGapError, ModelError, NonUnitQuaternionError, ShapeError
+from biodyn.models.segments18 import ModelSpec
 
 __all__ = ["PinocchioEngine"]
 
@@ -182,7 +183,6 @@ class PinocchioEngine(Engine):
         """
         from biodyn.engines._pinocchio_build import build_pinocchio_model, build_pinocchio_planar_model
         from biodyn.models.planar import PlanarChainModel
-        from biodyn.models.segments18 import ModelSpec
 
         if isinstance(spec, ModelSpec):
             return cls(build_pinocchio_model(spec, gravity=gravity), name=name, spec=spec, require=require)

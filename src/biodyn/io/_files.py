@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from biodyn.errors import DataNotFoundError, InputFileError, ShapeError, TimeAxisError
-from biodyn.timeseries import check_time
+from biodyn.timeseries import TimeSeries, check_time
 
 __all__ = ["read_bytes", "read_text_lines", "check_file_time", "write_bytes", "check_table"]
 
@@ -37,8 +37,6 @@ def write_bytes(path, data: bytes, /) -> Path:
 
 def check_table(table, /, *, writer: str) -> None:
     """Raise ShapeError unless ``table`` is a :class:`biodyn.timeseries.TimeSeries` (the writers need its labels)."""
-    from biodyn.timeseries import TimeSeries
-
     if not isinstance(table, TimeSeries):
         raise ShapeError(f"{writer} needs a biodyn TimeSeries (time, values, labels); found {type(table).__name__}: "
                          f"wrap the array as TimeSeries(time, values, labels=...)")

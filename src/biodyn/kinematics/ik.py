@@ -42,7 +42,8 @@ from biodyn.engines import as_engine
 from biodyn.errors import ConfigError, ShapeError, UnknownMarkerError
 from biodyn.progress import progress_bar
 from biodyn.results import Result
-from biodyn.timeseries import TimeSeries
+from biodyn.signal import filter_butterworth, filter_ssa, fit_bspline
+from biodyn.timeseries import TimeSeries, regularize_time
 
 __all__ = ["IKResult", "CoordinateKinematics", "solve_ik", "smooth_coordinates", "marker_table",
            "configuration_labels", "propagate_smoothing_uncertainty"]
@@ -409,9 +410,6 @@ def smooth_coordinates(engine, coordinates: TimeSeries, /, *, method: str = "bsp
 
 def _fit_chart(D, t, *, method, smoothing, cutoff_hz, ssa_window, ssa_components, ssa_variance, degree):
     """The smoothing chain on chart coordinates ``D`` (N, C): filter, then a B-spline for the derivatives."""
-    from biodyn.signal import filter_butterworth, filter_ssa, fit_bspline
-    from biodyn.timeseries import regularize_time
-
     fs = float((t.size - 1) / (t[-1] - t[0]))
     t_rounded = np.asarray(t, float)
     t = regularize_time(t_rounded)  # rounded stamps (TRC files): fit on the exact grid, not on the jitter

@@ -14,8 +14,10 @@ from typing import Sequence
 
 import numpy as np
 
+import biodyn.io
 from biodyn._stats import nanmedian
 from biodyn.errors import BiodynWarning, ConfigError, InputFileError
+from biodyn.models.markersets import strip_subject_prefix
 from biodyn.timeseries import TimeSeries
 from biodyn.trial import Wrench
 
@@ -46,14 +48,11 @@ def read_markers(path, /) -> TimeSeries:
         Another file type, or a C3D without marker trajectories.
     """
     p = Path(path)
+    # the readers are looked up in biodyn.io at call time: its reader modules load only when a file is read
     if p.suffix.lower() == ".trc":
-        from biodyn.io import read_trc
-
-        mk = read_trc(p)
+        mk = biodyn.io.read_trc(p)
     elif p.suffix.lower() == ".c3d":
-        from biodyn.io import c3d as _c3d  # provided by biodyn.io (ezc3d)
-
-        trial = _c3d.read_c3d(p)
+        trial = biodyn.io.read_c3d(p)  # through ezc3d
         if trial.markers is None:
             raise InputFileError(p, "the C3D holds no marker trajectories (empty POINT group); export the markers "
                                  "into it")
@@ -65,7 +64,6 @@ def read_markers(path, /) -> TimeSeries:
     if zero.any():
         X = np.where(zero[..., None], np.nan, X)
         mk = mk.with_values(X)
-    from biodyn.models.markersets import strip_subject_prefix
 
     labels, prefix = strip_subject_prefix(mk.labels)
     if prefix is not None:

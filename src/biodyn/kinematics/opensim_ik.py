@@ -25,7 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
+from biodyn.engines._opensim import _import_opensim
 from biodyn.errors import BiodynWarning, ConfigError, InputFileError
+from biodyn.io import write_trc
+from biodyn.signal.gaps import frame_intervals
 from biodyn.timeseries import TimeSeries
 
 __all__ = ["OpenSimIKResult", "run_opensim_ik", "markers_in_opensim_ground", "marker_task_set"]
@@ -117,8 +120,6 @@ class _quiet_stdout:
 
 def marker_task_set(names, /, *, weight: float = 1.0):
     """An ``opensim.IKTaskSet`` with one applied ``IKMarkerTask`` of ``weight`` per marker name."""
-    from biodyn.engines._opensim import _import_opensim
-
     osim = _import_opensim()
     tasks = osim.IKTaskSet()
     for n in names:
@@ -154,8 +155,6 @@ def run_opensim_ik(model_file, markers, out_file, /, *, ik_setup=None, time_rang
     -------
     OpenSimIKResult
     """
-    from biodyn.engines._opensim import _import_opensim
-    from biodyn.io import write_trc
     from biodyn.kinematics.lab_frame import read_markers as _read_markers
 
     osim = _import_opensim()
@@ -201,8 +200,6 @@ def run_opensim_ik(model_file, markers, out_file, /, *, ik_setup=None, time_rang
     sel = (mk.time >= t0 - 1e-9) & (mk.time <= t1 + 1e-9)
     seen = np.isfinite(mk.select(list(used)).values[sel]).all(axis=2).sum(axis=1)
     if np.any(seen < 3):  # OpenSim's tool fails on such a frame ("please see messages window")
-        from biodyn.signal.gaps import frame_intervals
-
         good = frame_intervals(mk.time[sel], seen >= 3)
         best = max(good, key=lambda ab: ab[1] - ab[0]) if good else None
         raise ConfigError(f"{(mk.meta or {}).get('source', 'the markers')}: {int(np.count_nonzero(seen < 3))} of "

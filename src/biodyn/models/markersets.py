@@ -53,6 +53,7 @@ from typing import Iterable, Sequence, cast
 import numpy as np
 
 from biodyn.errors import ConfigError, InputFileError, ShapeError, UnknownMarkerError
+from biodyn.io._files import write_bytes
 
 __all__ = [
     "Marker",
@@ -460,8 +461,6 @@ def write_markerset_toml(path, ms: MarkerSet, /) -> Path:
     DataNotFoundError
         The folder of ``path`` does not exist.
     """
-    from biodyn.io._files import write_bytes
-
     return write_bytes(path, format_markerset_toml(ms).encode("utf-8"))
 
 

@@ -37,9 +37,11 @@ from biodyn.pipeline._id_models import reload_model
 from biodyn.pipeline._stages import PipelineResult, run_pipeline
 from biodyn.pipeline._tracking import make_drive
 from biodyn.progress import progress_counter
+from biodyn.report.html import Section, table_html, track_summary_rows, write_report
 from biodyn.results import write_json
 from biodyn.simulation import PDDrive, TableIGains, table_i_gains, tune_table_i_gains
 from biodyn.simulation._segments import find_lower_limb_segments, find_lumbar_frame
+from biodyn.simulation.figures import plot_actuation_errors, plot_position_errors, plot_sagittal_angles
 from biodyn.simulation.integrators import DivergenceCriterion
 from biodyn.simulation.reference import fit_tracking_reference
 from biodyn.simulation.tracking import run_tracking
@@ -367,9 +369,6 @@ def _worst_segment(errors) -> str | None:
 
 
 def _write_track_report(path, engine, run, record, /, *, force_axes):
-    from biodyn.report.html import Section, table_html, track_summary_rows, write_report
-    from biodyn.simulation.figures import plot_actuation_errors, plot_position_errors, plot_sagittal_angles
-
     summary = table_html(track_summary_rows(record), header=["quantity", "value"])
     name = f"{record['drive']}, dt = {record['dt_s'] * 1e3:g} ms"
     figs = [plot_sagittal_angles(engine, run, f"{name}: sagittal angles, FDA vs IDA"),

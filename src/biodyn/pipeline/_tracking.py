@@ -19,9 +19,12 @@ from dataclasses import replace
 import numpy as np
 
 from biodyn._deprecation import moved
+from biodyn.engines import PinocchioEngine, build_pinocchio_planar_model
 from biodyn.errors import ConfigError
 from biodyn.pipeline._config import TrackingConfig
 from biodyn.pipeline._stages import PreparedTrial
+from biodyn.simulation import ComputedTorqueDrive, OpenLoopDrive, PDDrive, TableIGains, table_i_gains
+from biodyn.simulation.drives import absolute_coordinate_map
 from biodyn.simulation.integrators import DivergenceCriterion
 from biodyn.simulation.reference import fit_tracking_reference
 from biodyn.simulation.tracking import TrackingRun
@@ -40,8 +43,6 @@ def _segment_masses(engine, /):
 
 def _pd_coordinates(engine, /) -> str:
     """``"segment"`` when the engine has the absolute-coordinate map of Cuadrado et al., else ``"joint"``."""
-    from biodyn.simulation.drives import absolute_coordinate_map
-
     try:
         absolute_coordinate_map(engine, engine.neutral())
         return "segment"
@@ -80,7 +81,6 @@ def make_drive(engine, drive: str, /, *, pd_kp: float = 350.0, pd_kd: float = 1.
         An unknown drive name.
     """
     from biodyn.pipeline._config import DRIVES, canonical_name
-    from biodyn.simulation import ComputedTorqueDrive, OpenLoopDrive, PDDrive, TableIGains, table_i_gains
 
     name = canonical_name(drive, choices=DRIVES, where="drive")
     if name == "open_loop":
@@ -172,7 +172,5 @@ def track_planar(model, trial: PreparedTrial, q: np.ndarray, /, *, drive: str, c
     -------
     TrackingRun
     """
-    from biodyn.engines import PinocchioEngine, build_pinocchio_planar_model
-
     engine = PinocchioEngine(build_pinocchio_planar_model(model), name="planar chain")
     return track_motion(engine, trial.time, q, drive=drive, cfg=cfg)

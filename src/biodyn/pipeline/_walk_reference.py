@@ -26,7 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+from biodyn.engines import build_18seg
 from biodyn.errors import DataNotFoundError
+from biodyn.io.opensim_files import read_mot
+from biodyn.simulation import fit_tracking_reference
 
 __all__ = ["DATASET", "KNOT_SPACING_S", "GaitCycle", "build_reference", "detect_gait_cycle", "opensim_ik_on_18seg"]
 
@@ -58,8 +61,6 @@ def detect_gait_cycle(grf_path, /, *, threshold_n: float = 20.0) -> GaitCycle:
 
     Right: ``ground_force_vy``, left: ``1_ground_force_vy``.
     """
-    from biodyn.io.opensim_files import read_mot
-
     g = read_mot(grf_path)
     labels = list(g.labels)
     t = np.asarray(g.time)
@@ -137,8 +138,6 @@ def opensim_ik_on_18seg(engine, data, /, *, t0: float, t1: float, workdir=None):
         The OpenSim IK motion file written in ``workdir``.
     """
     import opensim as osim
-
-    from biodyn.io.opensim_files import read_mot
 
     data = Path(data)
     own_tmp = workdir is None
@@ -227,9 +226,6 @@ def build_reference(folder: Path, /, *, workdir: Path, knot_spacing_s: float = K
     6 Hz Butterworth); ``"opensim-ik"`` — OpenSim's IK on Gait2354 mapped onto the 18-segment model
     (:func:`opensim_ik_on_18seg`).
     """
-    from biodyn.engines import build_18seg
-    from biodyn.simulation import fit_tracking_reference
-
     mass, height = _subject(folder)
     cycle = detect_gait_cycle(folder / "experimental" / "subject01_walk1_grf.mot")
     notes: dict[str, object]

@@ -15,6 +15,7 @@ import numpy as np
 from biodyn.dynamics.clinical_gait import clinical_gait_of_c3d
 from biodyn.io._toml import config_to_dict
 from biodyn.kinematics.angles import align_angles
+from biodyn.metrics import compute_relative_rms_error
 from biodyn.report.checklist import check_residual_force, edge_frames_of_filter, grade_residuals, list_failures
 from biodyn.report.clinical_report import clinical_sections
 
@@ -25,8 +26,6 @@ _GRADE_ORDER = {"n/a": -1, "pass": 0, "marginal": 1, "fail": 2}
 
 def _relative_rms(a, b):
     """Eq. (10′) of Cahouët et al. (2002) (:func:`biodyn.metrics.compute_relative_rms_error`) on the finite samples."""
-    from biodyn.metrics import compute_relative_rms_error
-
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     m = np.isfinite(a) & np.isfinite(b)
     return float(compute_relative_rms_error(a[m], b[m])) if m.any() else float("nan")

@@ -15,6 +15,7 @@ import numpy as np
 
 from biodyn.engines import as_engine
 from biodyn.errors import ConfigError, ShapeError, TimeAxisError
+from biodyn.timeseries import regularize_time
 
 __all__ = ["ReferenceSamples", "TrackingReference", "fit_tracking_reference", "make_trapezoidal_consistent"]
 
@@ -151,7 +152,6 @@ def fit_tracking_reference(engine, time, q, /, *, knot_spacing_s: float | None =
     if not np.all(np.isfinite(q)):
         bad = int(np.argwhere(~np.isfinite(q))[0, 0])
         raise ShapeError(f"q contains NaN/Inf at row {bad} (t = {t[bad]:.4f} s); fill gaps before tracking")
-    from biodyn.timeseries import regularize_time
 
     t = regularize_time(t)  # rounded file time stamps (16/17 ms steps at 60 Hz) are timing noise, not data
     ops = as_engine(engine).ops()

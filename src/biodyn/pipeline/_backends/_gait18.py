@@ -29,6 +29,7 @@ import numpy as np
 
 from biodyn.errors import BiodynWarning, ConfigError, DataGapError, UnknownMarkerError
 from biodyn.io._toml import toml_value
+from biodyn.models.markersets import BUILTIN_MARKERSETS, load_markerset
 from biodyn.pipeline._config import PipelineConfig, check_track_layout_keys
 from biodyn.pipeline._id_dynamics import DEFAULT_FORCE_RESOLUTION_N, compute_id_dynamics, grf_filter_record
 from biodyn.pipeline._id_kinematics import IdKinematics, analysis_instants, choose_id_window, compute_id_kinematics
@@ -41,6 +42,7 @@ from biodyn.pipeline._stages import Kinematics, MethodResult, PreparedTrial, Raw
 from biodyn.progress import progress_bar, status
 from biodyn.results import write_json
 from biodyn.timeseries import TimeSeries
+from biodyn.trial import Wrench
 
 if TYPE_CHECKING:
     from biodyn.simulation.tracking import TrackingRun
@@ -172,7 +174,6 @@ def check_ik_markers(ik, labels, /, *, markerset: str, source: str) -> None:
         No label of the file is in the marker set: names the set, the labels found, the labels the set expects, and
         the built-in set that shares most labels with the file (``model.markerset`` to try).
     """
-    from biodyn.models.markersets import BUILTIN_MARKERSETS, load_markerset
 
     def listed(names, n):
         return ", ".join(names[:n]) + (f" and {len(names) - n} more" if len(names) > n else "") if names else "(none)"
@@ -462,8 +463,6 @@ class Gait18Backend:
         measured one; ``bottom_up`` and ``optimal`` apply ``trial.wrenches`` (assigned to the feet) and their
         residual is the base rows of the inverse dynamics.
         """
-        from biodyn.trial import Wrench
-
         mk = self._model_kinematics(kinematics)
         idc = self.cfg.inverse_dynamics
         run = compute_id_dynamics(

@@ -23,9 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from biodyn.dynamics import planar as pid
 from biodyn.errors import ConfigError, MissingChannelError
 from biodyn.estimation.lab_uncertainty import LabUncertainty
+from biodyn.estimation.planar_optimal import estimate_optimal_accelerations
 from biodyn.io import write_sto
+from biodyn.models.cahouet import build_cahouet_model
+from biodyn.models.planar import compute_plate_from_ankle_wrench, compute_segment_kinematics
 from biodyn.pipeline._config import PipelineConfig
 from biodyn.pipeline._read import planar_rows
 from biodyn.pipeline._stages import (
@@ -41,6 +45,7 @@ from biodyn.pipeline._stages import (
 )
 from biodyn.progress import status
 from biodyn.results import write_json
+from biodyn.signal import differentiate_centred, differentiate_centred_second
 from biodyn.timeseries import TimeSeries
 from biodyn.trial import Wrench
 
@@ -307,8 +312,6 @@ class PlanarBackend:
     """
 
     def __init__(self, cfg: PipelineConfig, /):
-        from biodyn.models.cahouet import build_cahouet_model
-
         self.cfg = cfg
         self.base_model, _ = build_cahouet_model(cfg.subject.height_m, cfg.subject.mass_kg)
         self.joint_names = tuple(self.base_model.joint_names)
@@ -363,8 +366,6 @@ class PlanarBackend:
         return Kinematics(q, diag)
 
     def _derivatives(self, trial, q):
-        from biodyn.signal import differentiate_centred, differentiate_centred_second
-
         fs = trial.fs_hz
         return differentiate_centred(q, fs_hz=fs), differentiate_centred_second(q, fs_hz=fs, step=2)
 
@@ -383,9 +384,6 @@ class PlanarBackend:
         RankDeficientError
             ``optimal`` when the weighted system loses rank (e.g. a zero angle resolution).
         """
-        from biodyn.dynamics import planar as pid
-        from biodyn.models.planar import compute_plate_from_ankle_wrench
-
         q = coordinates_of(kinematics)
         model = self.model_for(trial)
         qd, qdd = self._derivatives(trial, q)
@@ -403,8 +401,6 @@ class PlanarBackend:
                     "The optimal method runs on the rows present; top-down needs no plate")
             res = pid.compute_inverse_dynamics_bottom_up(model, q, qd, qdd, measured)
         elif method == "optimal":
-            from biodyn.estimation.planar_optimal import estimate_optimal_accelerations
-
             idc = self.cfg.inverse_dynamics
             rows = tuple(r for r in idc.force_rows if r in trial.available_rows)
             dropped = [r for r in idc.force_rows if r not in rows]
@@ -420,8 +416,6 @@ class PlanarBackend:
             raise ValueError(f"unknown method {method!r}")
         n = q.shape[0]
         if method == "bottom_up":
-            from biodyn.models.planar import compute_segment_kinematics
-
             predicted = np.full_like(measured, np.nan)
             rf, rm = res.top_residual[:, :2], res.top_residual[:, 2:]
             diag["residual"] = "top-segment residual wrench (about the shoulder)"
