@@ -182,7 +182,7 @@ class PinocchioEngine(Engine):
             As for the constructor.
         """
         from biodyn.engines._pinocchio_build import build_pinocchio_model, build_pinocchio_planar_model
-        from biodyn.models.planar import PlanarChainModel
+        from biodyn.models.planar import PlanarChainModel  # here: the 18-segment path does not load it
 
         if isinstance(spec, ModelSpec):
             return cls(build_pinocchio_model(spec, gravity=gravity), name=name, spec=spec, require=require)

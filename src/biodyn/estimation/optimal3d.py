@@ -268,7 +268,7 @@ def _singular_6x6(frame: int) -> RankDeficientError:
 
 def _base_jacobian(q, /) -> np.ndarray:
     """World Jacobian of a free-flyer base (N, 6, 6) = its action matrix ``[[R, [p]× R], [0, R]]`` from ``q``."""
-    from biodyn.kinematics.rotations import quaternion_to_matrix
+    from biodyn.kinematics.rotations import quaternion_to_matrix  # here: `biodyn id`'s other paths do not load it
 
     R = quaternion_to_matrix(q[:, 3:7])  # Pinocchio's (x, y, z, w) order
     p = q[:, :3]
@@ -417,7 +417,7 @@ def _result(idr, a, a_opt, r, r_after, cov, sig) -> OptimalAccelerations3DResult
 def _estimate_native(native, engine, q, v, a, loads, sig, /, *, sigma_a, time, wrenches, base_covariance,
                      plate_covariances, plate_loaded, sigma_q, sigma_v, num_threads) -> OptimalAccelerations3DResult:
     """:func:`estimate_optimal_accelerations_3d` through the native kernel (one C++ call over all frames)."""
-    from biodyn.engines._native import run_optimal_id
+    from biodyn.engines._native import run_optimal_id  # looked up per call (tests replace it on the module)
 
     J0 = _base_jacobian(q) if base_covariance is None and plate_covariances else None
     cov = _covariance(engine, q, v, a, J0, base_covariance, plate_covariances, plate_loaded, sigma_q, sigma_v)

@@ -21,6 +21,9 @@ from biodyn.pipeline._id_kinematics import IdKinematics, compute_id_kinematics
 from biodyn.pipeline._id_read import read_id_inputs, resample_wrenches, wrenches_to_plates
 from biodyn.results import Result
 
+# Other subpackages that one branch or stage alone needs are imported in it: `biodyn id` and `biodyn run` load only
+# the modules their trial uses.
+
 if TYPE_CHECKING:  # the model kinds (biodyn.pipeline._id_models) build on these stages
     from biodyn.pipeline._id_models import LoadedModel
 

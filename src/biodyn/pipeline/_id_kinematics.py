@@ -23,6 +23,9 @@ from biodyn.pipeline._id_read import IdInputs, _in_window, _read_c3d, _read_mark
 from biodyn.pipeline._id_subject import _check_markerset, _choose_markerset
 from biodyn.timeseries import TimeSeries
 
+# Other subpackages that one branch or stage alone needs are imported in it: `biodyn id` and `biodyn run` load only
+# the modules their trial uses.
+
 if TYPE_CHECKING:  # the model kinds (biodyn.pipeline._id_models) build on these stages
     from biodyn.pipeline._id_models import LoadedModel
 

@@ -60,6 +60,9 @@ from biodyn.pipeline._id_subject import (
 )
 from biodyn.timeseries import TimeSeries
 
+# Other subpackages that one branch or stage alone needs are imported in it: `biodyn id` and `biodyn run` load only
+# the modules their trial uses.
+
 __all__ = [
     "LoadedModel",
     "load_model",

@@ -36,6 +36,9 @@ from biodyn.kinematics.lab_frame import read_markers as _read_markers_file
 from biodyn.timeseries import TimeSeries
 from biodyn.trial import ForcePlate, Wrench
 
+# Other subpackages that one branch or stage alone needs are imported in it: `biodyn id` and `biodyn run` load only
+# the modules their trial uses.
+
 if TYPE_CHECKING:  # the model kinds (biodyn.pipeline._id_models) build on these stages
     from biodyn.pipeline._id_models import LoadedModel
 

@@ -30,6 +30,9 @@ from biodyn.pipeline._config import (
 )
 from biodyn.pipeline._id_dynamics import _METHODS
 
+# Other subpackages that one branch or stage alone needs are imported in it: `biodyn id` and `biodyn run` load only
+# the modules their trial uses.
+
 __all__ = [
     "IdSetup",
     "id_setup",

@@ -71,6 +71,9 @@ from biodyn.report.checklist import RESIDUAL_FORCE_LIMIT_BODY_WEIGHTS, check_res
 from biodyn.results import Result, write_json
 from biodyn.timeseries import TimeSeries
 
+# Other subpackages that one branch or stage alone needs are imported in it: `biodyn id` and `biodyn run` load only
+# the modules their trial uses.
+
 if TYPE_CHECKING:
     from biodyn.simulation.tracking import TrackingRun
 

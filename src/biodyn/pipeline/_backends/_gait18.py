@@ -44,6 +44,9 @@ from biodyn.results import write_json
 from biodyn.timeseries import TimeSeries
 from biodyn.trial import Wrench
 
+# Other subpackages that one branch or stage alone needs are imported in it: `biodyn id` and `biodyn run` load only
+# the modules their trial uses.
+
 if TYPE_CHECKING:
     from biodyn.simulation.tracking import TrackingRun
 
