@@ -268,7 +268,7 @@ def _singular_6x6(frame: int) -> RankDeficientError:
 
 def _base_jacobian(q, /) -> np.ndarray:
     """World Jacobian of a free-flyer base (N, 6, 6) = its action matrix ``[[R, [p]× R], [0, R]]`` from ``q``."""
-    from biodyn.kinematics.rotations import quaternion_to_matrix  # here: `biodyn id`'s other paths do not load it
+    from biodyn.kinematics.rotations import quaternion_to_matrix  # here: `biodyn id` on an .osim model does not load it
 
     R = quaternion_to_matrix(q[:, 3:7])  # Pinocchio's (x, y, z, w) order
     p = q[:, :3]
