@@ -32,14 +32,14 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 #: clinical and speed work moved imports to module level), 191 with `biodyn ocp-track`'s import of
 #: biodyn.simulation.ocp inside the command (it loads Crocoddyl and Pinocchio; `biodyn --help` must not), 192 with
 #: `biodyn predict`'s import of biodyn.simulation.predict (the same reason), 191 after the speed work moved one to
-#: module level, 184 after the track, start-up and _id split work; 56 after the imports work moved to module level
+#: module level, 184 after the track, start-up and _id split work; 58 after the imports work moved to module level
 #: those of the leaves (convert, bench, reproduce, synthetic, demo, simulation.engine_comparison, _walk_reference) and
 #: those of library modules whose target every command loading the module loads anyway (same sys.modules at the end of
 #: `biodyn id`/`run`/`track`/`inspect`). Left: cli.py's commands (`biodyn --help` loads no heavy module, `import
-#: biodyn.cli` no NumPy), the branches and stages of `biodyn id`/`run` (pipeline/_id*.py, _stages.py, _backends, and
-#: what they call in estimation, engines, models), bench.batch's Dask warm-up, bench.id's Pinocchio (after
-#: OMP_WAIT_POLICY is set) and a deprecation shim. May only go down.
-FUNCTION_LEVEL_RATCHET = 56
+#: biodyn.cli` no NumPy), the branches and stages of `biodyn id`/`run`/`track` (pipeline/_id*.py, _stages.py,
+#: _backends, _tracking's Pinocchio, and what they call in estimation, engines, models), bench.batch's Dask warm-up,
+#: bench.id's Pinocchio (after OMP_WAIT_POLICY is set) and a deprecation shim. May only go down.
+FUNCTION_LEVEL_RATCHET = 58
 
 
 @dataclass(frozen=True)

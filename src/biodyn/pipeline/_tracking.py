@@ -19,7 +19,6 @@ from dataclasses import replace
 import numpy as np
 
 from biodyn._deprecation import moved
-from biodyn.engines import PinocchioEngine, build_pinocchio_planar_model
 from biodyn.errors import ConfigError
 from biodyn.pipeline._config import TrackingConfig
 from biodyn.pipeline._stages import PreparedTrial
@@ -172,5 +171,8 @@ def track_planar(model, trial: PreparedTrial, q: np.ndarray, /, *, drive: str, c
     -------
     TrackingRun
     """
+    # here: it loads Pinocchio, which tracking on an .osim model (OpenSim engine) never loads
+    from biodyn.engines import PinocchioEngine, build_pinocchio_planar_model
+
     engine = PinocchioEngine(build_pinocchio_planar_model(model), name="planar chain")
     return track_motion(engine, trial.time, q, drive=drive, cfg=cfg)

@@ -26,7 +26,6 @@ import numpy as np
 from biodyn.dynamics import planar as pid
 from biodyn.errors import ConfigError, MissingChannelError
 from biodyn.estimation.lab_uncertainty import LabUncertainty
-from biodyn.estimation.planar_optimal import estimate_optimal_accelerations
 from biodyn.io import write_sto
 from biodyn.models.cahouet import build_cahouet_model
 from biodyn.models.planar import compute_plate_from_ankle_wrench, compute_segment_kinematics
@@ -401,6 +400,8 @@ class PlanarBackend:
                     "The optimal method runs on the rows present; top-down needs no plate")
             res = pid.compute_inverse_dynamics_bottom_up(model, q, qd, qdd, measured)
         elif method == "optimal":
+            from biodyn.estimation.planar_optimal import estimate_optimal_accelerations  # here: loaded when it runs
+
             idc = self.cfg.inverse_dynamics
             rows = tuple(r for r in idc.force_rows if r in trial.available_rows)
             dropped = [r for r in idc.force_rows if r not in rows]
