@@ -77,7 +77,7 @@ from biodyn.results import Result, write_json
 from biodyn.simulation.integrators import NewtonOptions, simulate
 from biodyn.simulation.reference import ReferenceSamples, fit_tracking_reference
 
-__all__ = ["OCPWeights", "OCPOptions", "OCPProblem", "OCPSolution", "TrapezoidalContactModel", "TangentState",
+__all__ = ["OCPWeights", "OCPOptions", "TRACKING_SOLVER", "OCPProblem", "OCPSolution", "TrapezoidalContactModel", "TangentState",
            "ContactOpenLoopDrive", "find_gait_cycle", "build_tracking_problem", "solve_tracking_problem",
            "compute_ocp_metrics", "default_contact_model", "dynamics_defect", "resimulate", "rollout_warm_start",
            "policy_gains", "replay_policy",
@@ -299,6 +299,13 @@ class _SumOfForces:
         return ta + tb, qa + qb, va + vb
 
 
+#: FDDP's regularization for the tracking problem when :class:`OCPOptions` leaves it ``None``: Crocoddyl's own
+#: defaults (initial 1e-9, raised only after steps shorter than 0.01), with which the tracking floors were measured.
+#: The predictions' setting (:data:`biodyn.simulation.predict.PREDICTION_SOLVER`), tried on subject01_walk1's
+#: tracking solve, held its cost at 81.468 from iteration 33 on, the regularization at 1e4–1e5.
+TRACKING_SOLVER = {"reg_init": 1e-9, "th_step_inc": 0.01}
+
+
 @dataclass(frozen=True)
 class OCPOptions:
     """Transcription and solver options.
@@ -319,6 +326,13 @@ class OCPOptions:
     passive : PassiveJoints or None
         Passive joint elements (:class:`PassiveJoints`) acting in the dynamics of the transcription and of the
         re-simulation, with the contact; ``None``: none.
+    reg_init : float or None
+        FDDP's initial regularization of the backward pass (added to ``Q_uu`` and ``V_xx``). ``None``: the
+        problem's default (:data:`TRACKING_SOLVER` for the tracking problem; the predictions of
+        :mod:`biodyn.simulation.predict` use their own).
+    th_step_inc : float or None
+        FDDP multiplies its regularization by 10 after an accepted step shorter than this, and divides it by 10
+        after one longer than 0.5 (Crocoddyl's ``th_stepInc``). ``None``: the problem's default.
     """
 
     dt: float = 1.0 / 120.0
@@ -328,6 +342,8 @@ class OCPOptions:
     th_stop: float = 1e-6
     torque_bounds: dict | None = None
     passive: PassiveJoints | None = None
+    reg_init: float | None = None
+    th_step_inc: float | None = None
 
 
 class TangentState(crocoddyl.StateAbstract):
@@ -732,7 +748,11 @@ class TrapezoidalContactModel(crocoddyl.ActionModelAbstract):
         u = np.asarray(u)
         c = data.cache
         if c is not None and np.array_equal(c[0], x) and np.array_equal(c[1], u):
-            return  # the same input: the same root (the stiff step can have several; keep the one found)
+            # the same input: the same root (the stiff step can have several; keep the one found, never solve it
+            # again), and the cost again (its weights may have changed since, e.g. a continuation's next stage)
+            r = self.residuals(q, v, tau, u)
+            data.cost = 0.5 * float(r @ r) if c[7] and np.all(np.isfinite(c[3])) else 1e30
+            return
         guess, jac = self.v_guess, None
         nom = data.nominal
         if nom is not None:  # first-order prediction from the last linearization of this node, and its ∂R/∂v₁
@@ -1112,7 +1132,8 @@ class _Progress(crocoddyl.CallbackAbstract):
 
     def __call__(self, solver):
         row = {"iter": int(solver.iter), "cost": float(solver.cost), "ffeas": float(solver.ffeas),
-               "step": float(solver.stepLength), "stop": float(solver.stop), "time_s": _time.perf_counter() - self.t0}
+               "step": float(solver.stepLength), "stop": float(solver.stop), "reg": float(solver.preg),
+               "time_s": _time.perf_counter() - self.t0}
         self.history.append(row)
         if self.report is not None:
             self.report(row)
@@ -1140,6 +1161,8 @@ def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us
     bounded = bool(pb.options.torque_bounds)
     solver = crocoddyl.SolverBoxFDDP(pb.problem) if bounded else crocoddyl.SolverFDDP(pb.problem)
     solver.th_stop = pb.options.th_stop
+    reg = TRACKING_SOLVER["reg_init"] if pb.options.reg_init is None else float(pb.options.reg_init)
+    solver.th_stepInc = TRACKING_SOLVER["th_step_inc"] if pb.options.th_step_inc is None else float(pb.options.th_step_inc)
     history: list = []
     t0 = _time.perf_counter()
     c0 = _time.process_time()
@@ -1147,7 +1170,7 @@ def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us
     xs = list(pb.xs_init if xs_init is None else xs_init)
     us = list(pb.us_init if us_init is None else us_init)
     with _single_threaded_blas():
-        converged = bool(solver.solve(xs, us, int(pb.options.max_iter), False, 1e-9))
+        converged = bool(solver.solve(xs, us, int(pb.options.max_iter), False, reg))
     wall = _time.perf_counter() - t0
     cpu = _time.process_time() - c0
     failed = [(k, m.error) for k, m in enumerate(pb.models) if m.error is not None]

@@ -96,13 +96,21 @@ from biodyn.simulation.ocp import (
 from biodyn.simulation.orthosis import KneeOrthosis, OrthosisSpec, add_device_mass, device_energy, knee_flexion_angle
 
 __all__ = ["TorqueBound", "PredictionChange", "read_change_toml", "warm_start_from_solution", "predict_gait_cycle",
-           "predict_from_folder", "write_prediction_results", "BOUND_WEIGHTS"]
+           "predict_from_folder", "write_prediction_results", "BOUND_WEIGHTS",
+           "PREDICTION_SOLVER"]
 
 #: Continuation of the bound's barrier weight ``w`` (per (N·m)², time mean), one solve per stage. It starts small:
 #: on the gait cycle from the tracking solution (knee torque 158 N·m at heel strike against a 20 N·m bound) a first
 #: weight of 10 gave Gauss–Newton steps the stiff contact's rollouts rejected (step length 2e-3 for 10 iterations).
 #: It ends high: the barrier's violation at a stage's optimum scales as 1/w (the bound's multiplier over w).
 BOUND_WEIGHTS = (1e-1, 1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7)
+#: FDDP's regularization for the predictions when :class:`~biodyn.simulation.ocp.OCPOptions` leaves it ``None``:
+#: initial 0.1, multiplied by 10 after every accepted step shorter than 0.3 (divided by 10 above 0.5). With
+#: Crocoddyl's defaults (1e-9, raised only below 0.01) the regularization never rose: every iteration took a
+#: Gauss–Newton step the stiff contact's rollouts cut to 1/64–1/16, and the weak knee's continuation ended 10 %
+#: over the bound (17.48 N·m against 15.85) after 385 s. With these, on the same tracking solution, the steps
+#: are 1/4–1 and the bound holds to 7e-10 relative after 188 s.
+PREDICTION_SOLVER = {"reg_init": 0.1, "th_step_inc": 0.3}
 _DEG = np.pi / 180.0
 
 
@@ -366,7 +374,8 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     weights : OCPWeights, keyword-only
         The tracking problem's weights (the change's factors multiply them).
     options : OCPOptions, keyword-only
-        Default: the tracking problem's. ``max_iter`` is per stage of the bound's continuation.
+        Default: the tracking problem's. ``max_iter`` is per stage of the bound's continuation; a ``reg_init`` or
+        ``th_step_inc`` left ``None`` is taken from :data:`PREDICTION_SOLVER`.
     progress : callable, keyword-only
         ``progress(row)`` per solver iteration (``row`` as :func:`~biodyn.simulation.ocp.solve_tracking_problem`'s,
         with ``stage``).
@@ -395,6 +404,7 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     """
     tp = tracking.problem
     opts = options or tp.options
+    opts = replace(opts, **{k: v for k, v in PREDICTION_SOLVER.items() if getattr(opts, k) is None})
     t0, t1 = float(tp.time[0]), float(tp.time[-1])
     engine: Any = ref.engine
     names = list(engine.coordinate_names)
@@ -446,8 +456,6 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     for j, wgt in enumerate(stages):
         for m in models[:-1]:
             m.sqrt_weight = float(np.sqrt(wgt) * np.sqrt(pb.h / T))
-        for d in pb.problem.runningDatas:
-            d.cache = None  # the cached cost belongs to the last stage's weight
 
         def stage_progress(row, j=j):
             row = dict(row, stage=j + 1, stages=total)
