@@ -77,7 +77,8 @@ from biodyn.results import Result, write_json
 from biodyn.simulation.integrators import NewtonOptions, simulate
 from biodyn.simulation.reference import ReferenceSamples, fit_tracking_reference
 
-__all__ = ["OCPWeights", "OCPOptions", "TRACKING_SOLVER", "OCPProblem", "OCPSolution", "TrapezoidalContactModel", "TangentState",
+__all__ = ["OCPWeights", "OCPOptions", "TRACKING_SOLVER", "OCPProblem", "OCPSolution", "TrapezoidalContactModel",
+           "TangentState",
            "ContactOpenLoopDrive", "find_gait_cycle", "build_tracking_problem", "solve_tracking_problem",
            "compute_ocp_metrics", "default_contact_model", "dynamics_defect", "resimulate", "rollout_warm_start",
            "policy_gains", "replay_policy",
@@ -1162,7 +1163,8 @@ def solve_tracking_problem(pb: OCPProblem, /, *, progress=None, xs_init=None, us
     solver = crocoddyl.SolverBoxFDDP(pb.problem) if bounded else crocoddyl.SolverFDDP(pb.problem)
     solver.th_stop = pb.options.th_stop
     reg = TRACKING_SOLVER["reg_init"] if pb.options.reg_init is None else float(pb.options.reg_init)
-    solver.th_stepInc = TRACKING_SOLVER["th_step_inc"] if pb.options.th_step_inc is None else float(pb.options.th_step_inc)
+    inc = pb.options.th_step_inc
+    solver.th_stepInc = TRACKING_SOLVER["th_step_inc"] if inc is None else float(inc)
     history: list = []
     t0 = _time.perf_counter()
     c0 = _time.process_time()
