@@ -98,28 +98,27 @@ def test_the_optimum_satisfies_the_transcription(results):
     assert results["ocp"]["dynamics_defect_max"] <= 1e-6
 
 
-@pytest.mark.xfail(strict=True, reason="measured on the gait-layout contact model from the 60-iteration tracking "
-                   "solution: the bound (15.8 N·m, 30 % of the 52.8 N·m ID peak) is active over most of stance; the "
-                   "9 barrier stages (weights 1e-1..1e7) x 10 FDDP iterations bring the weak knee from 47.3 to "
-                   "17.5 N·m (10 % over), every stage stopped by the iteration limit at step lengths 1/64-1/16 (the "
-                   "stiff contact's rollouts reject longer steps); Box-FDDP fails (from the violating start every "
-                   "trial is clipped to the bound; from the start clipped into the box no trial is accepted, step "
-                   "1/512; from the tracking solution clipped steps with no root, cost 1e31); the bound by "
-                   "construction (applied torque tau_max tanh(u/tau_max), plain FDDP) fails the same way: with the "
-                   "knee torque clipped into the bound 7 stance steps (nodes 23-32) have no root (a homotopy in the "
-                   "clipped torque from the tracking root folds at 70-96 %), a closed-loop policy rollout with the "
-                   "clipped torque diverges even for 17.5 -> 15.8 N·m, and a saturation limit lowered in stages "
-                   "just above the peak (exact warm start) gets 47.3 -> 44.1 N·m in 64 iterations; with the "
-                   "heel-triggered orthosis the body's knee starts at 103 N·m (it holds the knee against the "
-                   "stance lock in loading response) and ends at 43.3 N·m (2.7x the bound, knee angle 3.3 deg RMS "
-                   "change; 67.7 N·m with the lock keyed on the whole foot's force)")
-def test_weak_knee_bound_is_respected(results):
-    """Part 2a: the bound (30 % of the ID peak) holds at every node the solver sets, and it is active."""
-    for case in ("weak_knee", "weak_knee_with_orthosis"):
-        w = results["prediction"][case]
-        assert w["feasible"], (case, w.get("failure"), w.get("max_gap"))
-        assert w["bounded_peak_torque_Nm"] <= w["bound_Nm"] * 1.01, case
-        assert w["tracking_knee_peak_torque_Nm"] > w["bound_Nm"]  # the tracking solution exceeds it
+@pytest.mark.parametrize("case", ["weak_knee", "weak_knee_with_orthosis"])
+def test_weak_knee_bound_is_respected(results, case):
+    """Part 2a: the bound (30 % of the ID peak) holds at every node the solver sets, it is active, and the solve that
+    meets it is dynamically consistent (no gap)."""
+    w = results["prediction"][case]
+    assert w["feasible"], (case, w.get("failure"), w.get("max_gap"))
+    assert w["bound_respected"] and w["bounded_peak_torque_Nm"] <= w["bound_Nm"] * 1.01
+    assert w["tracking_knee_peak_torque_Nm"] > 2.0 * w["bound_Nm"]  # the tracking solution exceeds it (47 vs 16 N·m)
+    assert w["max_gap"] <= 1e-6 and w["ocp"]["dynamics_defect_max"] <= 1e-6
+    # the continuation's stages in order: the barrier weight never decreases, and the last stage is the result
+    assert [s["weight"] for s in w["stages"]] == sorted(s["weight"] for s in w["stages"])
+    assert w["stages"][-1]["bounded_peak_torque_Nm"] == w["bounded_peak_torque_Nm"]
+
+
+def test_the_weak_knee_with_the_orthosis_lets_the_device_carry_the_stance_knee(results):
+    """Part 2c: with the bound and the stance lock together the motion changes (the knee no longer flexes against the
+    lock in loading response), more than with the bound alone, and the device's torque exceeds the body's bound."""
+    both, weak = results["prediction"]["weak_knee_with_orthosis"], results["prediction"]["weak_knee"]
+    assert both["knee_angle_rms_change_deg"] > 2.0 * weak["knee_angle_rms_change_deg"]
+    assert both["orthosis_peak_torque_Nm"] > both["bound_Nm"]
+    assert both["stages"][-1]["device_gain"] == 1.0  # the device as specified in the change file
 
 
 def test_orthosis_locks_the_knee_in_stance(results):

@@ -104,6 +104,22 @@ def test_generalized_force_derivatives_match_central_differences(standing, trigg
     assert np.abs(nv_fd - dv).max() <= 2e-6 * (1 + np.abs(dv).max())
 
 
+def test_the_gain_scales_the_torque_law_and_its_derivatives(standing):
+    """A prediction's continuation ramps ``gain``: ``τ_d`` and both derivatives are linear in it, zero at 0."""
+    eng, contact, q, v = standing
+    dev = KneeOrthosis(_spec(), eng, contact, FEET["r"], -0.1)
+    full = dev.generalized_force_derivatives(q, v)
+    st = dev.state(q, v)
+    assert np.abs(full[0]).max() > 1.0  # [N·m] the lock acts here
+    dev.gain = 0.3
+    for a, b in zip(dev.generalized_force_derivatives(q, v), full):
+        np.testing.assert_allclose(a, 0.3 * b, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(dev.generalized_forces(q, v), 0.3 * full[0], rtol=1e-12, atol=1e-12)
+    assert dev.state(q, v)["torque"] == pytest.approx(0.3 * st["torque"], rel=1e-12)
+    dev.gain = 0.0
+    assert not np.any(dev.generalized_force_derivatives(q, v)[1]) and not np.any(dev.generalized_forces(q, v))
+
+
 def test_angle_rate_is_g_dot_omega_and_power_is_torque_times_rate(standing):
     eng, contact, q, v = standing
     ops = eng.ops()

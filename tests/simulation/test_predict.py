@@ -16,7 +16,16 @@ from biodyn.dynamics.contact_fit import fit_contact_model, read_contact_referenc
 from biodyn.errors import ConfigError
 from biodyn.simulation.ocp import OCPOptions, build_tracking_problem, track_gait_cycle
 from biodyn.simulation.orthosis import KneeOrthosis, OrthosisSpec
-from biodyn.simulation.predict import BOUND_WEIGHTS, PredictionChange, TorqueBound, predict_gait_cycle, read_change_toml
+from biodyn.simulation.predict import (
+    BOUND_WEIGHTS,
+    DEVICE_GAINS,
+    DEVICE_RAMP_WEIGHT,
+    PredictionChange,
+    TorqueBound,
+    _stage_schedule,
+    predict_gait_cycle,
+    read_change_toml,
+)
 
 GOOD = """
 [tracking]
@@ -92,6 +101,20 @@ def test_predict_cli_refuses_a_bad_change_file_in_one_line(tmp_path):
 GAIT = "opensim_subject01_walk1"
 T0, T1 = 1.15, 1.25  # right mid-stance to push-off (the knee's ID peak is near 1.34 s; its stance torque acts here)
 OPTS = OCPOptions(dt=1.0 / 60.0, max_iter=40, th_stop=1e-10)
+
+
+def test_the_stage_schedule_ramps_the_device_inside_the_bound_continuation():
+    """Bound alone: the barrier weights at gain 1. Bound and orthosis: the weights up to the ramp weight without the
+    device, the device's gain raised at that weight, then the remaining weights with the device as specified."""
+    assert _stage_schedule(BOUND_WEIGHTS, False, DEVICE_GAINS) == [(w, 1.0) for w in BOUND_WEIGHTS]
+    sch = _stage_schedule(BOUND_WEIGHTS, True, DEVICE_GAINS, DEVICE_RAMP_WEIGHT)
+    low = [w for w in BOUND_WEIGHTS if w <= DEVICE_RAMP_WEIGHT]
+    assert sch[:len(low)] == [(w, DEVICE_GAINS[0]) for w in low]
+    assert sch[len(low):len(low) + len(DEVICE_GAINS) - 1] == [(low[-1], g) for g in DEVICE_GAINS[1:]]
+    assert sch[-1] == (BOUND_WEIGHTS[-1], 1.0) and len(sch) == len(BOUND_WEIGHTS) + len(DEVICE_GAINS) - 1
+    assert [w for w, _ in sch] == sorted(w for w, _ in sch)  # the barrier weight never decreases
+    with pytest.raises(ConfigError, match="must end at the device as specified"):
+        _stage_schedule(BOUND_WEIGHTS, True, (0.0, 0.5))
 
 
 @pytest.fixture(scope="module")

@@ -172,6 +172,8 @@ class KneeOrthosis:
             raise ConfigError(f"orthosis: axis {spec.axis!r}; expected one of 'x', 'y', 'z' (the flexion axis of the "
                               "knee joint's child frame; 'z' in the 18-segment model)")
         self.spec = spec
+        #: multiplies the torque law (1: the device as specified; a prediction's continuation ramps it)
+        self.gain = 1.0
         self.engine = engine
         self.nv = int(engine.nv)
         self.lock = float(lock_angle_rad)
@@ -210,14 +212,14 @@ class KneeOrthosis:
         thd = float(g @ np.asarray(v)[self.vs])
         fn = self.normal_force(q, v)
         s, _ = self.spec.switch(fn)
-        T = float(self.spec.torque(th, thd, fn, self.lock))
+        T = self.gain * float(self.spec.torque(th, thd, fn, self.lock))
         return {"theta": th, "theta_dot": thd, "fn": fn, "switch": float(s), "torque": T, "power": T * thd}
 
     def generalized_forces(self, q, v, /) -> np.ndarray:
         """``τ_d`` (nv,) [N·m]: ``T g`` on the knee's velocity coordinates."""
         th, g, _ = self.angle(q)
         thd = float(g @ np.asarray(v)[self.vs])
-        T = float(self.spec.torque(th, thd, self.normal_force(q, v), self.lock))
+        T = self.gain * float(self.spec.torque(th, thd, self.normal_force(q, v), self.lock))
         out = np.zeros(self.nv)
         out[self.vs] = T * g
         return out
@@ -231,7 +233,7 @@ class KneeOrthosis:
         thd = float(g @ om)
         fn, fq, fv = self.normal_force(q, v, derivatives=True)
         s, ds = sp.switch(fn)
-        K, D = sp.stiffness_Nm_per_rad, sp.damping_Nms_per_rad
+        K, D = self.gain * sp.stiffness_Nm_per_rad, self.gain * sp.damping_Nms_per_rad
         inner = K * (th - self.lock) + D * thd
         T = -float(s) * inner
         Tq = -float(ds) * inner * fq

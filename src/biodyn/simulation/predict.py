@@ -8,7 +8,7 @@ The tracking problem of :mod:`biodyn.simulation.ocp` is rebuilt with
 * optionally a knee orthosis (``[orthosis]``, :mod:`biodyn.simulation.orthosis`): its torque law enters the
   dynamics and their derivatives as an extra generalized force, its mass the shank.
 
-**The bound.** A hard clip of the actuation at the bound (Box-FDDP from the inverse-dynamics warm start, the previous
+**The bound.** A hard clip of the actuation at the bound (Box-FDDP from the inverse-dynamics warm start, an earlier
 version) makes steps of the warm start whose implicit equation has no root: at push-off the knee needs 67 N·m and
 gets 20, the Newton iteration fails, the step's state is NaN, and its linearization fails (``DataGapError`` at node
 42 of 75, cost 1e30). Here instead:
@@ -20,18 +20,24 @@ gets 20, the Newton iteration fails, the step's state is NaN, and its linearizat
    ``ActivationModelQuadraticBarrier`` form), scaled to a time mean like every other term;
 3. its weight is ramped (continuation, ``BOUND_WEIGHTS``), each stage warm-started from the last. Every trial of
    the line search is a rollout of the dynamics with some actuation, so no step is forced to a torque it cannot
-   solve with; a trial whose step has no root is rejected by its cost, not by an error.
+   solve with; a trial whose step has no root is rejected by its cost, not by an error;
+4. FDDP is regularized (:data:`PREDICTION_SOLVER`): with Crocoddyl's defaults the regularization never rose, each
+   Gauss–Newton step was cut by the line search to 1/64–1/16 of its length, and on subject01_walk1's gait cycle
+   the weak knee ended 10 % over its bound (17.48 N·m against 15.85) after the 9 × 10 iterations;
+5. with an orthosis too, the device's torque law is ramped inside the continuation (:data:`DEVICE_GAINS` at the
+   barrier weight :data:`DEVICE_RAMP_WEIGHT`, :func:`_stage_schedule`): the bound is first met without the device,
+   then its gain is raised in steps, each warm start the last stage's motion with the actuation recomputed for the
+   new gain. The device at full gain from the start (the knee locked at the strike angle while the tracked knee
+   flexes 24° in loading response: the body's knee first pushes 103 N·m against the lock) left the body's knee at
+   41.5 N·m; a ramp at the weight 1e3 stalled at gain 0.45.
 
 The bound is then met to the barrier's residual violation (reported as ``bound_violation_Nm``). Enforcing it by
 construction instead — the applied torque ``τ_max tanh(u/τ_max)`` of an unbounded control inside the step, plain
 FDDP — needs a warm start inside the bound, and none is a trajectory of the dynamics: measured on subject01_walk1's
 gait cycle, the steps of the tracking solution with the knee torque clipped into the bound have no root at 7
 stance nodes (a homotopy from the tracking root in the clipped torque folds at 70–96 % of the clip: the motion has
-to change before those nodes, which the continuation does), so FDDP accepts no trial; a closed-loop rollout of
-the last stage's policy with the clipped torque diverges (a Newton start 100 rad/s off at node 32, even for a
-17.5 → 15.8 N·m clip); and a saturation limit lowered in stages just above the peak (an exact warm start, no gap)
-lowers the peak from 47.3 to 44.1 N·m in 64 iterations, against 17.5 N·m for the barrier's 90. When no trial
-step can be solved (the implicit contact step's Newton iteration fails for every line-search trial, counted in
+to change before those nodes, which the continuation does), so FDDP accepts no trial. When no trial step can be
+solved (the implicit contact step's Newton iteration fails for every line-search trial, counted in
 ``newton_failures``), the solver stays at the tracking solution and the result says so: ``bound_respected`` false,
 and ``biodyn predict`` exits 1.
 
@@ -97,7 +103,7 @@ from biodyn.simulation.orthosis import KneeOrthosis, OrthosisSpec, add_device_ma
 
 __all__ = ["TorqueBound", "PredictionChange", "read_change_toml", "warm_start_from_solution", "predict_gait_cycle",
            "predict_from_folder", "write_prediction_results", "BOUND_WEIGHTS",
-           "PREDICTION_SOLVER"]
+           "PREDICTION_SOLVER", "DEVICE_GAINS", "DEVICE_RAMP_WEIGHT"]
 
 #: Continuation of the bound's barrier weight ``w`` (per (N·m)², time mean), one solve per stage. It starts small:
 #: on the gait cycle from the tracking solution (knee torque 158 N·m at heel strike against a 20 N·m bound) a first
@@ -109,8 +115,15 @@ BOUND_WEIGHTS = (1e-1, 1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7)
 #: Crocoddyl's defaults (1e-9, raised only below 0.01) the regularization never rose: every iteration took a
 #: Gauss–Newton step the stiff contact's rollouts cut to 1/64–1/16, and the weak knee's continuation ended 10 %
 #: over the bound (17.48 N·m against 15.85) after 385 s. With these, on the same tracking solution, the steps
-#: are 1/4–1 and the bound holds to 7e-10 relative after 188 s.
+#: are mostly 1/4–1 and the bound holds to 7e-10 relative after 143–188 s (two runs).
 PREDICTION_SOLVER = {"reg_init": 0.1, "th_step_inc": 0.3}
+#: With a bound and an orthosis: the device's torque-law gain, ramped at the barrier weight
+#: :data:`DEVICE_RAMP_WEIGHT` after the bound's continuation reached it without the device (gain 0). Measured on
+#: subject01_walk1's cycle with the weak knee and the heel-locked orthosis: ramped at the weight 10 the bound holds
+#: at the end (9e-9 relative); ramped at 1e3 the continuation stalled from gain 0.45 on (the cost rising 2.3e4 →
+#: 2.2e5 over the next stages); with the device at full gain from the start the body's knee stayed at 41.5 N·m.
+DEVICE_GAINS = (0.0, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0)
+DEVICE_RAMP_WEIGHT = 10.0
 _DEG = np.pi / 180.0
 
 
@@ -282,7 +295,7 @@ class _BoundedStep(TrapezoidalContactModel):
 
 
 def warm_start_from_solution(pb: OCPProblem, sol: OCPSolution, /, *, bound: tuple | None = None,
-                             same_dynamics: bool = False):
+                             same_dynamics: bool = False, a0: np.ndarray | None = None):
     """The motion of ``sol`` with the actuation that produces it under ``pb``'s dynamics: ``(x0, xs, us)``.
 
     With ``same_dynamics`` (no device, no added mass): ``sol``'s own states and controls. Otherwise node by node
@@ -293,7 +306,8 @@ def warm_start_from_solution(pb: OCPProblem, sol: OCPSolution, /, *, bound: tupl
     then solves ``pb``'s transcription to round-off at the intended root (every Newton iteration starts on it: a
     perturbation of the actuation by 1e-7 N·m was measured to make the stiff contact step of node 15 of the gait
     cycle fail from that start). ``bound`` ``(index, limit)`` clips ``τ_0`` (the fixed initial node), the one
-    actuation the barrier does not reach.
+    actuation the barrier does not reach. ``a0``: ``sol``'s acceleration at node 0 when ``sol.problem``'s dynamics
+    have changed since it was solved (default: recomputed from them).
     """
     eng = pb.engine
     ops = eng.ops()
@@ -313,7 +327,7 @@ def warm_start_from_solution(pb: OCPProblem, sol: OCPSolution, /, *, bound: tupl
             for k in range(len(Q) - 1):
                 pb.models[k].v_guess = V[k + 1].copy()
             return xs[0], xs, us
-        a = src.forward_dynamics(Q[0], V[0], sol.tau[0])
+        a = src.forward_dynamics(Q[0], V[0], sol.tau[0]) if a0 is None else np.asarray(a0, float)
         t0 = eng.inverse_dynamics(Q[0], V[0], a) - allf.generalized_forces(Q[0], V[0])
         if bound is not None:
             t0[bound[0]] = np.clip(t0[bound[0]], -bound[1], bound[1])
@@ -361,7 +375,8 @@ def _flexion(engine, Q, joint, axis="z"):
 def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: PredictionChange, /, *,
                        tracking: OCPSolution, weights: OCPWeights = OCPWeights(),
                        options: OCPOptions | None = None, progress=None, out=None,
-                       bound_weights: tuple = BOUND_WEIGHTS) -> dict:
+                       bound_weights: tuple = BOUND_WEIGHTS, device_gains: tuple = DEVICE_GAINS,
+                       device_ramp_weight: float = DEVICE_RAMP_WEIGHT) -> dict:
     """Solve the changed problem from the tracking solution; the figures of the prediction.
 
     Parameters
@@ -383,6 +398,11 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         Folder for :func:`write_prediction_results`.
     bound_weights : tuple of float, keyword-only
         The barrier weight's continuation.
+    device_gains : tuple of float, keyword-only
+        With a bound and an orthosis: the device's torque-law gain continuation (:data:`DEVICE_GAINS`, see
+        :func:`_stage_schedule`); the last must be 1.
+    device_ramp_weight : float, keyword-only
+        The barrier weight at which the device's gain is ramped (:data:`DEVICE_RAMP_WEIGHT`).
 
     Returns
     -------
@@ -439,6 +459,10 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         peak_id = float(np.abs(tp.reference.tau[:, idx]).max())
         limit = float(b.limit_Nm) if b.limit_Nm is not None else float(b.fraction_of_id_peak or 0.0) * peak_id
     models = [_BoundedStep(m, idx, limit) if not m.terminal else m for m in pb.models]
+    stages = _stage_schedule(tuple(bound_weights) if idx is not None else (0.0,), device is not None and
+                             idx is not None, tuple(device_gains), float(device_ramp_weight))
+    if device is not None:
+        device.gain = stages[0][1]
     x0, xs, us = warm_start_from_solution(pb, tracking, bound=None if idx is None else (idx, limit),
                                           same_dynamics=orth is None)
     for m, mo in zip(models, pb.models):
@@ -446,16 +470,22 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     pb.models = models
     pb.problem = crocoddyl.ShootingProblem(x0, models[:-1], models[-1])
     pb.xs_init, pb.us_init = xs, us
-    stages = tuple(bound_weights) if idx is not None else (0.0,)
     T = t1 - t0
     history: list = []
     stage_log: list = []
     wall = cpu = 0.0
     sol = None
     total = len(stages)
-    for j, wgt in enumerate(stages):
+    for j, (wgt, gain) in enumerate(stages):
         for m in models[:-1]:
             m.sqrt_weight = float(np.sqrt(wgt) * np.sqrt(pb.h / T))
+        if device is not None and gain != device.gain:
+            device.gain = gain  # the same motion with the actuation of the new device (no step has a gap)
+            assert sol is not None
+            x0, xs, us = warm_start_from_solution(pb, sol, bound=(idx, limit), same_dynamics=False, a0=sol.a[0])
+            pb.problem.x0 = x0  # τ₀ of the fixed initial node, for the new device
+            for d in pb.problem.runningDatas:
+                d.cache = d.nominal = None  # each step's first Newton guess: its intended root (v_guess)
 
         def stage_progress(row, j=j):
             row = dict(row, stage=j + 1, stages=total)
@@ -466,7 +496,8 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
         sol = solve_tracking_problem(pb, progress=stage_progress, xs_init=xs, us_init=us)
         wall += sol.solve_time_s
         cpu += float(sol.diagnostics.get("solve_cpu_s", 0.0))
-        stage_log.append(_stage_summary(sol, "barrier", wgt, idx, limit))
+        stage_log.append(dict(_stage_summary(sol, "barrier", wgt, idx, limit),
+                              **({"device_gain": gain} if device is not None else {})))
         xs = [np.concatenate([q, v, t]) for q, v, t in zip(sol.q, sol.v, sol.tau)]
         us = [t.copy() for t in sol.tau[1:]]
     assert sol is not None
@@ -478,7 +509,8 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     res["ocp"] = met
     res["prediction"]["stages"] = stage_log
     res["info"] = {"solver": "crocoddyl FDDP", "stages": len(stage_log),
-                   "bound_weights": list(stages) if idx is not None else [],
+                   "bound_weights": [w for w, _ in stages] if idx is not None else [],
+                   "device_gains": [g for _, g in stages] if device is not None else [],
                    "message": sol.message, "source": ref.source, "change": change.source,
                    "weights": w, "options": opts,
                    "bound_method": "quadratic barrier on the control, weight continuation from the tracking solution",
@@ -488,6 +520,23 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     if out is not None:
         write_prediction_results(res, out)
     return res
+
+
+def _stage_schedule(weights: tuple, ramp_device: bool, gains: tuple, ramp_weight: float = 1e3) -> list:
+    """The solver's stages ``[(barrier weight, device gain), ...]``.
+
+    Without a device ramp every stage has gain 1. With one (a bound and an orthosis), the bound's continuation
+    runs first without the device's torque (gain ``gains[0]``) up to the weight ``ramp_weight``, the gain is then
+    raised through ``gains[1:]`` at that weight, and the continuation goes on at gain 1.
+    """
+    if not ramp_device:
+        return [(float(w), 1.0) for w in weights]
+    if not gains or float(gains[-1]) != 1.0:
+        raise ConfigError(f"device_gains {gains}: the continuation must end at the device as specified (gain 1)")
+    low = [float(w) for w in weights if w <= ramp_weight]
+    high = [float(w) for w in weights if w > ramp_weight]
+    at = low[-1] if low else float(weights[0])
+    return ([(w, float(gains[0])) for w in low] + [(at, float(g)) for g in gains[1:]] + [(w, 1.0) for w in high])
 
 
 def _stage_summary(sol: OCPSolution, kind: str, weight: float, idx, limit: float) -> dict:
