@@ -522,7 +522,8 @@ def predict_gait_cycle(ref: ContactReference, contact: ContactModel, change: Pre
     return res
 
 
-def _stage_schedule(weights: tuple, ramp_device: bool, gains: tuple, ramp_weight: float = 1e3) -> list:
+def _stage_schedule(weights: tuple, ramp_device: bool, gains: tuple,
+                    ramp_weight: float = DEVICE_RAMP_WEIGHT) -> list:
     """The solver's stages ``[(barrier weight, device gain), ...]``.
 
     Without a device ramp every stage has gain 1. With one (a bound and an orthosis), the bound's continuation
